@@ -1,0 +1,90 @@
+"""Command-line interface: ``pasmap reproduce ...`` and ``pasmap data ...``.
+
+Each experiment module owns its own arguments (``add_arguments``) and entry point
+(``run_from_args``); this module only dispatches and turns user errors into one-line messages.
+Experiment modules are imported lazily so that ``pasmap --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from pasmap.errors import PasmapError
+
+__all__ = ["build_parser", "main"]
+
+
+def _occupancy() -> object:
+    from pasmap.experiments import occupancy
+
+    return occupancy
+
+
+def _landmarks() -> object:
+    from pasmap.experiments import landmarks
+
+    return landmarks
+
+
+def _dut() -> object:
+    from pasmap.experiments import dut
+
+    return dut
+
+
+def _fetch() -> object:
+    from pasmap.datasets import fetch
+
+    return fetch
+
+
+_REPRODUCE: dict[str, tuple[Callable[[], object], str]] = {
+    "occupancy": (_occupancy, "Case 1 (Table I, Figs. 4-6) on the built-in crosswalk simulator"),
+    "landmarks": (_landmarks, "Case 2 (Table II, Fig. 8) on the JAAD dataset"),
+    "dut": (_dut, "Case 1 on real drivers: the DUT crosswalk trajectories"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the full argument parser (experiment modules add their own options)."""
+    parser = argparse.ArgumentParser(
+        prog="pasmap",
+        description="People as sensors: impute occluded map regions from other drivers' actions.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    reproduce = commands.add_parser("reproduce", help="reproduce a table/figure of the paper")
+    experiments = reproduce.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
+    for name, (loader, help_text) in _REPRODUCE.items():
+        sub = experiments.add_parser(name, help=help_text, description=help_text)
+        module = loader()
+        module.add_arguments(sub)  # type: ignore[attr-defined]
+        sub.set_defaults(_run=module.run_from_args)  # type: ignore[attr-defined]
+
+    data = commands.add_parser("data", help="dataset utilities")
+    data_commands = data.add_subparsers(dest="data_command", required=True, metavar="ACTION")
+    fetch = data_commands.add_parser("fetch", help="download a public dataset's annotations")
+    fetch_module = _fetch()
+    fetch_module.add_arguments(fetch)  # type: ignore[attr-defined]
+    fetch.set_defaults(_run=fetch_module.run_from_args)  # type: ignore[attr-defined]
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the process exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except PasmapError as error:
+        print(f"pasmap: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pasmap: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

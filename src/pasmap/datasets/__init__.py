@@ -1,0 +1,1 @@
+"""Dataset adapters: raw files -> pasmap records. One module per dataset."""
