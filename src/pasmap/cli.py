@@ -59,17 +59,20 @@ def build_parser() -> argparse.ArgumentParser:
     experiments = reproduce.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
     for name, (loader, help_text) in _REPRODUCE.items():
         sub = experiments.add_parser(name, help=help_text, description=help_text)
-        module = loader()
-        module.add_arguments(sub)  # type: ignore[attr-defined]
-        sub.set_defaults(_run=module.run_from_args)  # type: ignore[attr-defined]
+        _attach(sub, loader)
 
     data = commands.add_parser("data", help="dataset utilities")
     data_commands = data.add_subparsers(dest="data_command", required=True, metavar="ACTION")
     fetch = data_commands.add_parser("fetch", help="download a public dataset's annotations")
-    fetch_module = _fetch()
-    fetch_module.add_arguments(fetch)  # type: ignore[attr-defined]
-    fetch.set_defaults(_run=fetch_module.run_from_args)  # type: ignore[attr-defined]
+    _attach(fetch, _fetch)
     return parser
+
+
+def _attach(parser: argparse.ArgumentParser, loader: Callable[[], object]) -> None:
+    """Let an experiment module add its options and entry point to ``parser``."""
+    module = loader()
+    module.add_arguments(parser)  # type: ignore[attr-defined]
+    parser.set_defaults(_run=module.run_from_args)  # type: ignore[attr-defined]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
