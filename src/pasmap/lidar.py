@@ -1,0 +1,191 @@
+"""A 360-degree 2-D lidar and the one-shot inverse sensor model: the *standard grid*.
+
+The standard grid (paper Sec. II-A-1, one-shot, no time dependence) marks a cell occupied when a
+beam ends in it, free when a beam passes through its centre before ending, and leaves every other
+cell (behind an obstacle, beyond range) at the unknown prior.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pasmap.geometry import body_from_world_points, world_from_body_points, wrap_angle
+from pasmap.grid import GridGeometry
+from pasmap.logodds import log_odds_from_probability
+from pasmap.raycast import cast_rays
+
+__all__ = ["CellState", "InverseSensorModel", "Lidar", "Scan", "scan_cell_states", "standard_grid"]
+
+
+@dataclass(frozen=True)
+class Lidar:
+    """A planar 360-degree lidar.
+
+    Attributes
+    ----------
+    n_beams : int
+        Beams per revolution, evenly spaced starting at -pi.
+    max_range_m : float
+        Maximum range [m].
+    """
+
+    n_beams: int = 1440
+    max_range_m: float = 50.0
+
+    def __post_init__(self) -> None:
+        if self.n_beams < 4:
+            raise ValueError(f"n_beams must be at least 4, got {self.n_beams}")
+        if not self.max_range_m > 0:
+            raise ValueError(f"max_range_m must be positive, got {self.max_range_m}")
+
+    @property
+    def angular_step_rad(self) -> float:
+        """Angle between adjacent beams [rad]."""
+        return 2.0 * np.pi / self.n_beams
+
+    def angles_rad(self) -> NDArray[np.float64]:
+        """All beam directions, shape (n_beams,) [rad]."""
+        return -np.pi + self.angular_step_rad * np.arange(self.n_beams)
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One lidar sweep: origin, beam directions and measured ranges."""
+
+    origin_xy_m: NDArray[np.float64]
+    angles_rad: NDArray[np.float64]
+    ranges_m: NDArray[np.float64]
+    hit: NDArray[np.bool_]
+    max_range_m: float
+
+
+@dataclass(frozen=True)
+class InverseSensorModel:
+    """Occupancy probabilities the one-shot model assigns (stored as log-odds too).
+
+    Defaults follow the DUT protocol: 0.9 at a hit, 0.1 where seen free, 0.5 unknown.
+    """
+
+    p_occupied: float = 0.9
+    p_free: float = 0.1
+    p_unknown: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("p_occupied", "p_free", "p_unknown"):
+            value = getattr(self, name)
+            if not 0.0 < value < 1.0:
+                raise ValueError(f"{name} must lie strictly between 0 and 1, got {value}")
+        if not self.p_free < self.p_unknown < self.p_occupied:
+            raise ValueError("need p_free < p_unknown < p_occupied")
+
+    @property
+    def probabilities(self) -> NDArray[np.float64]:
+        """Probability for each :class:`CellState` code, shape (3,)."""
+        return np.array([self.p_free, self.p_occupied, self.p_unknown])
+
+    @property
+    def log_odds(self) -> NDArray[np.float64]:
+        """Log-odds for each :class:`CellState` code, shape (3,)."""
+        return log_odds_from_probability(self.probabilities)
+
+
+class CellState:
+    """Codes of what a scan says about a cell (int8 arrays)."""
+
+    FREE = 0
+    OCCUPIED = 1
+    UNKNOWN = 2
+
+
+def _beam_window(
+    origin_xy_m: NDArray[np.float64], corners_world: NDArray[np.float64], lidar: Lidar
+) -> NDArray[np.int64]:
+    """Indices of the beams whose directions can reach the grid (all beams if unsure)."""
+    rel = corners_world - origin_xy_m
+    centre = rel.mean(axis=0)
+    centre_bearing = np.arctan2(centre[1], centre[0])
+    offsets = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - centre_bearing)
+    lo, hi = offsets.min(), offsets.max()
+    if hi - lo >= np.pi * 0.999:
+        return np.arange(lidar.n_beams)
+    step = lidar.angular_step_rad
+    first = int(np.floor((centre_bearing + lo + np.pi) / step)) - 1
+    last = int(np.ceil((centre_bearing + hi + np.pi) / step)) + 1
+    return np.arange(first, last + 1) % lidar.n_beams
+
+
+def scan_cell_states(
+    origin_xy_m: ArrayLike,
+    geometry: GridGeometry,
+    grid_pose: tuple[float, float, float],
+    segments_xy_m: ArrayLike,
+    discs_xyr_m: ArrayLike,
+    lidar: Lidar,
+    cell_centers_world_xy_m: NDArray[np.float64] | None = None,
+) -> NDArray[np.int8]:
+    """Scan from ``origin_xy_m`` and classify every grid cell as free / occupied / unknown.
+
+    Parameters
+    ----------
+    origin_xy_m : array_like of shape (2,)
+        Lidar position in the world [m].
+    geometry : GridGeometry
+        The grid, defined in the frame given by ``grid_pose``.
+    grid_pose : tuple (x_m, y_m, heading_rad)
+        Pose of the grid frame in the world (for a driver-frame grid, the driver's pose).
+    segments_xy_m, discs_xyr_m : array_like
+        Obstacles in the world, see :func:`pasmap.raycast.cast_rays`.
+    lidar : Lidar
+    cell_centers_world_xy_m : ndarray of shape (rows, cols, 2), optional
+        Precomputed world positions of the cell centres.
+
+    Returns
+    -------
+    ndarray of shape (rows, cols), int8
+        :class:`CellState` codes.
+
+    Notes
+    -----
+    Only beams whose directions can reach the grid are cast: a beam outside the grid's angular
+    window can neither end in a cell nor pass through one, so the result equals a full sweep.
+    """
+    origin = np.asarray(origin_xy_m, dtype=float)
+    x_m, y_m, heading_rad = grid_pose
+    if cell_centers_world_xy_m is None:
+        cell_centers_world_xy_m = world_from_body_points(geometry.cell_centers_xy_m(), x_m, y_m, heading_rad)
+    x0, x1, y0, y1 = geometry.extent_m
+    corners = world_from_body_points(
+        np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), x_m, y_m, heading_rad
+    )
+    beams = _beam_window(origin, corners, lidar)
+    angles = lidar.angles_rad()[beams]
+    ranges, hit = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, discs_xyr_m)
+
+    # Free: the beam nearest to a cell's bearing passes its centre before ending.
+    rel = cell_centers_world_xy_m - origin
+    r_cell = np.hypot(rel[..., 0], rel[..., 1])
+    bearing = np.arctan2(rel[..., 1], rel[..., 0])
+    beam_index = np.rint((bearing + np.pi) / lidar.angular_step_rad).astype(np.int64) % lidar.n_beams
+    lookup = np.full(lidar.n_beams, -1, dtype=np.int64)
+    lookup[beams] = np.arange(beams.size)
+    local = lookup[beam_index]
+    r_beam = np.where(local >= 0, ranges[np.maximum(local, 0)], 0.0)
+    states = np.full(geometry.shape, CellState.UNKNOWN, dtype=np.int8)
+    states[r_cell < r_beam] = CellState.FREE
+
+    # Occupied: a beam's end point lies in the cell.
+    if hit.any():
+        ends_world = origin + ranges[hit, None] * np.stack([np.cos(angles[hit]), np.sin(angles[hit])], -1)
+        ends_grid = body_from_world_points(ends_world, x_m, y_m, heading_rad)
+        ij, inside = geometry.ij_from_xy(ends_grid)
+        ij = ij[inside]
+        states[ij[:, 0], ij[:, 1]] = CellState.OCCUPIED
+    return states
+
+
+def standard_grid(cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
+    """Occupancy probabilities of the one-shot standard grid from :class:`CellState` codes."""
+    return model.probabilities[np.asarray(cell_states, dtype=np.int64)]

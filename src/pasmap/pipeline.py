@@ -1,0 +1,206 @@
+"""From an episode to per-step maps: ground truth, the ego's standard grid, and driver features.
+
+This is the shared Case 1 front end (simulator and real data alike). For each time step the grid
+is laid in the observed driver's body frame (ahead of its front bumper), the ego's lidar is swept
+against every vehicle, static obstacle and pedestrian, and the observed driver's actionlet
+features are computed from its track.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
+from pasmap.geometry import body_from_world_points, world_from_body_points
+from pasmap.grid import GridGeometry
+from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
+from pasmap.raster import cells_covered_by_discs, cells_covered_by_rectangles
+from pasmap.raycast import segments_from_rectangles
+from pasmap.trajectory import AgentKind, Episode
+
+__all__ = ["EpisodeFrames", "GridSpec", "MappingConfig", "driver_grid", "map_episode"]
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Extent of the driver-frame grid: ``ahead_m`` past the front bumper, ``half_width_m`` each side."""
+
+    ahead_m: float = 30.0
+    half_width_m: float = 10.0
+    resolution_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("ahead_m", "half_width_m", "resolution_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"GridSpec.{name} must be positive, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class MappingConfig:
+    """Everything that turns an episode into maps and features.
+
+    Attributes
+    ----------
+    grid : GridSpec
+        Driver-frame grid (default 30 m ahead x 20 m wide, 1 m cells: 20 x 30 cells).
+    lidar : Lidar
+        The ego's 360-degree lidar.
+    inverse_sensor_model : InverseSensorModel
+        Probabilities of the standard grid.
+    window : WindowSpec
+        Feature history window.
+    truth_includes_static : bool
+        Whether static obstacles (the bus stop) are part of the ground-truth map.
+    truth_includes_vehicles : bool
+        Whether other vehicles are part of the ground-truth map.
+    pedestrian_truth_radius_m : float or None
+        Disc radius used for ground truth; None uses each pedestrian's own footprint.
+    """
+
+    grid: GridSpec = field(default_factory=GridSpec)
+    lidar: Lidar = field(default_factory=Lidar)
+    inverse_sensor_model: InverseSensorModel = field(default_factory=InverseSensorModel)
+    window: WindowSpec = field(default_factory=WindowSpec)
+    truth_includes_static: bool = True
+    truth_includes_vehicles: bool = False
+    pedestrian_truth_radius_m: float | None = None
+
+
+@dataclass(frozen=True)
+class EpisodeFrames:
+    """Per-step maps and features of one episode (T steps, grid of shape (rows, cols)).
+
+    Attributes
+    ----------
+    episode_id : str
+    group : str
+    time_s : ndarray of shape (T,)
+    truth : ndarray of shape (T, rows, cols), bool
+        Ground-truth occupancy.
+    cell_states : ndarray of shape (T, rows, cols), int8
+        What the ego's lidar saw (:class:`pasmap.lidar.CellState` codes).
+    vehicle_cells : ndarray of shape (T, rows, cols), bool
+        Cells covered by other vehicles or static obstacles.
+    features : ndarray of shape (T, n_features)
+        Observed-driver window features.
+    valid_step : ndarray of shape (T,), bool
+        Steps with a full feature history.
+    cell_centers_world_xy_m : ndarray of shape (T, rows, cols, 2)
+        Where each cell is in the world at each step.
+    """
+
+    episode_id: str
+    group: str
+    time_s: NDArray[np.float64]
+    truth: NDArray[np.bool_]
+    cell_states: NDArray[np.int8]
+    vehicle_cells: NDArray[np.bool_]
+    features: NDArray[np.float64]
+    valid_step: NDArray[np.bool_]
+    cell_centers_world_xy_m: NDArray[np.float64]
+
+    @property
+    def hidden(self) -> NDArray[np.bool_]:
+        """Cells the ego could not observe, shape (T, rows, cols)."""
+        return self.cell_states == CellState.UNKNOWN
+
+    def standard_grid(self, model: InverseSensorModel) -> NDArray[np.float64]:
+        """Standard-grid probabilities, shape (T, rows, cols)."""
+        return model.probabilities[self.cell_states.astype(np.int64)]
+
+
+def driver_grid(spec: GridSpec, vehicle_length_m: float) -> GridGeometry:
+    """The driver-frame grid geometry for a vehicle of the given length."""
+    return GridGeometry.ahead_of_vehicle(spec.ahead_m, spec.half_width_m, spec.resolution_m, vehicle_length_m / 2.0)
+
+
+def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
+    """Ground truth, standard-grid cell states and driver features for every step of ``episode``.
+
+    Raises
+    ------
+    ValueError
+        If the episode has no ego track (real-data episodes must place a virtual ego first).
+    """
+    if episode.ego is None:
+        raise ValueError(f"episode {episode.episode_id}: needs an ego track to carry the lidar")
+    driver, ego = episode.observed, episode.ego
+    geometry = driver_grid(config.grid, driver.length_m)
+    n_steps = episode.n_steps
+    shape = geometry.shape
+    centers_body = geometry.cell_centers_xy_m()
+
+    static_corners = np.array([r.corners_xy_m() for r in episode.static_obstacles]).reshape(-1, 4, 2)
+    static_seg = segments_from_rectangles(static_corners)
+    vehicles = [driver] + [t for t in episode.others if t.kind == AgentKind.VEHICLE]
+    pedestrians = [t for t in episode.others if t.kind == AgentKind.PEDESTRIAN]
+
+    truth = np.zeros((n_steps, *shape), dtype=bool)
+    vehicle_cells = np.zeros((n_steps, *shape), dtype=bool)
+    states = np.empty((n_steps, *shape), dtype=np.int8)
+    centers_world = np.empty((n_steps, *shape, 2))
+
+    static_in_truth = config.truth_includes_static
+    for step in range(n_steps):
+        pose = (float(driver.xy_m[step, 0]), float(driver.xy_m[step, 1]), float(driver.heading_rad[step]))
+        centers_world[step] = world_from_body_points(centers_body, *pose)
+
+        corners = [t.footprint(step).corners_xy_m() for t in vehicles if t.present[step]]
+        seg = np.concatenate([static_seg, segments_from_rectangles(np.array(corners).reshape(-1, 4, 2))])
+        discs = np.array(
+            [[p.xy_m[step, 0], p.xy_m[step, 1], p.width_m / 2.0] for p in pedestrians if p.present[step]]
+        ).reshape(-1, 3)
+        states[step] = scan_cell_states(
+            ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step]
+        )
+
+        if discs.shape[0]:
+            radius = discs[:, 2] if config.pedestrian_truth_radius_m is None else config.pedestrian_truth_radius_m
+            truth[step] = cells_covered_by_discs(geometry, body_from_world_points(discs[:, :2], *pose), radius)
+        blockers = [
+            (t.xy_m[step], t.heading_rad[step], t.length_m, t.width_m)
+            for t in vehicles[1:]
+            if t.present[step]
+        ]
+        covered_vehicles = _rectangles_in_grid(geometry, pose, blockers)
+        statics = [
+            ((r.center_x_m, r.center_y_m), r.heading_rad, r.length_m, r.width_m) for r in episode.static_obstacles
+        ]
+        covered_static = _rectangles_in_grid(geometry, pose, statics)
+        vehicle_cells[step] = covered_vehicles | covered_static
+        if static_in_truth:
+            truth[step] |= covered_static
+        if config.truth_includes_vehicles:
+            truth[step] |= covered_vehicles
+
+    distance = episode.crosswalk.signed_distance_m(driver.xy_m, driver.heading_rad)
+    accel = acceleration_mps2(episode.time_s, driver.speed_mps)
+    features, valid = window_features(episode.time_s, distance, driver.speed_mps, accel, config.window)
+    return EpisodeFrames(
+        episode_id=episode.episode_id,
+        group=episode.group,
+        time_s=episode.time_s,
+        truth=truth,
+        cell_states=states,
+        vehicle_cells=vehicle_cells,
+        features=features,
+        valid_step=valid,
+        cell_centers_world_xy_m=centers_world,
+    )
+
+
+def _rectangles_in_grid(
+    geometry: GridGeometry,
+    pose: tuple[float, float, float],
+    rectangles: list[tuple[NDArray[np.float64] | tuple[float, float], float, float, float]],
+) -> NDArray[np.bool_]:
+    if not rectangles:
+        return np.zeros(geometry.shape, dtype=bool)
+    centers = body_from_world_points(np.array([r[0] for r in rectangles], dtype=float), *pose)
+    headings = np.array([r[1] for r in rectangles], dtype=float) - pose[2]
+    return cells_covered_by_rectangles(
+        geometry, centers, headings, [r[2] for r in rectangles], [r[3] for r in rectangles]
+    )

@@ -1,0 +1,148 @@
+"""Ray casting against segments and discs: where each beam first hits something.
+
+Vectorised over beams; never touches a grid. Obstacles are given as line segments (rectangle
+edges) and discs (pedestrians). ``ray_step_reference`` is a deliberately plain per-beam stepping
+loop kept as the reference for tests and benchmarks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["cast_rays", "ray_step_reference", "segments_from_rectangles"]
+
+FloatArray = NDArray[np.float64]
+
+
+def segments_from_rectangles(corners_xy_m: ArrayLike) -> FloatArray:
+    """Edges of polygons given by their corners.
+
+    Parameters
+    ----------
+    corners_xy_m : array_like of shape (n, k, 2)
+        Corners of n polygons, in order.
+
+    Returns
+    -------
+    ndarray of shape (n * k, 2, 2)
+        Segments ``[start, end]``.
+    """
+    c = np.asarray(corners_xy_m, dtype=float)
+    if c.size == 0:
+        return np.zeros((0, 2, 2))
+    return np.stack([c, np.roll(c, -1, axis=1)], axis=2).reshape(-1, 2, 2)
+
+
+def cast_rays(
+    origin_xy_m: ArrayLike,
+    angles_rad: ArrayLike,
+    max_range_m: float,
+    segments_xy_m: ArrayLike,
+    discs_xyr_m: ArrayLike,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Range to the first obstacle along each beam.
+
+    Parameters
+    ----------
+    origin_xy_m : array_like of shape (2,)
+        Sensor origin [m].
+    angles_rad : array_like of shape (B,)
+        Beam directions [rad].
+    max_range_m : float
+        Beams that hit nothing within this range return it, with ``hit`` False.
+    segments_xy_m : array_like of shape (S, 2, 2)
+        Blocking segments ``[start, end]`` [m].
+    discs_xyr_m : array_like of shape (D, 3)
+        Blocking discs ``(x, y, radius)`` [m].
+
+    Returns
+    -------
+    ranges_m : ndarray of shape (B,)
+    hit : ndarray of shape (B,), bool
+    """
+    origin = np.asarray(origin_xy_m, dtype=float)
+    angles = np.asarray(angles_rad, dtype=float)
+    dx, dy = np.cos(angles), np.sin(angles)
+    best = np.full(angles.shape, np.inf)
+
+    seg = np.asarray(segments_xy_m, dtype=float).reshape(-1, 2, 2)
+    if seg.shape[0]:
+        qx = seg[:, 0, 0] - origin[0]
+        qy = seg[:, 0, 1] - origin[1]
+        sx = seg[:, 1, 0] - seg[:, 0, 0]
+        sy = seg[:, 1, 1] - seg[:, 0, 1]
+        # Ray p + t d meets segment q + u s where t = (q x s) / (d x s), u = (q x d) / (d x s).
+        denom = dx[:, None] * sy[None, :] - dy[:, None] * sx[None, :]
+        q_cross_s = qx * sy - qy * sx
+        q_cross_d = qx[None, :] * dy[:, None] - qy[None, :] * dx[:, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = q_cross_s[None, :] / denom
+            u = q_cross_d / denom
+        ok = (denom != 0) & (t >= 0) & (u >= 0) & (u <= 1)
+        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=1))
+
+    discs = np.asarray(discs_xyr_m, dtype=float).reshape(-1, 3)
+    if discs.shape[0]:
+        cx = discs[:, 0] - origin[0]
+        cy = discs[:, 1] - origin[1]
+        r = discs[:, 2]
+        proj = dx[:, None] * cx[None, :] + dy[:, None] * cy[None, :]
+        c2 = cx * cx + cy * cy - r * r
+        disc = proj * proj - c2[None, :]
+        with np.errstate(invalid="ignore"):
+            root = np.sqrt(disc)
+        t_near = proj - root
+        # An origin inside a disc sees it at range 0.
+        t_hit = np.where(c2[None, :] <= 0, 0.0, t_near)
+        ok = (disc >= 0) & (t_hit >= 0)
+        best = np.minimum(best, np.where(ok, t_hit, np.inf).min(axis=1))
+
+    hit = best <= max_range_m
+    return np.where(hit, best, float(max_range_m)), hit
+
+
+def ray_step_reference(
+    origin_xy_m: ArrayLike,
+    angles_rad: ArrayLike,
+    max_range_m: float,
+    rectangles_corners_xy_m: ArrayLike,
+    discs_xyr_m: ArrayLike,
+    step_m: float = 0.05,
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """Plain per-beam stepping loop: walk each beam in ``step_m`` steps until inside an obstacle.
+
+    Rectangles are convex polygons given by corners (n, 4, 2), counter-clockwise. Accurate to
+    ``step_m``. Only for tests and benchmarks.
+    """
+    origin = np.asarray(origin_xy_m, dtype=float)
+    polys = np.asarray(rectangles_corners_xy_m, dtype=float).reshape(-1, 4, 2)
+    discs = np.asarray(discs_xyr_m, dtype=float).reshape(-1, 3)
+    ranges, hits = [], []
+    for angle in np.asarray(angles_rad, dtype=float):
+        c, s = float(np.cos(angle)), float(np.sin(angle))
+        r, found = 0.0, False
+        while r <= max_range_m:
+            px, py = origin[0] + r * c, origin[1] + r * s
+            for poly in polys:
+                inside = True
+                for k in range(4):
+                    ax, ay = poly[k]
+                    bx, by = poly[(k + 1) % 4]
+                    if (bx - ax) * (py - ay) - (by - ay) * (px - ax) < 0:
+                        inside = False
+                        break
+                if inside:
+                    found = True
+                    break
+            if not found:
+                for x, y, rad in discs:
+                    if (px - x) ** 2 + (py - y) ** 2 <= rad * rad:
+                        found = True
+                        break
+            if found:
+                break
+            r += step_m
+        ranges.append(r if found else max_range_m)
+        hits.append(found)
+    return np.array(ranges), np.array(hits)
