@@ -88,8 +88,10 @@ class EpisodeFrames:
         Observed-driver window features.
     valid_step : ndarray of shape (T,), bool
         Steps with a full feature history.
-    cell_centers_world_xy_m : ndarray of shape (T, rows, cols, 2)
-        Where each cell is in the world at each step.
+    driver_pose : ndarray of shape (T, 3)
+        ``(x_m, y_m, heading_rad)`` of the grid frame (the observed driver) in the world.
+    geometry : GridGeometry
+        The driver-frame grid.
     """
 
     episode_id: str
@@ -100,7 +102,18 @@ class EpisodeFrames:
     vehicle_cells: NDArray[np.bool_]
     features: NDArray[np.float64]
     valid_step: NDArray[np.bool_]
-    cell_centers_world_xy_m: NDArray[np.float64]
+    driver_pose: NDArray[np.float64]
+    geometry: GridGeometry
+
+    @property
+    def n_steps(self) -> int:
+        """Number of time steps T."""
+        return int(self.time_s.shape[0])
+
+    def cell_centers_world_xy_m(self, step: int) -> NDArray[np.float64]:
+        """Where each cell centre is in the world at ``step``, shape (rows, cols, 2) [m]."""
+        x_m, y_m, heading_rad = self.driver_pose[step]
+        return world_from_body_points(self.geometry.cell_centers_xy_m(), x_m, y_m, heading_rad)
 
     @property
     def hidden(self) -> NDArray[np.bool_]:
@@ -141,12 +154,12 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     truth = np.zeros((n_steps, *shape), dtype=bool)
     vehicle_cells = np.zeros((n_steps, *shape), dtype=bool)
     states = np.empty((n_steps, *shape), dtype=np.int8)
-    centers_world = np.empty((n_steps, *shape, 2))
+    poses = np.column_stack([driver.xy_m, driver.heading_rad]).astype(float)
 
     static_in_truth = config.truth_includes_static
     for step in range(n_steps):
-        pose = (float(driver.xy_m[step, 0]), float(driver.xy_m[step, 1]), float(driver.heading_rad[step]))
-        centers_world[step] = world_from_body_points(centers_body, *pose)
+        pose = (float(poses[step, 0]), float(poses[step, 1]), float(poses[step, 2]))
+        centers_world = world_from_body_points(centers_body, *pose)
 
         corners = [t.footprint(step).corners_xy_m() for t in vehicles if t.present[step]]
         seg = np.concatenate([static_seg, segments_from_rectangles(np.array(corners).reshape(-1, 4, 2))])
@@ -154,7 +167,7 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
             [[p.xy_m[step, 0], p.xy_m[step, 1], p.width_m / 2.0] for p in pedestrians if p.present[step]]
         ).reshape(-1, 3)
         states[step] = scan_cell_states(
-            ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step]
+            ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world
         )
 
         if discs.shape[0]:
@@ -188,7 +201,8 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         vehicle_cells=vehicle_cells,
         features=features,
         valid_step=valid,
-        cell_centers_world_xy_m=centers_world,
+        driver_pose=poses,
+        geometry=geometry,
     )
 
 
