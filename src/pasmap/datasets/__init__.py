@@ -1,1 +1,3 @@
 """Dataset adapters: raw files -> pasmap records. One module per dataset."""
+
+from pasmap.datasets.dut import load_dut  # noqa: F401

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from pasmap.datasets.crosswalk import CrosswalkEstimate, CrosswalkInferenceConfig, infer_crosswalk
 from pasmap.errors import DataFormatError
 from pasmap.trajectory import AgentKind
 
@@ -34,6 +35,7 @@ __all__ = [
     "DutClip",
     "DutSource",
     "DutTrack",
+    "infer_dut_crosswalk",
     "load_dut",
     "session_of",
 ]
@@ -449,4 +451,24 @@ def _load_clip(source: DutSource, name: str, offsets: dict[str, tuple[float, flo
         vehicles=vehicles,
         pedestrians=pedestrians,
         has_pedestrian_file=has_ped,
+    )
+
+
+def infer_dut_crosswalk(
+    clips: Sequence[DutClip], config: CrosswalkInferenceConfig | None = None
+) -> CrosswalkEstimate:
+    """Infer the crossing band from all given clips at once (they share the common frame).
+
+    Parked vehicles are left out of the road estimate; see
+    :func:`pasmap.datasets.crosswalk.infer_crosswalk` for the method.
+    """
+    vehicles = [v for clip in clips for v in clip.vehicles if not v.is_parked]
+    pedestrians = [p.xy_m for clip in clips for p in clip.pedestrians]
+    return infer_crosswalk(
+        [v.xy_m for v in vehicles],
+        [v.heading_rad for v in vehicles],
+        [v.speed_mps for v in vehicles],
+        pedestrians,
+        config,
+        source=", ".join(sorted({c.name for c in clips}))[:200] or "DUT",
     )
