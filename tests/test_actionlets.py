@@ -1,0 +1,55 @@
+"""Window features and actionlet clustering."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pasmap.actionlets import ActionletEncoder, WindowSpec, acceleration_mps2, window_features
+
+
+def test_window_features_closed_form():
+    t = np.arange(0, 3, 1 / 30)
+    speed = 5.0 + 0.5 * t  # constant acceleration 0.5 m/s^2
+    distance = 40.0 - 5.0 * t - 0.25 * t**2
+    accel = acceleration_mps2(t, speed)
+    assert accel[0] == 0.0
+    np.testing.assert_allclose(accel[1:], 0.5)
+    features, valid = window_features(t, distance, speed, accel)
+    assert features.shape == (t.size, 21)
+    assert valid.tolist() == (t >= 0.5 - 1e-9).tolist()
+    step = 45
+    expected_times = t[step] + np.linspace(-0.5, 0, 10)
+    np.testing.assert_allclose(features[step, 1:11], 5.0 + 0.5 * expected_times)
+    np.testing.assert_allclose(features[step, 11:], 0.5)
+    assert features[step, 0] == distance[step]
+
+
+def test_features_are_causal():
+    t = np.arange(0, 2, 1 / 30)
+    speed = np.where(t < 1.0, 5.0, 0.0)
+    feats, _ = window_features(t, np.zeros_like(t), speed, acceleration_mps2(t, speed))
+    before = np.searchsorted(t, 1.0) - 1
+    assert (feats[before, 1:11] == 5.0).all()  # a change in the future is invisible
+
+
+def test_encoder_finds_separated_clusters_and_is_deterministic():
+    rng = np.random.default_rng(0)
+    centres = rng.normal(0, 10, (4, 21))
+    x = np.concatenate([c + rng.normal(0, 0.1, (50, 21)) for c in centres])
+    enc = ActionletEncoder(n_actions=4, random_state=3).fit(x)
+    labels = enc.predict(x)
+    for block in range(4):
+        assert len(set(labels[block * 50 : (block + 1) * 50])) == 1
+    again = ActionletEncoder(n_actions=4, random_state=3).fit(x).predict(x)
+    np.testing.assert_array_equal(labels, again)
+    np.testing.assert_allclose(np.sort(enc.centroids()[:, 0]), np.sort(centres[:, 0]), atol=0.1)
+
+
+def test_invalid():
+    with pytest.raises(ValueError):
+        WindowSpec(window_s=0)
+    with pytest.raises(ValueError, match="group_weighting"):
+        ActionletEncoder(n_actions=2, group_weighting="bogus").fit(np.zeros((5, 3)))
+    with pytest.raises(ValueError, match="at least n_actions"):
+        ActionletEncoder(n_actions=10).fit(np.zeros((5, 3)))
