@@ -1,0 +1,463 @@
+"""Case 1 on the built-in simulator: Table I and Figs. 4-6 (``pasmap reproduce occupancy``).
+
+Simulate the study, split trials (by trial, every subject in every split), map every trial
+(ground truth, the ego's standard grid, driver features), choose k on validation trials, fit the
+people-as-sensors model on the training trials and score both maps on the test trials.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from pasmap.errors import PasmapError
+from pasmap.evaluation import HistogramAuroc, TrialScores, summarise_psi
+from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
+from pasmap.imputation import ImputationConfig, PeopleAsSensors
+from pasmap.lidar import CellState
+from pasmap.metrics import image_similarity_batch
+from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
+from pasmap.sim import StudyConfig, simulate_study
+from pasmap.trajectory import Episode
+
+__all__ = ["OccupancyExperimentConfig", "add_arguments", "run", "run_from_args"]
+
+#: Table I of the paper (image similarity, lower is better).
+PAPER_TABLE1 = {
+    "standard_grid": {"avg": 1.085, "t0": 1.863, "t_half": 1.071, "t_end": 0.377},
+    "people_as_sensors": {"avg": 0.169, "t0": 0.218, "t_half": 0.068, "t_end": 0.289},
+}
+
+#: Imputation variants scored besides the paper's recipe (name -> options).
+VARIANTS: dict[str, dict[str, str]] = {
+    "people_as_sensors": {"fuse_cells": "all", "hidden_prior": "unknown"},
+    "people_as_sensors_hidden_only": {"fuse_cells": "hidden", "hidden_prior": "unknown"},
+    "people_as_sensors_calibrated": {"fuse_cells": "hidden", "hidden_prior": "base_rate"},
+}
+
+
+@dataclass(frozen=True)
+class OccupancyExperimentConfig:
+    """Every parameter of ``pasmap reproduce occupancy`` (written to ``config.json``).
+
+    Attributes
+    ----------
+    n_trials : int
+        Simulated trials (paper: 1,440).
+    seed : int
+        Seeds the simulator, the split and k-means.
+    train_fraction : float
+        Share of trials that train the sensor model (paper: 20%).
+    validation_fraction : float
+        Share of trials used to choose k; the rest are test trials.
+    k_candidates : tuple of int
+        Grid of k searched on validation trials (ignored when ``n_actions`` is set).
+    n_actions : int or None
+        Fix k instead of searching.
+    imputation : ImputationConfig
+        Options of the estimator (its ``n_actions`` is replaced by the chosen k).
+    mapping : MappingConfig
+        Grid, lidar, inverse sensor model, feature window.
+    threshold : float
+        Occupancy threshold before psi (paper: 0.6).
+    validation_stride : int
+        Score every n-th validation step during the k search (speed).
+    workers : int
+        Processes used to map trials (results do not depend on it).
+    """
+
+    n_trials: int = 1440
+    seed: int = 0
+    train_fraction: float = 0.2
+    validation_fraction: float = 0.1
+    k_candidates: tuple[int, ...] = (2, 4, 6, 8, 10, 12, 15, 20, 30)
+    n_actions: int | None = None
+    imputation: ImputationConfig = field(default_factory=ImputationConfig)
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    threshold: float = 0.6
+    validation_stride: int = 3
+    workers: int = 2
+
+    def __post_init__(self) -> None:
+        if self.n_trials < 10:
+            raise PasmapError(f"--trials must be at least 10 (every split needs trials), got {self.n_trials}")
+        if not (0 < self.train_fraction < 1 and 0 < self.validation_fraction < 1):
+            raise PasmapError("train and validation fractions must lie in (0, 1)")
+        if self.train_fraction + self.validation_fraction >= 1:
+            raise PasmapError("train + validation fractions must leave test trials")
+        if self.n_actions is not None and self.n_actions < 1:
+            raise PasmapError(f"--k must be at least 1, got {self.n_actions}")
+        if not self.k_candidates or min(self.k_candidates) < 1:
+            raise PasmapError("k_candidates must be positive integers")
+        if not 0 <= self.threshold <= 1:
+            raise PasmapError(f"threshold must lie in [0, 1], got {self.threshold}")
+        if self.workers < 1 or self.validation_stride < 1:
+            raise PasmapError("workers and validation_stride must be at least 1")
+
+
+def quick_config(seed: int = 0) -> OccupancyExperimentConfig:
+    """A small configuration for smoke tests (well under a minute)."""
+    return OccupancyExperimentConfig(n_trials=60, seed=seed, k_candidates=(4, 10), validation_stride=4)
+
+
+def split_by_trial(
+    groups: list[str], train_fraction: float, validation_fraction: float, seed: int
+) -> dict[str, list[int]]:
+    """Split trial indices into train / validation / test, separately within each group (subject).
+
+    Every group is represented in every split whenever it has at least three trials.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 2024]))
+    split: dict[str, list[int]] = {"train": [], "validation": [], "test": []}
+    for group in sorted(set(groups)):
+        members = np.array([i for i, g in enumerate(groups) if g == group])
+        members = members[rng.permutation(members.size)]
+        n_train = max(1, round(train_fraction * members.size))
+        n_val = max(1, round(validation_fraction * members.size))
+        split["train"] += members[:n_train].tolist()
+        split["validation"] += members[n_train : n_train + n_val].tolist()
+        split["test"] += members[n_train + n_val :].tolist()
+    return {name: sorted(indices) for name, indices in split.items()}
+
+
+# --- worker functions (module level so that they can run in other processes) ---------------------
+
+_WORKER_STATE: dict[str, Any] = {}
+
+
+def _init_worker(mapping: MappingConfig, models: dict[str, PeopleAsSensors] | None, threshold: float) -> None:
+    _WORKER_STATE.update(mapping=mapping, models=models, threshold=threshold)
+
+
+def _map_only(episode: Episode) -> EpisodeFrames:
+    return map_episode(episode, _WORKER_STATE["mapping"])
+
+
+@dataclass(frozen=True)
+class _EpisodeResult:
+    episode_id: str
+    tau: NDArray[np.float64]
+    psi: dict[str, NDArray[np.float64]]
+    hidden_positive: dict[str, NDArray[np.int64]]
+    hidden_negative: dict[str, NDArray[np.int64]]
+    hidden_brier_sum: dict[str, float]
+    n_hidden: int
+    n_hidden_occupied: int
+
+
+def _score_episode(episode: Episode) -> _EpisodeResult:
+    mapping: MappingConfig = _WORKER_STATE["mapping"]
+    models: dict[str, PeopleAsSensors] = _WORKER_STATE["models"]
+    threshold: float = _WORKER_STATE["threshold"]
+    frames = map_episode(episode, mapping)
+    return score_frames(frames, models, mapping, threshold)
+
+
+def score_frames(
+    frames: EpisodeFrames, models: dict[str, PeopleAsSensors], mapping: MappingConfig, threshold: float
+) -> _EpisodeResult:
+    """psi per valid step for the standard grid and every model, plus hidden-cell statistics."""
+    steps = np.flatnonzero(frames.valid_step)
+    truth = frames.truth[steps]
+    states = frames.cell_states[steps]
+    hidden = states == CellState.UNKNOWN
+    probabilities = {"standard_grid": frames.standard_grid(mapping.inverse_sensor_model)[steps]}
+    for name, model in models.items():
+        probabilities[name] = model.posterior(frames.features[steps], states, mapping.inverse_sensor_model)
+    psi, positive, negative, brier = {}, {}, {}, {}
+    for name, prob in probabilities.items():
+        psi[name] = image_similarity_batch(prob >= threshold, truth)
+        auroc = HistogramAuroc()
+        auroc.update(prob[hidden], truth[hidden])
+        positive[name], negative[name], brier[name] = auroc.positive, auroc.negative, auroc.brier_sum
+    span = max(int(steps[-1] - steps[0]), 1)
+    return _EpisodeResult(
+        episode_id=frames.episode_id,
+        tau=(steps - steps[0]) / span,
+        psi=psi,
+        hidden_positive=positive,
+        hidden_negative=negative,
+        hidden_brier_sum=brier,
+        n_hidden=int(hidden.sum()),
+        n_hidden_occupied=int((hidden & truth).sum()),
+    )
+
+
+def _parallel_map(func: Any, items: list[Episode], config: OccupancyExperimentConfig, desc: str,
+                  models: dict[str, PeopleAsSensors] | None, progress: bool) -> list[Any]:
+    init_args = (config.mapping, models, config.threshold)
+    bar = tqdm(total=len(items), desc=desc, unit="trial", disable=not progress, file=sys.stderr)
+    results: list[Any] = []
+    if config.workers == 1 or len(items) < 8:
+        _init_worker(*init_args)
+        for item in items:
+            results.append(func(item))
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=config.workers, initializer=_init_worker, initargs=init_args) as pool:
+            for result in pool.map(func, items, chunksize=4):
+                results.append(result)
+                bar.update(1)
+    bar.close()
+    return results
+
+
+# --- the experiment ---------------------------------------------------------------------------
+
+
+def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    feats, truth = [], []
+    for f in frames:
+        steps = np.flatnonzero(f.valid_step)[::stride]
+        feats.append(f.features[steps])
+        truth.append(f.truth[steps])
+    return np.concatenate(feats), np.concatenate(truth)
+
+
+def _fit(config: OccupancyExperimentConfig, k: int, features: NDArray[np.float64], truth: NDArray[np.bool_],
+         variant: dict[str, str] | None = None) -> PeopleAsSensors:
+    options = replace(config.imputation, n_actions=k, random_state=config.seed, **(variant or {}))
+    return PeopleAsSensors(options).fit(features, truth)
+
+
+def search_k(
+    config: OccupancyExperimentConfig,
+    train: list[EpisodeFrames],
+    validation: list[EpisodeFrames],
+    progress: bool,
+) -> tuple[int, list[dict[str, float]]]:
+    """Grid search of k: mean validation psi of the paper's recipe for each candidate."""
+    features, truth = _stack_training(train)
+    val_features, val_truth = _stack_training(validation, config.validation_stride)
+    val_states = np.concatenate(
+        [f.cell_states[np.flatnonzero(f.valid_step)[:: config.validation_stride]] for f in validation]
+    )
+    rows = []
+    candidates = [k for k in config.k_candidates if k <= features.shape[0]]
+    for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr):
+        model = _fit(config, k, features, truth)
+        prob = model.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
+        psi = image_similarity_batch(prob >= config.threshold, val_truth)
+        rows.append({"k": int(k), "validation_psi": float(psi.mean())})
+    best = min(rows, key=lambda r: (r["validation_psi"], r["k"]))
+    return int(best["k"]), rows
+
+
+def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True) -> dict[str, Any]:
+    """Run the whole experiment and write every result file into ``out_dir``; returns table1."""
+    out = ensure_out_dir(out_dir)
+    started = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    def lap(name: str, since: float) -> float:
+        now = time.perf_counter()
+        timings[name] = round(now - since, 3)
+        return now
+
+    t = time.perf_counter()
+    episodes = simulate_study(StudyConfig(n_trials=config.n_trials), seed=config.seed, progress=progress)
+    t = lap("simulate_s", t)
+    split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
+
+    fit_frames = _parallel_map(
+        _map_only, [episodes[i] for i in split["train"] + split["validation"]], config, "mapping train/val", None,
+        progress,
+    )
+    train_frames = fit_frames[: len(split["train"])]
+    val_frames = fit_frames[len(split["train"]) :]
+    t = lap("map_train_validation_s", t)
+
+    if config.n_actions is None:
+        k, k_search = search_k(config, train_frames, val_frames, progress)
+    else:
+        k, k_search = config.n_actions, []
+    t = lap("k_search_s", t)
+
+    features, truth = _stack_training(train_frames)
+    models = {name: _fit(config, k, features, truth, variant) for name, variant in VARIANTS.items()}
+    t = lap("fit_s", t)
+
+    test_episodes = [episodes[i] for i in split["test"]]
+    results: list[_EpisodeResult] = _parallel_map(_score_episode, test_episodes, config, "mapping test", models,
+                                                  progress)
+    t = lap("map_and_score_test_s", t)
+
+    table = _table(config, k, k_search, split, train_frames, test_episodes, results, features.shape[0])
+    from pasmap.experiments import occupancy_plots
+
+    occupancy_plots.write_figures(out, config, models["people_as_sensors"], episodes, split, results)
+    lap("figures_s", t)
+    timings["total_s"] = round(time.perf_counter() - started, 3)
+    write_json(out / "table1.json", table)
+    (out / "table1.md").write_text(table1_markdown(table), encoding="utf-8")
+    write_json(out / "config.json", {"experiment": "occupancy", **_config_dict(config)})
+    write_json(out / "timings.json", timings)  # kept apart: wall times differ run to run
+    return table
+
+
+def _config_dict(config: OccupancyExperimentConfig) -> dict[str, Any]:
+    payload = asdict(config)
+    payload["study"] = asdict(StudyConfig(n_trials=config.n_trials))
+    payload["variants"] = VARIANTS
+    return payload
+
+
+def _table(
+    config: OccupancyExperimentConfig,
+    k: int,
+    k_search: list[dict[str, float]],
+    split: dict[str, list[int]],
+    train_frames: list[EpisodeFrames],
+    test_episodes: list[Episode],
+    results: list[_EpisodeResult],
+    n_train_maps: int,
+) -> dict[str, Any]:
+    names = ["standard_grid", *VARIANTS]
+    methods: dict[str, Any] = {}
+    hidden: dict[str, Any] = {}
+    for name in names:
+        trials = [TrialScores(r.episode_id, r.psi[name], r.tau) for r in results]
+        methods[name] = summarise_psi(trials)
+        auroc = HistogramAuroc()
+        for r in results:
+            auroc.positive += r.hidden_positive[name]
+            auroc.negative += r.hidden_negative[name]
+            auroc.brier_sum += r.hidden_brier_sum[name]
+        auroc.count = sum(r.n_hidden for r in results)
+        hidden[name] = {"auroc": auroc.auroc, "brier": auroc.brier}
+
+    by_behaviour: dict[str, Any] = {}
+    labels = [e.labels.get("pedestrian", "unknown") for e in test_episodes]
+    for behaviour in sorted(set(labels)):
+        chosen = [r for r, lab in zip(results, labels, strict=True) if lab == behaviour]
+        by_behaviour[behaviour] = {
+            "n_trials": len(chosen),
+            **{name: summarise_psi([TrialScores(r.episode_id, r.psi[name], r.tau) for r in chosen]) for name in names},
+        }
+    by_subject: dict[str, Any] = {}
+    groups = [e.group for e in test_episodes]
+    for group in sorted(set(groups)):
+        chosen = [r for r, g in zip(results, groups, strict=True) if g == group]
+        by_subject[group] = {
+            name: summarise_psi([TrialScores(r.episode_id, r.psi[name], r.tau) for r in chosen])["avg"]
+            for name in names
+        }
+    return {
+        "methods": {"standard_grid": methods["standard_grid"], "people_as_sensors": methods["people_as_sensors"]},
+        "variants": {name: methods[name] for name in VARIANTS if name != "people_as_sensors"},
+        "hidden_cells": hidden,
+        "by_pedestrian_behaviour": by_behaviour,
+        "by_subject_avg": by_subject,
+        "paper": PAPER_TABLE1,
+        "k": int(k),
+        "k_search": k_search,
+        "seed": config.seed,
+        "n_trials": config.n_trials,
+        "n_train_trials": len(split["train"]),
+        "n_validation_trials": len(split["validation"]),
+        "n_test_trials": len(split["test"]),
+        "n_train_maps": int(n_train_maps),
+        "n_test_maps": int(sum(r.tau.size for r in results)),
+        "n_test_hidden_cells": int(sum(r.n_hidden for r in results)),
+        "n_test_hidden_occupied_cells": int(sum(r.n_hidden_occupied for r in results)),
+        "threshold": config.threshold,
+    }
+
+
+def table1_markdown(table: dict[str, Any]) -> str:
+    """Table I laid out like the paper's, with the paper's numbers beside ours."""
+    keys = ["avg", "t0", "t_half", "t_end"]
+    label = {"standard_grid": "Standard grid", "people_as_sensors": "People as sensors (our work)"}
+    rows = []
+    for name in ("standard_grid", "people_as_sensors"):
+        ours = table["methods"][name]
+        paper = table["paper"][name]
+        rows.append([label[name] + ", pasmap", *[f"{ours[k]:.3f}" for k in keys]])
+        rows.append([label[name] + ", paper", *[f"{paper[k]:.3f}" for k in keys]])
+    for name, values in table["variants"].items():
+        rows.append([f"{name} (variant), pasmap", *[f"{values[k]:.3f}" for k in keys]])
+    text = "# Table I: image similarity psi of occupancy grids (lower is better)\n\n"
+    text += markdown_table(["Method", "Avg.", "t = 0", "t = T/2", "t = T"], rows)
+    text += (
+        f"\n{table['n_test_trials']} test trials ({table['n_test_maps']} maps), sensor model from "
+        f"{table['n_train_trials']} training trials ({table['n_train_maps']} maps), k = {table['k']}, "
+        f"seed {table['seed']}. Paper: 1,440 trials of a human-subject driving-simulator study; "
+        "pasmap: its own crosswalk simulator.\n"
+    )
+    text += "\n## Hidden cells (unknown in the standard grid): how well the map ranks them\n\n"
+    hidden_rows = [[n, f"{v['auroc']:.3f}", f"{v['brier']:.4f}"] for n, v in table["hidden_cells"].items()]
+    text += markdown_table(["Method", "AUROC", "Brier"], hidden_rows)
+    text += "\n## Average psi by pedestrian behaviour\n\n"
+    beh_rows = [
+        [b, str(v["n_trials"]), f"{v['standard_grid']['avg']:.3f}", f"{v['people_as_sensors']['avg']:.3f}"]
+        for b, v in table["by_pedestrian_behaviour"].items()
+    ]
+    text += markdown_table(["Pedestrian", "Test trials", "Standard grid", "People as sensors"], beh_rows)
+    if table["k_search"]:
+        text += "\n## Grid search of k (validation trials)\n\n"
+        text += markdown_table(
+            ["k", "validation psi"], [[str(r["k"]), f"{r['validation_psi']:.4f}"] for r in table["k_search"]]
+        )
+    return text
+
+
+# --- command line -----------------------------------------------------------------------------
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be non-negative, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pasmap reproduce occupancy``."""
+    parser.add_argument("--trials", type=_positive_int, default=None,
+                        help="number of simulated trials (default 1440, the paper's; 60 with --quick)")
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    parser.add_argument("--out", type=Path, default=Path("results/occupancy"),
+                        help="output folder (default results/occupancy)")
+    parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials)")
+    parser.add_argument("--k", type=_positive_int, default=None, help="fix the number of actionlets (skip the search)")
+    parser.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
+                        help="processes for mapping (results do not depend on it)")
+    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Entry point of ``pasmap reproduce occupancy``."""
+    config = quick_config(args.seed) if args.quick else OccupancyExperimentConfig(seed=args.seed)
+    overrides: dict[str, Any] = {"workers": args.workers}
+    if args.trials is not None:
+        overrides["n_trials"] = args.trials
+    if args.k is not None:
+        overrides["n_actions"] = args.k
+    config = replace(config, **overrides)
+    table = run(config, args.out, progress=not args.no_progress)
+    print(table1_markdown(table))
+    print(f"results written to {args.out}/")
+    return 0

@@ -1,0 +1,199 @@
+"""Figures of Case 1 (paper Figs. 4-6) for ``pasmap reproduce occupancy``. Headless (Agg)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle, Polygon  # noqa: E402
+
+from pasmap.evaluation import TrialScores, normalised_time_curve  # noqa: E402
+from pasmap.geometry import world_from_body_points  # noqa: E402
+from pasmap.imputation import PeopleAsSensors  # noqa: E402
+from pasmap.lidar import CellState  # noqa: E402
+from pasmap.pipeline import EpisodeFrames, map_episode  # noqa: E402
+from pasmap.trajectory import Episode  # noqa: E402
+
+__all__ = ["draw_map_panel", "pick_example", "write_figures"]
+
+COLOURS = {"ego": "tab:orange", "driver": "tab:blue", "pedestrian": "tab:red"}
+
+
+def write_figures(
+    out: Path,
+    config: Any,
+    model: PeopleAsSensors,
+    episodes: list[Episode],
+    split: dict[str, list[int]],
+    results: list[Any],
+) -> None:
+    """Write fig4, fig5, fig6 (and the simulator's speed profiles) into ``out``."""
+    _fig6(out / "fig6_similarity_over_time.png", results)
+    test = [episodes[i] for i in split["test"]]
+    examples = {}
+    for title, responses in (("driver speeds up", ("speed_up", "ignore")), ("driver slows down", ("yield", "slow"))):
+        picked = pick_example(test, responses, config.mapping)
+        if picked is not None:
+            examples[title] = picked
+    _fig5(out / "fig5_examples.png", examples, model, config)
+    _fig4(out / "fig4_driver_model.png", examples, model)
+    try:
+        from pasmap.experiments import sim_figures
+    except ImportError:  # pragma: no cover - the simulator figures are optional here
+        return
+    sim_figures.plot_speed_profiles(episodes, out / "sim_speed_profiles.png")
+
+
+def pick_example(
+    episodes: list[Episode], responses: tuple[str, ...], mapping: Any, max_candidates: int = 40
+) -> tuple[Episode, EpisodeFrames, int] | None:
+    """A trial whose driver responded as in ``responses`` and the step where most pedestrian cells
+    are hidden from the ego (ties: the earliest). Deterministic."""
+    best: tuple[int, Episode, EpisodeFrames, int] | None = None
+    tried = 0
+    for wanted in responses:
+        for episode in episodes:
+            if episode.labels.get("driver_response") != wanted or not episode.pedestrians or tried >= max_candidates:
+                continue
+            tried += 1
+            frames = map_episode(episode, mapping)
+            pedestrian_cells = frames.truth & ~frames.vehicle_cells
+            hidden_ped = (pedestrian_cells & (frames.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2))
+            hidden_ped = np.where(frames.valid_step, hidden_ped, -1)
+            step = int(np.argmax(hidden_ped))
+            if hidden_ped[step] > 0 and (best is None or hidden_ped[step] > best[0]):
+                best = (int(hidden_ped[step]), episode, frames, step)
+        if best is not None:
+            break
+    return None if best is None else best[1:]
+
+
+def _cell_corners_world(frames: EpisodeFrames, step: int) -> tuple[np.ndarray, np.ndarray]:
+    x0, x1, y0, y1 = frames.geometry.extent_m
+    rows, cols = frames.geometry.shape
+    xs, ys = np.meshgrid(np.linspace(x0, x1, cols + 1), np.linspace(y0, y1, rows + 1))
+    world = world_from_body_points(np.stack([xs, ys], -1), *frames.driver_pose[step])
+    return world[..., 0], world[..., 1]
+
+
+def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, probability: np.ndarray,
+                   title: str) -> Any:
+    """Occupancy probabilities over the driver-frame grid in world coordinates, with the agents."""
+    gx, gy = _cell_corners_world(frames, step)
+    mesh = ax.pcolormesh(gx, gy, probability, cmap="Greys", vmin=0.0, vmax=1.0, shading="flat")
+    cw = episode.crosswalk
+    for rect in episode.static_obstacles:
+        ax.add_patch(Polygon(rect.corners_xy_m(), closed=True, facecolor="none", edgecolor="tab:green",
+                             hatch="//", lw=1.2, label="bus stop"))
+    for track, key in ((episode.ego, "ego"), (episode.observed, "driver")):
+        if track is not None:
+            ax.add_patch(Polygon(track.footprint(step).corners_xy_m(), closed=True, color=COLOURS[key], alpha=0.9,
+                                 label="ego" if key == "ego" else "observed driver"))
+    for ped in episode.pedestrians:
+        if ped.present[step]:
+            ax.add_patch(Circle(ped.xy_m[step], ped.width_m / 2, color=COLOURS["pedestrian"], label="pedestrian"))
+    normal = np.array([np.cos(cw.line_heading_rad), np.sin(cw.line_heading_rad)])
+    centre = np.asarray(cw.center_xy_m)
+    ax.plot(*np.stack([centre - 8 * normal, centre + 8 * normal]).T, color="gold", lw=1, ls="--",
+            label="crosswalk centre line")
+    ax.set_aspect("equal")
+    pad = 3.0
+    ax.set_xlim(min(gx.min(), episode.ego.xy_m[step, 0] - 4 if episode.ego is not None else gx.min()) - pad,
+                gx.max() + pad)
+    ax.set_ylim(gy.min() - pad, gy.max() + pad)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    return mesh
+
+
+def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
+          config: Any) -> None:
+    ism = config.mapping.inverse_sensor_model
+    n = max(len(examples), 1)
+    fig, axes = plt.subplots(n, 3, figsize=(15, 4.2 * n), squeeze=False)
+    mesh = None
+    for row, (title, (episode, frames, step)) in enumerate(examples.items()):
+        standard = frames.standard_grid(ism)[step]
+        posterior = model.posterior(frames.features[step : step + 1], frames.cell_states[step : step + 1], ism)[0]
+        speed = episode.observed.speed_mps[step]
+        accel = frames.features[step, -1]
+        label = f"{episode.episode_id}, {title} (v = {speed:.1f} m/s, a = {accel:+.1f} m/s$^2$)"
+        draw_map_panel(axes[row, 0], episode, frames, step, standard, f"Standard grid\n{label}")
+        mesh = draw_map_panel(axes[row, 1], episode, frames, step, posterior, f"People as sensors\n{label}")
+        draw_map_panel(axes[row, 2], episode, frames, step, frames.truth[step].astype(float),
+                       f"Ground truth\nt = {frames.time_s[step]:.2f} s")
+    if not examples:
+        axes[0, 0].text(0.5, 0.5, "no suitable test trial", ha="center")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    fig.legend(unique.values(), unique.keys(), loc="lower center", ncol=5, fontsize=8)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=axes, shrink=0.6, label="p(occupied)")
+    fig.suptitle("Fig. 5: standard grid vs people as sensors (darker = more likely occupied)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors) -> None:
+    fig, (ax_grid, ax_bar) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1.2, 1]})
+    example = examples.get("driver slows down") or next(iter(examples.values()), None)
+    k = model.sensor_model_.n_actions_
+    centroids = model.encoder_.centroids()
+    n_samples = (centroids.shape[1] - 1) // 2
+    if example is not None:
+        _, frames, step = example
+        truth = frames.truth[step]
+        ax_grid.imshow(truth, origin="lower", cmap="Greys", extent=frames.geometry.extent_m, vmin=0, vmax=1)
+        ped = np.argwhere(truth & ~frames.vehicle_cells[step])
+        cell = tuple(ped[0]) if len(ped) else tuple(np.argwhere(truth)[0])
+        ax_grid.set_title(f"Ground-truth grid ahead of the driver (driver frame)\noccupied cell {cell} highlighted")
+        x, y = frames.geometry.xy_from_ij(np.array(cell))
+        ax_grid.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor="tab:red", lw=2))
+        ax_grid.set_xlabel("ahead of the front bumper... x [m]")
+        ax_grid.set_ylabel("left of the driver y [m]")
+        flat = cell[0] * frames.geometry.shape[1] + cell[1]
+        lik = np.exp(model.sensor_model_.log_likelihood()[:, flat, :])
+        order = np.argsort(centroids[:, 0])
+        xs = np.arange(k)
+        ax_bar.bar(xs - 0.2, lik[1, order], 0.4, label="p(a | cell occupied)", color="tab:red")
+        ax_bar.bar(xs + 0.2, lik[0, order], 0.4, label="p(a | cell free)", color="tab:gray")
+        labels = [
+            f"d={centroids[i, 0]:.0f} m\nv={centroids[i, n_samples]:.1f}\na={centroids[i, -1]:+.1f}" for i in order
+        ]
+        ax_bar.set_xticks(xs, labels, fontsize=6)
+        ax_bar.set_ylabel("probability")
+        ax_bar.set_title("Driver sensor model at that cell (actionlets by distance to crosswalk)")
+        ax_bar.legend(fontsize=8)
+    fig.suptitle("Fig. 4: an occupancy grid and the action distribution it gives")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig6(path: Path, results: list[Any]) -> None:
+    fig, ax = plt.subplots(figsize=(7, 4))
+    styles = {
+        "standard_grid": ("Standard grid", "tab:gray", "-"),
+        "people_as_sensors": ("People as sensors (paper recipe)", "tab:blue", "-"),
+        "people_as_sensors_calibrated": ("People as sensors, calibrated prior, hidden cells only", "tab:purple", "--"),
+    }
+    for name, (label, colour, style) in styles.items():
+        if name not in results[0].psi:
+            continue
+        trials = [TrialScores(r.episode_id, r.psi[name], r.tau) for r in results]
+        centres, mean, sem = normalised_time_curve(trials)
+        ax.plot(centres, mean, style, color=colour, label=label)
+        ax.fill_between(centres, mean - sem, mean + sem, color=colour, alpha=0.25)
+    ax.set_xlabel("normalised trial time t / T")
+    ax.set_ylabel("image similarity psi (lower is better)")
+    ax.set_title(f"Fig. 6: psi over time, mean +- standard error over {len(results)} test trials")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,83 @@
+"""The mapping front end on a hand-made scene: a pedestrian hidden behind the observed car."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pasmap.geometry import Rectangle
+from pasmap.imputation import ImputationConfig, PeopleAsSensors
+from pasmap.lidar import CellState
+from pasmap.pipeline import MappingConfig, map_episode
+from pasmap.trajectory import AgentKind, Crosswalk, Episode, Track
+
+
+def _track(agent_id, kind, xy, speed, length=4.5, width=1.8, present=None):
+    n = xy.shape[0]
+    return Track(agent_id, kind, xy, np.zeros(n), np.full(n, speed), np.ones(n, bool) if present is None else present,
+                 length, width)
+
+
+def _scene(n=31, ped_y=-1.5):
+    t = np.arange(n) / 30.0
+    driver_xy = np.column_stack([5.0 * t, np.zeros(n)])
+    ego_xy = np.column_stack([5.0 * t - 6.0, np.full(n, 0.0)])  # directly behind the driver
+    ped_xy = np.tile([[12.5, ped_y]], (n, 1))  # 12.5 m ahead of the driver's centre
+    return Episode(
+        "scene", t,
+        observed=_track("driver", AgentKind.VEHICLE, driver_xy, 5.0),
+        ego=_track("ego", AgentKind.VEHICLE, ego_xy, 5.0),
+        others=(_track("ped", AgentKind.PEDESTRIAN, ped_xy, 0.0, 0.6, 0.6),),
+        static_obstacles=(Rectangle(20.5, 6.5, 2.0, 1.0),),
+        crosswalk=Crosswalk((30.0, 0.0), np.pi / 2, 4.0),
+        group="g",
+    )
+
+
+def test_truth_hidden_and_features_on_hand_made_scene():
+    config = MappingConfig()
+    frames = map_episode(_scene(ped_y=0.5), config)
+    g = frames.geometry
+    assert g.shape == (20, 30)
+    # Step 0: pedestrian at body x = 12.5, y = 0.5 -> column floor(12.5 - 2.25) = 10, row 10.
+    ped_cells = frames.truth[0] & ~frames.vehicle_cells[0]
+    assert ped_cells[10, 10] and ped_cells.sum() <= 4
+    # The pedestrian is straight ahead of the ego behind the driver's car: hidden.
+    assert frames.cell_states[0, 10, 10] == CellState.UNKNOWN
+    # Shelter at world (20.5, 6.5): body x 20.5 -> col 18, y 6.5 -> row 16; in truth, visible to the ego.
+    assert frames.truth[0, 16, 18] and frames.vehicle_cells[0, 16, 18]
+    # A cell far to the side is visible and free.
+    assert frames.cell_states[0, 0, 5] == CellState.FREE
+    # Features: distance from the driver's centre to the crosswalk line, constant speed, zero accel.
+    assert frames.features[0, 0] == pytest.approx(30.0)
+    assert frames.features[-1, 0] == pytest.approx(30.0 - 5.0 * 1.0)
+    np.testing.assert_allclose(frames.features[-1, 1:11], 5.0)
+    assert frames.valid_step.sum() == 31 - 15
+
+
+def test_people_as_sensors_uninformative_model_keeps_standard_grid():
+    frames = map_episode(_scene(), MappingConfig())
+    steps = np.flatnonzero(frames.valid_step)
+    rng = np.random.default_rng(0)
+    features = rng.normal(size=(400, 21))
+    truth = np.zeros((400, 20, 30), bool)  # every cell always free: flat p(a | free)...
+    model = PeopleAsSensors(ImputationConfig(n_actions=3)).fit(features, truth)
+    # ...and p(a | occupied) is the smoothing's uniform 1/k: the ratio is p_uniform / p_free(a).
+    llr = model.sensor_model_.log_likelihood_ratio(np.arange(3))
+    assert np.isfinite(llr).all()
+    post = model.posterior(frames.features[steps], frames.cell_states[steps], MappingConfig().inverse_sensor_model)
+    assert post.shape == (steps.size, 20, 30)
+    assert ((post >= 0) & (post <= 1)).all()
+    hidden_only = PeopleAsSensors(ImputationConfig(n_actions=3, fuse_cells="hidden")).fit(features, truth)
+    post_hidden = hidden_only.posterior(frames.features[steps], frames.cell_states[steps],
+                                        MappingConfig().inverse_sensor_model)
+    seen = frames.cell_states[steps] != CellState.UNKNOWN
+    standard = frames.standard_grid(MappingConfig().inverse_sensor_model)[steps]
+    np.testing.assert_allclose(post_hidden[seen], standard[seen])
+
+
+def test_needs_an_ego():
+    episode = _scene()
+    no_ego = Episode("x", episode.time_s, episode.observed, None, episode.others, (), episode.crosswalk, "g")
+    with pytest.raises(ValueError, match="ego"):
+        map_episode(no_ego, MappingConfig())
