@@ -69,8 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _attach(parser: argparse.ArgumentParser, loader: Callable[[], object]) -> None:
-    """Let an experiment module add its options and entry point to ``parser``."""
-    module = loader()
+    """Let an experiment module add its options and entry point to ``parser``.
+
+    A module that cannot be imported (an optional part missing from this install) leaves a
+    command that explains why instead of breaking the whole CLI.
+    """
+    try:
+        module = loader()
+    except ImportError as error:
+        reason = str(error)
+
+        def unavailable(_: argparse.Namespace) -> int:
+            raise PasmapError(f"this command is not available in this installation: {reason}")
+
+        parser.set_defaults(_run=unavailable)
+        return
     module.add_arguments(parser)  # type: ignore[attr-defined]
     parser.set_defaults(_run=module.run_from_args)  # type: ignore[attr-defined]
 
