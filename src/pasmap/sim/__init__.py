@@ -1,0 +1,25 @@
+"""Built-in crosswalk simulator: a stand-in for the paper's PreScan driving-simulator user study.
+
+Two same-direction lanes, a crosswalk, a bus stop; a human-driven car (five stochastic driver models),
+an ego following at constant velocity, and a pedestrian who crosses, waits or stands in half of the
+trials (Section III-A of Afolabi et al., 2018). See ``docs/simulator.md``.
+"""
+
+from pasmap.sim.config import (
+    PedestrianParams,
+    SceneConfig,
+    StudyConfig,
+    SubjectParams,
+    default_subjects,
+)
+from pasmap.sim.simulate import simulate_study, simulate_trial
+
+__all__ = [
+    "PedestrianParams",
+    "SceneConfig",
+    "StudyConfig",
+    "SubjectParams",
+    "default_subjects",
+    "simulate_study",
+    "simulate_trial",
+]
