@@ -152,9 +152,10 @@ class PedestrianParams:
     hurried_fraction: float = 0.3
     hurried_speed_range_mps: tuple[float, float] = (1.8, 2.5)
     accel_mps2: float = 1.2
-    #: Start: centre this far behind the shelter's back face, x this far before its far end [m].
+    #: Start candidates: behind the shelter (centre about this far behind its back face) from this
+    #: far before its far end, or beside its far end on the sidewalk [m].
     start_behind_shelter_m: float = 0.4
-    start_x_before_shelter_end_m: tuple[float, float] = (0.4, 2.0)
+    start_x_before_shelter_end_m: float = 2.0
     #: Where the pedestrian crosses: x offset from the crosswalk's near edge [m].
     crossing_x_offset_m: tuple[float, float] = (0.6, 2.4)
     #: Gap (time for the car to reach the crossing line) a bold crosser still accepts [s].
@@ -172,10 +173,10 @@ class PedestrianParams:
             "walk_speed_sd_mps",
             "accel_mps2",
             "start_behind_shelter_m",
+            "start_x_before_shelter_end_m",
         )
         _check_range("walk_speed_range_mps", self.walk_speed_range_mps, 0.1, 4.0)
         _check_range("hurried_speed_range_mps", self.hurried_speed_range_mps, 0.1, 4.0)
-        _check_range("start_x_before_shelter_end_m", self.start_x_before_shelter_end_m, 0.0, 100.0)
         _check_range("crossing_x_offset_m", self.crossing_x_offset_m, 0.0, 100.0)
         _check_range("bold_gap_range_s", self.bold_gap_range_s, 0.0, 30.0)
         _check_range("wait_gap_range_s", self.wait_gap_range_s, 0.0, 30.0)

@@ -97,23 +97,22 @@ def draw_pedestrian_plan(
         walk = max(walk, hurried_speed)
     r = params.radius_m
     back = scene.bus_stop_back_y_m
+    # Candidates on the sidewalk behind the shelter and beside its far end, where the shelter's
+    # shadow falls when the driver is still far away (sight lines are shallow there).
     cand = np.empty((_N_START_CANDIDATES, 2))
-    # First candidates hug the shelter (the paper's "appears from behind the bus stop"); later ones
-    # spread downstream, where the shelter's shadow falls when the driver is still far away.
     cand[:, 0] = rng.uniform(
-        scene.bus_stop_far_x_m - params.start_x_before_shelter_end_m[1],
-        scene.crosswalk_near_x_m + params.crossing_x_offset_m[0] + 1.0,
+        scene.bus_stop_far_x_m - params.start_x_before_shelter_end_m,
+        scene.crosswalk_near_x_m + params.crossing_x_offset_m[1],
         _N_START_CANDIDATES,
     )
-    cand[:, 1] = (
-        back
-        - r
-        - rng.uniform(
-            params.start_behind_shelter_m - r,
-            params.start_behind_shelter_m + 0.5,
-            _N_START_CANDIDATES,
-        )
+    cand[:, 1] = rng.uniform(
+        back - r - params.start_behind_shelter_m - 0.5,
+        scene.right_kerb_y_m - 1.2,
+        _N_START_CANDIDATES,
     )
+    # Not inside (or touching) the shelter: push such candidates behind it.
+    inside = (cand[:, 0] < scene.bus_stop_far_x_m + r + 0.05) & (cand[:, 1] > back - r - 0.05)
+    cand[inside, 1] = back - r - params.start_behind_shelter_m + 0.3 * (cand[inside, 1] - back)
     kerb_x = scene.crosswalk_near_x_m + float(rng.uniform(*params.crossing_x_offset_m))
     kerb_y = scene.right_kerb_y_m - r - 0.1
     gap_range = params.bold_gap_range_s if behaviour == "cross" else params.wait_gap_range_s
