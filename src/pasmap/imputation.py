@@ -7,7 +7,8 @@ threshold 0.6) and expose the documented alternatives.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,9 +17,10 @@ from pasmap.actionlets import ActionletEncoder
 from pasmap.fusion import fuse_log_likelihood_ratio
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
+from pasmap.metrics import image_similarity_batch
 from pasmap.sensor_models.empirical import EmpiricalCellModel
 
-__all__ = ["ImputationConfig", "PeopleAsSensors"]
+__all__ = ["ImputationConfig", "PeopleAsSensors", "TuningResult", "tune_by_grouped_cv"]
 
 FUSE_CELLS = ("all", "hidden")
 HIDDEN_PRIORS = ("unknown", "base_rate")
@@ -42,6 +44,10 @@ class ImputationConfig:
     hidden_prior : {"unknown", "base_rate"}
         Prior of hidden cells before fusion: the inverse sensor model's unknown probability (0.5,
         the paper) or each cell's occupancy rate on the training maps (a calibrated prior).
+    spatial_sigma_cells : float
+        Strength sharing between neighbouring cells in the sensor model (Gaussian pooling of the
+        counts, in cells; 0 = independent cells, the paper). See
+        :class:`pasmap.sensor_models.EmpiricalCellModel`; :func:`tune_by_grouped_cv` can choose it.
     random_state : int
         Seed for k-means.
     """
@@ -51,6 +57,7 @@ class ImputationConfig:
     alpha: float = 1.0
     fuse_cells: str = "all"
     hidden_prior: str = "unknown"
+    spatial_sigma_cells: float = 0.0
     random_state: int = 0
 
     def __post_init__(self) -> None:
@@ -62,6 +69,8 @@ class ImputationConfig:
             raise ValueError(f"fuse_cells must be one of {FUSE_CELLS}, got {self.fuse_cells!r}")
         if self.hidden_prior not in HIDDEN_PRIORS:
             raise ValueError(f"hidden_prior must be one of {HIDDEN_PRIORS}, got {self.hidden_prior!r}")
+        if not self.spatial_sigma_cells >= 0:
+            raise ValueError(f"spatial_sigma_cells must be >= 0, got {self.spatial_sigma_cells}")
 
 
 class PeopleAsSensors:
@@ -81,7 +90,13 @@ class PeopleAsSensors:
     def __init__(self, config: ImputationConfig | None = None) -> None:
         self.config = config or ImputationConfig()
 
-    def fit(self, features: ArrayLike, truth: ArrayLike) -> PeopleAsSensors:
+    def fit(
+        self,
+        features: ArrayLike,
+        truth: ArrayLike,
+        valid: ArrayLike | None = None,
+        encoder: ActionletEncoder | None = None,
+    ) -> PeopleAsSensors:
         """Learn actionlets and p(a | m_i) from training maps.
 
         Parameters
@@ -90,6 +105,12 @@ class PeopleAsSensors:
             Driver window features of each training map.
         truth : array_like of shape (N, rows, cols), bool
             Ground-truth occupancy of each training map.
+        valid : array_like of shape (N, rows, cols), bool, optional
+            Cells that carry ground truth (real data: inside the tracked area); others are not
+            counted by the sensor model nor the base rate. All cells if None.
+        encoder : ActionletEncoder, optional
+            An encoder already fitted on these ``features`` (reused to save k-means time when
+            several estimators share one training set); fitted here if None.
 
         Returns
         -------
@@ -99,14 +120,19 @@ class PeopleAsSensors:
         if occ.ndim != 3 or occ.dtype != np.bool_:
             raise ValueError(f"truth must be a boolean array of shape (N, rows, cols), got {occ.dtype} {occ.shape}")
         cfg = self.config
-        self.encoder_ = ActionletEncoder(
-            n_actions=cfg.n_actions, group_weighting=cfg.group_weighting, random_state=cfg.random_state
-        ).fit(features)
+        if encoder is None:
+            encoder = ActionletEncoder(
+                n_actions=cfg.n_actions, group_weighting=cfg.group_weighting, random_state=cfg.random_state
+            ).fit(features)
+        elif encoder.n_actions != cfg.n_actions:
+            raise ValueError(f"encoder has {encoder.n_actions} actionlets, config asks for {cfg.n_actions}")
+        self.encoder_ = encoder
         actions = self.encoder_.predict(features)
-        self.sensor_model_ = EmpiricalCellModel(alpha=cfg.alpha).fit(
-            occ.reshape(occ.shape[0], -1), actions, cfg.n_actions
-        )
         self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
+        mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
+        self.sensor_model_ = EmpiricalCellModel(
+            alpha=cfg.alpha, spatial_sigma_cells=cfg.spatial_sigma_cells, grid_shape=self.grid_shape_
+        ).fit(occ.reshape(occ.shape[0], -1), actions, cfg.n_actions, valid=mask)
         return self
 
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
@@ -146,3 +172,121 @@ class PeopleAsSensors:
         if self.config.fuse_cells == "hidden":
             llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
         return probability_from_log_odds(fuse_log_likelihood_ratio(self.prior_log_odds(states, model), llr))
+
+
+#: Decision thresholds searched by :func:`tune_by_grouped_cv` (above the standard grid's 0.1 for
+#: seen-free cells and below its 0.9 for hits, so only imputed cells can change class).
+DEFAULT_THRESHOLDS = tuple(round(0.15 + 0.05 * i, 2) for i in range(15))
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """Options chosen on training episodes by :func:`tune_by_grouped_cv`.
+
+    Attributes
+    ----------
+    spatial_sigma_cells : float
+        Chosen strength sharing (lowest held-out Brier score of hidden cells).
+    threshold : float
+        Chosen decision threshold (lowest held-out mean psi over frames).
+    brier_by_sigma : dict of float to float
+    psi_by_threshold : dict of float to float
+    n_folds : int
+        Inner folds used (0 when there were too few groups and the defaults were kept).
+    """
+
+    spatial_sigma_cells: float
+    threshold: float
+    brier_by_sigma: dict[float, float] = field(default_factory=dict)
+    psi_by_threshold: dict[float, float] = field(default_factory=dict)
+    n_folds: int = 0
+
+
+def tune_by_grouped_cv(
+    features: Sequence[NDArray[np.float64]],
+    truth: Sequence[NDArray[np.bool_]],
+    cell_states: Sequence[NDArray[np.int8]],
+    valid: Sequence[NDArray[np.bool_]],
+    groups: Sequence[str],
+    config: ImputationConfig,
+    model: InverseSensorModel,
+    sigmas: Sequence[float] = (0.0, 1.0, 2.0),
+    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
+    n_folds: int = 4,
+    encoder_cache: dict[tuple[int, ...], ActionletEncoder] | None = None,
+) -> TuningResult:
+    """Choose ``spatial_sigma_cells`` and the decision threshold on training episodes only.
+
+    Inner cross-validation grouped by ``groups`` (clip, session or subject; never by frame):
+    groups are sorted and dealt round-robin into ``n_folds`` folds; each fold is predicted by an
+    estimator fitted on the others. The sigma with the lowest held-out Brier score of hidden
+    valid cells is kept, then the threshold with the lowest held-out psi (mean over frames, valid
+    cells only) of that sigma's maps. Ties go to the smaller sigma and the threshold nearest 0.6.
+
+    Parameters
+    ----------
+    features, truth, cell_states, valid : sequence over training episodes
+        Per episode (scored steps only): features (n, n_features), truth (n, rows, cols) bool,
+        :class:`~pasmap.lidar.CellState` codes (n, rows, cols), cells with ground truth
+        (n, rows, cols) bool.
+    groups : sequence of str
+        Group of each episode.
+    config : ImputationConfig
+        The estimator's other options (its ``spatial_sigma_cells`` is replaced).
+    model : InverseSensorModel
+        Standard-grid probabilities.
+    sigmas, thresholds : sequence of float
+        Candidates.
+    n_folds : int
+        Inner folds (fewer when there are fewer groups).
+    encoder_cache : dict, optional
+        Fitted encoders keyed by the sorted tuple of training-episode indices; reused across
+        calls that pass the *same* feature sequence (for example several ego placements).
+
+    Returns
+    -------
+    TuningResult
+        With ``n_folds = 0`` (and ``config``'s sigma, threshold 0.6) when fewer than 2 groups.
+    """
+    unique = sorted(set(groups))
+    folds = min(n_folds, len(unique))
+    if folds < 2:
+        return TuningResult(config.spatial_sigma_cells, 0.6)
+    fold_of_group = {g: i % folds for i, g in enumerate(unique)}
+    fold = np.array([fold_of_group[g] for g in groups])
+    brier_sum = dict.fromkeys(sigmas, 0.0)
+    brier_count = 0
+    held_out: dict[float, list[NDArray[np.float64]]] = {s: [None] * len(groups) for s in sigmas}  # type: ignore[misc]
+    for k in range(folds):
+        train = tuple(int(i) for i in np.flatnonzero(fold != k))
+        test = np.flatnonzero(fold == k)
+        x = np.concatenate([features[i] for i in train])
+        y = np.concatenate([truth[i] for i in train])
+        m = np.concatenate([valid[i] for i in train])
+        encoder = encoder_cache.get(train) if encoder_cache is not None else None
+        if encoder is None:
+            encoder = ActionletEncoder(
+                n_actions=config.n_actions, group_weighting=config.group_weighting, random_state=config.random_state
+            ).fit(x)
+            if encoder_cache is not None:
+                encoder_cache[train] = encoder
+        for sigma in sigmas:
+            estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(x, y, m, encoder)
+            for i in test:
+                post = estimator.posterior(features[i], cell_states[i], model)
+                held_out[sigma][i] = post
+                hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]
+                brier_sum[sigma] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
+                if sigma == sigmas[0]:
+                    brier_count += int(hidden.sum())
+    brier = {float(s): brier_sum[s] / max(brier_count, 1) for s in sigmas}
+    best_sigma = min(sigmas, key=lambda s: (round(brier[float(s)], 12), s))
+    posts = held_out[best_sigma]
+    psi_by_threshold = {}
+    for threshold in thresholds:
+        values = [
+            image_similarity_batch(posts[i] >= threshold, truth[i], valid[i]) for i in range(len(groups))
+        ]
+        psi_by_threshold[float(threshold)] = float(np.concatenate(values).mean())
+    best_threshold = min(thresholds, key=lambda t: (round(psi_by_threshold[float(t)], 12), abs(t - 0.6)))
+    return TuningResult(float(best_sigma), float(best_threshold), brier, psi_by_threshold, folds)

@@ -2,6 +2,11 @@
 
 Like scikit-learn's ``CategoricalNB``: counts of (cell state, action) pairs over training maps,
 additive ``alpha`` smoothing so no probability is 0, and the table kept in log space.
+
+Two options for real data, both off by default (the paper's recipe): a ``valid`` mask so that
+cells without ground truth (outside a tracked area) are not counted as free, and spatial strength
+sharing (``spatial_sigma_cells``), which pools each cell's counts with its neighbours' through a
+Gaussian kernel before normalising, so that sparsely observed cells borrow evidence from nearby ones.
 """
 
 from __future__ import annotations
@@ -19,6 +24,11 @@ class EmpiricalCellModel:
     ----------
     alpha : float, default 1.0
         Additive (Laplace) smoothing count per action, > 0.
+    spatial_sigma_cells : float, default 0.0
+        Standard deviation [cells] of the Gaussian kernel that pools counts between neighbouring
+        cells before normalisation (0 = independent cells, the paper). Needs ``grid_shape``.
+    grid_shape : tuple of int, optional
+        ``(rows, cols)`` of the flattened cells, for ``spatial_sigma_cells > 0``.
 
     Attributes
     ----------
@@ -27,14 +37,21 @@ class EmpiricalCellModel:
     log_lik_ : ndarray of shape (2, n_cells, n_actions)
         log p(a | m_i = state), each row summing to one over actions in probability.
     occupancy_rate_ : ndarray of shape (n_cells,)
-        Fraction of training maps in which each cell was occupied.
+        Fraction of training maps in which each cell was occupied (among the maps where it was
+        valid; 0 for a cell never valid). Never spatially pooled.
     n_cells_, n_actions_ : int
     """
 
-    def __init__(self, alpha: float = 1.0) -> None:
+    def __init__(
+        self, alpha: float = 1.0, spatial_sigma_cells: float = 0.0, grid_shape: tuple[int, int] | None = None
+    ) -> None:
         self.alpha = alpha
+        self.spatial_sigma_cells = spatial_sigma_cells
+        self.grid_shape = grid_shape
 
-    def fit(self, occupied: ArrayLike, actions: ArrayLike, n_actions: int) -> EmpiricalCellModel:
+    def fit(
+        self, occupied: ArrayLike, actions: ArrayLike, n_actions: int, valid: ArrayLike | None = None
+    ) -> EmpiricalCellModel:
         """Count (cell state, action) pairs.
 
         Parameters
@@ -44,6 +61,8 @@ class EmpiricalCellModel:
         actions : array_like of shape (N,), int
             Actionlet observed with each map, in [0, n_actions).
         n_actions : int
+        valid : array_like of shape (N, n_cells), bool, optional
+            Which (map, cell) pairs have ground truth; others are not counted. All if None.
 
         Returns
         -------
@@ -51,6 +70,8 @@ class EmpiricalCellModel:
         """
         if not self.alpha > 0:
             raise ValueError(f"alpha must be positive, got {self.alpha}")
+        if not self.spatial_sigma_cells >= 0:
+            raise ValueError(f"spatial_sigma_cells must be >= 0, got {self.spatial_sigma_cells}")
         occ = np.asarray(occupied)
         act = np.asarray(actions)
         if occ.dtype != np.bool_ or occ.ndim != 2:
@@ -61,16 +82,37 @@ class EmpiricalCellModel:
             raise ValueError(f"actions must lie in [0, {n_actions}), got range [{act.min()}, {act.max()}]")
         onehot = np.zeros((act.size, n_actions))
         onehot[np.arange(act.size), act] = 1.0
-        occupied_counts = occ.T.astype(float) @ onehot
-        per_action = onehot.sum(axis=0)
-        free_counts = per_action[None, :] - occupied_counts
+        if valid is None:
+            occupied_counts = occ.T.astype(float) @ onehot
+            free_counts = onehot.sum(axis=0)[None, :] - occupied_counts
+            self.occupancy_rate_ = occ.mean(axis=0) if occ.shape[0] else np.zeros(occ.shape[1])
+        else:
+            mask = np.asarray(valid)
+            if mask.dtype != np.bool_ or mask.shape != occ.shape:
+                raise ValueError(f"valid must be a boolean array of shape {occ.shape}, got {mask.dtype} {mask.shape}")
+            occupied_counts = (occ & mask).T.astype(float) @ onehot
+            free_counts = (~occ & mask).T.astype(float) @ onehot
+            n_valid = mask.sum(axis=0)
+            self.occupancy_rate_ = np.where(n_valid > 0, (occ & mask).sum(axis=0) / np.maximum(n_valid, 1), 0.0)
         self.counts_ = np.stack([free_counts, occupied_counts])
-        smoothed = self.counts_ + self.alpha
+        pooled = self._pool(self.counts_) if self.spatial_sigma_cells > 0 else self.counts_
+        smoothed = pooled + self.alpha
         self.log_lik_ = np.log(smoothed) - np.log(smoothed.sum(axis=2, keepdims=True))
-        self.occupancy_rate_ = occ.mean(axis=0) if occ.shape[0] else np.zeros(occ.shape[1])
         self.n_cells_ = int(occ.shape[1])
         self.n_actions_ = int(n_actions)
         return self
+
+    def _pool(self, counts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gaussian pooling of (state, cell, action) counts over the cell grid."""
+        from scipy.ndimage import gaussian_filter
+
+        if self.grid_shape is None or int(np.prod(self.grid_shape)) != counts.shape[1]:
+            raise ValueError(
+                f"spatial_sigma_cells > 0 needs grid_shape with {counts.shape[1]} cells, got {self.grid_shape}"
+            )
+        grid = counts.reshape(2, *self.grid_shape, counts.shape[2])
+        sigma = (0.0, self.spatial_sigma_cells, self.spatial_sigma_cells, 0.0)
+        return gaussian_filter(grid, sigma=sigma, mode="nearest").reshape(counts.shape)
 
     def log_likelihood(self) -> NDArray[np.float64]:
         """log p(a | m_i = s), shape (2, n_cells, n_actions)."""

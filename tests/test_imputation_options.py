@@ -1,0 +1,85 @@
+"""Options of the shared Case 1 estimator that real data needs (all off by default).
+
+A ``valid`` mask for cells without ground truth, spatial strength sharing in the sensor model,
+reuse of a fitted encoder, and the grouped inner cross-validation that picks sigma and threshold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pasmap.actionlets import ActionletEncoder
+from pasmap.imputation import ImputationConfig, PeopleAsSensors, tune_by_grouped_cv
+from pasmap.lidar import CellState, InverseSensorModel
+from pasmap.sensor_models import EmpiricalCellModel
+
+
+def _data(seed: int = 0, n: int = 120, shape: tuple[int, int] = (4, 5)):
+    rng = np.random.default_rng(seed)
+    features = rng.normal(size=(n, 21))
+    truth = rng.random((n, *shape)) < 0.2
+    truth[features[:, 0] > 0.5, 1, 2] = True
+    states = rng.choice([CellState.FREE, CellState.UNKNOWN], size=(n, *shape)).astype(np.int8)
+    return features, truth, states
+
+
+def test_valid_mask_all_true_equals_no_mask_and_excludes_cells() -> None:
+    _, truth, _ = _data()
+    occ = truth.reshape(truth.shape[0], -1)
+    actions = np.arange(occ.shape[0]) % 3
+    plain = EmpiricalCellModel().fit(occ, actions, 3)
+    masked = EmpiricalCellModel().fit(occ, actions, 3, valid=np.ones_like(occ))
+    assert np.allclose(plain.log_lik_, masked.log_lik_)
+    assert np.allclose(plain.occupancy_rate_, masked.occupancy_rate_)
+    valid = np.ones_like(occ)
+    valid[:, 0] = False
+    model = EmpiricalCellModel().fit(occ, actions, 3, valid=valid)
+    assert model.counts_[:, 0].sum() == 0 and model.occupancy_rate_[0] == 0.0
+    assert model.counts_[:, 1:].sum() == pytest.approx(occ.shape[0] * (occ.shape[1] - 1))
+
+
+def test_spatial_pooling_keeps_distributions_and_needs_shape() -> None:
+    _, truth, _ = _data()
+    occ = truth.reshape(truth.shape[0], -1)
+    actions = np.arange(occ.shape[0]) % 4
+    pooled = EmpiricalCellModel(spatial_sigma_cells=1.0, grid_shape=(4, 5)).fit(occ, actions, 4)
+    assert np.allclose(np.exp(pooled.log_lik_).sum(axis=2), 1.0)
+    plain = EmpiricalCellModel().fit(occ, actions, 4)
+    # pooling pulls every cell's likelihood ratio towards its neighbours': less spread
+    assert np.std(pooled.log_lik_[1] - pooled.log_lik_[0]) < np.std(plain.log_lik_[1] - plain.log_lik_[0])
+    with pytest.raises(ValueError, match="grid_shape"):
+        EmpiricalCellModel(spatial_sigma_cells=1.0).fit(occ, actions, 4)
+
+
+def test_reused_encoder_gives_identical_estimator() -> None:
+    features, truth, states = _data()
+    config = ImputationConfig(n_actions=4, hidden_prior="base_rate", fuse_cells="hidden", spatial_sigma_cells=1.0)
+    encoder = ActionletEncoder(n_actions=4, random_state=0).fit(features)
+    a = PeopleAsSensors(config).fit(features, truth)
+    b = PeopleAsSensors(config).fit(features, truth, encoder=encoder)
+    model = InverseSensorModel()
+    assert np.array_equal(a.posterior(features, states, model), b.posterior(features, states, model))
+    with pytest.raises(ValueError, match="actionlets"):
+        PeopleAsSensors(ImputationConfig(n_actions=5)).fit(features, truth, encoder=encoder)
+
+
+def test_tuning_is_grouped_deterministic_and_falls_back() -> None:
+    episodes = [_data(seed) for seed in range(4)]
+    feats = [e[0] for e in episodes]
+    truth = [e[1] for e in episodes]
+    states = [e[2] for e in episodes]
+    valid = [np.ones_like(t) for t in truth]
+    config = ImputationConfig(n_actions=3, hidden_prior="base_rate", fuse_cells="hidden")
+    model = InverseSensorModel()
+    cache: dict = {}
+    first = tune_by_grouped_cv(feats, truth, states, valid, ["a", "b", "c", "d"], config, model, n_folds=2,
+                               encoder_cache=cache)
+    again = tune_by_grouped_cv(feats, truth, states, valid, ["a", "b", "c", "d"], config, model, n_folds=2,
+                               encoder_cache=cache)
+    assert first == again and first.n_folds == 2 and len(cache) == 2
+    assert first.spatial_sigma_cells in (0.0, 1.0, 2.0)
+    assert 0.15 <= first.threshold <= 0.85
+    assert set(first.psi_by_threshold) and set(first.brier_by_sigma) == {0.0, 1.0, 2.0}
+    fallback = tune_by_grouped_cv(feats, truth, states, valid, ["a"] * 4, config, model)
+    assert fallback.n_folds == 0 and fallback.threshold == 0.6
