@@ -47,7 +47,8 @@ class DriverPlan:
     Attributes
     ----------
     initial_speed_mps : float
-        v0, the subject's preferred speed plus trial noise, within the instructed range [m/s].
+        v0, the subject's preferred speed plus normal trial noise truncated to the instructed
+        range [m/s].
     reaction_time_s : float
         Perception delay of this trial [s].
     speed_noise_mps : ndarray of shape (n_max_steps,)
@@ -83,11 +84,10 @@ def draw_driver_plan(
     DriverPlan
     """
     lo, hi = config.instructed_speed_range_mps
-    v0 = float(
-        np.clip(
-            subject.preferred_speed_mps + subject.trial_speed_sd_mps * rng.standard_normal(), lo, hi
-        )
-    )
+    # Truncated normal by rejection (a fixed 8 draws): no pile-up at the ends of the range.
+    draws = subject.preferred_speed_mps + subject.trial_speed_sd_mps * rng.standard_normal(8)
+    inside = draws[(draws >= lo) & (draws <= hi)]
+    v0 = float(inside[0]) if inside.size else float(np.clip(draws[0], lo, hi))
     rt = subject.reaction_time_s * math.exp(subject.reaction_time_log_sd * rng.standard_normal())
     rt = float(np.clip(rt, *subject.reaction_time_range_s))
     n = config.n_max_steps
