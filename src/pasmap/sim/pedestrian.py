@@ -152,6 +152,7 @@ class PedestrianAgent:
         "far_x",
         "slowed_ratio",
         "_shelter_corner_x",
+        "_clear_y",
     )
 
     def __init__(
@@ -176,6 +177,7 @@ class PedestrianAgent:
         self.line_x = plan.kerb_xy_m[0] - self.r - 0.3
         self.far_x = plan.kerb_xy_m[0] + self.r + 0.3
         self._shelter_corner_x = scene.bus_stop_far_x_m + self.r + 0.25
+        self._clear_y = scene.bus_stop_back_y_m - self.r - 0.05
 
     def appear(self, start_xy_m: tuple[float, float]) -> None:
         """Become present at ``start_xy_m``, already walking towards the kerb."""
@@ -183,7 +185,8 @@ class PedestrianAgent:
         kx, ky = self.plan.kerb_xy_m
         self.path = [(kx, ky)]
         if self.x < self._shelter_corner_x:
-            self.path.insert(0, (self._shelter_corner_x, self.y + 0.2))
+            # Walk out along the back of the shelter, clear of it, before turning to the kerb.
+            self.path.insert(0, (self._shelter_corner_x, min(self.y + 0.2, self._clear_y)))
         self.present = True
         self.phase = _APPROACH
         self.speed = self.plan.walk_speed_mps
@@ -236,7 +239,8 @@ class PedestrianAgent:
                 if dist <= v * v / (2 * self.accel) + 0.4:
                     self.committed = self._gap_ok(front_x, rear_x, car_speed, plan.gap_s, dist / v)
             if not self.committed:
-                target_speed = min(target_speed, math.sqrt(2 * self.accel * max(dist - 0.02, 0.0)))
+                # Brake to arrive at rest: the remaining distance shrinks to 0 in finitely many steps.
+                target_speed = min(target_speed, math.sqrt(2 * self.accel * dist))
             self.speed = _approach(self.speed, target_speed, self.accel * dt)
             step = self.speed * dt
             while step > 0 and self.path:
@@ -251,7 +255,7 @@ class PedestrianAgent:
                     self.x += step * (tx - self.x) / seg
                     self.y += step * (ty - self.y) / seg
                     step = 0.0
-            if not self.path or (not self.committed and dist < 0.03):
+            if not self.path:
                 self.x, self.y = plan.kerb_xy_m
                 self.path = []
                 self.heading = math.pi / 2
