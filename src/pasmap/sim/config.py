@@ -139,7 +139,7 @@ class SceneConfig:
 class PedestrianParams:
     """Pedestrian model: speeds, gap acceptance and where they appear and cross.
 
-    Walking speed ~ N(mean, sd) clipped to ``walk_speed_range_mps`` (adult mean 1.2-1.4 m/s, MUTCD
+    Walking speed ~ N(mean, sd) truncated to ``walk_speed_range_mps`` (adult mean 1.2-1.4 m/s, MUTCD
     1.07 m/s, older 0.9-1.0 m/s); a ``hurried_fraction`` of bold crossers jog at
     ``hurried_speed_range_mps`` (2-3 m/s). A waiting pedestrian accepts a gap of
     ``wait_gap_range_s`` (4-7 s) or goes once the car visibly slows or stops.

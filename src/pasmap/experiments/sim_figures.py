@@ -1,0 +1,333 @@
+"""Figures that document the crosswalk simulator: speed profiles and population checks.
+
+``python -m pasmap.experiments.sim_figures --out docs/figures`` simulates the default study and
+writes ``sim_speed_profiles.png`` and ``sim_population_checks.png``. matplotlib (Agg) is imported
+only inside the plotting functions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pasmap.sim import SceneConfig, StudyConfig, simulate_study
+from pasmap.sim.world import disc_visible, driver_eye_xy
+from pasmap.trajectory import Episode
+
+__all__ = [
+    "brake_reaction_time_s",
+    "main",
+    "plot_population_checks",
+    "plot_speed_profiles",
+    "summarise_study",
+]
+
+BEHAVIOURS = ("none", "cross", "wait", "stand")
+RESPONSES = ("yield", "slow", "speed_up", "ignore", "none")
+_SUBJECT_COLOURS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d")
+#: Brake onset: the first deceleration beyond this after the pedestrian became visible [m/s^2].
+BRAKE_ONSET_MPS2 = 0.8
+
+
+def _accel(ep: Episode) -> np.ndarray:
+    return np.diff(ep.observed.speed_mps) / np.diff(ep.time_s)
+
+
+def _first_visible_step(ep: Episode, scene: SceneConfig) -> int | None:
+    if not ep.pedestrians:
+        return None
+    ped = ep.pedestrians[0]
+    eye = driver_eye_xy(
+        ep.observed.xy_m[:, 0],
+        ep.observed.xy_m[:, 1],
+        ep.observed.heading_rad,
+        scene.driver_eye_offset_m,
+    )
+    vis = disc_visible(eye, ped.xy_m, ped.width_m / 2, ep.static_obstacles) & ped.present
+    return int(np.argmax(vis)) if vis.any() else None
+
+
+def brake_reaction_time_s(ep: Episode, scene: SceneConfig | None = None) -> float | None:
+    """Measured brake reaction time: first visibility of the pedestrian to brake onset [s].
+
+    Brake onset is the first step at or after the first visibility from the driver's eye at which
+    the car decelerates by more than ``BRAKE_ONSET_MPS2``; None without a pedestrian, a sighting or
+    a brake onset. This is what a driving-simulator study would measure (it includes the pedal lag).
+    """
+    scene = scene or SceneConfig()
+    k_vis = _first_visible_step(ep, scene)
+    if k_vis is None:
+        return None
+    a = _accel(ep)
+    braking = np.flatnonzero(a[k_vis:] < -BRAKE_ONSET_MPS2)
+    if braking.size == 0:
+        return None
+    return float(ep.time_s[k_vis + braking[0]] - ep.time_s[k_vis])
+
+
+def summarise_study(episodes: Sequence[Episode]) -> dict:
+    """Numbers that describe a simulated study (frames, durations, responses per behaviour, ...).
+
+    Returns
+    -------
+    dict
+        JSON-serialisable summary.
+    """
+    durations = np.array([ep.time_s[-1] for ep in episodes])
+    by_behaviour: dict[str, dict[str, float]] = {}
+    for b in BEHAVIOURS:
+        eps = [ep for ep in episodes if ep.labels.get("pedestrian") == b]
+        counts = Counter(ep.labels["driver_response"] for ep in eps)
+        by_behaviour[b] = {r: counts[r] / max(len(eps), 1) for r in RESPONSES if counts[r]}
+        by_behaviour[b]["n_trials"] = len(eps)
+    by_subject: dict[str, dict[str, float]] = {}
+    for g in sorted({ep.group for ep in episodes}):
+        eps = [ep for ep in episodes if ep.group == g and ep.labels["driver_response"] != "none"]
+        counts = Counter(ep.labels["driver_response"] for ep in eps)
+        by_subject[g] = {r: counts[r] / max(len(eps), 1) for r in RESPONSES if counts[r]}
+    yields = [ep for ep in episodes if ep.labels["driver_response"] == "yield"]
+    rts = [rt for ep in yields if (rt := brake_reaction_time_s(ep)) is not None]
+    peak_decel = [float(-_accel(ep).min()) for ep in yields]
+    min_speed = [float(ep.observed.speed_mps.min()) for ep in yields]
+    return {
+        "n_trials": len(episodes),
+        "frames": int(sum(ep.n_steps for ep in episodes)),
+        "duration_s": {
+            "mean": float(durations.mean()),
+            "min": float(durations.min()),
+            "max": float(durations.max()),
+        },
+        "response_fraction_by_behaviour": by_behaviour,
+        "response_fraction_by_subject_when_seen": by_subject,
+        "yield": {
+            "n": len(yields),
+            "brake_reaction_time_s_median": float(np.median(rts)) if rts else None,
+            "brake_reaction_time_s_p10_p90": [
+                float(np.percentile(rts, 10)),
+                float(np.percentile(rts, 90)),
+            ]
+            if rts
+            else None,
+            "peak_decel_mps2_median": float(np.median(peak_decel)) if yields else None,
+            "peak_decel_mps2_max": float(np.max(peak_decel)) if yields else None,
+            "fraction_slowed_below_1_mps": float(np.mean(np.array(min_speed) < 1.0))
+            if yields
+            else None,
+            "fraction_full_stop": float(np.mean(np.array(min_speed) < 0.05)) if yields else None,
+        },
+    }
+
+
+def plot_speed_profiles(
+    episodes: Sequence[Episode], path: str | Path, max_per_subject: int = 25
+) -> Path:
+    """The observed car's speed against its distance to the crosswalk, per pedestrian behaviour.
+
+    One panel per behaviour ("none", "cross", "wait", "stand"), one thin line per trial, coloured
+    by subject; the crosswalk band is shaded.
+
+    Parameters
+    ----------
+    episodes : sequence of Episode
+        Simulated trials (labels "pedestrian" and "subject").
+    path : str or Path
+        Output PNG.
+    max_per_subject : int
+        Trials drawn per subject and panel (keeps the figure legible and small).
+
+    Returns
+    -------
+    Path
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True, sharey=True)
+    for ax, behaviour in zip(axes.ravel(), BEHAVIOURS, strict=True):
+        eps = [ep for ep in episodes if ep.labels.get("pedestrian") == behaviour]
+        drawn: Counter[str] = Counter()
+        for ep in eps:
+            if drawn[ep.group] >= max_per_subject:
+                continue
+            drawn[ep.group] += 1
+            cw = ep.crosswalk
+            near = cw.center_xy_m[0] - cw.width_m / 2
+            front = ep.observed.xy_m[:, 0] + ep.observed.length_m / 2
+            k = int(ep.labels.get("subject", "0"))
+            ax.plot(
+                front - near,
+                ep.observed.speed_mps,
+                lw=0.6,
+                alpha=0.55,
+                color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)],
+            )
+        if eps:
+            width = eps[0].crosswalk.width_m
+            ax.axvspan(0.0, width, color="0.85", zorder=0)
+        counts = Counter(ep.labels["driver_response"] for ep in eps)
+        text = ", ".join(f"{r} {counts[r] / max(len(eps), 1):.0%}" for r in RESPONSES if counts[r])
+        ax.set_title(f"pedestrian: {behaviour}  (n={len(eps)})\n{text}", fontsize=9)
+        ax.axhspan(4.47, 6.71, color="tab:blue", alpha=0.06, zorder=0)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("front bumper - crosswalk near edge [m] (band shaded)")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("speed of the human-driven car [m/s]")
+    subjects = sorted({int(ep.labels.get("subject", "0")) for ep in episodes})
+    handles = [
+        plt.Line2D([], [], color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)], label=f"subject {k}")
+        for k in subjects
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.suptitle(
+        "Simulated speed profiles by pedestrian behaviour (instructed 10-15 mph shaded blue)",
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_population_checks(episodes: Sequence[Episode], path: str | Path) -> Path:
+    """Simulated distributions beside the published ranges of ``HUMAN-FACTORS.md``.
+
+    Panels: initial speed (instructed 4.5-6.7 m/s), peak deceleration of yielding trials
+    (comfortable 3.4, firm 4-6, emergency 7-8 m/s^2), measured brake reaction time of yielding
+    trials (0.7-0.75 expected, 1.25 unexpected, 1.5 s surprise), pedestrian walking speed (mean
+    1.2-1.4, MUTCD 1.07, older 0.9-1.0, hurried 2-3 m/s), trial duration (paper: 5-10 s) and the
+    yield rate per subject (Fitzpatrick et al. 2006: about 20 % to over 70 %).
+
+    Parameters
+    ----------
+    episodes : sequence of Episode
+    path : str or Path
+        Output PNG.
+
+    Returns
+    -------
+    Path
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    v0 = np.array([ep.observed.speed_mps[0] for ep in episodes])
+    yields = [ep for ep in episodes if ep.labels["driver_response"] == "yield"]
+    peak = np.array([-_accel(ep).min() for ep in yields])
+    rts = np.array([rt for ep in yields if (rt := brake_reaction_time_s(ep)) is not None])
+    ped_speed = np.array([ep.pedestrians[0].speed_mps.max() for ep in episodes if ep.pedestrians])
+    dur = np.array([ep.time_s[-1] for ep in episodes])
+
+    fig, axes = plt.subplots(2, 3, figsize=(11, 6.2))
+    ax = axes[0, 0]
+    ax.hist(v0, bins=30, color="tab:blue")
+    ax.axvspan(4.47, 6.71, color="tab:green", alpha=0.15, label="instructed 10-15 mph")
+    ax.set(title="initial speed v0", xlabel="m/s")
+    ax.legend(fontsize=7)
+
+    ax = axes[0, 1]
+    ax.hist(peak, bins=30, color="tab:blue")
+    ax.axvline(3.4, color="tab:green", label="comfortable 3.4 (AASHTO)")
+    ax.axvspan(4.0, 6.0, color="tab:orange", alpha=0.15, label="firm 4-6")
+    ax.axvspan(7.0, 8.0, color="tab:red", alpha=0.15, label="emergency 7-8")
+    ax.set(title=f"peak deceleration, yielding trials (n={len(yields)})", xlabel="m/s$^2$")
+    ax.legend(fontsize=7)
+
+    ax = axes[0, 2]
+    ax.hist(rts, bins=30, color="tab:blue")
+    ax.axvspan(0.7, 0.75, color="tab:green", alpha=0.4, label="expected 0.7-0.75 s")
+    ax.axvline(1.25, color="tab:orange", label="unexpected 1.25 s")
+    ax.axvline(1.5, color="tab:red", label="surprise 1.5 s (Green 2000)")
+    ax.set(
+        title=f"brake reaction time, yielding (n={rts.size})",
+        xlabel="first visible -> decel > 0.8 m/s$^2$ [s]",
+    )
+    ax.legend(fontsize=7)
+
+    ax = axes[1, 0]
+    ax.hist(ped_speed, bins=30, color="tab:blue")
+    ax.axvspan(1.2, 1.4, color="tab:green", alpha=0.3, label="adult mean 1.2-1.4")
+    ax.axvline(1.07, color="k", ls="--", label="MUTCD 1.07")
+    ax.axvspan(0.9, 1.0, color="tab:purple", alpha=0.2, label="older 0.9-1.0")
+    ax.axvspan(2.0, 3.0, color="tab:orange", alpha=0.15, label="hurried 2-3")
+    ax.set(title=f"pedestrian walking speed (n={ped_speed.size})", xlabel="m/s")
+    ax.legend(fontsize=7)
+
+    ax = axes[1, 1]
+    ax.hist(dur, bins=30, color="tab:blue")
+    ax.axvspan(5.0, 10.0, color="tab:green", alpha=0.15, label="paper: about 5-10 s")
+    ax.set(
+        title=f"trial duration (mean {dur.mean():.2f} s, {sum(ep.n_steps for ep in episodes):,} frames)",
+        xlabel="s",
+    )
+    ax.legend(fontsize=7)
+
+    ax = axes[1, 2]
+    groups = sorted({ep.group for ep in episodes})
+    rates = []
+    for g in groups:
+        seen = [ep for ep in episodes if ep.group == g and ep.labels["driver_response"] != "none"]
+        rates.append(
+            np.mean([ep.labels["driver_response"] == "yield" for ep in seen]) if seen else 0.0
+        )
+    ax.bar(
+        range(len(groups)),
+        rates,
+        color=[_SUBJECT_COLOURS[i % len(_SUBJECT_COLOURS)] for i in range(len(groups))],
+    )
+    ax.axhspan(0.2, 0.7, color="tab:green", alpha=0.15, label="~20-70 % (Fitzpatrick 2006)")
+    ax.set_xticks(range(len(groups)), [g.replace("subject_", "s") for g in groups])
+    ax.set(title="yield rate when a pedestrian was seen", ylim=(0, 1))
+    ax.legend(fontsize=7)
+    for a in axes.ravel():
+        a.grid(alpha=0.3)
+    fig.suptitle("Simulated population vs published human-factors ranges", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Simulate the default study and write the two figures (and a JSON summary) to ``--out``."""
+    parser = argparse.ArgumentParser(
+        prog="python -m pasmap.experiments.sim_figures", description=__doc__
+    )
+    parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n-trials", type=int, default=1440)
+    parser.add_argument(
+        "--summary", type=Path, default=None, help="also write the summary JSON here"
+    )
+    args = parser.parse_args(argv)
+    t0 = time.perf_counter()
+    episodes = simulate_study(StudyConfig(n_trials=args.n_trials), seed=args.seed)
+    elapsed = time.perf_counter() - t0
+    profiles = plot_speed_profiles(episodes, args.out / "sim_speed_profiles.png")
+    checks = plot_population_checks(episodes, args.out / "sim_population_checks.png")
+    summary = summarise_study(episodes)
+    summary["simulate_study_s"] = elapsed
+    text = json.dumps(summary, indent=2)
+    if args.summary is not None:
+        args.summary.write_text(text + "\n")
+    sys.stdout.write(f"wrote {profiles} and {checks}\n{text}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
