@@ -8,6 +8,7 @@ published sources are documented in ``docs/simulator.md`` (figures from
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
 from pasmap.geometry import Rectangle
@@ -31,6 +32,10 @@ def _check_range(name: str, value: tuple[float, float], lo: float, hi: float) ->
         raise ValueError(
             f"{name} must be an interval (low, high) with {lo} <= low <= high <= {hi}, got {value}"
         )
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def _check_positive(obj: object, *names: str) -> None:
@@ -410,11 +415,11 @@ class StudyConfig:
     accel_bound_mps2: float = 2.5
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_trials, int) or self.n_trials <= 0:
+        if not _is_int(self.n_trials) or self.n_trials <= 0:
             raise ValueError(
                 f"StudyConfig.n_trials must be a positive integer, got {self.n_trials!r}"
             )
-        if not isinstance(self.n_subjects, int) or self.n_subjects <= 0:
+        if not _is_int(self.n_subjects) or self.n_subjects <= 0:
             raise ValueError(
                 f"StudyConfig.n_subjects must be a positive integer, got {self.n_subjects!r}"
             )
