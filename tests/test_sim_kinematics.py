@@ -34,7 +34,9 @@ def test_episode_interface(study: list[Episode]) -> None:
             assert track.agent_id == agent_id and track.kind == AgentKind.VEHICLE
             assert (track.length_m, track.width_m) == (4.5, 1.8)
             assert track.present.all()
-        assert len(ep.static_obstacles) == 1
+        assert len(ep.static_obstacles) == 3  # bus stop + two building facades
+        assert ep.static_obstacles[0] == StudyConfig().scene.bus_stop()
+        assert ep.static_obstacles[1:] == StudyConfig().scene.buildings()
         if ep.labels["pedestrian"] == "none":
             assert ep.others == ()
             assert ep.labels["driver_response"] == "none"

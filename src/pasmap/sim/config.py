@@ -72,6 +72,12 @@ class SceneConfig:
     vehicle_width_m: float = 1.8
     #: Driver's eye in the car's body frame (x forward, y left) [m]: left-hand drive, mid-cabin.
     driver_eye_offset_m: tuple[float, float] = (-0.3, 0.35)
+    #: Building facades along both sides of the street, this far from the road edge (0 = none).
+    #: An urban street has them; they also keep the image similarity meaningful, since psi is
+    #: degenerate for maps with no occupied cell (see docs/simulator.md).
+    building_setback_m: float = 5.0
+    building_depth_m: float = 3.0
+    building_span_x_m: tuple[float, float] = (-50.0, 200.0)
 
     def __post_init__(self) -> None:
         _check_positive(
@@ -102,6 +108,13 @@ class SceneConfig:
             )
         if self.bus_stop_center_x_m + self.bus_stop_length_m / 2 > self.crosswalk_near_x_m + eps:
             raise ValueError("SceneConfig: the bus stop must end before the crosswalk's near edge")
+        if not (self.building_setback_m >= 0 and self.building_depth_m > 0):
+            raise ValueError("SceneConfig: building_setback_m must be >= 0 and building_depth_m > 0")
+        if self.building_span_x_m[0] >= self.building_span_x_m[1]:
+            raise ValueError("SceneConfig: building_span_x_m must be an interval (low, high)")
+        shelter_back_y_m = self.bus_stop_center_y_m - self.bus_stop_depth_m / 2
+        if self.building_setback_m > 0 and self.right_kerb_y_m - self.building_setback_m > shelter_back_y_m - 1.5:
+            raise ValueError("SceneConfig: buildings must leave 1.5 m behind the bus stop for the pedestrian")
         if self.vehicle_width_m > self.lane_width_m:
             raise ValueError("SceneConfig: vehicle_width_m must not exceed lane_width_m")
 
@@ -133,6 +146,19 @@ class SceneConfig:
             self.bus_stop_length_m,
             self.bus_stop_depth_m,
             0.0,
+        )
+
+    def buildings(self) -> tuple[Rectangle, ...]:
+        """Building facades on both sides of the street (none when ``building_setback_m`` is 0)."""
+        if self.building_setback_m == 0:
+            return ()
+        x0, x1 = self.building_span_x_m
+        length = x1 - x0
+        centre_x = (x0 + x1) / 2
+        offset = self.building_setback_m + self.building_depth_m / 2
+        return (
+            Rectangle(centre_x, self.right_kerb_y_m - offset, length, self.building_depth_m, 0.0),
+            Rectangle(centre_x, self.left_edge_y_m + offset, length, self.building_depth_m, 0.0),
         )
 
     def crosswalk(self) -> Crosswalk:

@@ -252,7 +252,7 @@ def simulate_trial(
         observed=observed,
         ego=ego,
         others=others,
-        static_obstacles=(scene.bus_stop(),),
+        static_obstacles=(scene.bus_stop(), *scene.buildings()),
         crosswalk=scene.crosswalk(),
         group=f"subject_{k_subj}",
         labels={
