@@ -17,7 +17,7 @@ from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
 from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
-from pasmap.raster import cells_covered_by_discs, cells_covered_by_rectangles
+from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
 from pasmap.raycast import segments_from_rectangles
 from pasmap.trajectory import AgentKind, Episode
 
@@ -143,51 +143,69 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     driver, ego = episode.observed, episode.ego
     geometry = driver_grid(config.grid, driver.length_m)
     n_steps = episode.n_steps
-    shape = geometry.shape
     centers_body = geometry.cell_centers_xy_m()
+    poses = np.column_stack([driver.xy_m, driver.heading_rad]).astype(float)
+    px, py, ph = poses[:, 0, None], poses[:, 1, None], poses[:, 2, None]
 
-    static_corners = np.array([r.corners_xy_m() for r in episode.static_obstacles]).reshape(-1, 4, 2)
-    static_seg = segments_from_rectangles(static_corners)
     vehicles = [driver] + [t for t in episode.others if t.kind == AgentKind.VEHICLE]
     pedestrians = [t for t in episode.others if t.kind == AgentKind.PEDESTRIAN]
+    statics = episode.static_obstacles
 
-    truth = np.zeros((n_steps, *shape), dtype=bool)
-    vehicle_cells = np.zeros((n_steps, *shape), dtype=bool)
-    states = np.empty((n_steps, *shape), dtype=np.int8)
-    poses = np.column_stack([driver.xy_m, driver.heading_rad]).astype(float)
+    # Ground truth and vehicle cells, all steps at once, in the driver frame.
+    truth = np.zeros((n_steps, *geometry.shape), dtype=bool)
+    if pedestrians:
+        ped_xy = np.stack([p.xy_m for p in pedestrians], axis=1)  # (T, D, 2)
+        radius = (
+            np.array([p.width_m / 2.0 for p in pedestrians])[None, :]
+            if config.pedestrian_truth_radius_m is None
+            else config.pedestrian_truth_radius_m
+        )
+        truth |= cells_covered_by_discs_batch(
+            geometry, body_from_world_points(ped_xy, px, py, ph), radius,
+            np.stack([p.present for p in pedestrians], axis=1),
+        )
+    covered_static = np.zeros_like(truth)
+    if statics:
+        centre = np.array([[r.center_x_m, r.center_y_m] for r in statics])[None, :, :]
+        covered_static = cells_covered_by_rectangles_batch(
+            geometry,
+            body_from_world_points(np.broadcast_to(centre, (n_steps, len(statics), 2)), px, py, ph),
+            np.array([r.heading_rad for r in statics])[None, :] - ph,
+            np.array([r.length_m for r in statics])[None, :],
+            np.array([r.width_m for r in statics])[None, :],
+        )
+    covered_vehicles = np.zeros_like(truth)
+    if len(vehicles) > 1:
+        others = vehicles[1:]
+        covered_vehicles = cells_covered_by_rectangles_batch(
+            geometry,
+            body_from_world_points(np.stack([v.xy_m for v in others], axis=1), px, py, ph),
+            np.stack([v.heading_rad for v in others], axis=1) - ph,
+            np.array([v.length_m for v in others])[None, :],
+            np.array([v.width_m for v in others])[None, :],
+            np.stack([v.present for v in others], axis=1),
+        )
+    vehicle_cells = covered_vehicles | covered_static
+    if config.truth_includes_static:
+        truth |= covered_static
+    if config.truth_includes_vehicles:
+        truth |= covered_vehicles
 
-    static_in_truth = config.truth_includes_static
+    # The ego's scan, step by step (each step casts only the beams that can reach the grid).
+    static_corners = np.array([r.corners_xy_m() for r in statics]).reshape(-1, 4, 2)
+    static_seg = segments_from_rectangles(static_corners)
+    centers_world = world_from_body_points(centers_body[None], px[..., None], py[..., None], ph[..., None])
+    states = np.empty((n_steps, *geometry.shape), dtype=np.int8)
     for step in range(n_steps):
         pose = (float(poses[step, 0]), float(poses[step, 1]), float(poses[step, 2]))
-        centers_world = world_from_body_points(centers_body, *pose)
-
         corners = [t.footprint(step).corners_xy_m() for t in vehicles if t.present[step]]
         seg = np.concatenate([static_seg, segments_from_rectangles(np.array(corners).reshape(-1, 4, 2))])
         discs = np.array(
             [[p.xy_m[step, 0], p.xy_m[step, 1], p.width_m / 2.0] for p in pedestrians if p.present[step]]
         ).reshape(-1, 3)
         states[step] = scan_cell_states(
-            ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world
+            ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step]
         )
-
-        if discs.shape[0]:
-            radius = discs[:, 2] if config.pedestrian_truth_radius_m is None else config.pedestrian_truth_radius_m
-            truth[step] = cells_covered_by_discs(geometry, body_from_world_points(discs[:, :2], *pose), radius)
-        blockers = [
-            (t.xy_m[step], t.heading_rad[step], t.length_m, t.width_m)
-            for t in vehicles[1:]
-            if t.present[step]
-        ]
-        covered_vehicles = _rectangles_in_grid(geometry, pose, blockers)
-        statics = [
-            ((r.center_x_m, r.center_y_m), r.heading_rad, r.length_m, r.width_m) for r in episode.static_obstacles
-        ]
-        covered_static = _rectangles_in_grid(geometry, pose, statics)
-        vehicle_cells[step] = covered_vehicles | covered_static
-        if static_in_truth:
-            truth[step] |= covered_static
-        if config.truth_includes_vehicles:
-            truth[step] |= covered_vehicles
 
     distance = episode.crosswalk.signed_distance_m(driver.xy_m, driver.heading_rad)
     accel = acceleration_mps2(episode.time_s, driver.speed_mps)
@@ -203,18 +221,4 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         valid_step=valid,
         driver_pose=poses,
         geometry=geometry,
-    )
-
-
-def _rectangles_in_grid(
-    geometry: GridGeometry,
-    pose: tuple[float, float, float],
-    rectangles: list[tuple[NDArray[np.float64] | tuple[float, float], float, float, float]],
-) -> NDArray[np.bool_]:
-    if not rectangles:
-        return np.zeros(geometry.shape, dtype=bool)
-    centers = body_from_world_points(np.array([r[0] for r in rectangles], dtype=float), *pose)
-    headings = np.array([r[1] for r in rectangles], dtype=float) - pose[2]
-    return cells_covered_by_rectangles(
-        geometry, centers, headings, [r[2] for r in rectangles], [r[3] for r in rectangles]
     )
