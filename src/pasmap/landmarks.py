@@ -329,7 +329,10 @@ def posterior_over_cells(likelihood: ArrayLike, prior: ArrayLike | None = None) 
     n_cells = lik.shape[-1]
     p = np.full(n_cells, 1.0 / n_cells) if prior is None else np.asarray(prior, dtype=float)
     p = np.broadcast_to(p / p.sum(axis=-1, keepdims=True), lik.shape)
-    joint = lik * p
+    # Bayes' rule is invariant to scaling the likelihood: scale each row to a maximum of one so
+    # that tiny (even subnormal) likelihoods do not underflow to an all-zero joint.
+    peak = lik.max(axis=-1, keepdims=True)
+    joint = np.divide(lik, peak, out=np.zeros_like(lik), where=peak > 0) * p
     total = joint.sum(axis=-1, keepdims=True)
     safe = np.where(total > 0, total, 1.0)
     return np.where(total > 0, joint / safe, p)
