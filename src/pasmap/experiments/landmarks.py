@@ -17,7 +17,7 @@ import argparse
 import json
 import sys
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -67,6 +67,7 @@ CONTEXT_NAMES: tuple[str, ...] = (
     "off_street",
 )
 CONTEXT_MODES: tuple[str, ...] = ("none", "traffic", "traffic_interactions")
+SELECTION_CRITERIA: tuple[str, ...] = ("macro_log_gain", "macro_ratio")
 
 
 @dataclass(frozen=True)
@@ -97,6 +98,9 @@ class LandmarkConfig:
         Search space of the extended model.
     cv_folds : int
         Grouped (by video) folds inside the training videos for model selection.
+    selection_criterion : {"macro_log_gain", "macro_ratio"}
+        What the CV maximises, averaged over actions: the mean log gain ``log(score / prior)`` (a
+        proper scoring rule; the default) or Table II's improvement ratio of mean scores.
     """
 
     seed: int = 0
@@ -116,7 +120,7 @@ class LandmarkConfig:
     candidate_C: tuple[float, ...] = (0.001, 0.01, 0.1, 1.0)
     candidate_context: tuple[str, ...] = CONTEXT_MODES
     cv_folds: int = 3
-    selection_criterion: str = field(default="macro_log_gain", init=False)
+    selection_criterion: str = "macro_log_gain"
 
     def __post_init__(self) -> None:
         if self.n_splits < 1:
@@ -137,6 +141,11 @@ class LandmarkConfig:
             raise PasmapError("candidate_degrees must be positive integers")
         if not self.candidate_C or min(self.candidate_C) <= 0:
             raise PasmapError("candidate_C must be positive")
+        if self.selection_criterion not in SELECTION_CRITERIA:
+            raise PasmapError(
+                f"selection_criterion must be one of {SELECTION_CRITERIA}, got "
+                f"{self.selection_criterion!r}"
+            )
         self.camera()  # checks the camera values
         self.grid()  # checks the edges
 
@@ -312,8 +321,18 @@ def _macro_log_gain(scores: _Scores) -> float:
     return float(np.mean(per_action))
 
 
+def _macro_ratio(scores: _Scores) -> float:
+    ratios = []
+    for a in np.unique(scores.action):
+        m = scores.action == a
+        prior = scores.soft_prior[m].mean()
+        ratios.append((scores.soft[m].mean() - prior) / prior)
+    return float(np.mean(ratios))
+
+
 def _select(train: LandmarkSamples, config: LandmarkConfig) -> tuple[_ModelSpec, list[dict]]:
-    """Grouped CV inside the training videos; criterion: macro-averaged log gain over actions."""
+    """Grouped CV inside the training videos; the criterion is averaged over actions."""
+    criterion = _macro_log_gain if config.selection_criterion == "macro_log_gain" else _macro_ratio
     from sklearn.model_selection import GroupKFold
 
     specs = [
@@ -336,9 +355,10 @@ def _select(train: LandmarkSamples, config: LandmarkConfig) -> tuple[_ModelSpec,
             if np.unique(fit.action).size < 2:
                 continue
             model = spec.build().fit(spec.design(fit), fit.action)
-            values.append(_macro_log_gain(_score(model, spec, val, config)))
-        table.append({**asdict(spec), "cv_macro_log_gain": float(np.mean(values))})
-    best = max(range(len(specs)), key=lambda i: (table[i]["cv_macro_log_gain"], -i))
+            values.append(criterion(_score(model, spec, val, config)))
+        table.append({**asdict(spec), f"cv_{config.selection_criterion}": float(np.mean(values))})
+    key = f"cv_{config.selection_criterion}"
+    best = max(range(len(specs)), key=lambda i: (table[i][key], -i))
     return specs[best], table
 
 
@@ -579,6 +599,7 @@ def _tables(
         "n_test_videos": int(round(np.mean([c[3] for c in counts]))),
         "seed": config.seed,
         "n_splits": len(results),
+        "selection_criterion": config.selection_criterion,
         "evaluation": "separate test set"
         if separate_test
         else (
@@ -652,7 +673,11 @@ def _markdown(table: dict) -> str:
         f"degree {m['degree']}, C={m['C']:g}, context {m['context']}"
         for m in ext["selected_models"]
     )
-    lines += ["", f"Extended models selected per split: {models}.", ""]
+    lines += [
+        "",
+        f"Extended models selected per split ({table['selection_criterion']}): {models}.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -692,13 +717,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="cache for parsed annotations (default: $XDG_CACHE_HOME/pasmap)",
     )
+    parser.add_argument(
+        "--selection",
+        choices=SELECTION_CRITERIA,
+        default="macro_log_gain",
+        help="CV criterion of the extended model (default: macro_log_gain)",
+    )
     parser.add_argument("--no-cache", action="store_true", help="do not read or write a cache")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce landmarks``."""
-    config = LandmarkConfig(seed=args.seed, n_splits=args.n_splits)
+    config = LandmarkConfig(
+        seed=args.seed, n_splits=args.n_splits, selection_criterion=args.selection
+    )
     load = {"cache": not args.no_cache, "cache_dir": args.cache_dir, "progress": not args.quiet}
     train = load_jaad(args.jaad, **load)
     test = load_jaad(args.test_jaad, **load) if args.test_jaad is not None else None
