@@ -109,3 +109,19 @@ def test_no_information_model_gives_the_prior() -> None:
     lik = cell_likelihoods(model.predict_proba, grid)
     post = posterior_over_cells(lik.T)
     np.testing.assert_allclose(post, 1 / 15, atol=0.006)
+
+
+def test_sample_weight_equals_duplicated_rows() -> None:
+    # weight 2 on a row is the same likelihood as the row twice (L-BFGS converges to one optimum)
+    rng = np.random.default_rng(6)
+    x = _positions(rng, 400)
+    y = (x[:, 1] + rng.normal(0, 8, 400) > 15).astype(int)
+    weights = np.where(np.arange(400) < 100, 2.0, 1.0)
+    weighted = LogitDriverModel(C=10.0).fit(x, y, sample_weight=weights)
+    duplicated = LogitDriverModel(C=10.0).fit(np.vstack([x, x[:100]]), np.concatenate([y, y[:100]]))
+    probe = _positions(rng, 50)
+    np.testing.assert_allclose(
+        weighted.predict_proba(probe), duplicated.predict_proba(probe), atol=1e-3
+    )
+    with pytest.raises(PasmapError, match="sample_weight"):
+        LogitDriverModel().fit(x, y, sample_weight=-weights)

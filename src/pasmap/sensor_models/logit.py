@@ -100,7 +100,9 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
             parts.append((context[:, :, None] * poly[:, None, :]).reshape(x.shape[0], -1))
         return np.hstack(parts)
 
-    def fit(self, X: ArrayLike, y: ArrayLike) -> LogitDriverModel:
+    def fit(
+        self, X: ArrayLike, y: ArrayLike, sample_weight: ArrayLike | None = None
+    ) -> LogitDriverModel:
         """Fit the logit.
 
         Parameters
@@ -109,6 +111,9 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
             Positions ``(X, Z)`` [m], then context columns (0/1).
         y : array_like of int, shape (n,)
             Actions.
+        sample_weight : array_like of shape (n,), optional
+            Non-negative weights (for example ``1 / samples in the video``, so that every video
+            counts equally).
 
         Returns
         -------
@@ -132,7 +137,16 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
         self._model = LogisticRegression(
             C=float(self.C), max_iter=int(self.max_iter), random_state=self.random_state
         )
-        self._model.fit((features - self.feature_mean_) / self.feature_scale_, labels)
+        weight = None
+        if sample_weight is not None:
+            weight = np.asarray(sample_weight, dtype=float).ravel()
+            if weight.shape != labels.shape or (weight < 0).any() or not np.isfinite(weight).all():
+                raise PasmapError(
+                    "LogitDriverModel.fit: sample_weight must be n finite values >= 0"
+                )
+        self._model.fit(
+            (features - self.feature_mean_) / self.feature_scale_, labels, sample_weight=weight
+        )
         self.coef_ = self._model.coef_
         self._columns = np.searchsorted(self.classes_, self._model.classes_)
         return self
