@@ -281,12 +281,12 @@ def tune_by_grouped_cv(
                     brier_count += int(hidden.sum())
     brier = {float(s): brier_sum[s] / max(brier_count, 1) for s in sigmas}
     best_sigma = min(sigmas, key=lambda s: (round(brier[float(s)], 12), s))
-    posts = held_out[best_sigma]
+    posts = np.concatenate(held_out[best_sigma])
+    all_truth = np.concatenate(list(truth))
+    all_valid = np.concatenate(list(valid))
     psi_by_threshold = {}
-    for threshold in thresholds:
-        values = [
-            image_similarity_batch(posts[i] >= threshold, truth[i], valid[i]) for i in range(len(groups))
-        ]
-        psi_by_threshold[float(threshold)] = float(np.concatenate(values).mean())
+    for threshold in thresholds:  # one batch over all held-out frames: psi is per frame
+        psi = image_similarity_batch(posts >= threshold, all_truth, all_valid)
+        psi_by_threshold[float(threshold)] = float(psi.mean())
     best_threshold = min(thresholds, key=lambda t: (round(psi_by_threshold[float(t)], 12), abs(t - 0.6)))
     return TuningResult(float(best_sigma), float(best_threshold), brier, psi_by_threshold, folds)

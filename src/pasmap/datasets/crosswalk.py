@@ -3,8 +3,9 @@
 Nothing is typed in. The road axis is the dominant (axial) direction of moving vehicles, its
 lateral extent the central quantiles of their positions across that axis; a pedestrian *crosses*
 when their path goes from one side of that extent to the other. The crossing coordinates along
-the road form a histogram whose densest cluster is the band: its centre line, heading (the median
-walking direction) and width (a central quantile interval) make a
+the road form a histogram whose densest cluster is the band: its centre (the middle of a central
+quantile interval of the cluster, on the road's centre), width (that interval) and heading
+(perpendicular to the road, in the pedestrians' walking sense) make a
 :class:`pasmap.trajectory.Crosswalk`.
 """
 
@@ -90,6 +91,8 @@ class CrosswalkEstimate:
         Where each crossing pedestrian crossed, as coordinates along the road axis [m].
     in_band : ndarray of shape (n,), bool
         Which crossings lie inside the inferred band.
+    walk_heading_rad : float
+        Mean (axial) walking direction of the crossings in the band's cluster [rad].
     """
 
     crosswalk: Crosswalk
@@ -97,6 +100,7 @@ class CrosswalkEstimate:
     road_extent_m: tuple[float, float]
     crossing_along_m: FloatArray
     in_band: NDArray[np.bool_]
+    walk_heading_rad: float = 0.0
 
 
 def _axial_mode_rad(heading_rad: FloatArray) -> float:
@@ -222,9 +226,14 @@ def infer_crosswalk(
     centre_along = 0.5 * (band_lo + band_hi)
     centre_lateral = 0.5 * (extent[0] + extent[1])
     centre = centre_along * axis + centre_lateral * normal
-    # median walking direction of the cluster, as an axial angle, perpendicular-ish to the road
+    # The band's edges are lines of constant along-road coordinate (that is how its width was
+    # measured), so its centre line is perpendicular to the road; the pedestrians' mean walking
+    # direction (axial) is kept as a diagnostic, and picks which of the two senses is reported.
     doubled = 2.0 * direction[cluster]
-    line = 0.5 * np.arctan2(np.sin(doubled).mean(), np.cos(doubled).mean())
+    walk = float(wrap_angle(0.5 * np.arctan2(np.sin(doubled).mean(), np.cos(doubled).mean())))
+    line = road + np.pi / 2
+    if np.cos(line - walk) < 0:
+        line += np.pi
     width = max(band_hi - band_lo, cfg.histogram_bin_m)
     crosswalk = Crosswalk(
         center_xy_m=(float(centre[0]), float(centre[1])),
@@ -232,4 +241,4 @@ def infer_crosswalk(
         width_m=float(width),
     )
     in_band = (along >= band_lo) & (along <= band_hi)
-    return CrosswalkEstimate(crosswalk, float(road), extent, along, in_band)  # type: ignore[arg-type]
+    return CrosswalkEstimate(crosswalk, float(road), extent, along, in_band, walk)  # type: ignore[arg-type]

@@ -1,0 +1,508 @@
+"""Case 1 on real drivers: occupancy grids on the DUT crosswalk (``pasmap reproduce dut``).
+
+Load the crosswalk clips, infer the crossing band from pedestrian crossings, build one episode per
+observed driver with a virtual ego behind it, map every episode with the shared Case 1 pipeline
+(:func:`pasmap.pipeline.map_episode`) and score three methods with clip- (and session-) grouped
+splits: the standard grid, the paper's people-as-sensors recipe, and the calibrated variant whose
+data-dependent options (hidden-cell base rate, strength sharing, decision threshold) are learned
+on the training clips only. Two ablations: the paper's recipe fused into hidden cells only, and the
+calibrated prior without the driver (k = 1 actionlet), which separates what the driver adds from
+what the base rate adds. Protocol: ``docs/PROTOCOLS.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
+
+from pasmap.actionlets import ActionletEncoder
+from pasmap.datasets.crosswalk import CrosswalkEstimate
+from pasmap.datasets.dut import DutClip, infer_dut_crosswalk, load_dut
+from pasmap.datasets.dut_interactions import DutInteractionConfig, interactions_from_dut
+from pasmap.errors import PasmapError
+from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
+from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
+from pasmap.geometry import world_from_body_points
+from pasmap.imputation import (
+    DEFAULT_THRESHOLDS,
+    ImputationConfig,
+    PeopleAsSensors,
+    tune_by_grouped_cv,
+)
+from pasmap.lidar import CellState
+from pasmap.pipeline import EpisodeFrames, GridSpec, MappingConfig, map_episode
+from pasmap.trajectory import Episode
+
+__all__ = ["DutExperimentConfig", "Placement", "PreparedInteraction", "add_arguments", "run", "run_from_args"]
+
+METHODS = ("standard_grid", "people_as_sensors", "people_as_sensors_calibrated", "people_as_sensors_hidden_only",
+           "calibrated_prior_only")
+REFERENCES = ("standard_grid", "calibrated_prior_only")
+#: The paper's recipe: every cell fused, hidden cells start at the unknown 0.5, threshold 0.6.
+PAPER_OPTIONS = {"fuse_cells": "all", "hidden_prior": "unknown"}
+#: The calibrated variant (same options as the simulator's ``people_as_sensors_calibrated``).
+CALIBRATED_OPTIONS = {"fuse_cells": "hidden", "hidden_prior": "base_rate"}
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the virtual ego sits: ``behind_m`` along the observed car's path, ``left_m`` to its left."""
+
+    name: str
+    behind_m: float
+    left_m: float = 0.0
+
+
+def _default_placements() -> tuple[Placement, ...]:
+    return (
+        Placement("behind_10m", 10.0),
+        Placement("behind_8m", 8.0),
+        Placement("behind_12m", 12.0),
+        Placement("adjacent_lane", 3.0, 3.5),
+    )
+
+
+def _default_mapping() -> MappingConfig:
+    # DUT protocol: +-10 m sideways, 20 m ahead of the front bumper, 1 m cells; 0.4 m truth discs
+    return MappingConfig(grid=GridSpec(ahead_m=20.0, half_width_m=10.0, resolution_m=1.0),
+                         pedestrian_truth_radius_m=0.2)
+
+
+@dataclass(frozen=True)
+class DutExperimentConfig:
+    """Every parameter of ``pasmap reproduce dut`` (written to ``config.json``).
+
+    Attributes
+    ----------
+    seed : int
+        Seeds k-means and the bootstrap.
+    clips : tuple of str or None
+        Crosswalk clips to use (all ``intersection_*`` clips if None).
+    mapping : MappingConfig
+        Grid, lidar, inverse sensor model, feature window, ground-truth disc.
+    interactions : DutInteractionConfig
+        Observed drivers, footprints, t = 0 / T rules (its ego placement is set per placement).
+    placements : tuple of Placement
+        Ego placements; the first is the main one, the others form the per-placement study.
+    tracked_margin_m : float
+        Cells whose centre lies within this of the crop edge (or outside it) are not scored [m].
+    imputation : ImputationConfig
+        Shared estimator options (k, group weighting, smoothing); the methods set the rest.
+    paper_threshold : float
+        Decision threshold of the standard grid and the paper's recipe (Sec. III-B).
+    sigma_candidates, threshold_candidates : tuple of float
+        What the calibrated method may choose from, on training clips only.
+    inner_folds : int
+        Folds of the inner, grouped cross-validation on the training clips.
+    tuning_stride : int
+        The inner cross-validation uses every n-th frame (speed; frames 42 ms apart are nearly
+        identical). The final models are fitted on every training frame.
+    n_bootstrap : int
+        Bootstrap resamples of interactions for the 95% intervals.
+    """
+
+    seed: int = 0
+    clips: tuple[str, ...] | None = None
+    mapping: MappingConfig = field(default_factory=_default_mapping)
+    interactions: DutInteractionConfig = field(default_factory=DutInteractionConfig)
+    placements: tuple[Placement, ...] = field(default_factory=_default_placements)
+    tracked_margin_m: float = 1.0
+    imputation: ImputationConfig = field(
+        default_factory=lambda: ImputationConfig(n_actions=10, group_weighting="equal")
+    )
+    paper_threshold: float = 0.6
+    sigma_candidates: tuple[float, ...] = (0.0, 1.0, 2.0)
+    threshold_candidates: tuple[float, ...] = DEFAULT_THRESHOLDS
+    inner_folds: int = 4
+    tuning_stride: int = 3
+    n_bootstrap: int = 2000
+
+    def __post_init__(self) -> None:
+        if not self.placements:
+            raise PasmapError("need at least one ego placement")
+        if self.tracked_margin_m < 0:
+            raise PasmapError(f"tracked_margin_m must be >= 0, got {self.tracked_margin_m}")
+        if not 0 < self.paper_threshold < 1:
+            raise PasmapError(f"paper_threshold must lie in (0, 1), got {self.paper_threshold}")
+        if self.inner_folds < 2 or self.n_bootstrap < 10 or self.tuning_stride < 1:
+            raise PasmapError("inner_folds must be >= 2, n_bootstrap >= 10 and tuning_stride >= 1")
+        if not self.sigma_candidates or not self.threshold_candidates:
+            raise PasmapError("sigma and threshold candidates must not be empty")
+
+
+@dataclass(frozen=True)
+class PreparedInteraction:
+    """One interaction's scored steps, ready for fitting and scoring.
+
+    Attributes
+    ----------
+    episode : Episode
+    frames : EpisodeFrames
+    steps : ndarray of shape (n,), int
+        The scored (valid) steps: t = 0 .. T.
+    features : ndarray of shape (n, n_features)
+    truth, cell_states : ndarray of shape (n, rows, cols)
+    valid : ndarray of shape (n, rows, cols), bool
+        Scored cells: inside the tracked area and not covered by a vehicle.
+    """
+
+    episode: Episode
+    frames: EpisodeFrames
+    steps: NDArray[np.int64]
+    features: NDArray[np.float64]
+    truth: NDArray[np.bool_]
+    cell_states: NDArray[np.int8]
+    valid: NDArray[np.bool_]
+
+    def group(self, split: str) -> str:
+        """The interaction's clip or session."""
+        return self.episode.labels["clip" if split == "clip" else "session"]
+
+
+def tracked_mask(frames: EpisodeFrames, clip: DutClip, margin_m: float) -> NDArray[np.bool_]:
+    """Cells whose centre lies inside the clip's crop shrunk by ``margin_m``, shape (T, rows, cols)."""
+    x0, y0, x1, y1 = clip.crop_bounds_m(margin_m)
+    centres = frames.geometry.cell_centers_xy_m()
+    pose = frames.driver_pose
+    world = world_from_body_points(centres[None], pose[:, None, None, 0], pose[:, None, None, 1],
+                                   pose[:, None, None, 2])
+    return (world[..., 0] >= x0) & (world[..., 0] <= x1) & (world[..., 1] >= y0) & (world[..., 1] <= y1)
+
+
+def prepare(episodes: Sequence[Episode], clips: dict[str, DutClip], config: DutExperimentConfig,
+            progress: bool, desc: str) -> list[PreparedInteraction]:
+    """Map every episode and cut it to its scored steps and cells."""
+    prepared = []
+    for episode in tqdm(episodes, desc=desc, unit="interaction", disable=not progress, file=sys.stderr):
+        frames = map_episode(episode, config.mapping)
+        steps = np.flatnonzero(frames.valid_step)
+        if steps.size == 0:
+            continue
+        valid = tracked_mask(frames, clips[episode.labels["clip"]], config.tracked_margin_m) & ~frames.vehicle_cells
+        prepared.append(PreparedInteraction(
+            episode, frames, steps, frames.features[steps], frames.truth[steps], frames.cell_states[steps],
+            valid[steps],
+        ))  # fmt: skip
+    return prepared
+
+
+@dataclass
+class _FoldCache:
+    """Encoders shared by all placements (features do not depend on the ego)."""
+
+    outer: dict[tuple[int, ...], ActionletEncoder] = field(default_factory=dict)
+    inner: dict[tuple[int, ...], dict[tuple[int, ...], ActionletEncoder]] = field(default_factory=dict)
+    inner_prior: dict[tuple[int, ...], dict[tuple[int, ...], ActionletEncoder]] = field(default_factory=dict)
+
+
+def evaluate_split(
+    data: list[PreparedInteraction], split: str, config: DutExperimentConfig, cache: _FoldCache,
+    progress: bool, desc: str, keep_posteriors: bool = False,
+) -> tuple[dict[str, list[InteractionScores]], list[dict[str, Any]], dict[str, list[NDArray[np.float64]]]]:
+    """Leave one group (clip or session) out: fit on the others, score the held-out interactions.
+
+    Returns
+    -------
+    scores : dict of method -> list of InteractionScores (in ``data`` order)
+    folds : list of dict
+        Per fold: the held-out group and what the calibrated methods chose on training clips.
+    posteriors : dict of method -> list of ndarray
+        Per interaction, when ``keep_posteriors`` (for the figures); else empty.
+    """
+    ism = config.mapping.inverse_sensor_model
+    groups = [d.group(split) for d in data]
+    scores: dict[str, list[InteractionScores | None]] = {m: [None] * len(data) for m in METHODS}
+    posteriors: dict[str, list[Any]] = {m: [None] * len(data) for m in METHODS} if keep_posteriors else {}
+    folds = []
+    base = replace(config.imputation, random_state=config.seed)
+    paper = replace(base, **PAPER_OPTIONS)
+    hidden_only = replace(base, fuse_cells="hidden", hidden_prior="unknown")
+    calibrated = replace(base, **CALIBRATED_OPTIONS)
+    prior_only = replace(calibrated, n_actions=1)
+    for held_out in tqdm(sorted(set(groups)), desc=desc, unit="fold", disable=not progress, file=sys.stderr):
+        train = tuple(i for i, g in enumerate(groups) if g != held_out)
+        test = [i for i, g in enumerate(groups) if g == held_out]
+        if not train:
+            raise PasmapError(f"split by {split}: only one group ({held_out}); need at least two to train and test")
+        x = np.concatenate([data[i].features for i in train])
+        y = np.concatenate([data[i].truth for i in train])
+        m = np.concatenate([data[i].valid for i in train])
+        if x.shape[0] < base.n_actions:
+            raise PasmapError(f"fold without {held_out}: {x.shape[0]} training maps, fewer than k = {base.n_actions}")
+        encoder = cache.outer.get(train)
+        if encoder is None:
+            encoder = ActionletEncoder(base.n_actions, base.group_weighting, random_state=base.random_state).fit(x)
+            cache.outer[train] = encoder
+        inner_cache = cache.inner.setdefault(train, {})
+        every = slice(None, None, config.tuning_stride)  # neighbouring frames are near-duplicates
+        train_args = ([data[i].features[every] for i in train], [data[i].truth[every] for i in train],
+                      [data[i].cell_states[every] for i in train], [data[i].valid[every] for i in train],
+                      [groups[i] for i in train])
+        tuned = tune_by_grouped_cv(*train_args, calibrated, ism, config.sigma_candidates,
+                                   config.threshold_candidates, config.inner_folds, inner_cache)
+        tuned_prior = tune_by_grouped_cv(*train_args, prior_only, ism, (0.0,), config.threshold_candidates,
+                                         config.inner_folds, cache.inner_prior.setdefault(train, {}))
+        models = {
+            "people_as_sensors": (PeopleAsSensors(paper).fit(x, y, m, encoder), config.paper_threshold),
+            "people_as_sensors_calibrated": (
+                PeopleAsSensors(replace(calibrated, spatial_sigma_cells=tuned.spatial_sigma_cells)).fit(x, y, m, encoder),
+                tuned.threshold,
+            ),
+            "people_as_sensors_hidden_only": (PeopleAsSensors(hidden_only).fit(x, y, m, encoder),
+                                             config.paper_threshold),
+            "calibrated_prior_only": (PeopleAsSensors(prior_only).fit(x, y, m), tuned_prior.threshold),
+        }
+        folds.append({
+            "held_out": held_out, "n_train_interactions": len(train), "n_train_maps": int(x.shape[0]),
+            "calibrated_sigma_cells": tuned.spatial_sigma_cells, "calibrated_threshold": tuned.threshold,
+            "prior_only_threshold": tuned_prior.threshold, "inner_folds": tuned.n_folds,
+        })  # fmt: skip
+        for i in test:
+            d = data[i]
+            probabilities = {"standard_grid": (ism.probabilities[d.cell_states.astype(np.int64)], config.paper_threshold)}
+            for name, (model, threshold) in models.items():
+                probabilities[name] = (model.posterior(d.features, d.cell_states, ism), threshold)
+            for name, (prob, threshold) in probabilities.items():
+                scores[name][i] = score_interaction(prob, d.truth, d.cell_states, d.valid, threshold)
+                if keep_posteriors:
+                    posteriors[name][i] = prob
+    return scores, folds, posteriors  # type: ignore[return-value]
+
+
+def _hidden_share(data: list[PreparedInteraction]) -> dict[str, float]:
+    occupied = hidden = 0
+    for d in data:
+        occ = d.truth & d.valid
+        occupied += int(occ.sum())
+        hidden += int((occ & (d.cell_states == CellState.UNKNOWN)).sum())
+    return {"occupied_cells": occupied, "hidden_share_of_occupied": hidden / occupied if occupied else float("nan")}
+
+
+def run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: bool = True) -> dict[str, Any]:
+    """Run the whole study and write ``dut_table.json``, ``dut_table.md``, ``config.json`` and figures.
+
+    BLAS/OpenMP pools are limited to one thread: the fits are small, and on a shared 2-core
+    machine oversubscribed k-means threads were 10-40x slower than one thread.
+    """
+    with threadpool_limits(limits=1):
+        return _run(config, dut_path, out_dir, progress)
+
+
+def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: bool) -> dict[str, Any]:
+    out = ensure_out_dir(out_dir)
+    started = time.perf_counter()
+    clips = load_dut(dut_path, clips=config.clips, scene="intersection")
+    by_name = {c.name: c for c in clips}
+    estimate = infer_dut_crosswalk(clips)
+    cache = _FoldCache()
+    main, *others = config.placements
+    per_placement: dict[str, Any] = {}
+    main_data: list[PreparedInteraction] = []
+    main_posteriors: dict[str, list[NDArray[np.float64]]] = {}
+    table: dict[str, Any] = {}
+    for placement in config.placements:
+        inter = replace(config.interactions, ego_behind_m=placement.behind_m, ego_left_m=placement.left_m)
+        episodes = interactions_from_dut(clips, estimate.crosswalk, inter)
+        if len(episodes) < 2:
+            raise PasmapError(f"{dut_path}: found {len(episodes)} observed-driver interaction(s); need at least 2")
+        data = prepare(episodes, by_name, config, progress, f"mapping ({placement.name})")
+        is_main = placement is main
+        scores, folds, posteriors = evaluate_split(data, "clip", config, cache, progress,
+                                                   f"leave one clip out ({placement.name})", keep_posteriors=is_main)
+        summary = bootstrap_summary(scores, config.n_bootstrap, config.seed, REFERENCES)
+        per_placement[placement.name] = {
+            "behind_m": placement.behind_m, "left_m": placement.left_m, "methods": summary,
+            **_hidden_share(data),
+        }
+        if is_main:
+            main_data, main_posteriors = data, posteriors
+            session_scores, session_folds, _ = evaluate_split(data, "session", config, cache, progress,
+                                                              f"leave one session out ({placement.name})")
+            table = {
+                "methods": {name: summary[name] for name in METHODS[:3]},
+                "ablations": {name: summary[name] for name in METHODS[3:]},
+                "split": "leave_one_clip_out",
+                "folds": folds,
+                "session_split": {
+                    "split": "leave_one_session_out",
+                    "methods": bootstrap_summary(session_scores, config.n_bootstrap, config.seed, REFERENCES),
+                    "folds": session_folds,
+                    "sessions": sorted({d.group("session") for d in data}),
+                },
+                "main_placement": placement.name,
+                "n_interactions": len(data),
+                "n_frames": int(sum(d.steps.size for d in data)),
+                "n_clips": len({d.group("clip") for d in data}),
+                "interactions": [_interaction_row(d) for d in data],
+                "crosswalk": _crosswalk_dict(estimate),
+                **_hidden_share(data),
+            }
+    table["placements"] = per_placement
+    table["seed"] = config.seed
+    table["n_bootstrap"] = config.n_bootstrap
+    from pasmap.experiments import dut_plots
+
+    dut_plots.write_figures(out, dut_path, clips, estimate, main_data, main_posteriors, config)
+    write_json(out / "dut_table.json", table)
+    (out / "dut_table.md").write_text(dut_markdown(table), encoding="utf-8")
+    write_json(out / "config.json", {"experiment": "dut", "dut": str(dut_path), **_config_dict(config)})
+    table["_run_time_s"] = round(time.perf_counter() - started, 1)  # not written: files stay reproducible
+    return table
+
+
+def _interaction_row(d: PreparedInteraction) -> dict[str, Any]:
+    e = d.episode
+    return {
+        "episode_id": e.episode_id, "clip": e.labels["clip"], "session": e.labels["session"],
+        "n_frames": int(d.steps.size), "duration_s": float(e.time_s[d.steps[-1]] - e.time_s[d.steps[0]]),
+        "n_pedestrians": len(e.pedestrians), "occupied_cells": int((d.truth & d.valid).sum()),
+    }  # fmt: skip
+
+
+def _crosswalk_dict(estimate: CrosswalkEstimate) -> dict[str, Any]:
+    cw = estimate.crosswalk
+    return {
+        "center_xy_m": list(cw.center_xy_m), "line_heading_deg": float(np.degrees(cw.line_heading_rad)),
+        "width_m": cw.width_m, "road_heading_deg": float(np.degrees(estimate.road_heading_rad)),
+        "walk_heading_deg": float(np.degrees(estimate.walk_heading_rad)),
+        "road_extent_m": list(estimate.road_extent_m), "n_crossings": int(estimate.crossing_along_m.size),
+        "n_crossings_in_band": int(estimate.in_band.sum()),
+    }  # fmt: skip
+
+
+def _config_dict(config: DutExperimentConfig) -> dict[str, Any]:
+    payload = asdict(config)
+    payload["methods"] = {
+        "standard_grid": {"threshold": config.paper_threshold},
+        "people_as_sensors": {**PAPER_OPTIONS, "threshold": config.paper_threshold},
+        "people_as_sensors_calibrated": {**CALIBRATED_OPTIONS, "spatial_sigma_cells": "chosen on training clips",
+                                         "threshold": "chosen on training clips"},
+        "people_as_sensors_hidden_only": {"fuse_cells": "hidden", "hidden_prior": "unknown",
+                                          "threshold": config.paper_threshold},
+        "calibrated_prior_only": {**CALIBRATED_OPTIONS, "n_actions": 1, "threshold": "chosen on training clips"},
+    }
+    return payload
+
+
+LABELS = {
+    "standard_grid": "Standard grid",
+    "people_as_sensors": "People as sensors (paper recipe)",
+    "people_as_sensors_calibrated": "People as sensors, calibrated",
+    "people_as_sensors_hidden_only": "Paper recipe, hidden cells only (ablation)",
+    "calibrated_prior_only": "Calibrated prior, no driver (ablation)",
+}
+
+
+def _ci(value: float, ci: Sequence[float], digits: int = 2) -> str:
+    return f"{value:.{digits}f} [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+
+
+def _method_rows(methods: dict[str, Any]) -> list[list[str]]:
+    rows = []
+    for name, m in methods.items():
+        rows.append([
+            LABELS.get(name, name), *[_ci(m["psi"][k], m["psi_ci95"][k]) for k in ("avg", "t0", "t_half", "t_end")],
+            _ci(m["auroc_hidden"], m["auroc_hidden_ci95"], 3), _ci(m["brier_hidden"], m["brier_hidden_ci95"], 3),
+        ])  # fmt: skip
+    return rows
+
+
+def dut_markdown(table: dict[str, Any]) -> str:
+    """The DUT tables: main placement (clip and session splits) and the per-placement study."""
+    header = ["Method", "psi avg", "psi t = 0", "psi t = T/2", "psi t = T", "AUROC hidden", "Brier hidden"]
+    methods = {**table["methods"], **table["ablations"]}
+    text = "# Case 1 on real drivers: DUT crosswalk\n\n"
+    text += (f"{table['n_interactions']} observed-driver interactions in {table['n_clips']} clips, "
+             f"{table['n_frames']} scored frames; ego {table['main_placement']}; "
+             f"95% bootstrap intervals over interactions ({table['n_bootstrap']} resamples). "
+             "psi: lower is better; AUROC: higher is better; Brier: lower is better.\n\n")
+    text += "## Leave one clip out\n\n" + markdown_table(header, _method_rows(methods))
+    text += "\n## Leave one session out\n\n" + markdown_table(header, _method_rows(table["session_split"]["methods"]))
+    text += "\n## Paired differences (leave one clip out; same bootstrap resamples)\n\n"
+    rows = []
+    for reference in REFERENCES:
+        for name, m in methods.items():
+            key = f"delta_vs_{reference}"
+            if key not in m or (reference != "standard_grid" and name != "people_as_sensors_calibrated"):
+                continue
+            d = m[key]
+            rows.append([f"{LABELS.get(name, name)} minus {LABELS[reference].lower()}",
+                         _ci(d["avg"]["value"], d["avg"]["ci95"]),
+                         _ci(d["auroc_hidden"]["value"], d["auroc_hidden"]["ci95"], 3),
+                         _ci(d["brier_hidden"]["value"], d["brier_hidden"]["ci95"], 3)])
+    text += markdown_table(["Difference", "psi avg", "AUROC hidden", "Brier hidden"], rows)
+    text += "\n## Per ego placement (leave one clip out)\n\n"
+    rows = []
+    for pname, p in table["placements"].items():
+        for name, m in p["methods"].items():
+            rows.append([pname, f"{p['hidden_share_of_occupied']:.2f}", LABELS.get(name, name),
+                         _ci(m["psi"]["avg"], m["psi_ci95"]["avg"]), _ci(m["auroc_hidden"], m["auroc_hidden_ci95"], 3),
+                         _ci(m["brier_hidden"], m["brier_hidden_ci95"], 3)])
+    text += markdown_table(["Ego", "hidden share of occupied cells", "Method", "psi avg", "AUROC hidden",
+                            "Brier hidden"], rows)
+    chosen = table["folds"]
+    sigmas = sorted({f["calibrated_sigma_cells"] for f in chosen})
+    thresholds = [f["calibrated_threshold"] for f in chosen]
+    text += (f"\nCalibrated options chosen on the training clips of each fold: strength sharing sigma in "
+             f"{sigmas} cells, threshold {min(thresholds):.2f}-{max(thresholds):.2f} "
+             f"(median {float(np.median(thresholds)):.2f}).\n")
+    cw = table["crosswalk"]
+    text += (f"Crossing band inferred from {cw['n_crossings']} pedestrian crossings: centre "
+             f"({cw['center_xy_m'][0]:.1f}, {cw['center_xy_m'][1]:.1f}) m, width {cw['width_m']:.1f} m, "
+             f"centre line at {cw['line_heading_deg']:.1f} deg (perpendicular to the road), pedestrians "
+             f"walking at {cw['walk_heading_deg']:.1f} deg on average.\n")
+    return text
+
+
+# --- command line -----------------------------------------------------------------------------
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"seed must be non-negative, got {value}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 10:
+        raise argparse.ArgumentTypeError(f"must be at least 10, got {value}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pasmap reproduce dut``."""
+    parser.add_argument("--dut", type=Path, required=True, help="DUT.zip or its extracted folder")
+    parser.add_argument("--out", type=Path, default=Path("results/dut"), help="output folder (default results/dut)")
+    parser.add_argument("--seed", type=_seed, default=0, help="random seed for k-means and the bootstrap (default 0)")
+    parser.add_argument("--clips", default=None,
+                        help="comma-separated crosswalk clips to use (default: every intersection_* clip)")
+    parser.add_argument("--bootstrap", type=_count, default=2000, help="bootstrap resamples (default 2000)")
+    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Entry point of ``pasmap reproduce dut``."""
+    clips = tuple(c.strip() for c in args.clips.split(",") if c.strip()) if args.clips else None
+    config = DutExperimentConfig(seed=args.seed, clips=clips, n_bootstrap=args.bootstrap)
+    table = run(config, args.dut, args.out, progress=not args.no_progress)
+    print(dut_markdown(table))
+    print(f"results written to {args.out}/ in {table['_run_time_s']:.1f} s", file=sys.stderr)
+    return 0
