@@ -8,6 +8,7 @@ people-as-sensors model on the training trials and score both maps on the test t
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import sys
 import time
@@ -204,7 +205,11 @@ def _parallel_map(func: Any, items: list[Episode], config: OccupancyExperimentCo
             results.append(func(item))
             bar.update(1)
     else:
-        with ProcessPoolExecutor(max_workers=config.workers, initializer=_init_worker, initargs=init_args) as pool:
+        # "spawn", not fork: forking after k-means has started OpenMP/BLAS threads can deadlock.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            max_workers=config.workers, mp_context=context, initializer=_init_worker, initargs=init_args
+        ) as pool:
             for result in pool.map(func, items, chunksize=4):
                 results.append(result)
                 bar.update(1)

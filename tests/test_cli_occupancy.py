@@ -1,0 +1,60 @@
+"""Smoke test of ``pasmap reproduce occupancy --quick``: files, schema, determinism, bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from pasmap.cli import main
+
+KEYS = {"avg", "t0", "t_half", "t_end"}
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("occupancy")
+    assert main(["reproduce", "occupancy", "--quick", "--out", str(out), "--no-progress", "--workers", "2"]) == 0
+    return out
+
+
+def test_files_and_schema(quick_run):
+    for name in ("table1.json", "table1.md", "config.json", "fig4_driver_model.png", "fig5_examples.png",
+                 "fig6_similarity_over_time.png"):
+        assert (quick_run / name).is_file(), name
+        assert (quick_run / name).stat().st_size > 0
+    table = json.loads((quick_run / "table1.json").read_text())
+    assert set(table["methods"]) >= {"standard_grid", "people_as_sensors"}
+    for method in table["methods"].values():
+        assert set(method) == KEYS
+        assert all(isinstance(v, float) and v >= 0 for v in method.values())
+    for key in ("n_train_trials", "n_test_trials", "n_test_maps", "k", "seed"):
+        assert isinstance(table[key], int)
+    assert table["n_train_trials"] + table["n_validation_trials"] + table["n_test_trials"] == 60
+    assert table["seed"] == 0
+    config = json.loads((quick_run / "config.json").read_text())
+    assert config["n_trials"] == 60 and config["threshold"] == 0.6
+    md = (quick_run / "table1.md").read_text()
+    assert "| Standard grid, paper | 1.085 | 1.863 | 1.071 | 0.377 |" in md
+
+
+def test_same_seed_same_numbers(quick_run, tmp_path):
+    # A different worker count must not change a digit.
+    assert main(["reproduce", "occupancy", "--quick", "--out", str(tmp_path), "--no-progress", "--workers", "1"]) == 0
+    for name in ("table1.json", "table1.md", "config.json"):
+        first = (quick_run / name).read_text()
+        second = (tmp_path / name).read_text()
+        if name == "config.json":
+            first, second = (json.loads(t) for t in (first, second))
+            first.pop("workers"), second.pop("workers")
+        assert first == second, name
+
+
+def test_bad_arguments(capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        main(["reproduce", "occupancy", "--trials", "-5", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+    assert "positive integer" in capsys.readouterr().err
+    assert main(["reproduce", "occupancy", "--trials", "5", "--out", str(tmp_path), "--no-progress"]) == 2
+    assert "at least 10" in capsys.readouterr().err
