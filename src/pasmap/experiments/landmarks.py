@@ -387,6 +387,21 @@ def _oracle(test: LandmarkSamples, config: LandmarkConfig) -> _Scores:
     )
 
 
+def _point_mass_range(test: LandmarkSamples) -> dict:
+    """Per action, the scores of a posterior that puts all its mass on one cell: the least and the
+    most populated cell (soft ground truth). Any posterior's mean score lies between the two."""
+    out = {}
+    for code, name in enumerate(ACTIONS):
+        m = test.action == code
+        share = (
+            test.soft_truth[m].mean(axis=0)
+            if m.any()
+            else np.full(test.soft_truth.shape[1], np.nan)
+        )
+        out[name] = {"min_cell": float(share.min()), "max_cell": float(share.max())}
+    return out
+
+
 def _summary(scores: _Scores, *, hard: bool) -> dict:
     ours = scores.hard if hard else scores.soft
     prior = scores.hard_prior if hard else scores.soft_prior
@@ -566,6 +581,7 @@ def _tables(
         entry = {"seed": result.seed}
         for key, scores in result.scores.items():
             entry[key] = {"soft": _summary(scores, hard=False), "hard": _summary(scores, hard=True)}
+        entry["point_mass_range"] = _point_mass_range(result.test)
         entry["extended_model"] = asdict(result.extended_spec)
         entry["cv_table"] = result.cv_table
         entry.update(
@@ -587,6 +603,13 @@ def _tables(
             "selected_models": [s["extended_model"] for s in per_split],
         },
         "oracle_uniform_prior": {**mean("oracle", "soft"), "hard": mean("oracle", "hard")},
+        "point_mass_range": {
+            name: {
+                key: float(np.mean([s["point_mass_range"][name][key] for s in per_split]))
+                for key in ("min_cell", "max_cell")
+            }
+            for name in ACTIONS
+        },
         "paper": {
             name: dict(
                 zip(("uniform_prior", "people_as_sensors", "improvement_ratio"), v, strict=True)
@@ -668,6 +691,20 @@ def _markdown(table: dict) -> str:
             f"{_fmt(table['hard']['actions'][name]['improvement_ratio'])} | "
             f"{_fmt(ext['hard']['actions'][name]['improvement_ratio'])} | "
             f"{_fmt(orc['hard']['actions'][name]['improvement_ratio'])} |"
+        )
+    lines += [
+        "",
+        "Range of any posterior's score: all mass on the least / the most populated cell (soft):",
+        "",
+        "| Action | Paper ours | Least cell | Most cell |",
+        "|---|---|---|---|",
+    ]
+    for name in ACTIONS:
+        rng = table["point_mass_range"][name]
+        lines.append(
+            f"| {name.replace('_', ' ').capitalize()} | "
+            f"{_fmt(table['paper'][name]['people_as_sensors'])} | {_fmt(rng['min_cell'])} | "
+            f"{_fmt(rng['max_cell'])} |"
         )
     models = ", ".join(
         f"degree {m['degree']}, C={m['C']:g}, context {m['context']}"
