@@ -495,13 +495,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clips", default=None,
                         help="comma-separated crosswalk clips to use (default: every intersection_* clip)")
     parser.add_argument("--bootstrap", type=_count, default=2000, help="bootstrap resamples (default 2000)")
+    names = ",".join(p.name for p in _default_placements())
+    parser.add_argument("--placements", default=None,
+                        help=f"comma-separated ego placements, the first is the main one (default: {names})")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce dut``."""
     clips = tuple(c.strip() for c in args.clips.split(",") if c.strip()) if args.clips else None
-    config = DutExperimentConfig(seed=args.seed, clips=clips, n_bootstrap=args.bootstrap)
+    placements = _default_placements()
+    if args.placements:
+        known = {p.name: p for p in placements}
+        wanted = [name.strip() for name in args.placements.split(",") if name.strip()]
+        unknown = [name for name in wanted if name not in known]
+        if unknown or not wanted:
+            raise PasmapError(f"unknown ego placement(s) {', '.join(unknown) or '(none)'}; choose from {', '.join(known)}")
+        placements = tuple(known[name] for name in wanted)
+    config = DutExperimentConfig(seed=args.seed, clips=clips, n_bootstrap=args.bootstrap, placements=placements)
     table = run(config, args.dut, args.out, progress=not args.no_progress)
     print(dut_markdown(table))
     print(f"results written to {args.out}/ in {table['_run_time_s']:.1f} s", file=sys.stderr)
