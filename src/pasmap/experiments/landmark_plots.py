@@ -124,7 +124,7 @@ def draw_all(result: _SplitResult, config: LandmarkConfig, out_dir: Path) -> lis
         vmax=vmax,
         title="people as sensors: linear logit (paper)",
     )
-    draw_posterior(
+    mesh = draw_posterior(
         axes[2],
         extended,
         config,
@@ -132,7 +132,10 @@ def draw_all(result: _SplitResult, config: LandmarkConfig, out_dir: Path) -> lis
         vmax=vmax,
         title="extended logit (CV-selected)",
     )
-    fig.suptitle("Posterior over the occluded cells, camera car stopped (Fig. 8)")
+    fig.colorbar(mesh, ax=list(axes), shrink=0.8, label="p(cell | stopped)")
+    fig.suptitle(
+        "Posterior over the occluded cells, camera car stopped (Fig. 8); red: a typical pedestrian"
+    )
     first = out_dir / "fig8_landmark_posterior.png"
     fig.savefig(first, dpi=120, metadata=_PNG)
     plt.close(fig)
