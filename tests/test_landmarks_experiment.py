@@ -33,7 +33,7 @@ def _box(frame: int, u: float, h: float, occluded: int, tid: str) -> str:
     )
 
 
-def make_tree(root: Path, n_videos: int, seed: int, n_frames: int = 24) -> Path:
+def make_tree(root: Path, n_videos: int, seed: int, n_frames: int = 24, first: int = 1) -> Path:
     """Synthetic clips where a stopped car means a near pedestrian, moving fast a far one.
 
     Box height h gives Z = 900 * 1.7 / h; near: h = 200 px (7.65 m), far: h = 60 px (25.5 m).
@@ -42,7 +42,7 @@ def make_tree(root: Path, n_videos: int, seed: int, n_frames: int = 24) -> Path:
     for sub in ("annotations", "annotations_vehicle", "annotations_traffic"):
         (root / sub).mkdir(parents=True, exist_ok=True)
     for v in range(n_videos):
-        vid = f"video_{v + 1:04d}"
+        vid = f"video_{v + first:04d}"
         actions = [ACTIONS[(v + f // 6) % 5] for f in range(n_frames)]
         boxes = []
         for f, action in enumerate(actions):
@@ -123,7 +123,7 @@ def test_runner_writes_the_table_and_learns_the_signal(tmp_path: Path) -> None:
 
 def test_same_seed_same_files_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     data_dir = make_tree(tmp_path / "data", 6, seed=2)
-    test_dir = make_tree(tmp_path / "test", 3, seed=3)
+    test_dir = make_tree(tmp_path / "test", 3, seed=3, first=101)
     outs = []
     for k in range(2):
         out = tmp_path / f"out{k}"
@@ -178,3 +178,9 @@ def test_real_sample_count_is_near_the_paper(jaad_zip: Path, tmp_path: Path) -> 
     assert 40_000 < len(samples) < 45_000
     prior = samples.soft_truth.sum(axis=1) / 15
     assert prior.mean() == pytest.approx(0.064, abs=0.001)  # the paper's uniform-prior column
+
+
+def test_overlapping_train_and_test_videos_are_refused(tmp_path: Path) -> None:
+    data = load_jaad(make_tree(tmp_path / "data", 3, seed=5))
+    with pytest.raises(PasmapError, match="also training videos"):
+        run_landmarks(data, LandmarkConfig(**SMALL), tmp_path / "out", data, progress=False)

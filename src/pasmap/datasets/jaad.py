@@ -94,6 +94,9 @@ _LIGHT_CODES = {b"n/a": 0, b"red": 1, b"green": 2}
 class JaadBoxes:
     """Every bounding box of one video, as parallel arrays (one row per box).
 
+    Boxes that CVAT marks ``outside="1"`` (the object has left the view) are not included; JAAD 2.0
+    has none.
+
     Attributes
     ----------
     frame : ndarray of int32, shape (n,)

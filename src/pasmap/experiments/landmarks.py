@@ -543,6 +543,12 @@ def _run_landmarks(
     results: list[_SplitResult] = []
     counts = []
     if test_data is not None:
+        shared = sorted(set(train_data.video_ids) & set(test_data.video_ids))
+        if shared:
+            raise PasmapError(
+                f"{test_data.source}: {len(shared)} test videos are also training videos "
+                f"({', '.join(shared[:3])}{' ...' if len(shared) > 3 else ''}); scores would be in-sample"
+            )
         test = extract_samples(test_data, config)
         runs = [(samples, test, len(train_data), len(test_data), config.seed)]
     else:
