@@ -96,7 +96,8 @@ class ActionletEncoder:
     group_weighting : {"none", "equal"}, default "none"
         "none" standardises each feature (the paper's recipe as far as it is stated); "equal" also
         scales the groups (distance, speeds, accelerations) so each contributes equally to
-        squared distances, i.e. the single distance feature is weighted by sqrt(n_samples).
+        squared distances, i.e. the single distance feature is weighted by sqrt(n_samples)
+        (applies to the full layout of 1 + 2 n features; other layouts are left unweighted).
     n_init : int, default 4
         k-means restarts.
     random_state : int, default 0
@@ -117,7 +118,8 @@ class ActionletEncoder:
 
     def _weights(self, n_features: int) -> NDArray[np.float64]:
         weights = np.ones(n_features)
-        if self.group_weighting == "equal":
+        # Only the full layout [distance, n speeds, n accelerations] has an unequal group.
+        if self.group_weighting == "equal" and n_features >= 3 and n_features % 2 == 1:
             weights[0] = np.sqrt((n_features - 1) / 2.0)
         return weights
 

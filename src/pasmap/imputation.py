@@ -20,9 +20,10 @@ from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.metrics import image_similarity_batch
 from pasmap.sensor_models.empirical import EmpiricalCellModel
 
-__all__ = ["ImputationConfig", "PeopleAsSensors", "TuningResult", "tune_by_grouped_cv"]
+__all__ = ["ImputationConfig", "PeopleAsSensors", "TuningResult", "select_features", "tune_by_grouped_cv"]
 
 FUSE_CELLS = ("all", "hidden")
+FEATURE_SETS = ("all", "distance_only", "motion_only")
 HIDDEN_PRIORS = ("unknown", "base_rate")
 
 
@@ -48,6 +49,10 @@ class ImputationConfig:
         Strength sharing between neighbouring cells in the sensor model (Gaussian pooling of the
         counts, in cells; 0 = independent cells, the paper). See
         :class:`pasmap.sensor_models.EmpiricalCellModel`; :func:`tune_by_grouped_cv` can choose it.
+    feature_set : {"all", "distance_only", "motion_only"}
+        Which window features define the actionlets: all 21 (the paper), only the distance to the
+        crosswalk (an ablation: where the car is, not how it moves), or only speeds and
+        accelerations.
     random_state : int
         Seed for k-means.
     """
@@ -58,6 +63,7 @@ class ImputationConfig:
     fuse_cells: str = "all"
     hidden_prior: str = "unknown"
     spatial_sigma_cells: float = 0.0
+    feature_set: str = "all"
     random_state: int = 0
 
     def __post_init__(self) -> None:
@@ -69,8 +75,22 @@ class ImputationConfig:
             raise ValueError(f"fuse_cells must be one of {FUSE_CELLS}, got {self.fuse_cells!r}")
         if self.hidden_prior not in HIDDEN_PRIORS:
             raise ValueError(f"hidden_prior must be one of {HIDDEN_PRIORS}, got {self.hidden_prior!r}")
+        if self.feature_set not in FEATURE_SETS:
+            raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {self.feature_set!r}")
         if not self.spatial_sigma_cells >= 0:
             raise ValueError(f"spatial_sigma_cells must be >= 0, got {self.spatial_sigma_cells}")
+
+
+def select_features(features: ArrayLike, feature_set: str) -> NDArray[np.float64]:
+    """Columns of window features (distance, n speeds, n accelerations) used by ``feature_set``."""
+    x = np.asarray(features, dtype=float)
+    if feature_set == "all":
+        return x
+    if feature_set == "distance_only":
+        return x[:, :1]
+    if feature_set == "motion_only":
+        return x[:, 1:]
+    raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {feature_set!r}")
 
 
 class PeopleAsSensors:
@@ -109,8 +129,9 @@ class PeopleAsSensors:
             Cells that carry ground truth (real data: inside the tracked area); others are not
             counted by the sensor model nor the base rate. All cells if None.
         encoder : ActionletEncoder, optional
-            An encoder already fitted on these ``features`` (reused to save k-means time when
-            several estimators share one training set); fitted here if None.
+            An encoder already fitted on these ``features`` (restricted to ``feature_set``; reused
+            to save k-means time when several estimators share one training set); fitted here if
+            None.
 
         Returns
         -------
@@ -123,11 +144,11 @@ class PeopleAsSensors:
         if encoder is None:
             encoder = ActionletEncoder(
                 n_actions=cfg.n_actions, group_weighting=cfg.group_weighting, random_state=cfg.random_state
-            ).fit(features)
+            ).fit(select_features(features, cfg.feature_set))
         elif encoder.n_actions != cfg.n_actions:
             raise ValueError(f"encoder has {encoder.n_actions} actionlets, config asks for {cfg.n_actions}")
         self.encoder_ = encoder
-        actions = self.encoder_.predict(features)
+        actions = self.actions(features)
         self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
         mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
         self.sensor_model_ = EmpiricalCellModel(
@@ -137,7 +158,7 @@ class PeopleAsSensors:
 
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
         """Actionlet of each feature vector, shape (N,)."""
-        return self.encoder_.predict(features)
+        return self.encoder_.predict(select_features(features, self.config.feature_set))
 
     def prior_log_odds(self, cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
         """Log-odds before fusion: the standard grid, with hidden cells set by ``hidden_prior``."""

@@ -44,6 +44,12 @@ VARIANTS: dict[str, dict[str, str]] = {
     "people_as_sensors": {"fuse_cells": "all", "hidden_prior": "unknown"},
     "people_as_sensors_hidden_only": {"fuse_cells": "hidden", "hidden_prior": "unknown"},
     "people_as_sensors_calibrated": {"fuse_cells": "hidden", "hidden_prior": "base_rate"},
+    # Ablations: actionlets from the distance to the crosswalk alone (where the car is, not how
+    # it moves). What these reach is map knowledge; what the full model adds is the driver.
+    "people_as_sensors_distance_only": {"fuse_cells": "all", "hidden_prior": "unknown", "feature_set": "distance_only"},
+    "people_as_sensors_calibrated_distance_only": {
+        "fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": "distance_only",
+    },
 }
 
 
@@ -152,8 +158,14 @@ class _EpisodeResult:
     hidden_positive: dict[str, NDArray[np.int64]]
     hidden_negative: dict[str, NDArray[np.int64]]
     hidden_brier_sum: dict[str, float]
+    pedestrian_positive: dict[str, NDArray[np.int64]]
+    pedestrian_negative: dict[str, NDArray[np.int64]]
+    pedestrian_brier_sum: dict[str, float]
+    detection_positive: dict[str, NDArray[np.int64]]
+    detection_negative: dict[str, NDArray[np.int64]]
     n_hidden: int
     n_hidden_occupied: int
+    n_hidden_dynamic: int
 
 
 def _score_episode(episode: Episode) -> _EpisodeResult:
@@ -172,15 +184,30 @@ def score_frames(
     truth = frames.truth[steps]
     states = frames.cell_states[steps]
     hidden = states == CellState.UNKNOWN
+    # Hidden cells off the static map: only a pedestrian can occupy them.
+    dynamic = hidden & ~frames.vehicle_cells[steps]
     probabilities = {"standard_grid": frames.standard_grid(mapping.inverse_sensor_model)[steps]}
     for name, model in models.items():
         probabilities[name] = model.posterior(frames.features[steps], states, mapping.inverse_sensor_model)
     psi, positive, negative, brier = {}, {}, {}, {}
+    ped_positive, ped_negative, ped_brier = {}, {}, {}
+    det_positive, det_negative = {}, {}
+    # Frame-level detection: is a pedestrian hidden anywhere off the static map? Scored by the
+    # largest occupancy probability among those cells; a model that only knows where the car is
+    # gives the same score with and without a pedestrian.
+    has_dynamic = dynamic.any(axis=(1, 2))
+    detected = (truth & dynamic).any(axis=(1, 2))[has_dynamic]
     for name, prob in probabilities.items():
+        detector = HistogramAuroc()
+        detector.update(np.where(dynamic, prob, 0.0).max(axis=(1, 2))[has_dynamic], detected)
+        det_positive[name], det_negative[name] = detector.positive, detector.negative
         psi[name] = image_similarity_batch(prob >= threshold, truth)
         auroc = HistogramAuroc()
         auroc.update(prob[hidden], truth[hidden])
         positive[name], negative[name], brier[name] = auroc.positive, auroc.negative, auroc.brier_sum
+        auroc = HistogramAuroc()
+        auroc.update(prob[dynamic], truth[dynamic])
+        ped_positive[name], ped_negative[name], ped_brier[name] = auroc.positive, auroc.negative, auroc.brier_sum
     span = max(int(steps[-1] - steps[0]), 1)
     return _EpisodeResult(
         episode_id=frames.episode_id,
@@ -189,8 +216,14 @@ def score_frames(
         hidden_positive=positive,
         hidden_negative=negative,
         hidden_brier_sum=brier,
+        pedestrian_positive=ped_positive,
+        pedestrian_negative=ped_negative,
+        pedestrian_brier_sum=ped_brier,
+        detection_positive=det_positive,
+        detection_negative=det_negative,
         n_hidden=int(hidden.sum()),
         n_hidden_occupied=int((hidden & truth).sum()),
+        n_hidden_dynamic=int(dynamic.sum()),
     )
 
 
@@ -241,7 +274,10 @@ def search_k(
     validation: list[EpisodeFrames],
     progress: bool,
 ) -> tuple[int, list[dict[str, float]]]:
-    """Grid search of k: mean validation psi of the paper's recipe for each candidate."""
+    """Grid search of k: mean validation psi of the paper's recipe for each candidate.
+
+    The calibrated variant's validation psi is recorded beside it (not used to choose).
+    """
     features, truth = _stack_training(train)
     val_features, val_truth = _stack_training(validation, config.validation_stride)
     val_states = np.concatenate(
@@ -253,7 +289,11 @@ def search_k(
         model = _fit(config, k, features, truth)
         prob = model.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         psi = image_similarity_batch(prob >= config.threshold, val_truth)
-        rows.append({"k": int(k), "validation_psi": float(psi.mean())})
+        row = {"k": int(k), "validation_psi": float(psi.mean())}
+        calibrated = _fit(config, k, features, truth, VARIANTS["people_as_sensors_calibrated"])
+        prob = calibrated.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
+        row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
+        rows.append(row)
     best = min(rows, key=lambda r: (r["validation_psi"], r["k"]))
     return int(best["k"]), rows
 
@@ -334,12 +374,26 @@ def _table(
         trials = [TrialScores(r.episode_id, r.psi[name], r.tau) for r in results]
         methods[name] = summarise_psi(trials)
         auroc = HistogramAuroc()
+        ped = HistogramAuroc()
+        detection = HistogramAuroc()
         for r in results:
+            detection.positive += r.detection_positive[name]
+            detection.negative += r.detection_negative[name]
             auroc.positive += r.hidden_positive[name]
             auroc.negative += r.hidden_negative[name]
             auroc.brier_sum += r.hidden_brier_sum[name]
+            ped.positive += r.pedestrian_positive[name]
+            ped.negative += r.pedestrian_negative[name]
+            ped.brier_sum += r.pedestrian_brier_sum[name]
         auroc.count = sum(r.n_hidden for r in results)
-        hidden[name] = {"auroc": auroc.auroc, "brier": auroc.brier}
+        ped.count = sum(r.n_hidden_dynamic for r in results)
+        hidden[name] = {
+            "auroc": auroc.auroc,
+            "brier": auroc.brier,
+            "pedestrian_auroc": ped.auroc,
+            "pedestrian_brier": ped.brier,
+            "hidden_pedestrian_detection_auroc": detection.auroc,
+        }
 
     by_behaviour: dict[str, Any] = {}
     labels = [e.labels.get("pedestrian", "unknown") for e in test_episodes]
@@ -375,6 +429,7 @@ def _table(
         "n_test_maps": int(sum(r.tau.size for r in results)),
         "n_test_hidden_cells": int(sum(r.n_hidden for r in results)),
         "n_test_hidden_occupied_cells": int(sum(r.n_hidden_occupied for r in results)),
+        "n_test_hidden_dynamic_cells": int(sum(r.n_hidden_dynamic for r in results)),
         "threshold": config.threshold,
     }
 
@@ -400,18 +455,38 @@ def table1_markdown(table: dict[str, Any]) -> str:
         "pasmap: its own crosswalk simulator.\n"
     )
     text += "\n## Hidden cells (unknown in the standard grid): how well the map ranks them\n\n"
-    hidden_rows = [[n, f"{v['auroc']:.3f}", f"{v['brier']:.4f}"] for n, v in table["hidden_cells"].items()]
-    text += markdown_table(["Method", "AUROC", "Brier"], hidden_rows)
+    hidden_rows = [
+        [n, f"{v['auroc']:.3f}", f"{v['brier']:.4f}", f"{v['pedestrian_auroc']:.3f}", f"{v['pedestrian_brier']:.4f}",
+         f"{v['hidden_pedestrian_detection_auroc']:.3f}"]
+        for n, v in table["hidden_cells"].items()
+    ]
+    text += markdown_table(
+        ["Method", "AUROC, all hidden", "Brier, all hidden", "AUROC, hidden off the static map",
+         "Brier, hidden off the static map", "AUROC, frame has a hidden pedestrian"],
+        hidden_rows,
+    )
+    text += (
+        "\nHidden cells off the static map are those no shelter or building covers: only a pedestrian "
+        f"can occupy them ({table['n_test_hidden_dynamic_cells']} cell-frames). The last column scores each "
+        "frame by its largest occupancy probability among those cells and asks whether a pedestrian is "
+        "hidden there: knowing only where the car is cannot tell these frames apart.\n"
+    )
     text += "\n## Average psi by pedestrian behaviour\n\n"
     beh_rows = [
-        [b, str(v["n_trials"]), f"{v['standard_grid']['avg']:.3f}", f"{v['people_as_sensors']['avg']:.3f}"]
+        [b, str(v["n_trials"]), f"{v['standard_grid']['avg']:.3f}", f"{v['people_as_sensors']['avg']:.3f}",
+         f"{v['people_as_sensors_calibrated']['avg']:.3f}"]
         for b, v in table["by_pedestrian_behaviour"].items()
     ]
-    text += markdown_table(["Pedestrian", "Test trials", "Standard grid", "People as sensors"], beh_rows)
+    text += markdown_table(
+        ["Pedestrian", "Test trials", "Standard grid", "People as sensors", "People as sensors, calibrated"],
+        beh_rows,
+    )
     if table["k_search"]:
         text += "\n## Grid search of k (validation trials)\n\n"
         text += markdown_table(
-            ["k", "validation psi"], [[str(r["k"]), f"{r['validation_psi']:.4f}"] for r in table["k_search"]]
+            ["k", "validation psi (paper recipe, chooses k)", "validation psi (calibrated)"],
+            [[str(r["k"]), f"{r['validation_psi']:.4f}", f"{r['validation_psi_calibrated']:.4f}"]
+             for r in table["k_search"]],
         )
     return text
 

@@ -36,8 +36,11 @@ def write_figures(
     _fig6(out / "fig6_similarity_over_time.png", results)
     test = [episodes[i] for i in split["test"]]
     examples = {}
-    for title, responses in (("driver speeds up", ("speed_up", "ignore")), ("driver slows down", ("yield", "slow"))):
-        picked = pick_example(test, responses, config.mapping)
+    for title, responses, sign in (
+        ("driver speeds up", ("speed_up", "ignore"), 1.0),
+        ("driver slows down", ("yield", "slow"), -1.0),
+    ):
+        picked = pick_example(test, responses, config.mapping, sign)
         if picked is not None:
             examples[title] = picked
     _fig5(out / "fig5_examples.png", examples, model, config)
@@ -50,11 +53,12 @@ def write_figures(
 
 
 def pick_example(
-    episodes: list[Episode], responses: tuple[str, ...], mapping: Any, max_candidates: int = 40
+    episodes: list[Episode], responses: tuple[str, ...], mapping: Any, accel_sign: float, max_candidates: int = 40
 ) -> tuple[Episode, EpisodeFrames, int] | None:
-    """A trial whose driver responded as in ``responses`` and the step where most pedestrian cells
-    are hidden from the ego (ties: the earliest). Deterministic."""
-    best: tuple[int, Episode, EpisodeFrames, int] | None = None
+    """A trial whose driver responded as in ``responses``, at the step where the pedestrian is
+    hidden from the ego and the driver's acceleration (sign ``accel_sign``) is strongest.
+    Deterministic (ties: the earliest)."""
+    best: tuple[float, Episode, EpisodeFrames, int] | None = None
     tried = 0
     for wanted in responses:
         for episode in episodes:
@@ -64,10 +68,10 @@ def pick_example(
             frames = map_episode(episode, mapping)
             pedestrian_cells = frames.truth & ~frames.vehicle_cells
             hidden_ped = (pedestrian_cells & (frames.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2))
-            hidden_ped = np.where(frames.valid_step, hidden_ped, -1)
-            step = int(np.argmax(hidden_ped))
-            if hidden_ped[step] > 0 and (best is None or hidden_ped[step] > best[0]):
-                best = (int(hidden_ped[step]), episode, frames, step)
+            score = np.where(frames.valid_step & (hidden_ped > 0), accel_sign * frames.features[:, -1], -np.inf)
+            step = int(np.argmax(score))
+            if np.isfinite(score[step]) and (best is None or score[step] > best[0]):
+                best = (float(score[step]), episode, frames, step)
         if best is not None:
             break
     return None if best is None else best[1:]
@@ -89,7 +93,7 @@ def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, 
     cw = episode.crosswalk
     for rect in episode.static_obstacles:
         ax.add_patch(Polygon(rect.corners_xy_m(), closed=True, facecolor="none", edgecolor="tab:green",
-                             hatch="//", lw=1.2, label="bus stop"))
+                             hatch="//", lw=1.2, label="static obstacles (shelter, buildings)"))
     for track, key in ((episode.ego, "ego"), (episode.observed, "driver")):
         if track is not None:
             ax.add_patch(Polygon(track.footprint(step).corners_xy_m(), closed=True, color=COLOURS[key], alpha=0.9,
@@ -116,25 +120,25 @@ def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
           config: Any) -> None:
     ism = config.mapping.inverse_sensor_model
     n = max(len(examples), 1)
-    fig, axes = plt.subplots(n, 3, figsize=(15, 4.2 * n), squeeze=False)
+    fig, axes = plt.subplots(n, 3, figsize=(15, 3.6 * n + 0.8), squeeze=False, layout="constrained")
     mesh = None
     for row, (title, (episode, frames, step)) in enumerate(examples.items()):
         standard = frames.standard_grid(ism)[step]
         posterior = model.posterior(frames.features[step : step + 1], frames.cell_states[step : step + 1], ism)[0]
         speed = episode.observed.speed_mps[step]
         accel = frames.features[step, -1]
-        label = f"{episode.episode_id}, {title} (v = {speed:.1f} m/s, a = {accel:+.1f} m/s$^2$)"
+        label = f"{episode.episode_id}: {title}, v = {speed:.1f} m/s, a = {accel:+.1f} m/s$^2$"
         draw_map_panel(axes[row, 0], episode, frames, step, standard, f"Standard grid\n{label}")
-        mesh = draw_map_panel(axes[row, 1], episode, frames, step, posterior, f"People as sensors\n{label}")
+        mesh = draw_map_panel(axes[row, 1], episode, frames, step, posterior, "People as sensors (paper recipe)")
         draw_map_panel(axes[row, 2], episode, frames, step, frames.truth[step].astype(float),
                        f"Ground truth\nt = {frames.time_s[step]:.2f} s")
     if not examples:
         axes[0, 0].text(0.5, 0.5, "no suitable test trial", ha="center")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     unique = dict(zip(labels, handles, strict=True))
-    fig.legend(unique.values(), unique.keys(), loc="lower center", ncol=5, fontsize=8)
+    fig.legend(unique.values(), unique.keys(), loc="outside lower center", ncol=5, fontsize=8)
     if mesh is not None:
-        fig.colorbar(mesh, ax=axes, shrink=0.6, label="p(occupied)")
+        fig.colorbar(mesh, ax=axes, shrink=0.8, label="p(occupied)")
     fig.suptitle("Fig. 5: standard grid vs people as sensors (darker = more likely occupied)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -155,7 +159,7 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         ax_grid.set_title(f"Ground-truth grid ahead of the driver (driver frame)\noccupied cell {cell} highlighted")
         x, y = frames.geometry.xy_from_ij(np.array(cell))
         ax_grid.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor="tab:red", lw=2))
-        ax_grid.set_xlabel("ahead of the front bumper... x [m]")
+        ax_grid.set_xlabel("ahead of the driver's centre, x [m]")
         ax_grid.set_ylabel("left of the driver y [m]")
         flat = cell[0] * frames.geometry.shape[1] + cell[1]
         lik = np.exp(model.sensor_model_.log_likelihood()[:, flat, :])
