@@ -288,7 +288,7 @@ def tune_by_grouped_cv(
         if encoder is None:
             encoder = ActionletEncoder(
                 n_actions=config.n_actions, group_weighting=config.group_weighting, random_state=config.random_state
-            ).fit(x)
+            ).fit(select_features(x, config.feature_set))
             if encoder_cache is not None:
                 encoder_cache[train] = encoder
         for sigma in sigmas:
