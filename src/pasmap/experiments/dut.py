@@ -37,6 +37,7 @@ from pasmap.imputation import (
     DEFAULT_THRESHOLDS,
     ImputationConfig,
     PeopleAsSensors,
+    select_features,
     tune_by_grouped_cv,
 )
 from pasmap.lidar import CellState
@@ -241,7 +242,9 @@ def evaluate_split(
             raise PasmapError(f"fold without {held_out}: {x.shape[0]} training maps, fewer than k = {base.n_actions}")
         encoder = cache.outer.get(train)
         if encoder is None:
-            encoder = ActionletEncoder(base.n_actions, base.group_weighting, random_state=base.random_state).fit(x)
+            encoder = ActionletEncoder(base.n_actions, base.group_weighting, random_state=base.random_state).fit(
+                select_features(x, base.feature_set)
+            )
             cache.outer[train] = encoder
         inner_cache = cache.inner.setdefault(train, {})
         every = slice(None, None, config.tuning_stride)  # neighbouring frames are near-duplicates

@@ -42,9 +42,12 @@ def _background(dut_path: Path, clip: DutClip) -> np.ndarray | None:
             member = source.background_member(clip.name)
             if not source.exists(member):
                 return None
-            return plt.imread(io.BytesIO(source.read_bytes(member)), format="png")
+            image = plt.imread(io.BytesIO(source.read_bytes(member)), format="png")
     except (DataFormatError, OSError, ValueError, SyntaxError):
         return None
+    if image.ndim == 3:  # luminance only: the figure stays small and the overlays stand out
+        image = image[..., :3] @ np.array([0.299, 0.587, 0.114])
+    return image
 
 
 def _band_edges(estimate: CrosswalkEstimate, half_length_m: float = 9.0) -> list[np.ndarray]:
@@ -64,7 +67,7 @@ def _crossing(path: Path, dut_path: Path, clips: Sequence[DutClip], estimate: Cr
     if image is not None:
         x0, y0 = clip.offset_m
         w, h = clip.crop_size_px[0] / clip.pixels_per_m, clip.crop_size_px[1] / clip.pixels_per_m
-        ax.imshow(image, extent=(x0, x0 + w, y0 + h, y0), cmap="gray", alpha=0.8, zorder=0)
+        ax.imshow(image, extent=(x0, x0 + w, y0 + h, y0), cmap="gray", vmin=0, vmax=1, alpha=0.8, zorder=0)
     for k, ped in enumerate(clip.pedestrians):
         ax.plot(*ped.xy_m.T, color="white", lw=0.5, alpha=0.5, label=f"pedestrian paths ({clip.name})" if k == 0 else None)
     axis = np.array([np.cos(estimate.road_heading_rad), np.sin(estimate.road_heading_rad)])
@@ -101,7 +104,7 @@ def _crossing(path: Path, dut_path: Path, clips: Sequence[DutClip], estimate: Cr
     ax.set_title(f"DUT crosswalk: {len(data)} observed drivers, {estimate.crossing_along_m.size} pedestrian "
                  f"crossings ({bg}; parked cars in purple)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, **_PNG)
+    fig.savefig(path, **{**_PNG, "dpi": 90})  # a photo background: keep the PNG small
     plt.close(fig)
 
 
@@ -152,6 +155,7 @@ def _panel(ax: Any, d: Any, step: int, probability: np.ndarray, title: str) -> A
     ax.set_ylim(max(world[..., 1].max(), episode.ego.xy_m[t, 1]) + pad, min(world[..., 1].min(), episode.ego.xy_m[t, 1]) - pad)
     if title:
         ax.set_title(title, fontsize=10)
+    ax.set_xlabel("x [m]", fontsize=8)
     ax.tick_params(labelsize=7)
     return mesh
 
