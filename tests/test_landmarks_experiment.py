@@ -184,3 +184,9 @@ def test_overlapping_train_and_test_videos_are_refused(tmp_path: Path) -> None:
     data = load_jaad(make_tree(tmp_path / "data", 3, seed=5))
     with pytest.raises(PasmapError, match="also training videos"):
         run_landmarks(data, LandmarkConfig(**SMALL), tmp_path / "out", data, progress=False)
+
+
+def test_cli_bad_train_fraction_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    status = main(["reproduce", "landmarks", "--jaad", "x.zip", "--train-fraction", "1.5"])
+    err = capsys.readouterr().err
+    assert status == 2 and "train_fraction must be in (0, 1)" in err and err.count("\n") == 1

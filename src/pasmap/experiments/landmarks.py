@@ -753,6 +753,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=5,
         help="random video splits without --test-jaad (default 5)",
     )
+    parser.add_argument(
+        "--train-fraction",
+        type=float,
+        default=0.2,
+        help="fraction of videos used for training without --test-jaad (default 0.2, the paper's)",
+    )
     parser.add_argument("--out", type=Path, default=Path("results/landmarks"), help="output folder")
     parser.add_argument(
         "--cache-dir",
@@ -773,7 +779,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce landmarks``."""
     config = LandmarkConfig(
-        seed=args.seed, n_splits=args.n_splits, selection_criterion=args.selection
+        seed=args.seed,
+        n_splits=args.n_splits,
+        train_fraction=args.train_fraction,
+        selection_criterion=args.selection,
     )
     load = {"cache": not args.no_cache, "cache_dir": args.cache_dir, "progress": not args.quiet}
     train = load_jaad(args.jaad, **load)
