@@ -55,7 +55,9 @@ def test_writes_files_with_schema(two_runs: tuple[Path, Path]) -> None:
     assert standard["auroc_hidden"] == pytest.approx(0.5) and standard["brier_hidden"] == pytest.approx(0.25)
     assert set(table["placements"]) == {"behind_10m", "adjacent_lane"}
     assert set(table["session_split"]["methods"]) >= set(METHODS)
-    assert len(table["folds"]) == 3 and all(0 < f["calibrated_threshold"] < 1 for f in table["folds"])
+    assert len(table["folds"]) == 3
+    assert all(0 < f["people_as_sensors_calibrated"]["threshold"] < 1 for f in table["folds"])
+    assert {"calibrated_prior_only", "calibrated_motion_only"} <= set(table["ablations"])
     config = json.loads((out / "config.json").read_text())
     assert config["experiment"] == "dut" and config["seed"] == 3
     markdown = (out / "dut_table.md").read_text()

@@ -49,6 +49,16 @@ __all__ = ["DutExperimentConfig", "Placement", "PreparedInteraction", "add_argum
 METHODS = ("standard_grid", "people_as_sensors", "people_as_sensors_calibrated", "people_as_sensors_hidden_only",
            "calibrated_prior_only")
 REFERENCES = ("standard_grid", "calibrated_prior_only")
+#: Calibrated methods whose threshold (and sigma) are tuned on training clips: name -> options.
+CALIBRATED_VARIANTS: dict[str, dict[str, Any]] = {
+    "people_as_sensors_calibrated": {},
+    "calibrated_prior_only": {"n_actions": 1},  # one actionlet: p(a | m) = 1, the base rate alone
+}
+#: Main-placement ablations: which driver features carry the information.
+FEATURE_ABLATIONS: dict[str, dict[str, Any]] = {
+    "calibrated_distance_only": {"feature_set": "distance_only"},  # where the car is
+    "calibrated_motion_only": {"feature_set": "motion_only"},  # how the driver moves
+}
 #: The paper's recipe: every cell fused, hidden cells start at the unknown 0.5, threshold 0.6.
 PAPER_OPTIONS = {"fuse_cells": "all", "hidden_prior": "unknown"}
 #: The calibrated variant (same options as the simulator's ``people_as_sensors_calibrated``).
@@ -199,18 +209,35 @@ def prepare(episodes: Sequence[Episode], clips: dict[str, DutClip], config: DutE
 
 @dataclass
 class _FoldCache:
-    """Encoders shared by all placements (features do not depend on the ego)."""
+    """Fitted encoders shared by all placements and methods (features do not depend on the ego).
 
-    outer: dict[tuple[int, ...], ActionletEncoder] = field(default_factory=dict)
-    inner: dict[tuple[int, ...], dict[tuple[int, ...], ActionletEncoder]] = field(default_factory=dict)
-    inner_prior: dict[tuple[int, ...], dict[tuple[int, ...], ActionletEncoder]] = field(default_factory=dict)
+    Keys name everything an encoder depends on: k, the feature set and the training interactions.
+    """
+
+    outer: dict[tuple[Any, ...], ActionletEncoder] = field(default_factory=dict)
+    inner: dict[tuple[Any, ...], dict[tuple[int, ...], ActionletEncoder]] = field(default_factory=dict)
+
+    def encoder(self, options: ImputationConfig, x: NDArray[np.float64], train: tuple[int, ...]) -> ActionletEncoder:
+        """The encoder of ``options`` fitted on ``x`` (the stacked features of ``train``)."""
+        key = (options.n_actions, options.feature_set, options.group_weighting, options.random_state, train)
+        if key not in self.outer:
+            self.outer[key] = ActionletEncoder(options.n_actions, options.group_weighting,
+                                               random_state=options.random_state).fit(
+                select_features(x, options.feature_set))
+        return self.outer[key]
 
 
 def evaluate_split(
     data: list[PreparedInteraction], split: str, config: DutExperimentConfig, cache: _FoldCache,
-    progress: bool, desc: str, keep_posteriors: bool = False,
+    progress: bool, desc: str, keep_posteriors: bool = False, feature_ablations: bool = False,
 ) -> tuple[dict[str, list[InteractionScores]], list[dict[str, Any]], dict[str, list[NDArray[np.float64]]]]:
     """Leave one group (clip or session) out: fit on the others, score the held-out interactions.
+
+    Parameters
+    ----------
+    feature_ablations : bool
+        Also score the calibrated method on the distance feature only and on the motion
+        features only (:data:`FEATURE_ABLATIONS`).
 
     Returns
     -------
@@ -222,14 +249,19 @@ def evaluate_split(
     """
     ism = config.mapping.inverse_sensor_model
     groups = [d.group(split) for d in data]
-    scores: dict[str, list[InteractionScores | None]] = {m: [None] * len(data) for m in METHODS}
-    posteriors: dict[str, list[Any]] = {m: [None] * len(data) for m in METHODS} if keep_posteriors else {}
-    folds = []
     base = replace(config.imputation, random_state=config.seed)
-    paper = replace(base, **PAPER_OPTIONS)
-    hidden_only = replace(base, fuse_cells="hidden", hidden_prior="unknown")
+    fixed = {  # name -> options, scored at the paper's threshold
+        "people_as_sensors": replace(base, **PAPER_OPTIONS),
+        "people_as_sensors_hidden_only": replace(base, fuse_cells="hidden", hidden_prior="unknown"),
+    }
     calibrated = replace(base, **CALIBRATED_OPTIONS)
-    prior_only = replace(calibrated, n_actions=1)
+    tuned_variants = {name: replace(calibrated, **options) for name, options in CALIBRATED_VARIANTS.items()}
+    if feature_ablations:
+        tuned_variants.update({name: replace(calibrated, **o) for name, o in FEATURE_ABLATIONS.items()})
+    names = ["standard_grid", *fixed, *tuned_variants]
+    scores: dict[str, list[InteractionScores | None]] = {m: [None] * len(data) for m in names}
+    posteriors: dict[str, list[Any]] = {m: [None] * len(data) for m in names} if keep_posteriors else {}
+    folds = []
     for held_out in tqdm(sorted(set(groups)), desc=desc, unit="fold", disable=not progress, file=sys.stderr):
         train = tuple(i for i, g in enumerate(groups) if g != held_out)
         test = [i for i, g in enumerate(groups) if g == held_out]
@@ -240,36 +272,26 @@ def evaluate_split(
         m = np.concatenate([data[i].valid for i in train])
         if x.shape[0] < base.n_actions:
             raise PasmapError(f"fold without {held_out}: {x.shape[0]} training maps, fewer than k = {base.n_actions}")
-        encoder = cache.outer.get(train)
-        if encoder is None:
-            encoder = ActionletEncoder(base.n_actions, base.group_weighting, random_state=base.random_state).fit(
-                select_features(x, base.feature_set)
-            )
-            cache.outer[train] = encoder
-        inner_cache = cache.inner.setdefault(train, {})
         every = slice(None, None, config.tuning_stride)  # neighbouring frames are near-duplicates
         train_args = ([data[i].features[every] for i in train], [data[i].truth[every] for i in train],
                       [data[i].cell_states[every] for i in train], [data[i].valid[every] for i in train],
                       [groups[i] for i in train])
-        tuned = tune_by_grouped_cv(*train_args, calibrated, ism, config.sigma_candidates,
-                                   config.threshold_candidates, config.inner_folds, inner_cache)
-        tuned_prior = tune_by_grouped_cv(*train_args, prior_only, ism, (0.0,), config.threshold_candidates,
-                                         config.inner_folds, cache.inner_prior.setdefault(train, {}))
-        models = {
-            "people_as_sensors": (PeopleAsSensors(paper).fit(x, y, m, encoder), config.paper_threshold),
-            "people_as_sensors_calibrated": (
-                PeopleAsSensors(replace(calibrated, spatial_sigma_cells=tuned.spatial_sigma_cells)).fit(x, y, m, encoder),
-                tuned.threshold,
-            ),
-            "people_as_sensors_hidden_only": (PeopleAsSensors(hidden_only).fit(x, y, m, encoder),
-                                             config.paper_threshold),
-            "calibrated_prior_only": (PeopleAsSensors(prior_only).fit(x, y, m), tuned_prior.threshold),
-        }
-        folds.append({
-            "held_out": held_out, "n_train_interactions": len(train), "n_train_maps": int(x.shape[0]),
-            "calibrated_sigma_cells": tuned.spatial_sigma_cells, "calibrated_threshold": tuned.threshold,
-            "prior_only_threshold": tuned_prior.threshold, "inner_folds": tuned.n_folds,
-        })  # fmt: skip
+        models: dict[str, tuple[PeopleAsSensors, float]] = {}
+        for name, options in fixed.items():
+            models[name] = (PeopleAsSensors(options).fit(x, y, m, cache.encoder(options, x, train)),
+                            config.paper_threshold)
+        fold: dict[str, Any] = {"held_out": held_out, "n_train_interactions": len(train),
+                                "n_train_maps": int(x.shape[0])}
+        for name, options in tuned_variants.items():
+            sigmas = config.sigma_candidates if options.n_actions > 1 else (0.0,)  # k = 1: no evidence to pool
+            inner = cache.inner.setdefault((options.n_actions, options.feature_set, train), {})
+            tuned = tune_by_grouped_cv(*train_args, options, ism, sigmas, config.threshold_candidates,
+                                       config.inner_folds, inner)
+            chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
+            models[name] = (PeopleAsSensors(chosen).fit(x, y, m, cache.encoder(chosen, x, train)), tuned.threshold)
+            fold[name] = {"sigma_cells": tuned.spatial_sigma_cells, "threshold": tuned.threshold,
+                          "inner_folds": tuned.n_folds}
+        folds.append(fold)
         for i in test:
             d = data[i]
             probabilities = {"standard_grid": (ism.probabilities[d.cell_states.astype(np.int64)], config.paper_threshold)}
@@ -321,10 +343,12 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
         data = prepare(episodes, by_name, config, progress, f"mapping ({placement.name})")
         is_main = placement is main
         scores, folds, posteriors = evaluate_split(data, "clip", config, cache, progress,
-                                                   f"leave one clip out ({placement.name})", keep_posteriors=is_main)
+                                                   f"leave one clip out ({placement.name})", keep_posteriors=is_main,
+                                                   feature_ablations=is_main)
         summary = bootstrap_summary(scores, config.n_bootstrap, config.seed, REFERENCES)
         per_placement[placement.name] = {
-            "behind_m": placement.behind_m, "left_m": placement.left_m, "methods": summary,
+            "behind_m": placement.behind_m, "left_m": placement.left_m,
+            "methods": {name: value for name, value in summary.items() if name not in FEATURE_ABLATIONS},
             **_hidden_share(data),
         }
         if is_main:
@@ -333,7 +357,7 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
                                                               f"leave one session out ({placement.name})")
             table = {
                 "methods": {name: summary[name] for name in METHODS[:3]},
-                "ablations": {name: summary[name] for name in METHODS[3:]},
+                "ablations": {name: value for name, value in summary.items() if name not in METHODS[:3]},
                 "split": "leave_one_clip_out",
                 "folds": folds,
                 "session_split": {
@@ -393,6 +417,8 @@ def _config_dict(config: DutExperimentConfig) -> dict[str, Any]:
         "people_as_sensors_hidden_only": {"fuse_cells": "hidden", "hidden_prior": "unknown",
                                           "threshold": config.paper_threshold},
         "calibrated_prior_only": {**CALIBRATED_OPTIONS, "n_actions": 1, "threshold": "chosen on training clips"},
+        **{name: {**CALIBRATED_OPTIONS, **options, "spatial_sigma_cells": "chosen on training clips",
+                  "threshold": "chosen on training clips"} for name, options in FEATURE_ABLATIONS.items()},
     }
     return payload
 
@@ -403,6 +429,8 @@ LABELS = {
     "people_as_sensors_calibrated": "People as sensors, calibrated",
     "people_as_sensors_hidden_only": "Paper recipe, hidden cells only (ablation)",
     "calibrated_prior_only": "Calibrated prior, no driver (ablation)",
+    "calibrated_distance_only": "Calibrated, distance feature only (ablation)",
+    "calibrated_motion_only": "Calibrated, speed and acceleration only (ablation)",
 }
 
 
@@ -412,7 +440,8 @@ def _ci(value: float, ci: Sequence[float], digits: int = 2) -> str:
 
 def _method_rows(methods: dict[str, Any]) -> list[list[str]]:
     rows = []
-    for name, m in methods.items():
+    order = list(LABELS)
+    for name, m in sorted(methods.items(), key=lambda item: order.index(item[0]) if item[0] in order else len(order)):
         rows.append([
             LABELS.get(name, name), *[_ci(m["psi"][k], m["psi_ci95"][k]) for k in ("avg", "t0", "t_half", "t_end")],
             _ci(m["auroc_hidden"], m["auroc_hidden_ci95"], 3), _ci(m["brier_hidden"], m["brier_hidden_ci95"], 3),
@@ -436,7 +465,8 @@ def dut_markdown(table: dict[str, Any]) -> str:
     for reference in REFERENCES:
         for name, m in methods.items():
             key = f"delta_vs_{reference}"
-            if key not in m or (reference != "standard_grid" and name != "people_as_sensors_calibrated"):
+            versus_prior = ("people_as_sensors_calibrated", *FEATURE_ABLATIONS)
+            if key not in m or (reference != "standard_grid" and name not in versus_prior):
                 continue
             d = m[key]
             rows.append([f"{LABELS.get(name, name)} minus {LABELS[reference].lower()}",
@@ -454,8 +484,8 @@ def dut_markdown(table: dict[str, Any]) -> str:
     text += markdown_table(["Ego", "hidden share of occupied cells", "Method", "psi avg", "AUROC hidden",
                             "Brier hidden"], rows)
     chosen = table["folds"]
-    sigmas = sorted({f["calibrated_sigma_cells"] for f in chosen})
-    thresholds = [f["calibrated_threshold"] for f in chosen]
+    sigmas = sorted({f["people_as_sensors_calibrated"]["sigma_cells"] for f in chosen})
+    thresholds = [f["people_as_sensors_calibrated"]["threshold"] for f in chosen]
     text += (f"\nCalibrated options chosen on the training clips of each fold: strength sharing sigma in "
              f"{sigmas} cells, threshold {min(thresholds):.2f}-{max(thresholds):.2f} "
              f"(median {float(np.median(thresholds)):.2f}).\n")
