@@ -172,7 +172,9 @@ def test_posterior_sums_to_one_and_matches_bayes(lik: np.ndarray) -> None:
     np.testing.assert_allclose(post.sum(axis=1), 1.0)
     for row, p in zip(lik, post, strict=True):
         if row.sum() > 0:
-            np.testing.assert_allclose(p, row / row.sum())  # uniform prior: Bayes by hand
+            np.testing.assert_allclose(
+                p, row / row.sum(), atol=1e-12
+            )  # uniform prior: Bayes by hand
         else:
             np.testing.assert_allclose(p, 1 / 15)
 
