@@ -190,3 +190,21 @@ def test_cli_bad_train_fraction_is_one_line(capsys: pytest.CaptureFixture[str]) 
     status = main(["reproduce", "landmarks", "--jaad", "x.zip", "--train-fraction", "1.5"])
     err = capsys.readouterr().err
     assert status == 2 and "train_fraction must be in (0, 1)" in err and err.count("\n") == 1
+
+
+def test_layering_of_the_case2_modules() -> None:
+    """matplotlib only where plots are drawn; the core modules import no model or data code."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, pasmap.landmarks, pasmap.sensor_models.logit, pasmap.datasets.jaad;"
+        "core = 'matplotlib' in sys.modules, 'pasmap.experiments' in sys.modules;"
+        "import pasmap.experiments.landmarks;"
+        "print(core, 'matplotlib' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "(False, False) False"
+    import pasmap.landmarks as core
+
+    assert not any(name.startswith("sklearn") for name in vars(core))
