@@ -51,11 +51,12 @@ def _check_maps(a: ArrayLike, b: ArrayLike, ndim: int) -> tuple[NDArray[np.bool_
     return arr_a, arr_b
 
 
-def manhattan_distance_transform(targets: NDArray[np.bool_]) -> NDArray[np.int32]:
+def manhattan_distance_transform(targets: NDArray[np.bool_]) -> NDArray[np.int16]:
     """Manhattan (L1) distance of every cell to the nearest True cell, for a batch of maps.
 
     The L1 transform is separable and its 1-D form with unit slope is exact with one forward and
-    one backward pass, so the whole batch is done with ``2 (rows + cols)`` vectorised steps.
+    one backward pass, so the whole batch is done with ``2 (rows + cols)`` vectorised steps. The
+    scanned axis is moved to the front so that every step works on one contiguous block.
 
     Parameters
     ----------
@@ -63,22 +64,25 @@ def manhattan_distance_transform(targets: NDArray[np.bool_]) -> NDArray[np.int32
 
     Returns
     -------
-    ndarray of shape (n, rows, cols), int32
+    ndarray of shape (n, rows, cols), int16
         Distances in cells; ``rows + cols`` (larger than any real distance) where a map has no
         target at all.
     """
     _, rows, cols = targets.shape
-    far = np.int32(rows + cols)
-    dist = np.where(targets, np.int32(0), far).astype(np.int32)
+    far = rows + cols
+    if far >= np.iinfo(np.int16).max // 2:
+        raise ValueError(f"maps of shape {targets.shape[1:]} are too large for the distance transform")
+    dist = np.where(targets, 0, far).astype(np.int16).transpose(1, 0, 2).copy()  # (rows, n, cols)
     for i in range(1, rows):
-        np.minimum(dist[:, i], dist[:, i - 1] + 1, out=dist[:, i])
+        np.minimum(dist[i], dist[i - 1] + 1, out=dist[i])
     for i in range(rows - 2, -1, -1):
-        np.minimum(dist[:, i], dist[:, i + 1] + 1, out=dist[:, i])
+        np.minimum(dist[i], dist[i + 1] + 1, out=dist[i])
+    dist = dist.transpose(2, 1, 0).copy()  # (cols, n, rows)
     for j in range(1, cols):
-        np.minimum(dist[:, :, j], dist[:, :, j - 1] + 1, out=dist[:, :, j])
+        np.minimum(dist[j], dist[j - 1] + 1, out=dist[j])
     for j in range(cols - 2, -1, -1):
-        np.minimum(dist[:, :, j], dist[:, :, j + 1] + 1, out=dist[:, :, j])
-    return np.minimum(dist, far)
+        np.minimum(dist[j], dist[j + 1] + 1, out=dist[j])
+    return np.minimum(dist.transpose(1, 2, 0), far)
 
 
 def image_similarity_batch(

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import HistogramAuroc, TrialScores, summarise_psi
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
@@ -263,9 +264,14 @@ def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> tuple[NDArr
 
 
 def _fit(config: OccupancyExperimentConfig, k: int, features: NDArray[np.float64], truth: NDArray[np.bool_],
-         variant: dict[str, str] | None = None) -> PeopleAsSensors:
+         variant: dict[str, str] | None = None, encoders: dict[str, ActionletEncoder] | None = None) -> PeopleAsSensors:
+    """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means."""
     options = replace(config.imputation, n_actions=k, random_state=config.seed, **(variant or {}))
-    return PeopleAsSensors(options).fit(features, truth)
+    encoder = None if encoders is None else encoders.get(options.feature_set)
+    model = PeopleAsSensors(options).fit(features, truth, encoder=encoder)
+    if encoders is not None:
+        encoders[options.feature_set] = model.encoder_
+    return model
 
 
 def search_k(
@@ -286,11 +292,12 @@ def search_k(
     rows = []
     candidates = [k for k in config.k_candidates if k <= features.shape[0]]
     for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr):
-        model = _fit(config, k, features, truth)
+        encoders: dict[str, ActionletEncoder] = {}
+        model = _fit(config, k, features, truth, encoders=encoders)
         prob = model.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         psi = image_similarity_batch(prob >= config.threshold, val_truth)
         row = {"k": int(k), "validation_psi": float(psi.mean())}
-        calibrated = _fit(config, k, features, truth, VARIANTS["people_as_sensors_calibrated"])
+        calibrated = _fit(config, k, features, truth, VARIANTS["people_as_sensors_calibrated"], encoders)
         prob = calibrated.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
         rows.append(row)
@@ -329,7 +336,8 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     t = lap("k_search_s", t)
 
     features, truth = _stack_training(train_frames)
-    models = {name: _fit(config, k, features, truth, variant) for name, variant in VARIANTS.items()}
+    encoders: dict[str, ActionletEncoder] = {}
+    models = {name: _fit(config, k, features, truth, variant, encoders) for name, variant in VARIANTS.items()}
     t = lap("fit_s", t)
 
     test_episodes = [episodes[i] for i in split["test"]]
