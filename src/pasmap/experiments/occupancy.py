@@ -164,6 +164,7 @@ class _EpisodeResult:
     pedestrian_brier_sum: dict[str, float]
     detection_positive: dict[str, NDArray[np.int64]]
     detection_negative: dict[str, NDArray[np.int64]]
+    n_empty_map: dict[str, int]
     n_hidden: int
     n_hidden_occupied: int
     n_hidden_dynamic: int
@@ -192,7 +193,8 @@ def score_frames(
         probabilities[name] = model.posterior(frames.features[steps], states, mapping.inverse_sensor_model)
     psi, positive, negative, brier = {}, {}, {}, {}
     ped_positive, ped_negative, ped_brier = {}, {}, {}
-    det_positive, det_negative = {}, {}
+    det_positive, det_negative, empty = {}, {}, {}
+    truth_has_occupied = truth.any(axis=(1, 2))
     # Frame-level detection: is a pedestrian hidden anywhere off the static map? Scored by the
     # largest occupancy probability among those cells; a model that only knows where the car is
     # gives the same score with and without a pedestrian.
@@ -202,7 +204,10 @@ def score_frames(
         detector = HistogramAuroc()
         detector.update(np.where(dynamic, prob, 0.0).max(axis=(1, 2))[has_dynamic], detected)
         det_positive[name], det_negative[name] = detector.positive, detector.negative
-        psi[name] = image_similarity_batch(prob >= threshold, truth)
+        occupied = prob >= threshold
+        psi[name] = image_similarity_batch(occupied, truth)
+        # Frames where psi pays its fixed empty-class penalty: no occupied cell, truth has some.
+        empty[name] = int((truth_has_occupied & ~occupied.any(axis=(1, 2))).sum())
         auroc = HistogramAuroc()
         auroc.update(prob[hidden], truth[hidden])
         positive[name], negative[name], brier[name] = auroc.positive, auroc.negative, auroc.brier_sum
@@ -222,6 +227,7 @@ def score_frames(
         pedestrian_brier_sum=ped_brier,
         detection_positive=det_positive,
         detection_negative=det_negative,
+        n_empty_map=empty,
         n_hidden=int(hidden.sum()),
         n_hidden_occupied=int((hidden & truth).sum()),
         n_hidden_dynamic=int(dynamic.sum()),
@@ -402,6 +408,8 @@ def _table(
             "pedestrian_brier": ped.brier,
             "hidden_pedestrian_detection_auroc": detection.auroc,
         }
+        n_maps = sum(r.tau.size for r in results)
+        methods[name]["frames_without_occupied_cell"] = sum(r.n_empty_map[name] for r in results) / n_maps
 
     by_behaviour: dict[str, Any] = {}
     labels = [e.labels.get("pedestrian", "unknown") for e in test_episodes]
@@ -419,8 +427,10 @@ def _table(
             name: summarise_psi([TrialScores(r.episode_id, r.psi[name], r.tau) for r in chosen])["avg"]
             for name in names
         }
+    empty_fraction = {name: methods[name].pop("frames_without_occupied_cell") for name in names}
     return {
         "methods": {"standard_grid": methods["standard_grid"], "people_as_sensors": methods["people_as_sensors"]},
+        "frames_without_occupied_cell": empty_fraction,
         "variants": {name: methods[name] for name in VARIANTS if name != "people_as_sensors"},
         "hidden_cells": hidden,
         "by_pedestrian_behaviour": by_behaviour,
@@ -461,6 +471,12 @@ def table1_markdown(table: dict[str, Any]) -> str:
         f"{table['n_train_trials']} training trials ({table['n_train_maps']} maps), k = {table['k']}, "
         f"seed {table['seed']}. Paper: 1,440 trials of a human-subject driving-simulator study; "
         "pasmap: its own crosswalk simulator.\n"
+    )
+    text += (
+        "\nShare of test frames whose thresholded map has no occupied cell while the truth has some (psi "
+        "then adds its fixed penalty of 2 (rows + cols) = 100): "
+        + ", ".join(f"{n} {v:.1%}" for n, v in table["frames_without_occupied_cell"].items())
+        + ".\n"
     )
     text += "\n## Hidden cells (unknown in the standard grid): how well the map ranks them\n\n"
     hidden_rows = [
