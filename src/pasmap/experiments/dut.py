@@ -13,6 +13,7 @@ what the base rate adds. Protocol: ``docs/PROTOCOLS.md``.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import sys
 import time
 from collections.abc import Sequence
@@ -72,6 +73,10 @@ class Placement:
     name: str
     behind_m: float
     left_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not self.name or not self.behind_m >= 0:
+            raise PasmapError(f"placement needs a name and behind_m >= 0, got {self.name!r}, {self.behind_m}")
 
 
 def _default_placements() -> tuple[Placement, ...]:
@@ -207,6 +212,11 @@ def prepare(episodes: Sequence[Episode], clips: dict[str, DutClip], config: DutE
     return prepared
 
 
+def _fingerprint(x: NDArray[np.float64]) -> str:
+    """A digest of training features: a cached encoder is only reused for the very same data."""
+    return hashlib.blake2b(np.ascontiguousarray(x).tobytes(), digest_size=16).hexdigest()
+
+
 @dataclass
 class _FoldCache:
     """Fitted encoders shared by all placements and methods (features do not depend on the ego).
@@ -219,7 +229,8 @@ class _FoldCache:
 
     def encoder(self, options: ImputationConfig, x: NDArray[np.float64], train: tuple[int, ...]) -> ActionletEncoder:
         """The encoder of ``options`` fitted on ``x`` (the stacked features of ``train``)."""
-        key = (options.n_actions, options.feature_set, options.group_weighting, options.random_state, train)
+        key = (options.n_actions, options.feature_set, options.group_weighting, options.random_state, train,
+               _fingerprint(x))
         if key not in self.outer:
             self.outer[key] = ActionletEncoder(options.n_actions, options.group_weighting,
                                                random_state=options.random_state).fit(
@@ -284,7 +295,7 @@ def evaluate_split(
                                 "n_train_maps": int(x.shape[0])}
         for name, options in tuned_variants.items():
             sigmas = config.sigma_candidates if options.n_actions > 1 else (0.0,)  # k = 1: no evidence to pool
-            inner = cache.inner.setdefault((options.n_actions, options.feature_set, train), {})
+            inner = cache.inner.setdefault((options.n_actions, options.feature_set, train, _fingerprint(x)), {})
             tuned = tune_by_grouped_cv(*train_args, options, ism, sigmas, config.threshold_candidates,
                                        config.inner_folds, inner)
             chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
@@ -353,19 +364,22 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
         }
         if is_main:
             main_data, main_posteriors = data, posteriors
-            session_scores, session_folds, _ = evaluate_split(data, "session", config, cache, progress,
-                                                              f"leave one session out ({placement.name})")
+            sessions = sorted({d.group("session") for d in data})
+            session_split: dict[str, Any] = {"split": "leave_one_session_out", "sessions": sessions}
+            if len(sessions) >= 2:
+                session_scores, session_folds, _ = evaluate_split(data, "session", config, cache, progress,
+                                                                  f"leave one session out ({placement.name})")
+                session_split["methods"] = bootstrap_summary(session_scores, config.n_bootstrap, config.seed,
+                                                             REFERENCES)
+                session_split["folds"] = session_folds
+            else:
+                session_split["skipped"] = "fewer than two sessions among the chosen clips"
             table = {
                 "methods": {name: summary[name] for name in METHODS[:3]},
                 "ablations": {name: value for name, value in summary.items() if name not in METHODS[:3]},
                 "split": "leave_one_clip_out",
                 "folds": folds,
-                "session_split": {
-                    "split": "leave_one_session_out",
-                    "methods": bootstrap_summary(session_scores, config.n_bootstrap, config.seed, REFERENCES),
-                    "folds": session_folds,
-                    "sessions": sorted({d.group("session") for d in data}),
-                },
+                "session_split": session_split,
                 "main_placement": placement.name,
                 "n_interactions": len(data),
                 "n_frames": int(sum(d.steps.size for d in data)),
@@ -459,7 +473,12 @@ def dut_markdown(table: dict[str, Any]) -> str:
              f"95% bootstrap intervals over interactions ({table['n_bootstrap']} resamples). "
              "psi: lower is better; AUROC: higher is better; Brier: lower is better.\n\n")
     text += "## Leave one clip out\n\n" + markdown_table(header, _method_rows(methods))
-    text += "\n## Leave one session out\n\n" + markdown_table(header, _method_rows(table["session_split"]["methods"]))
+    session = table["session_split"]
+    text += "\n## Leave one session out\n\n"
+    if "methods" in session:
+        text += markdown_table(header, _method_rows(session["methods"]))
+    else:
+        text += f"Skipped: {session['skipped']}.\n"
     text += "\n## Paired differences (leave one clip out; same bootstrap resamples)\n\n"
     rows = []
     for reference in REFERENCES:
