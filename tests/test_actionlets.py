@@ -53,3 +53,12 @@ def test_invalid():
         ActionletEncoder(n_actions=2, group_weighting="bogus").fit(np.zeros((5, 3)))
     with pytest.raises(ValueError, match="at least n_actions"):
         ActionletEncoder(n_actions=10).fit(np.zeros((5, 3)))
+
+
+def test_fast_predict_agrees_with_kmeans():
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(3000, 21)) * rng.uniform(0.1, 10, 21)
+    enc = ActionletEncoder(n_actions=10, group_weighting="equal", random_state=0).fit(x[:2000])
+    np.testing.assert_array_equal(enc.predict(x), enc.kmeans_.predict(enc.transform(x)))
+    with pytest.raises(ValueError, match="shape"):
+        enc.predict(x[:, :5])

@@ -136,6 +136,7 @@ class ActionletEncoder:
         z = self.scaler_.transform(x) * self._weights(x.shape[1])
         self.kmeans_ = KMeans(n_clusters=self.n_actions, n_init=self.n_init, random_state=self.random_state)
         self.kmeans_.fit(z)
+        self.centers_ = np.asarray(self.kmeans_.cluster_centers_, dtype=float)
         return self
 
     def transform(self, features: ArrayLike) -> NDArray[np.float64]:
@@ -144,8 +145,22 @@ class ActionletEncoder:
         return self.scaler_.transform(x) * self._weights(x.shape[1])
 
     def predict(self, features: ArrayLike) -> NDArray[np.int64]:
-        """Actionlet index of each feature vector, shape (N,)."""
-        return self.kmeans_.predict(self.transform(features)).astype(np.int64)
+        """Actionlet index of each feature vector (its nearest centre), shape (N,).
+
+        The same assignment as ``KMeans.predict`` without its per-call validation overhead, which
+        dominates when one frame is encoded at a time (tested to agree).
+        """
+        x = np.asarray(features, dtype=float)
+        if x.ndim != 2 or x.shape[1] != self.centers_.shape[1]:
+            raise ValueError(f"features must have shape (N, {self.centers_.shape[1]}), got {x.shape}")
+        z = (x - self.scaler_.mean_) / self.scaler_.scale_ * self._weights(x.shape[1])
+        labels = np.empty(z.shape[0], dtype=np.int64)
+        chunk = 8192  # bounds the (chunk, k, n_features) temporary
+        for start in range(0, z.shape[0], chunk):
+            block = z[start : start + chunk]
+            d2 = ((block[:, None, :] - self.centers_[None, :, :]) ** 2).sum(axis=2)
+            labels[start : start + chunk] = np.argmin(d2, axis=1)
+        return labels
 
     def centroids(self) -> NDArray[np.float64]:
         """Cluster centres in original feature units, shape (n_actions, n_features)."""

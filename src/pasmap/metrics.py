@@ -51,38 +51,47 @@ def _check_maps(a: ArrayLike, b: ArrayLike, ndim: int) -> tuple[NDArray[np.bool_
     return arr_a, arr_b
 
 
-def manhattan_distance_transform(targets: NDArray[np.bool_]) -> NDArray[np.int16]:
+def manhattan_distance_transform(targets: NDArray[np.bool_], chunk: int = 512) -> NDArray[np.integer]:
     """Manhattan (L1) distance of every cell to the nearest True cell, for a batch of maps.
 
     The L1 transform is separable and its 1-D form with unit slope is exact with one forward and
-    one backward pass, so the whole batch is done with ``2 (rows + cols)`` vectorised steps. The
-    scanned axis is moved to the front so that every step works on one contiguous block.
+    one backward pass, so each map needs ``2 (rows + cols)`` vectorised steps. Maps are processed
+    ``chunk`` at a time with the scanned axis in front, in the smallest integer type that holds
+    ``rows + cols``, so that every step works on one contiguous block that stays in cache.
 
     Parameters
     ----------
     targets : ndarray of shape (n, rows, cols), bool
+    chunk : int
+        Maps per block (speed only; results do not depend on it).
 
     Returns
     -------
-    ndarray of shape (n, rows, cols), int16
+    ndarray of shape (n, rows, cols), int8 or int16
         Distances in cells; ``rows + cols`` (larger than any real distance) where a map has no
         target at all.
     """
-    _, rows, cols = targets.shape
+    n, rows, cols = targets.shape
     far = rows + cols
-    if far >= np.iinfo(np.int16).max // 2:
+    if far >= np.iinfo(np.int16).max:
         raise ValueError(f"maps of shape {targets.shape[1:]} are too large for the distance transform")
-    dist = np.where(targets, 0, far).astype(np.int16).transpose(1, 0, 2).copy()  # (rows, n, cols)
-    for i in range(1, rows):
-        np.minimum(dist[i], dist[i - 1] + 1, out=dist[i])
-    for i in range(rows - 2, -1, -1):
-        np.minimum(dist[i], dist[i + 1] + 1, out=dist[i])
-    dist = dist.transpose(2, 1, 0).copy()  # (cols, n, rows)
-    for j in range(1, cols):
-        np.minimum(dist[j], dist[j - 1] + 1, out=dist[j])
-    for j in range(cols - 2, -1, -1):
-        np.minimum(dist[j], dist[j + 1] + 1, out=dist[j])
-    return np.minimum(dist.transpose(1, 2, 0), far)
+    dtype = np.int8 if far < np.iinfo(np.int8).max else np.int16
+    out = np.empty((n, rows, cols), dtype=dtype)
+    for first in range(0, n, chunk):
+        block = targets[first : first + chunk]
+        # far where there is no target, 0 on targets; (rows, n, cols) layout.
+        dist = (~block.transpose(1, 0, 2)).astype(dtype) * dtype(far)
+        for i in range(1, rows):
+            np.minimum(dist[i], dist[i - 1] + 1, out=dist[i])
+        for i in range(rows - 2, -1, -1):
+            np.minimum(dist[i], dist[i + 1] + 1, out=dist[i])
+        dist = dist.transpose(2, 1, 0).copy()  # (cols, n, rows)
+        for j in range(1, cols):
+            np.minimum(dist[j], dist[j - 1] + 1, out=dist[j])
+        for j in range(cols - 2, -1, -1):
+            np.minimum(dist[j], dist[j + 1] + 1, out=dist[j])
+        out[first : first + chunk] = dist.transpose(1, 2, 0)
+    return out
 
 
 def image_similarity_batch(
@@ -114,28 +123,28 @@ def image_similarity_batch(
     """
     arr_a, arr_b = _check_maps(a, b, ndim=3)
     n, rows, cols = arr_a.shape
+    empty_penalty = float(rows + cols)
+    # The four class sets (A free, B free, A occupied, B occupied) go through one transform.
     if valid is None:
-        mask = np.ones((1, rows, cols), dtype=bool)
+        sets = np.stack([~arr_a, ~arr_b, arr_a, arr_b])  # (4, n, rows, cols)
+        occupied = sets[2:].reshape(2, n, -1).sum(axis=2)
+        counts = np.concatenate([rows * cols - occupied, occupied])  # (4, n)
     else:
         mask = np.asarray(valid)
         if mask.dtype != np.bool_ or mask.shape not in ((rows, cols), (n, rows, cols)):
             raise ValueError(f"valid must be a boolean array of shape {(rows, cols)} or {(n, rows, cols)}")
         mask = mask.reshape((-1, rows, cols))
-    empty_penalty = float(rows + cols)
+        sets = np.stack([~arr_a & mask, ~arr_b & mask, arr_a & mask, arr_b & mask])
+        counts = sets.reshape(4, n, -1).sum(axis=2)
+    dist = manhattan_distance_transform(sets.reshape(4 * n, rows, cols)).reshape(4, n, rows, cols)
     total = np.zeros(n)
-    for value in (False, True):
-        in_a = (arr_a == value) & mask
-        in_b = (arr_b == value) & mask
-        count_a = in_a.sum(axis=(1, 2))
-        count_b = in_b.sum(axis=(1, 2))
-        dist_to_b = manhattan_distance_transform(in_b)
-        dist_to_a = manhattan_distance_transform(in_a)
-        sum_ab = (dist_to_b * in_a).sum(axis=(1, 2), dtype=np.float64)
-        sum_ba = (dist_to_a * in_b).sum(axis=(1, 2), dtype=np.float64)
+    for a_idx, b_idx in ((0, 1), (2, 3)):
+        count_a, count_b = counts[a_idx], counts[b_idx]
+        sum_ab = (dist[b_idx] * sets[a_idx]).reshape(n, -1).sum(axis=1, dtype=np.int64)
+        sum_ba = (dist[a_idx] * sets[b_idx]).reshape(n, -1).sum(axis=1, dtype=np.int64)
         both = (count_a > 0) & (count_b > 0)
         one = (count_a > 0) ^ (count_b > 0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            terms = np.where(both, sum_ab / np.maximum(count_a, 1) + sum_ba / np.maximum(count_b, 1), 0.0)
+        terms = np.where(both, sum_ab / np.maximum(count_a, 1) + sum_ba / np.maximum(count_b, 1), 0.0)
         total += terms + np.where(one, 2.0 * empty_penalty, 0.0)
     return total
 
