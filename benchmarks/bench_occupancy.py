@@ -25,7 +25,7 @@ from scipy.ndimage import distance_transform_cdt
 from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
 from pasmap.grid import GridGeometry
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
-from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
+from pasmap.lidar import CellState, InverseSensorModel, scan_cell_states
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import MappingConfig, driver_grid, map_episode
 from pasmap.raycast import ray_step_reference, segments_from_rectangles
