@@ -25,7 +25,7 @@ from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import HistogramAuroc, TrialScores, summarise_psi
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
-from pasmap.imputation import ImputationConfig, PeopleAsSensors
+from pasmap.imputation import ImputationConfig, PeopleAsSensors, tune_by_grouped_cv
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
@@ -52,6 +52,10 @@ VARIANTS: dict[str, dict[str, str]] = {
         "fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": "distance_only",
     },
 }
+
+#: Variants whose pooling strength and decision threshold are chosen by grouped cross-validation
+#: over the training subjects (the same procedure as the DUT study, ``tune_by_grouped_cv``).
+TUNED_VARIANTS = ("people_as_sensors_calibrated", "people_as_sensors_calibrated_distance_only")
 
 
 @dataclass(frozen=True)
@@ -143,8 +147,13 @@ def split_by_trial(
 _WORKER_STATE: dict[str, Any] = {}
 
 
-def _init_worker(mapping: MappingConfig, models: dict[str, PeopleAsSensors] | None, threshold: float) -> None:
-    _WORKER_STATE.update(mapping=mapping, models=models, threshold=threshold)
+def _init_worker(
+    mapping: MappingConfig,
+    models: dict[str, PeopleAsSensors] | None,
+    threshold: float,
+    thresholds: dict[str, float] | None = None,
+) -> None:
+    _WORKER_STATE.update(mapping=mapping, models=models, threshold=threshold, thresholds=thresholds or {})
 
 
 def _map_only(episode: Episode) -> EpisodeFrames:
@@ -173,15 +182,22 @@ class _EpisodeResult:
 def _score_episode(episode: Episode) -> _EpisodeResult:
     mapping: MappingConfig = _WORKER_STATE["mapping"]
     models: dict[str, PeopleAsSensors] = _WORKER_STATE["models"]
-    threshold: float = _WORKER_STATE["threshold"]
     frames = map_episode(episode, mapping)
-    return score_frames(frames, models, mapping, threshold)
+    return score_frames(frames, models, mapping, _WORKER_STATE["threshold"], _WORKER_STATE["thresholds"])
 
 
 def score_frames(
-    frames: EpisodeFrames, models: dict[str, PeopleAsSensors], mapping: MappingConfig, threshold: float
+    frames: EpisodeFrames,
+    models: dict[str, PeopleAsSensors],
+    mapping: MappingConfig,
+    threshold: float,
+    thresholds: dict[str, float] | None = None,
 ) -> _EpisodeResult:
-    """psi per valid step for the standard grid and every model, plus hidden-cell statistics."""
+    """psi per valid step for the standard grid and every model, plus hidden-cell statistics.
+
+    ``thresholds`` gives a model its own decision threshold (default ``threshold``).
+    """
+    thresholds = thresholds or {}
     steps = np.flatnonzero(frames.valid_step)
     truth = frames.truth[steps]
     states = frames.cell_states[steps]
@@ -204,7 +220,7 @@ def score_frames(
         detector = HistogramAuroc()
         detector.update(np.where(dynamic, prob, 0.0).max(axis=(1, 2))[has_dynamic], detected)
         det_positive[name], det_negative[name] = detector.positive, detector.negative
-        occupied = prob >= threshold
+        occupied = prob >= thresholds.get(name, threshold)
         psi[name] = image_similarity_batch(occupied, truth)
         # Frames where psi pays its fixed empty-class penalty: no occupied cell, truth has some.
         empty[name] = int((truth_has_occupied & ~occupied.any(axis=(1, 2))).sum())
@@ -235,8 +251,9 @@ def score_frames(
 
 
 def _parallel_map(func: Any, items: list[Episode], config: OccupancyExperimentConfig, desc: str,
-                  models: dict[str, PeopleAsSensors] | None, progress: bool) -> list[Any]:
-    init_args = (config.mapping, models, config.threshold)
+                  models: dict[str, PeopleAsSensors] | None, progress: bool,
+                  thresholds: dict[str, float] | None = None) -> list[Any]:
+    init_args = (config.mapping, models, config.threshold, thresholds)
     bar = tqdm(total=len(items), desc=desc, unit="trial", disable=not progress, file=sys.stderr)
     results: list[Any] = []
     if config.workers == 1 or len(items) < 8:
@@ -311,6 +328,43 @@ def search_k(
     return int(best["k"]), rows
 
 
+def _tune(
+    config: OccupancyExperimentConfig,
+    k: int,
+    train_frames: list[EpisodeFrames],
+    models: dict[str, PeopleAsSensors],
+    features: NDArray[np.float64],
+    truth: NDArray[np.bool_],
+    progress: bool,
+) -> tuple[dict[str, float], dict[str, Any]]:
+    """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
+    stride = config.validation_stride
+    steps = [np.flatnonzero(f.valid_step)[::stride] for f in train_frames]
+    args = (
+        [f.features[s] for f, s in zip(train_frames, steps, strict=True)],
+        [f.truth[s] for f, s in zip(train_frames, steps, strict=True)],
+        [f.cell_states[s] for f, s in zip(train_frames, steps, strict=True)],
+        [np.ones(f.truth[s].shape, dtype=bool) for f, s in zip(train_frames, steps, strict=True)],
+        [f.group for f in train_frames],
+    )
+    thresholds: dict[str, float] = {}
+    report: dict[str, Any] = {}
+    for name in tqdm(TUNED_VARIANTS, desc="tuning", disable=not progress, file=sys.stderr):
+        options = models[name].config
+        tuned = tune_by_grouped_cv(*args, options, config.mapping.inverse_sensor_model, n_folds=5)
+        chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
+        models[name] = PeopleAsSensors(chosen).fit(features, truth, encoder=models[name].encoder_)
+        thresholds[name] = tuned.threshold
+        report[name] = {
+            "spatial_sigma_cells": tuned.spatial_sigma_cells,
+            "threshold": tuned.threshold,
+            "inner_folds": tuned.n_folds,
+            "brier_by_sigma": {str(key): value for key, value in tuned.brier_by_sigma.items()},
+            "psi_by_threshold": {str(key): value for key, value in tuned.psi_by_threshold.items()},
+        }
+    return thresholds, report
+
+
 def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True) -> dict[str, Any]:
     """Run the whole experiment and write every result file into ``out_dir``; returns table1."""
     out = ensure_out_dir(out_dir)
@@ -345,16 +399,21 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     encoders: dict[str, ActionletEncoder] = {}
     models = {name: _fit(config, k, features, truth, variant, encoders) for name, variant in VARIANTS.items()}
     t = lap("fit_s", t)
+    thresholds, tuning = _tune(config, k, train_frames, models, features, truth, progress)
+    t = lap("tune_s", t)
 
     test_episodes = [episodes[i] for i in split["test"]]
     results: list[_EpisodeResult] = _parallel_map(_score_episode, test_episodes, config, "mapping test", models,
-                                                  progress)
+                                                  progress, thresholds)
     t = lap("map_and_score_test_s", t)
 
     table = _table(config, k, k_search, split, train_frames, test_episodes, results, features.shape[0])
+    table["tuning"] = tuning
     from pasmap.experiments import occupancy_plots
 
-    occupancy_plots.write_figures(out, config, models["people_as_sensors"], episodes, split, results)
+    occupancy_plots.write_figures(
+        out, config, models["people_as_sensors"], episodes, split, results, models["people_as_sensors_calibrated"]
+    )
     lap("figures_s", t)
     timings["total_s"] = round(time.perf_counter() - started, 3)
     write_json(out / "table1.json", table)
@@ -505,6 +564,12 @@ def table1_markdown(table: dict[str, Any]) -> str:
         ["Pedestrian", "Test trials", "Standard grid", "People as sensors", "People as sensors, calibrated"],
         beh_rows,
     )
+    if table.get("tuning"):
+        text += "\n## Options chosen by cross-validation over the training subjects\n\n"
+        text += markdown_table(
+            ["Variant", "spatial pooling sigma [cells]", "decision threshold"],
+            [[n, f"{v['spatial_sigma_cells']:g}", f"{v['threshold']:.2f}"] for n, v in table["tuning"].items()],
+        )
     if table["k_search"]:
         text += "\n## Grid search of k (validation trials)\n\n"
         text += markdown_table(

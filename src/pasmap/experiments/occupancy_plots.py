@@ -31,8 +31,12 @@ def write_figures(
     episodes: list[Episode],
     split: dict[str, list[int]],
     results: list[Any],
+    calibrated: PeopleAsSensors | None = None,
 ) -> None:
-    """Write fig4, fig5, fig6 (and the simulator's speed profiles) into ``out``."""
+    """Write fig4, fig5, fig6 (and the simulator's speed profiles) into ``out``.
+
+    ``model`` is the paper's recipe; ``calibrated``, if given, adds a column to Fig. 5.
+    """
     _fig6(out / "fig6_similarity_over_time.png", results)
     test = [episodes[i] for i in split["test"]]
     examples = {}
@@ -43,7 +47,7 @@ def write_figures(
         picked = pick_example(test, responses, config.mapping, sign)
         if picked is not None:
             examples[title] = picked
-    _fig5(out / "fig5_examples.png", examples, model, config)
+    _fig5(out / "fig5_examples.png", examples, model, config, calibrated)
     _fig4(out / "fig4_driver_model.png", examples, model)
     try:
         from pasmap.experiments import sim_figures
@@ -117,10 +121,11 @@ def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, 
 
 
 def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
-          config: Any) -> None:
+          config: Any, calibrated: PeopleAsSensors | None = None) -> None:
     ism = config.mapping.inverse_sensor_model
     n = max(len(examples), 1)
-    fig, axes = plt.subplots(n, 3, figsize=(15, 3.6 * n + 0.8), squeeze=False, layout="constrained")
+    n_cols = 3 if calibrated is None else 4
+    fig, axes = plt.subplots(n, n_cols, figsize=(5 * n_cols, 3.6 * n + 0.8), squeeze=False, layout="constrained")
     mesh = None
     for row, (title, (episode, frames, step)) in enumerate(examples.items()):
         standard = frames.standard_grid(ism)[step]
@@ -130,7 +135,10 @@ def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         label = f"{episode.episode_id}: {title}, v = {speed:.1f} m/s, a = {accel:+.1f} m/s$^2$"
         draw_map_panel(axes[row, 0], episode, frames, step, standard, f"Standard grid\n{label}")
         mesh = draw_map_panel(axes[row, 1], episode, frames, step, posterior, "People as sensors (paper recipe)")
-        draw_map_panel(axes[row, 2], episode, frames, step, frames.truth[step].astype(float),
+        if calibrated is not None:
+            tuned = calibrated.posterior(frames.features[step : step + 1], frames.cell_states[step : step + 1], ism)[0]
+            draw_map_panel(axes[row, 2], episode, frames, step, tuned, "People as sensors, calibrated prior")
+        draw_map_panel(axes[row, n_cols - 1], episode, frames, step, frames.truth[step].astype(float),
                        f"Ground truth\nt = {frames.time_s[step]:.2f} s")
     if not examples:
         axes[0, 0].text(0.5, 0.5, "no suitable test trial", ha="center")
