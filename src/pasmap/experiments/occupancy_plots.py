@@ -163,8 +163,8 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         truth = frames.truth[step]
         ax_grid.imshow(truth, origin="lower", cmap="Greys", extent=frames.geometry.extent_m, vmin=0, vmax=1)
         ped = np.argwhere(truth & ~frames.vehicle_cells[step])
-        cell = tuple(ped[0]) if len(ped) else tuple(np.argwhere(truth)[0])
-        ax_grid.set_title(f"Ground-truth grid ahead of the driver (driver frame)\noccupied cell {cell} highlighted")
+        cell = tuple(int(v) for v in (ped[0] if len(ped) else np.argwhere(truth)[0]))
+        ax_grid.set_title(f"Ground-truth grid ahead of the driver (driver frame)\npedestrian cell {cell} (row, col) in red")
         x, y = frames.geometry.xy_from_ij(np.array(cell))
         ax_grid.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor="tab:red", lw=2))
         ax_grid.set_xlabel("ahead of the driver's centre, x [m]")
@@ -180,7 +180,7 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         ]
         ax_bar.set_xticks(xs, labels, fontsize=6)
         ax_bar.set_ylabel("probability")
-        ax_bar.set_title("Driver sensor model at that cell (actionlets by distance to crosswalk)")
+        ax_bar.set_title(f"Driver sensor model at cell {cell}\n(actionlets sorted by distance to the crosswalk)")
         ax_bar.legend(fontsize=8)
     fig.suptitle("Fig. 4: an occupancy grid and the action distribution it gives")
     fig.tight_layout()
