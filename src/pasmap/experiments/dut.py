@@ -31,6 +31,7 @@ from pasmap.datasets.crosswalk import CrosswalkEstimate
 from pasmap.datasets.dut import DutClip, infer_dut_crosswalk, load_dut
 from pasmap.datasets.dut_interactions import DutInteractionConfig, interactions_from_dut
 from pasmap.errors import PasmapError
+from pasmap.experiments.argtypes import int_at_least, seed
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
 from pasmap.geometry import world_from_body_points
@@ -519,34 +520,14 @@ def dut_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be non-negative, got {value}")
-    return value
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 10:
-        raise argparse.ArgumentTypeError(f"must be at least 10, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap reproduce dut``."""
     parser.add_argument("--dut", type=Path, required=True, help="DUT.zip or its extracted folder")
     parser.add_argument("--out", type=Path, default=Path("results/dut"), help="output folder (default results/dut)")
-    parser.add_argument("--seed", type=_seed, default=0, help="random seed for k-means and the bootstrap (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="random seed for k-means and the bootstrap (default 0)")
     parser.add_argument("--clips", default=None,
                         help="comma-separated crosswalk clips to use (default: every intersection_* clip)")
-    parser.add_argument("--bootstrap", type=_count, default=2000, help="bootstrap resamples (default 2000)")
+    parser.add_argument("--bootstrap", type=int_at_least(10), default=2000, help="bootstrap resamples (default 2000)")
     names = ",".join(p.name for p in _default_placements())
     parser.add_argument("--placements", default=None,
                         help=f"comma-separated ego placements, the first is the main one (default: {names})")

@@ -24,6 +24,7 @@ from tqdm import tqdm
 from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import HistogramAuroc, TrialScores, summarise_psi
+from pasmap.experiments.argtypes import positive_int, seed
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
 from pasmap.imputation import ImputationConfig, PeopleAsSensors, tune_by_grouped_cv
 from pasmap.lidar import CellState
@@ -583,36 +584,16 @@ def table1_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"seed must be non-negative, got {value}")
-    return value
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap reproduce occupancy``."""
-    parser.add_argument("--trials", type=_positive_int, default=None,
+    parser.add_argument("--trials", type=positive_int, default=None,
                         help="number of simulated trials (default 1440, the paper's; 60 with --quick)")
-    parser.add_argument("--seed", type=_seed, default=0, help="random seed (default 0)")
+    parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     parser.add_argument("--out", type=Path, default=Path("results/occupancy"),
                         help="output folder (default results/occupancy)")
     parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials)")
-    parser.add_argument("--k", type=_positive_int, default=None, help="fix the number of actionlets (skip the search)")
-    parser.add_argument("--workers", type=_positive_int, default=min(2, os.cpu_count() or 1),
+    parser.add_argument("--k", type=positive_int, default=None, help="fix the number of actionlets (skip the search)")
+    parser.add_argument("--workers", type=positive_int, default=min(2, os.cpu_count() or 1),
                         help="processes for mapping (results do not depend on it)")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
