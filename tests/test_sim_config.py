@@ -61,6 +61,9 @@ def test_more_subjects_allowed_when_given() -> None:
         ({"right_kerb_y_m": -4.0}, "right_kerb_y_m"),
         ({"crosswalk_width_m": 0.0}, "crosswalk_width_m"),
         ({"vehicle_width_m": 4.0}, "vehicle_width_m"),
+        ({"building_setback_m": 2.0}, "behind the bus stop"),
+        ({"building_setback_m": -1.0}, "building_setback_m"),
+        ({"building_span_x_m": (10.0, 0.0)}, "building_span_x_m"),
     ],
 )
 def test_invalid_scene_raises(kwargs: dict, match: str) -> None:
@@ -109,3 +112,12 @@ def test_subject_params_is_frozen() -> None:
     s: SubjectParams = default_subjects()[0]
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.reaction_time_s = 2.0  # type: ignore[misc]
+
+
+def test_buildings_face_the_street() -> None:
+    scene = SceneConfig()
+    right, left = scene.buildings()
+    # Facades 5 m behind the kerb / road edge, 3 m deep.
+    assert right.center_y_m + right.width_m / 2 == pytest.approx(scene.right_kerb_y_m - 5.0)
+    assert left.center_y_m - left.width_m / 2 == pytest.approx(scene.left_edge_y_m + 5.0)
+    assert SceneConfig(building_setback_m=0.0).buildings() == ()
