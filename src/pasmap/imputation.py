@@ -277,7 +277,7 @@ def tune_by_grouped_cv(
     fold = np.array([fold_of_group[g] for g in groups])
     brier_sum = dict.fromkeys(sigmas, 0.0)
     brier_count = 0
-    held_out: dict[float, list[NDArray[np.float64]]] = {s: [None] * len(groups) for s in sigmas}  # type: ignore[misc]
+    held_out: dict[float, list[NDArray[np.float64]]] = {s: [None] * len(groups) for s in sigmas}  # type: ignore[list-item]  # placeholders, all filled below
     for k in range(folds):
         train = tuple(int(i) for i in np.flatnonzero(fold != k))
         test = np.flatnonzero(fold == k)
@@ -293,7 +293,7 @@ def tune_by_grouped_cv(
                 encoder_cache[train] = encoder
         for sigma in sigmas:
             estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(x, y, m, encoder)
-            for i in test:
+            for i in test.tolist():
                 post = estimator.posterior(features[i], cell_states[i], model)
                 held_out[sigma][i] = post
                 hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]

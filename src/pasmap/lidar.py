@@ -48,7 +48,7 @@ class Lidar:
 
     def angles_rad(self) -> NDArray[np.float64]:
         """All beam directions, shape (n_beams,) [rad]."""
-        return -np.pi + self.angular_step_rad * np.arange(self.n_beams)
+        return np.asarray(-np.pi + self.angular_step_rad * np.arange(self.n_beams), dtype=np.float64)
 
 
 @dataclass(frozen=True)

@@ -5,6 +5,8 @@ Pure functions on arrays; no grids, no I/O.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -75,7 +77,7 @@ def manhattan_distance_transform(targets: NDArray[np.bool_], chunk: int = 512) -
     far = rows + cols
     if far >= np.iinfo(np.int16).max:
         raise ValueError(f"maps of shape {targets.shape[1:]} are too large for the distance transform")
-    dtype = np.int8 if far < np.iinfo(np.int8).max else np.int16
+    dtype: type[np.signedinteger[Any]] = np.int8 if far < np.iinfo(np.int8).max else np.int16
     out = np.empty((n, rows, cols), dtype=dtype)
     for first in range(0, n, chunk):
         block = targets[first : first + chunk]

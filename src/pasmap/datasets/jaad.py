@@ -25,6 +25,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
 from pathlib import Path
+from typing import NoReturn
 from xml.etree import ElementTree as _StdET
 from xml.parsers import expat
 
@@ -340,7 +341,7 @@ def _check_safe_and_well_formed(data: bytes, where: str) -> None:
     def refuse_entity(name: str, *_: object) -> None:
         raise DataFormatError(f"{where}: refusing XML entity declaration <!ENTITY {name}>")
 
-    def refuse_external(*_: object) -> None:
+    def refuse_external(*_: object) -> NoReturn:
         raise DataFormatError(f"{where}: refusing an external entity reference")
 
     parser.StartDoctypeDeclHandler = refuse_dtd
@@ -980,7 +981,7 @@ def _write_cache(cache_file: Path, dataset: JaadDataset, fingerprint: str) -> No
     try:
         cache_file.parent.mkdir(parents=True, exist_ok=True)
         buffer = io.BytesIO()
-        np.savez_compressed(buffer, **arrays)
+        np.savez_compressed(buffer, **arrays)  # type: ignore[arg-type]  # stub: **kwds vs allow_pickle
         tmp = cache_file.with_suffix(f".tmp{os.getpid()}")
         tmp.write_bytes(buffer.getvalue())
         os.replace(tmp, cache_file)
@@ -1012,8 +1013,8 @@ def _read_cache(cache_file: Path, fingerprint: str, source: str) -> JaadDataset 
         boxes = JaadBoxes(**{name: a[f"box_{name}"][bs] for name in _BOX_ARRAYS})
         videos.append(
             JaadVideo(
-                **{name: str(a[f"video_{name}"][i]) for name in _VIDEO_STR},
-                **{name: int(a[f"video_{name}"][i]) for name in _VIDEO_INT},
+                **{name: str(a[f"video_{name}"][i]) for name in _VIDEO_STR},  # type: ignore[arg-type]  # mypy matches **dict to every field
+                **{name: int(a[f"video_{name}"][i]) for name in _VIDEO_INT},  # type: ignore[arg-type]  # mypy matches **dict to every field
                 **{name: a[f"frame_{name}"][fs] for name in _FRAME_ARRAYS},
                 track_ids=tuple(str(t) for t in a["track_ids"][ts]),
                 track_labels=a["track_labels"][ts],

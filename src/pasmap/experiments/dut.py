@@ -62,9 +62,9 @@ FEATURE_ABLATIONS: dict[str, dict[str, Any]] = {
     "calibrated_motion_only": {"feature_set": "motion_only"},  # how the driver moves
 }
 #: The paper's recipe: every cell fused, hidden cells start at the unknown 0.5, threshold 0.6.
-PAPER_OPTIONS = {"fuse_cells": "all", "hidden_prior": "unknown"}
+PAPER_OPTIONS: dict[str, Any] = {"fuse_cells": "all", "hidden_prior": "unknown"}
 #: The calibrated variant (same options as the simulator's ``people_as_sensors_calibrated``).
-CALIBRATED_OPTIONS = {"fuse_cells": "hidden", "hidden_prior": "base_rate"}
+CALIBRATED_OPTIONS: dict[str, Any] = {"fuse_cells": "hidden", "hidden_prior": "base_rate"}
 
 
 @dataclass(frozen=True)

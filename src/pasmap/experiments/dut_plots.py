@@ -26,7 +26,7 @@ from pasmap.lidar import CellState  # noqa: E402
 
 __all__ = ["pick_examples", "write_figures"]
 
-_PNG = {"dpi": 100, "metadata": {"Software": None}}
+_PNG: dict[str, Any] = {"dpi": 100, "metadata": {"Software": None}}
 
 
 def write_figures(out: Path, dut_path: Path, clips: Sequence[DutClip], estimate: CrosswalkEstimate,
@@ -73,8 +73,8 @@ def _crossing(path: Path, dut_path: Path, clips: Sequence[DutClip], estimate: Cr
     axis = np.array([np.cos(estimate.road_heading_rad), np.sin(estimate.road_heading_rad)])
     normal = np.array([-axis[1], axis[0]])
     crossing_xy = estimate.crossing_along_m[:, None] * axis + np.mean(estimate.road_extent_m) * normal
-    ax.scatter(*crossing_xy[~estimate.in_band].T, s=10, color="tab:gray", label="pedestrian crossing (outside band)")
-    ax.scatter(*crossing_xy[estimate.in_band].T, s=10, color="tab:red", label="pedestrian crossing (in band)")
+    ax.scatter(*crossing_xy[~estimate.in_band].T, s=10, color="tab:gray", label="pedestrian crossing (outside band)")  # type: ignore[misc]  # *xy.T: mypy cannot count the unpacked args
+    ax.scatter(*crossing_xy[estimate.in_band].T, s=10, color="tab:red", label="pedestrian crossing (in band)")  # type: ignore[misc]  # *xy.T: mypy cannot count the unpacked args
     for k, edge in enumerate(_band_edges(estimate)):
         ax.plot(*edge.T, color="gold", lw=2 if k != 1 else 1, ls="-" if k != 1 else "--",
                 label="inferred crossing band" if k == 0 else None)

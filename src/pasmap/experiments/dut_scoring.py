@@ -7,7 +7,7 @@ pooled frames and cells; frames are never resampled.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -119,7 +119,7 @@ def summary(scores: Sequence[InteractionScores]) -> dict[str, float]:
 
 
 def bootstrap_summary(
-    by_method: dict[str, Sequence[InteractionScores]],
+    by_method: Mapping[str, Sequence[InteractionScores]],
     n_bootstrap: int,
     seed: int,
     references: Sequence[str] = ("standard_grid",),

@@ -19,6 +19,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -405,7 +406,7 @@ def _point_mass_range(test: LandmarkSamples) -> dict:
 def _summary(scores: _Scores, *, hard: bool) -> dict:
     ours = scores.hard if hard else scores.soft
     prior = scores.hard_prior if hard else scores.soft_prior
-    actions = {}
+    actions: dict[str, dict[str, float | None]] = {}
     for code, name in enumerate(ACTIONS):
         m = scores.action == code
         if not m.any():
@@ -584,7 +585,7 @@ def _tables(
 ) -> dict:
     per_split = []
     for result, (n_tr, n_te, v_tr, v_te) in zip(results, counts, strict=True):
-        entry = {"seed": result.seed}
+        entry: dict[str, Any] = {"seed": result.seed}
         for key, scores in result.scores.items():
             entry[key] = {"soft": _summary(scores, hard=False), "hard": _summary(scores, hard=True)}
         entry["point_mass_range"] = _point_mass_range(result.test)

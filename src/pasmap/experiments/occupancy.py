@@ -288,7 +288,7 @@ def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> tuple[NDArr
 
 
 def _fit(config: OccupancyExperimentConfig, k: int, features: NDArray[np.float64], truth: NDArray[np.bool_],
-         variant: dict[str, str] | None = None, encoders: dict[str, ActionletEncoder] | None = None) -> PeopleAsSensors:
+         variant: dict[str, Any] | None = None, encoders: dict[str, ActionletEncoder] | None = None) -> PeopleAsSensors:
     """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means."""
     options = replace(config.imputation, n_actions=k, random_state=config.seed, **(variant or {}))
     encoder = None if encoders is None else encoders.get(options.feature_set)

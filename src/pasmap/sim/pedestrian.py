@@ -92,7 +92,7 @@ def draw_pedestrian_plan(
     lo, hi = params.walk_speed_range_mps
     # Truncated normal by rejection (a fixed 8 draws): no pile-up at the ends of the range.
     draws = rng.normal(params.walk_speed_mean_mps, params.walk_speed_sd_mps, 8)
-    inside = draws[(draws >= lo) & (draws <= hi)]
+    inside: np.ndarray = draws[(draws >= lo) & (draws <= hi)]  # reused below for a mask
     walk = float(inside[0]) if inside.size else float(np.clip(draws[0], lo, hi))
     hurried = rng.random() < params.hurried_fraction
     hurried_speed = float(rng.uniform(*params.hurried_speed_range_mps))

@@ -209,7 +209,7 @@ def simulate_trial(
         v = max(0.0, v + a * dt)
 
     n = len(xs)
-    time_s = np.arange(n) * dt
+    time_s = np.asarray(np.arange(n) * dt, dtype=np.float64)
     length, width = scene.vehicle_length_m, scene.vehicle_width_m
     observed = Track(
         "driver",
