@@ -18,7 +18,7 @@ LAYERS = [
     {"imputation"},
     {"sim", "datasets"},
     {"experiments"},
-    {"cli"},
+    {"cli", "__main__"},
 ]
 
 

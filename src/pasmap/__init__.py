@@ -1,9 +1,55 @@
 """pasmap: people as sensors for imputing occluded maps (Afolabi et al., IROS 2018).
 
-Public names are re-exported here; importing the package has no side effects.
+The public names are re-exported here. Importing the package has no side effects and stays light:
+the names below that pull in scikit-learn or the simulator are imported on first use
+(PEP 562 ``__getattr__``).
+
+>>> from pasmap import PeopleAsSensors, ImputationConfig, InverseSensorModel  # doctest: +SKIP
 """
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
 
 from pasmap.errors import DataFormatError, PasmapError
 
-__all__ = ["DataFormatError", "PasmapError", "__version__"]
 __version__ = "0.1.0"
+
+#: Public name -> module that defines it (imported lazily).
+_LAZY = {
+    "CellState": "pasmap.lidar",
+    "EpisodeFrames": "pasmap.pipeline",
+    "GridGeometry": "pasmap.grid",
+    "ImputationConfig": "pasmap.imputation",
+    "InverseSensorModel": "pasmap.lidar",
+    "Lidar": "pasmap.lidar",
+    "MappingConfig": "pasmap.pipeline",
+    "NotFittedError": "pasmap.imputation",
+    "PeopleAsSensors": "pasmap.imputation",
+    "image_similarity": "pasmap.metrics",
+    "image_similarity_batch": "pasmap.metrics",
+    "map_episode": "pasmap.pipeline",
+}
+
+__all__ = ["DataFormatError", "PasmapError", "__version__", *sorted(_LAZY)]
+
+if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
+    from pasmap.grid import GridGeometry
+    from pasmap.imputation import ImputationConfig, NotFittedError, PeopleAsSensors
+    from pasmap.lidar import CellState, InverseSensorModel, Lidar
+    from pasmap.metrics import image_similarity, image_similarity_batch
+    from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'pasmap' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

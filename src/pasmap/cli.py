@@ -1,17 +1,33 @@
 """Command-line interface: ``pasmap reproduce ...`` and ``pasmap data ...``.
 
 Each experiment module owns its own arguments (``add_arguments``) and entry point
-(``run_from_args``); this module only dispatches and turns user errors into one-line messages.
+(``run_from_args``); this module dispatches, holds the conventions every command shares, and turns
+user errors into one-line messages:
+
+- ``--no-progress`` silences progress bars on every command;
+- integer and fraction options that all commands share (``--seed``, ``--n-splits``,
+  ``--train-fraction``, ``--timeout``) are range-checked when parsed;
+- paths are checked before any work starts: inputs (``--jaad``, ``--test-jaad``, ``--dut``) must
+  exist, output folders (``--out``, ``--cache-dir``, ``--dest``) must be folders, or creatable;
+- a :class:`~pasmap.errors.PasmapError` (or an ``OSError``) raised later ends in one line on
+  stderr and exit status 2; output folders the command created and left empty are removed again,
+  so a rejected command leaves nothing behind.
+
 Experiment modules are imported lazily so that ``pasmap --help`` stays fast.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
+from pasmap import __version__
 from pasmap.errors import PasmapError
+from pasmap.experiments import argtypes
 
 __all__ = ["build_parser", "main"]
 
@@ -46,6 +62,18 @@ _REPRODUCE: dict[str, tuple[Callable[[], object], str]] = {
     "dut": (_dut, "Case 1 on real drivers: the DUT crosswalk trajectories"),
 }
 
+#: Checked types for options that a module declares with a plain ``int``/``float`` (by dest).
+_CHECKED_TYPES: dict[str, Callable[[str], object]] = {
+    "seed": argtypes.seed,
+    "n_splits": argtypes.int_in_range(1, 1000),
+    "train_fraction": argtypes.open_fraction,
+    "timeout": argtypes.positive_float,
+}
+#: Options naming data that must exist (a file or a folder).
+_INPUT_PATHS = ("jaad", "test_jaad", "dut")
+#: Options naming folders that a command writes into (created if missing).
+_OUTPUT_DIRS = ("out", "cache_dir", "dest")
+
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the full argument parser (experiment modules add their own options)."""
@@ -53,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="pasmap",
         description="People as sensors: impute occluded map regions from other drivers' actions.",
     )
+    parser.add_argument("--version", action="version", version=f"pasmap {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     reproduce = commands.add_parser("reproduce", help="reproduce a table/figure of the paper")
@@ -82,20 +111,101 @@ def _attach(parser: argparse.ArgumentParser, loader: Callable[[], object]) -> No
         def unavailable(_: argparse.Namespace) -> int:
             raise PasmapError(f"this command is not available in this installation: {reason}")
 
-        parser.set_defaults(_run=unavailable)
+        parser.set_defaults(_run=unavailable, _options={})
         return
     module.add_arguments(parser)  # type: ignore[attr-defined]
-    parser.set_defaults(_run=module.run_from_args)  # type: ignore[attr-defined]
+    _harmonise(parser)
+    options = {
+        action.dest: max(action.option_strings, key=len)
+        for action in parser._actions
+        if action.option_strings
+    }
+    parser.set_defaults(_run=module.run_from_args, _options=options)  # type: ignore[attr-defined]
+
+
+def _harmonise(parser: argparse.ArgumentParser) -> None:
+    """The conventions every command shares, applied to the options a module declared."""
+    by_option = {option: action for action in parser._actions for option in action.option_strings}
+    if "--no-progress" not in by_option:
+        quiet = by_option.get("--quiet")
+        if quiet is not None:
+            parser.add_argument("--no-progress", dest=quiet.dest, action="store_true",
+                                help="hide progress bars (same as --quiet)")
+        else:
+            parser.add_argument("--no-progress", action="store_true",
+                                help="hide progress bars (accepted by every command; this one has none)")
+    for action in parser._actions:
+        if action.dest in _CHECKED_TYPES and action.type in (int, float):
+            action.type = _CHECKED_TYPES[action.dest]
+
+
+def _check_paths(args: argparse.Namespace) -> list[Path]:
+    """Check path options before any work; returns the folders that do not exist yet.
+
+    Raises
+    ------
+    PasmapError
+        Naming the option, for a missing input, or an output folder that is a file, lies under
+        a file or cannot be created.
+    """
+    options: dict[str, str] = getattr(args, "_options", {})
+    for dest in _INPUT_PATHS:
+        path = getattr(args, dest, None)
+        if path is not None and not Path(path).exists():
+            raise PasmapError(f"{options.get(dest, dest)} {path}: no such file or folder")
+    missing: list[Path] = []
+    for dest in _OUTPUT_DIRS:
+        path = getattr(args, dest, None)
+        if path is None:
+            continue
+        option = options.get(dest, dest)
+        out = Path(path)
+        if out.exists():
+            if not out.is_dir():
+                raise PasmapError(f"{option} {out}: exists and is not a folder")
+            existing = out
+        else:
+            existing = out.absolute().parent
+            while not existing.exists():
+                existing = existing.parent
+            if not existing.is_dir():
+                raise PasmapError(f"{option} {out}: {existing} is a file, not a folder")
+            chain = out.absolute()
+            while chain != existing:
+                missing.append(chain)
+                chain = chain.parent
+        try:  # the honest test of writability (os.access says yes to root everywhere)
+            os.rmdir(tempfile.mkdtemp(prefix=".pasmap-check-", dir=existing))
+        except OSError as error:
+            raise PasmapError(f"{option} {out}: cannot write in {existing}: {error.strerror}") from None
+    return missing
+
+
+def _remove_if_empty(folders: list[Path]) -> None:
+    """Remove folders this command created, deepest first, when they are still empty."""
+    for folder in sorted(set(folders), key=lambda p: len(p.parts), reverse=True):
+        try:
+            folder.rmdir()  # fails, and keeps the folder, unless it is empty
+        except OSError:
+            pass
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the process exit status."""
+    """Run the CLI; returns the process exit status (2 for a user error, with one line on stderr)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    created: list[Path] = []
     try:
+        created = _check_paths(args)
         return int(args._run(args) or 0)
     except PasmapError as error:
+        _remove_if_empty(created)
         print(f"pasmap: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:
+        _remove_if_empty(created)
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"pasmap: error: {where}{error.strerror or error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pasmap: interrupted", file=sys.stderr)

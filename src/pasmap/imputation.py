@@ -12,15 +12,25 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
 
 from pasmap.actionlets import ActionletEncoder
+from pasmap.errors import PasmapError
 from pasmap.fusion import fuse_log_likelihood_ratio
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.metrics import image_similarity_batch
 from pasmap.sensor_models.empirical import EmpiricalCellModel
 
-__all__ = ["ImputationConfig", "PeopleAsSensors", "TuningResult", "select_features", "tune_by_grouped_cv"]
+__all__ = [
+    "ImputationConfig",
+    "NotFittedError",
+    "PeopleAsSensors",
+    "TooFewMapsError",
+    "TuningResult",
+    "select_features",
+    "tune_by_grouped_cv",
+]
 
 FUSE_CELLS = ("all", "hidden")
 FEATURE_SETS = ("all", "distance_only", "motion_only")
@@ -93,6 +103,18 @@ def select_features(features: ArrayLike, feature_set: str) -> NDArray[np.float64
     raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {feature_set!r}")
 
 
+class NotFittedError(PasmapError, _SklearnNotFittedError):
+    """An estimator was used before ``fit`` (scikit-learn's convention).
+
+    It is scikit-learn's ``sklearn.exceptions.NotFittedError`` (so also a ``ValueError`` and an
+    ``AttributeError``) and a :class:`~pasmap.errors.PasmapError`.
+    """
+
+
+class TooFewMapsError(PasmapError):
+    """Fewer training maps (with a full feature window) than actionlets k to cluster them into."""
+
+
 class PeopleAsSensors:
     """Impute occupancy from an observed driver's actions (paper Sec. II-B, II-C-1).
 
@@ -116,8 +138,16 @@ class PeopleAsSensors:
         truth: ArrayLike,
         valid: ArrayLike | None = None,
         encoder: ActionletEncoder | None = None,
+        *,
+        valid_step: ArrayLike | None = None,
     ) -> PeopleAsSensors:
         """Learn actionlets and p(a | m_i) from training maps.
+
+        Steps without a full feature window are **masked**: pass ``valid_step`` (for example
+        :attr:`pasmap.pipeline.EpisodeFrames.valid_step`) and only its True rows are clustered and
+        counted. Their window features hold the track's first sample in place of the missing
+        history, which looks like a real feature vector, so they cannot be recognised from
+        ``features`` alone. Rows with a non-finite feature are refused.
 
         Parameters
         ----------
@@ -132,15 +162,41 @@ class PeopleAsSensors:
             An encoder already fitted on these ``features`` (restricted to ``feature_set``; reused
             to save k-means time when several estimators share one training set); fitted here if
             None.
+        valid_step : array_like of shape (N,), bool, optional
+            Rows with a full feature window; the others are left out of the fit. All rows if None.
 
         Returns
         -------
         self
+
+        Raises
+        ------
+        ValueError
+            For inconsistent shapes, non-boolean truth or non-finite features.
+        TooFewMapsError
+            When fewer (valid) maps than ``n_actions`` are left to fit the actionlets.
         """
         occ = np.asarray(truth)
         if occ.ndim != 3 or occ.dtype != np.bool_:
             raise ValueError(f"truth must be a boolean array of shape (N, rows, cols), got {occ.dtype} {occ.shape}")
+        features = np.asarray(features, dtype=float)
+        if features.ndim != 2 or features.shape[0] != occ.shape[0]:
+            raise ValueError(f"features must have shape (N, n_features) with N = {occ.shape[0]} maps, got {features.shape}")
+        if valid_step is not None:
+            keep = np.asarray(valid_step)
+            if keep.dtype != np.bool_ or keep.shape != (occ.shape[0],):
+                raise ValueError(f"valid_step must be a boolean array of shape ({occ.shape[0]},), got {keep.dtype} {keep.shape}")
+            features, occ = features[keep], occ[keep]
+            valid = None if valid is None else np.asarray(valid)[keep]
+        if not np.isfinite(features).all():
+            bad = int((~np.isfinite(features).all(axis=1)).sum())
+            raise ValueError(f"{bad} feature row(s) hold NaN or inf; leave them out with valid_step")
         cfg = self.config
+        if encoder is None and features.shape[0] < cfg.n_actions:
+            raise TooFewMapsError(
+                f"k = {cfg.n_actions} actionlets need at least {cfg.n_actions} training maps with a full "
+                f"feature window, got {features.shape[0]}"
+            )
         if encoder is None:
             encoder = ActionletEncoder(
                 n_actions=cfg.n_actions, group_weighting=cfg.group_weighting, random_state=cfg.random_state
@@ -156,12 +212,33 @@ class PeopleAsSensors:
         ).fit(occ.reshape(occ.shape[0], -1), actions, cfg.n_actions, valid=mask)
         return self
 
+    def _check_fitted(self, method: str) -> None:
+        if not hasattr(self, "sensor_model_"):
+            raise NotFittedError(
+                f"this PeopleAsSensors is not fitted yet: call fit(features, truth) before {method}()"
+            )
+
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
-        """Actionlet of each feature vector, shape (N,)."""
+        """Actionlet of each feature vector, shape (N,).
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        """
+        if not hasattr(self, "encoder_"):
+            self._check_fitted("actions")
         return self.encoder_.predict(select_features(features, self.config.feature_set))
 
     def prior_log_odds(self, cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
-        """Log-odds before fusion: the standard grid, with hidden cells set by ``hidden_prior``."""
+        """Log-odds before fusion: the standard grid, with hidden cells set by ``hidden_prior``.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        """
+        self._check_fitted("prior_log_odds")
         states = np.asarray(cell_states, dtype=np.int64)
         prior = model.log_odds[states]
         if self.config.hidden_prior == "base_rate":
@@ -186,7 +263,13 @@ class PeopleAsSensors:
         Returns
         -------
         ndarray of shape (N, rows, cols)
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
         """
+        self._check_fitted("posterior")
         states = np.asarray(cell_states)
         n = states.shape[0]
         llr = self.sensor_model_.log_likelihood_ratio(self.actions(features)).reshape(n, *self.grid_shape_)

@@ -1,15 +1,31 @@
-"""Argument types shared by the ``pasmap`` commands: integers checked with a clear message."""
+"""Argument types shared by the ``pasmap`` commands: values checked with a clear message.
+
+argparse turns the ``ArgumentTypeError`` raised here into ``pasmap ...: error: argument --name:
+<message>`` and exit status 2, before any work starts.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Callable
 
-__all__ = ["int_at_least", "positive_int", "seed"]
+__all__ = [
+    "MAX_SEED",
+    "int_at_least",
+    "int_in_range",
+    "open_fraction",
+    "positive_float",
+    "positive_int",
+    "seed",
+]
+
+#: Largest seed every consumer accepts (scikit-learn's ``random_state`` needs < 2**32).
+MAX_SEED = 2**32 - 1
 
 
-def int_at_least(minimum: int, what: str = "an integer") -> Callable[[str], int]:
-    """An argparse type accepting integers >= ``minimum``."""
+def int_in_range(minimum: int, maximum: int | None = None, what: str = "an integer") -> Callable[[str], int]:
+    """An argparse type accepting integers in ``[minimum, maximum]`` (no upper bound if None)."""
 
     def parse(text: str) -> int:
         try:
@@ -19,12 +35,45 @@ def int_at_least(minimum: int, what: str = "an integer") -> Callable[[str], int]
         if value < minimum:
             bound = "a positive integer" if minimum == 1 else f"at least {minimum}"
             raise argparse.ArgumentTypeError(f"must be {bound}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum:,}, got {value:,}")
         return value
 
     return parse
 
 
+def int_at_least(minimum: int, what: str = "an integer") -> Callable[[str], int]:
+    """An argparse type accepting integers >= ``minimum``."""
+    return int_in_range(minimum, None, what)
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """An argparse type accepting finite numbers > 0."""
+    value = _finite_float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {value:g}")
+    return value
+
+
+def open_fraction(text: str) -> float:
+    """An argparse type accepting numbers strictly between 0 and 1."""
+    value = _finite_float(text)
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"must lie strictly between 0 and 1, got {value:g}")
+    return value
+
+
 #: A positive integer (counts, k, workers).
 positive_int = int_at_least(1)
-#: A non-negative integer seed.
-seed = int_at_least(0, "an integer seed")
+#: A seed in ``[0, 2**32 - 1]``.
+seed = int_in_range(0, MAX_SEED, "an integer seed")

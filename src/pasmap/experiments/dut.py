@@ -30,8 +30,8 @@ from pasmap.actionlets import ActionletEncoder
 from pasmap.datasets.crosswalk import CrosswalkEstimate
 from pasmap.datasets.dut import DutClip, infer_dut_crosswalk, load_dut
 from pasmap.datasets.dut_interactions import DutInteractionConfig, interactions_from_dut
-from pasmap.errors import PasmapError
-from pasmap.experiments.argtypes import int_at_least, seed
+from pasmap.errors import DataFormatError, PasmapError
+from pasmap.experiments.argtypes import int_in_range, seed
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
 from pasmap.geometry import world_from_body_points
@@ -520,6 +520,10 @@ def dut_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
+#: Largest --bootstrap the command accepts (the intervals are stable to 0.01 long before).
+MAX_BOOTSTRAP = 100_000
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap reproduce dut``."""
     parser.add_argument("--dut", type=Path, required=True, help="DUT.zip or its extracted folder")
@@ -527,7 +531,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed, default=0, help="random seed for k-means and the bootstrap (default 0)")
     parser.add_argument("--clips", default=None,
                         help="comma-separated crosswalk clips to use (default: every intersection_* clip)")
-    parser.add_argument("--bootstrap", type=int_at_least(10), default=2000, help="bootstrap resamples (default 2000)")
+    parser.add_argument("--bootstrap", type=int_in_range(10, MAX_BOOTSTRAP), default=2000,
+                        help=f"bootstrap resamples (default 2000, at most {MAX_BOOTSTRAP:,})")
     names = ",".join(p.name for p in _default_placements())
     parser.add_argument("--placements", default=None,
                         help=f"comma-separated ego placements, the first is the main one (default: {names})")
@@ -543,10 +548,21 @@ def run_from_args(args: argparse.Namespace) -> int:
         wanted = [name.strip() for name in args.placements.split(",") if name.strip()]
         unknown = [name for name in wanted if name not in known]
         if unknown or not wanted:
-            raise PasmapError(f"unknown ego placement(s) {', '.join(unknown) or '(none)'}; choose from {', '.join(known)}")
+            raise PasmapError(f"--placements: unknown ego placement(s) {', '.join(unknown) or '(none)'}; "
+                              f"choose from {', '.join(known)}")
+        if len(set(wanted)) != len(wanted):
+            raise PasmapError(f"--placements: a placement is named twice in {args.placements!r}")
         placements = tuple(known[name] for name in wanted)
+    if clips is not None and len(set(clips)) != len(clips):
+        raise PasmapError(f"--clips: a clip is named twice in {args.clips!r}")
     config = DutExperimentConfig(seed=args.seed, clips=clips, n_bootstrap=args.bootstrap, placements=placements)
-    table = run(config, args.dut, args.out, progress=not args.no_progress)
+    try:
+        table = run(config, args.dut, args.out, progress=not args.no_progress)
+    except DataFormatError as error:
+        if clips and any(clip in str(error) for clip in clips):  # a clip the data does not have
+            raise DataFormatError(f"--clips {args.clips}: {error}") from None
+        raise
     print(dut_markdown(table))
-    print(f"results written to {args.out}/ in {table['_run_time_s']:.1f} s", file=sys.stderr)
+    print(f"pasmap: results written to {Path(args.out).absolute()}/ (dut_table.json, dut_table.md, config.json, "
+          f"figures) in {table['_run_time_s']:.1f} s", file=sys.stderr)
     return 0

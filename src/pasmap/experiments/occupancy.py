@@ -24,9 +24,9 @@ from tqdm import tqdm
 from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import HistogramAuroc, TrialScores, summarise_psi
-from pasmap.experiments.argtypes import positive_int, seed
+from pasmap.experiments.argtypes import int_in_range, positive_int, seed
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
-from pasmap.imputation import ImputationConfig, PeopleAsSensors, tune_by_grouped_cv
+from pasmap.imputation import ImputationConfig, PeopleAsSensors, TooFewMapsError, tune_by_grouped_cv
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
@@ -584,30 +584,80 @@ def table1_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
+#: Largest --trials the command accepts (10x the paper's study; memory grows with the trials).
+MAX_TRIALS = 14_400
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap reproduce occupancy``."""
-    parser.add_argument("--trials", type=positive_int, default=None,
-                        help="number of simulated trials (default 1440, the paper's; 60 with --quick)")
+    parser.add_argument("--trials", type=int_in_range(1, MAX_TRIALS), default=None,
+                        help="number of simulated trials (default 1440, the paper's; 60 with --quick; "
+                             f"at most {MAX_TRIALS:,})")
     parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     parser.add_argument("--out", type=Path, default=Path("results/occupancy"),
                         help="output folder (default results/occupancy)")
     parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials)")
     parser.add_argument("--k", type=positive_int, default=None, help="fix the number of actionlets (skip the search)")
-    parser.add_argument("--workers", type=positive_int, default=min(2, os.cpu_count() or 1),
-                        help="processes for mapping (results do not depend on it)")
+    cpus = os.cpu_count() or 1
+    parser.add_argument("--workers", type=int_in_range(1, cpus), default=min(2, cpus),
+                        help=f"processes for mapping (results do not depend on it; at most {cpus}, the CPUs)")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
+def _check_split(config: OccupancyExperimentConfig) -> dict[str, int]:
+    """Split sizes of ``config``'s trials, before simulating; raises if a split would be empty.
+
+    Trial ``i`` is driven by subject ``i % n_subjects`` (:class:`pasmap.sim.StudyConfig`), so the
+    split's sizes are known from the trial count alone.
+    """
+    n_subjects = StudyConfig(n_trials=config.n_trials).n_subjects
+
+    def sizes(n_trials: int) -> dict[str, int]:
+        groups = [str(i % n_subjects) for i in range(n_trials)]
+        split = split_by_trial(groups, config.train_fraction, config.validation_fraction, config.seed)
+        return {name: len(indices) for name, indices in split.items()}
+
+    found = sizes(config.n_trials)
+    if min(found.values()) < 1:
+        least = next(n for n in range(config.n_trials, config.n_trials + 10 * n_subjects) if min(sizes(n).values()) > 0)
+        raise PasmapError(
+            f"--trials {config.n_trials}: too few trials for a train / validation / test split "
+            f"({found['train']} / {found['validation']} / {found['test']} trials over {n_subjects} subjects); "
+            f"use at least {least}"
+        )
+    return found
+
+
+def _check_k(config: OccupancyExperimentConfig, n_train_trials: int) -> None:
+    """Refuse a fixed k that cannot fit: more actionlets than the training trials can have maps."""
+    study = StudyConfig(n_trials=config.n_trials)
+    most_maps = n_train_trials * (int(np.ceil(study.max_duration_s / study.dt_s)) + 1)
+    if config.n_actions is not None and config.n_actions > most_maps:
+        raise PasmapError(
+            f"--k {config.n_actions}: more actionlets than training maps; the {n_train_trials} training "
+            f"trials have at most {most_maps:,} maps"
+        )
+
+
 def run_from_args(args: argparse.Namespace) -> int:
-    """Entry point of ``pasmap reproduce occupancy``."""
+    """Entry point of ``pasmap reproduce occupancy``: checks everything it can, then runs."""
     config = quick_config(args.seed) if args.quick else OccupancyExperimentConfig(seed=args.seed)
     overrides: dict[str, Any] = {"workers": args.workers}
     if args.trials is not None:
         overrides["n_trials"] = args.trials
     if args.k is not None:
         overrides["n_actions"] = args.k
-    config = replace(config, **overrides)
-    table = run(config, args.out, progress=not args.no_progress)
+    try:
+        config = replace(config, **overrides)
+    except PasmapError as error:
+        raise PasmapError(str(error)) from None
+    sizes = _check_split(config)
+    _check_k(config, sizes["train"])
+    try:
+        table = run(config, args.out, progress=not args.no_progress)
+    except TooFewMapsError as error:  # found only once the training trials are mapped
+        raise PasmapError(f"--k {config.n_actions}: {error}") from None
     print(table1_markdown(table))
-    print(f"results written to {args.out}/")
+    print(f"pasmap: results written to {Path(args.out).absolute()}/ (table1.json, table1.md, config.json, "
+          "timings.json, figures)", file=sys.stderr)
     return 0
