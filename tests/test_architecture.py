@@ -18,7 +18,8 @@ LAYERS = [
     {"imputation"},
     {"sim", "datasets"},
     {"experiments"},
-    {"cli", "__main__"},
+    {"cli"},
+    {"__main__"},
 ]
 
 

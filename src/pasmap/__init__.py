@@ -27,9 +27,11 @@ _LAZY = {
     "MappingConfig": "pasmap.pipeline",
     "NotFittedError": "pasmap.imputation",
     "PeopleAsSensors": "pasmap.imputation",
+    "StudyConfig": "pasmap.sim",
     "image_similarity": "pasmap.metrics",
     "image_similarity_batch": "pasmap.metrics",
     "map_episode": "pasmap.pipeline",
+    "simulate_study": "pasmap.sim",
 }
 
 __all__ = ["DataFormatError", "PasmapError", "__version__", *sorted(_LAZY)]
@@ -40,6 +42,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from pasmap.lidar import CellState, InverseSensorModel, Lidar
     from pasmap.metrics import image_similarity, image_similarity_batch
     from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
+    from pasmap.sim import StudyConfig, simulate_study
 
 
 def __getattr__(name: str) -> Any:
