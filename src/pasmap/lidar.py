@@ -8,6 +8,7 @@ cell (behind an obstacle, beyond range) at the unknown prior.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -15,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from pasmap.geometry import body_from_world_points, world_from_body_points, wrap_angle
 from pasmap.grid import GridGeometry
 from pasmap.logodds import log_odds_from_probability
-from pasmap.raycast import cast_rays
+from pasmap.raycast import first_hit_distances
 
 __all__ = ["CellState", "InverseSensorModel", "Lidar", "Scan", "scan_cell_states", "standard_grid"]
 
@@ -48,7 +49,23 @@ class Lidar:
 
     def angles_rad(self) -> NDArray[np.float64]:
         """All beam directions, shape (n_beams,) [rad]."""
-        return np.asarray(-np.pi + self.angular_step_rad * np.arange(self.n_beams), dtype=np.float64)
+        return _beam_angles(self.n_beams).copy()
+
+
+@lru_cache(maxsize=8)
+def _beam_angles(n_beams: int) -> NDArray[np.float64]:
+    """Beam directions of a lidar with ``n_beams`` beams (read-only; computed once, looked up on every scan)."""
+    angles = np.asarray(-np.pi + (2.0 * np.pi / n_beams) * np.arange(n_beams), dtype=np.float64)
+    angles.flags.writeable = False
+    return angles
+
+
+@lru_cache(maxsize=8)
+def _body_cell_centers(geometry: GridGeometry) -> NDArray[np.float64]:
+    """``geometry.cell_centers_xy_m()``, computed once per grid (read-only)."""
+    centers = geometry.cell_centers_xy_m()
+    centers.flags.writeable = False
+    return centers
 
 
 @dataclass(frozen=True)
@@ -81,15 +98,20 @@ class InverseSensorModel:
         if not self.p_free < self.p_unknown < self.p_occupied:
             raise ValueError("need p_free < p_unknown < p_occupied")
 
-    @property
+    # Computed once per model (read-only arrays): they are looked up on every frame.
+    @cached_property
     def probabilities(self) -> NDArray[np.float64]:
-        """Probability for each :class:`CellState` code, shape (3,)."""
-        return np.array([self.p_free, self.p_occupied, self.p_unknown])
+        """Probability for each :class:`CellState` code, shape (3,), read-only."""
+        values = np.array([self.p_free, self.p_occupied, self.p_unknown])
+        values.flags.writeable = False
+        return values
 
-    @property
+    @cached_property
     def log_odds(self) -> NDArray[np.float64]:
-        """Log-odds for each :class:`CellState` code, shape (3,)."""
-        return log_odds_from_probability(self.probabilities)
+        """Log-odds for each :class:`CellState` code, shape (3,), read-only."""
+        values = np.asarray(log_odds_from_probability(self.probabilities))
+        values.flags.writeable = False
+        return values
 
 
 class CellState:
@@ -105,7 +127,7 @@ def _beam_window(
 ) -> NDArray[np.int64]:
     """Indices of the beams whose directions can reach the grid (all beams if unsure)."""
     rel = corners_world - origin_xy_m
-    centre = rel.mean(axis=0)
+    centre = rel.sum(axis=0) / rel.shape[0]  # rel.mean(axis=0), without its Python overhead
     centre_bearing = np.arctan2(centre[1], centre[0])
     offsets = wrap_angle(np.arctan2(rel[:, 1], rel[:, 0]) - centre_bearing)
     lo, hi = offsets.min(), offsets.max()
@@ -154,32 +176,48 @@ def scan_cell_states(
     """
     origin = np.asarray(origin_xy_m, dtype=float)
     x_m, y_m, heading_rad = grid_pose
+    # The frame transforms of pasmap.geometry written out on x and y separately: the same
+    # arithmetic, without assembling (..., 2) arrays on every frame.
+    cos_h, sin_h = np.cos(heading_rad), np.sin(heading_rad)
     if cell_centers_world_xy_m is None:
-        cell_centers_world_xy_m = world_from_body_points(geometry.cell_centers_xy_m(), x_m, y_m, heading_rad)
+        centers = _body_cell_centers(geometry)
+        px, py = centers[..., 0], centers[..., 1]
+        rel_x = (cos_h * px - sin_h * py + x_m) - origin[0]
+        rel_y = (sin_h * px + cos_h * py + y_m) - origin[1]
+    else:
+        rel = cell_centers_world_xy_m - origin
+        rel_x, rel_y = rel[..., 0], rel[..., 1]
     x0, x1, y0, y1 = geometry.extent_m
     corners = world_from_body_points(
         np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), x_m, y_m, heading_rad
     )
     beams = _beam_window(origin, corners, lidar)
-    angles = lidar.angles_rad()[beams]
-    ranges, hit = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, discs_xyr_m)
+    angles = _beam_angles(lidar.n_beams)[beams]
+    dx, dy = np.cos(angles), np.sin(angles)
+    # cast_rays, with the directions kept for the end points below
+    ranges = first_hit_distances(origin, dx, dy, segments_xy_m, discs_xyr_m)
+    hit = ranges <= lidar.max_range_m
+    ranges = np.where(hit, ranges, float(lidar.max_range_m))
 
     # Free: the beam nearest to a cell's bearing passes its centre before ending.
-    rel = cell_centers_world_xy_m - origin
-    r_cell = np.hypot(rel[..., 0], rel[..., 1])
-    bearing = np.arctan2(rel[..., 1], rel[..., 0])
+    r_cell = np.hypot(rel_x, rel_y)
+    bearing = np.arctan2(rel_y, rel_x)
     beam_index = np.rint((bearing + np.pi) / lidar.angular_step_rad).astype(np.int64) % lidar.n_beams
-    lookup = np.full(lidar.n_beams, -1, dtype=np.int64)
-    lookup[beams] = np.arange(beams.size)
-    local = lookup[beam_index]
-    r_beam = np.where(local >= 0, ranges[np.maximum(local, 0)], 0.0)
-    states = np.full(geometry.shape, CellState.UNKNOWN, dtype=np.int8)
-    states[r_cell < r_beam] = CellState.FREE
+    # The cast beams are consecutive (modulo n_beams): a cell's beam is cast when its offset
+    # from the first cast beam is within the window.
+    local = (beam_index - beams[0]) % lidar.n_beams
+    cast = local < beams.size
+    r_beam = np.where(cast, ranges[np.where(cast, local, 0)], 0.0)
+    states = np.where(r_cell < r_beam, np.int8(CellState.FREE), np.int8(CellState.UNKNOWN))
 
     # Occupied: a beam's end point lies in the cell.
     if hit.any():
-        ends_world = origin + ranges[hit, None] * np.stack([np.cos(angles[hit]), np.sin(angles[hit])], -1)
-        ends_grid = body_from_world_points(ends_world, x_m, y_m, heading_rad)
+        r_hit = ranges[hit]
+        off_x = (origin[0] + r_hit * dx[hit]) - x_m  # end point in the world, minus the grid origin
+        off_y = (origin[1] + r_hit * dy[hit]) - y_m
+        ends_grid = np.empty((r_hit.size, 2))
+        ends_grid[:, 0] = cos_h * off_x + sin_h * off_y
+        ends_grid[:, 1] = -sin_h * off_x + cos_h * off_y
         ij, inside = geometry.ij_from_xy(ends_grid)
         ij = ij[inside]
         states[ij[:, 0], ij[:, 1]] = CellState.OCCUPIED

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["cast_rays", "ray_step_reference", "segments_from_rectangles"]
+__all__ = ["cast_rays", "first_hit_distances", "ray_step_reference", "segments_from_rectangles"]
 
 FloatArray = NDArray[np.float64]
 
@@ -63,29 +63,47 @@ def cast_rays(
     """
     origin = np.asarray(origin_xy_m, dtype=float)
     angles = np.asarray(angles_rad, dtype=float)
-    dx, dy = np.cos(angles), np.sin(angles)
-    best = np.full(angles.shape, np.inf)
+    best = first_hit_distances(origin, np.cos(angles), np.sin(angles), segments_xy_m, discs_xyr_m)
+    hit = best <= max_range_m
+    return np.where(hit, best, float(max_range_m)), hit
 
+
+def first_hit_distances(
+    origin_xy_m: NDArray[np.float64],
+    dx: NDArray[np.float64],
+    dy: NDArray[np.float64],
+    segments_xy_m: ArrayLike,
+    discs_xyr_m: ArrayLike,
+) -> FloatArray:
+    """Distance along each unit direction ``(dx, dy)`` to the first obstacle, inf where none.
+
+    The kernel of :func:`cast_rays`, for callers that already hold the beams' directions.
+    """
+    best = np.full(dx.shape, np.inf)
     seg = np.asarray(segments_xy_m, dtype=float).reshape(-1, 2, 2)
     if seg.shape[0]:
-        qx = seg[:, 0, 0] - origin[0]
-        qy = seg[:, 0, 1] - origin[1]
+        qx = seg[:, 0, 0] - origin_xy_m[0]
+        qy = seg[:, 0, 1] - origin_xy_m[1]
         sx = seg[:, 1, 0] - seg[:, 0, 0]
         sy = seg[:, 1, 1] - seg[:, 0, 1]
+        dx_col, dy_col = dx[:, None], dy[:, None]
         # Ray p + t d meets segment q + u s where t = (q x s) / (d x s), u = (q x d) / (d x s).
-        denom = dx[:, None] * sy[None, :] - dy[:, None] * sx[None, :]
+        denom = dx_col * sy - dy_col * sx
         q_cross_s = qx * sy - qy * sx
-        q_cross_d = qx[None, :] * dy[:, None] - qy[None, :] * dx[:, None]
+        q_cross_d = qx * dy_col - qy * dx_col
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = q_cross_s[None, :] / denom
-            u = q_cross_d / denom
-        ok = (denom != 0) & (t >= 0) & (u >= 0) & (u <= 1)
+            t = np.divide(q_cross_s, denom)
+            u = np.divide(q_cross_d, denom, out=q_cross_d)
+        # A parallel beam (denom = 0) has u = +-inf or nan, never in [0, 1]: no test of its own.
+        ok = t >= 0
+        ok &= u >= 0
+        ok &= u <= 1
         best = np.minimum(best, np.where(ok, t, np.inf).min(axis=1))
 
     discs = np.asarray(discs_xyr_m, dtype=float).reshape(-1, 3)
     if discs.shape[0]:
-        cx = discs[:, 0] - origin[0]
-        cy = discs[:, 1] - origin[1]
+        cx = discs[:, 0] - origin_xy_m[0]
+        cy = discs[:, 1] - origin_xy_m[1]
         r = discs[:, 2]
         proj = dx[:, None] * cx[None, :] + dy[:, None] * cy[None, :]
         c2 = cx * cx + cy * cy - r * r
@@ -97,9 +115,7 @@ def cast_rays(
         t_hit = np.where(c2[None, :] <= 0, 0.0, t_near)
         ok = (disc >= 0) & (t_hit >= 0)
         best = np.minimum(best, np.where(ok, t_hit, np.inf).min(axis=1))
-
-    hit = best <= max_range_m
-    return np.where(hit, best, float(max_range_m)), hit
+    return best
 
 
 def ray_step_reference(
