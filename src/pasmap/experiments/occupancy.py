@@ -424,10 +424,19 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     return table
 
 
-def _config_dict(config: OccupancyExperimentConfig) -> dict[str, Any]:
+def _config_dict(config: OccupancyExperimentConfig, k: int | None = None) -> dict[str, Any]:
+    """Every parameter of the run; with ``k``, the number of actionlets actually used.
+
+    ``imputation.n_actions`` is the k every model was fitted with (the dataclass default of 10 is
+    replaced by the search's choice or ``--k``); ``k_source`` says which.
+    """
     payload = asdict(config)
     payload["study"] = asdict(StudyConfig(n_trials=config.n_trials))
     payload["variants"] = VARIANTS
+    if k is not None:
+        payload["k"] = int(k)
+        payload["imputation"]["n_actions"] = int(k)
+        payload["k_source"] = "fixed (n_actions)" if config.n_actions is not None else "search on validation trials"
     return payload
 
 
@@ -555,6 +564,16 @@ def table1_markdown(table: dict[str, Any]) -> str:
         "frame by its largest occupancy probability among those cells and asks whether a pedestrian is "
         "hidden there: knowing only where the car is cannot tell these frames apart.\n"
     )
+    if table.get("by_subject_avg"):
+        text += "\n## Average psi by subject (test trials)\n\n"
+        subject_names = ["standard_grid", "people_as_sensors", "people_as_sensors_calibrated"]
+        subject_rows = [
+            [subject, *[f"{values[n]:.3f}" if n in values else "-" for n in subject_names]]
+            for subject, values in table["by_subject_avg"].items()
+        ]
+        text += markdown_table(
+            ["Subject", "Standard grid", "People as sensors", "People as sensors, calibrated"], subject_rows
+        )
     text += "\n## Average psi by pedestrian behaviour\n\n"
     beh_rows = [
         [b, str(v["n_trials"]), f"{v['standard_grid']['avg']:.3f}", f"{v['people_as_sensors']['avg']:.3f}",
@@ -657,6 +676,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         table = run(config, args.out, progress=not args.no_progress)
     except TooFewMapsError as error:  # found only once the training trials are mapped
         raise PasmapError(f"--k {config.n_actions}: {error}") from None
+    if "k" in table:  # config.json with the k every model was fitted with
+        write_json(Path(args.out) / "config.json", {"experiment": "occupancy", **_config_dict(config, table["k"])})
     print(table1_markdown(table))
     print(f"pasmap: results written to {Path(args.out).absolute()}/ (table1.json, table1.md, config.json, "
           "timings.json, figures)", file=sys.stderr)

@@ -8,6 +8,8 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.colors  # noqa: E402
+import matplotlib.patches  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
@@ -22,6 +24,12 @@ from pasmap.trajectory import Episode  # noqa: E402
 __all__ = ["draw_map_panel", "pick_example", "write_figures"]
 
 COLOURS = {"ego": "tab:orange", "driver": "tab:blue", "pedestrian": "tab:red"}
+#: Okabe-Ito colours (readable with every common colour-vision deficiency) for Fig. 6's methods.
+METHOD_STYLES = {
+    "standard_grid": ("Standard grid", "#000000", "-"),
+    "people_as_sensors": ("People as sensors (paper recipe)", "#0072B2", "-"),
+    "people_as_sensors_calibrated": ("People as sensors, calibrated prior, hidden cells only", "#D55E00", "--"),
+}
 
 
 def write_figures(
@@ -96,8 +104,9 @@ def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, 
     mesh = ax.pcolormesh(gx, gy, probability, cmap="Greys", vmin=0.0, vmax=1.0, shading="flat")
     cw = episode.crosswalk
     for rect in episode.static_obstacles:
+        # Outlines only: the map underneath must stay readable.
         ax.add_patch(Polygon(rect.corners_xy_m(), closed=True, facecolor="none", edgecolor="tab:green",
-                             hatch="//", lw=1.2, label="static obstacles (shelter, buildings)"))
+                             lw=1.5, label="static obstacles (shelter, buildings), outline"))
     for track, key in ((episode.ego, "ego"), (episode.observed, "driver")):
         if track is not None:
             ax.add_patch(Polygon(track.footprint(step).corners_xy_m(), closed=True, color=COLOURS[key], alpha=0.9,
@@ -114,7 +123,7 @@ def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, 
     ax.set_xlim(min(gx.min(), episode.ego.xy_m[step, 0] - 4 if episode.ego is not None else gx.min()) - pad,
                 gx.max() + pad)
     ax.set_ylim(gy.min() - pad, gy.max() + pad)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title, fontsize=10)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     return mesh
@@ -125,7 +134,7 @@ def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
     ism = config.mapping.inverse_sensor_model
     n = max(len(examples), 1)
     n_cols = 3 if calibrated is None else 4
-    fig, axes = plt.subplots(n, n_cols, figsize=(5 * n_cols, 3.6 * n + 0.8), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(n, n_cols, figsize=(5 * n_cols, 2.5 * n + 1.0), squeeze=False, layout="constrained")
     mesh = None
     for row, (title, (episode, frames, step)) in enumerate(examples.items()):
         standard = frames.standard_grid(ism)[step]
@@ -153,7 +162,8 @@ def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
 
 
 def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors) -> None:
-    fig, (ax_grid, ax_bar) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1.2, 1]})
+    fig, (ax_grid, ax_bar) = plt.subplots(1, 2, figsize=(14, 5.6), gridspec_kw={"width_ratios": [1.1, 1]},
+                                          layout="constrained")
     example = examples.get("driver slows down") or next(iter(examples.values()), None)
     k = model.sensor_model_.n_actions_
     centroids = model.encoder_.centroids()
@@ -161,14 +171,28 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
     if example is not None:
         _, frames, step = example
         truth = frames.truth[step]
-        ax_grid.imshow(truth, origin="lower", cmap="Greys", extent=frames.geometry.extent_m, vmin=0, vmax=1)
+        static = truth & frames.vehicle_cells[step]
+        # 0 free, 1 occupied by a static obstacle (shelter, building), 2 occupied by a pedestrian
+        kinds = np.where(static, 1, np.where(truth, 2, 0))
+        palette = matplotlib.colors.ListedColormap(["white", "#7f7f7f", "black"])
+        ax_grid.imshow(kinds, origin="lower", cmap=palette, vmin=-0.5, vmax=2.5, extent=frames.geometry.extent_m)
         ped = np.argwhere(truth & ~frames.vehicle_cells[step])
         cell = tuple(int(v) for v in (ped[0] if len(ped) else np.argwhere(truth)[0]))
-        ax_grid.set_title(f"Ground-truth grid ahead of the driver (driver frame)\npedestrian cell {cell} (row, col) in red")
         x, y = frames.geometry.xy_from_ij(np.array(cell))
-        ax_grid.add_patch(plt.Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor="tab:red", lw=2))
-        ax_grid.set_xlabel("ahead of the driver's centre, x [m]")
-        ax_grid.set_ylabel("left of the driver y [m]")
+        res = frames.geometry.resolution_m
+        ax_grid.add_patch(plt.Rectangle((x - res / 2, y - res / 2), res, res, fill=False, edgecolor="tab:red", lw=2.5))
+        ax_grid.legend(
+            handles=[matplotlib.patches.Patch(facecolor="white", edgecolor="0.6", label="free"),
+                     matplotlib.patches.Patch(facecolor="#7f7f7f", label="occupied: shelter or building"),
+                     matplotlib.patches.Patch(facecolor="black", label="occupied: pedestrian"),
+                     matplotlib.patches.Patch(facecolor="none", edgecolor="tab:red", lw=2,
+                                              label=f"cell {cell} (row, col), right panel")],
+            loc="upper right", fontsize=10, framealpha=0.95)
+        ax_grid.set_title(f"Ground-truth grid ahead of the observed driver (1 m cells)\nt = {frames.time_s[step]:.2f} s "
+                          f"of {frames.episode_id}", fontsize=12)
+        ax_grid.set_xlabel("ahead of the driver's centre, x [m]", fontsize=11)
+        ax_grid.set_ylabel("left of the driver, y [m]", fontsize=11)
+        ax_grid.tick_params(labelsize=10)
         flat = cell[0] * frames.geometry.shape[1] + cell[1]
         lik = np.exp(model.sensor_model_.log_likelihood()[:, flat, :])
         order = np.argsort(centroids[:, 0])
@@ -176,36 +200,44 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         ax_bar.bar(xs - 0.2, lik[1, order], 0.4, label="p(a | cell occupied)", color="tab:red")
         ax_bar.bar(xs + 0.2, lik[0, order], 0.4, label="p(a | cell free)", color="tab:gray")
         labels = [
-            f"d={centroids[i, 0]:.0f} m\nv={centroids[i, n_samples]:.1f}\na={centroids[i, -1]:+.1f}" for i in order
+            f"{centroids[i, 0]:.0f} m\n{centroids[i, n_samples]:.1f} m/s\n{centroids[i, -1]:+.1f} m/s²" for i in order
         ]
-        ax_bar.set_xticks(xs, labels, fontsize=6)
-        ax_bar.set_ylabel("probability")
-        ax_bar.set_title(f"Driver sensor model at cell {cell}\n(actionlets sorted by distance to the crosswalk)")
-        ax_bar.legend(fontsize=8)
-    fig.suptitle("Fig. 4: an occupancy grid and the action distribution it gives")
-    fig.tight_layout()
+        ax_bar.set_xticks(xs, labels, fontsize=10 if k <= 6 else 8)
+        ax_bar.tick_params(axis="y", labelsize=10)
+        ax_bar.set_xlabel("actionlet a (centroid: distance to the crosswalk, speed, acceleration)", fontsize=11)
+        ax_bar.set_ylabel("probability", fontsize=11)
+        ax_bar.set_title(f"Driver sensor model p(a | m) at cell {cell}\n{k} actionlets, sorted by distance to the "
+                         "crosswalk", fontsize=12)
+        ax_bar.legend(fontsize=10)
+    fig.suptitle("Fig. 4: an occupancy grid and the action distribution it gives", fontsize=13)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
 def _fig6(path: Path, results: list[Any]) -> None:
-    fig, ax = plt.subplots(figsize=(7, 4))
-    styles = {
-        "standard_grid": ("Standard grid", "tab:gray", "-"),
-        "people_as_sensors": ("People as sensors (paper recipe)", "tab:blue", "-"),
-        "people_as_sensors_calibrated": ("People as sensors, calibrated prior, hidden cells only", "tab:purple", "--"),
-    }
-    for name, (label, colour, style) in styles.items():
+    """psi over normalised time: all methods (left), and the people-as-sensors curves alone (right).
+
+    The standard grid peaks an order of magnitude above the others, so on one linear axis the
+    others would lie flat on zero; the right panel has their own scale.
+    """
+    fig, (ax_all, ax_pas) = plt.subplots(1, 2, figsize=(13, 4.6), layout="constrained")
+    for name, (label, colour, style) in METHOD_STYLES.items():
         if name not in results[0].psi:
             continue
         trials = [TrialScores(r.episode_id, r.psi[name], r.tau) for r in results]
         centres, mean, sem = normalised_time_curve(trials)
-        ax.plot(centres, mean, style, color=colour, label=label)
-        ax.fill_between(centres, mean - sem, mean + sem, color=colour, alpha=0.25)
-    ax.set_xlabel("normalised trial time t / T")
-    ax.set_ylabel("image similarity psi (lower is better)")
-    ax.set_title(f"Fig. 6: psi over time, mean +- standard error over {len(results)} test trials")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+        for ax in (ax_all, ax_pas) if name != "standard_grid" else (ax_all,):
+            ax.plot(centres, mean, style, color=colour, label=label, lw=1.8)
+            ax.fill_between(centres, mean - sem, mean + sem, color=colour, alpha=0.2)
+    for ax in (ax_all, ax_pas):
+        ax.set_xlabel("normalised trial time t / T", fontsize=11)
+        ax.set_ylabel("image similarity psi (lower is better)", fontsize=11)
+        ax.set_ylim(bottom=0)
+        ax.tick_params(labelsize=10)
+        ax.grid(alpha=0.3)
+    ax_all.set_title("All methods", fontsize=12)
+    ax_pas.set_title("People as sensors only (own scale)", fontsize=12)
+    ax_all.legend(fontsize=9, loc="upper left")
+    fig.suptitle(f"Fig. 6: psi over time, mean ± standard error over {len(results)} test trials", fontsize=13)
     fig.savefig(path, dpi=110)
     plt.close(fig)
