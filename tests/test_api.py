@@ -37,6 +37,7 @@ def test_readme_example_runs_as_printed(capsys):
 
 
 def test_every_public_name_resolves_and_import_is_light():
+    assert set(pasmap.__all__) == {"DataFormatError", "PasmapError", "__version__", *pasmap._LAZY}
     for name in pasmap.__all__:
         assert getattr(pasmap, name) is not None, name
     # A fresh interpreter: importing the package pulls in neither scikit-learn nor numpy.

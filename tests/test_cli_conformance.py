@@ -137,7 +137,7 @@ def test_bad_value_is_refused_cleanly(sandbox, capsys, command, option, value):
 def test_every_option_of_every_command_is_covered():
     parser = build_parser()
     covered = {(command, option) for command, option, _ in BAD}
-    for command, (prefix, required) in COMMANDS.items():
+    for command, (prefix, _) in COMMANDS.items():
         sub = _subparser(parser, prefix)
         for action in sub._actions:
             names = action.option_strings or [action.dest]

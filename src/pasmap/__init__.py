@@ -34,7 +34,25 @@ _LAZY = {
     "simulate_study": "pasmap.sim",
 }
 
-__all__ = ["DataFormatError", "PasmapError", "__version__", *sorted(_LAZY)]
+__all__ = [
+    "CellState",
+    "DataFormatError",
+    "EpisodeFrames",
+    "GridGeometry",
+    "ImputationConfig",
+    "InverseSensorModel",
+    "Lidar",
+    "MappingConfig",
+    "NotFittedError",
+    "PasmapError",
+    "PeopleAsSensors",
+    "StudyConfig",
+    "__version__",
+    "image_similarity",
+    "image_similarity_batch",
+    "map_episode",
+    "simulate_study",
+]
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
     from pasmap.grid import GridGeometry

@@ -179,32 +179,32 @@ class PeopleAsSensors:
         occ = np.asarray(truth)
         if occ.ndim != 3 or occ.dtype != np.bool_:
             raise ValueError(f"truth must be a boolean array of shape (N, rows, cols), got {occ.dtype} {occ.shape}")
-        features = np.asarray(features, dtype=float)
-        if features.ndim != 2 or features.shape[0] != occ.shape[0]:
-            raise ValueError(f"features must have shape (N, n_features) with N = {occ.shape[0]} maps, got {features.shape}")
+        x = np.asarray(features, dtype=float)
+        if x.ndim != 2 or x.shape[0] != occ.shape[0]:
+            raise ValueError(f"features must have shape (N, n_features) with N = {occ.shape[0]} maps, got {x.shape}")
         if valid_step is not None:
             keep = np.asarray(valid_step)
             if keep.dtype != np.bool_ or keep.shape != (occ.shape[0],):
                 raise ValueError(f"valid_step must be a boolean array of shape ({occ.shape[0]},), got {keep.dtype} {keep.shape}")
-            features, occ = features[keep], occ[keep]
+            x, occ = x[keep], occ[keep]
             valid = None if valid is None else np.asarray(valid)[keep]
-        if not np.isfinite(features).all():
-            bad = int((~np.isfinite(features).all(axis=1)).sum())
+        if not np.isfinite(x).all():
+            bad = int((~np.isfinite(x).all(axis=1)).sum())
             raise ValueError(f"{bad} feature row(s) hold NaN or inf; leave them out with valid_step")
         cfg = self.config
-        if encoder is None and features.shape[0] < cfg.n_actions:
+        if encoder is None and x.shape[0] < cfg.n_actions:
             raise TooFewMapsError(
                 f"k = {cfg.n_actions} actionlets need at least {cfg.n_actions} training maps with a full "
-                f"feature window, got {features.shape[0]}"
+                f"feature window, got {x.shape[0]}"
             )
         if encoder is None:
             encoder = ActionletEncoder(
                 n_actions=cfg.n_actions, group_weighting=cfg.group_weighting, random_state=cfg.random_state
-            ).fit(select_features(features, cfg.feature_set))
+            ).fit(select_features(x, cfg.feature_set))
         elif encoder.n_actions != cfg.n_actions:
             raise ValueError(f"encoder has {encoder.n_actions} actionlets, config asks for {cfg.n_actions}")
         self.encoder_ = encoder
-        actions = self.actions(features)
+        actions = self.actions(x)
         self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
         mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
         self.sensor_model_ = EmpiricalCellModel(

@@ -13,7 +13,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pasmap.geometry import body_from_world_points, world_from_body_points, wrap_angle
+from pasmap.geometry import world_from_body_points, wrap_angle
 from pasmap.grid import GridGeometry
 from pasmap.logodds import log_odds_from_probability
 from pasmap.raycast import first_hit_distances
