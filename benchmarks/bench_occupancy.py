@@ -3,17 +3,23 @@
     python benchmarks/bench_occupancy.py [--full]
 
 1. Batch image similarity vs a per-pair metric built on scipy's ``distance_transform_cdt``
-   (taxicab), on 20 x 30 maps (goal: >= 10x per pair).
+   (taxicab), on 20 x 30 maps (goal: >= 10x per pair). Also printed: the bit-packed batch
+   against the full separable distance transform it replaced (still used for maps wider than
+   64 cells on both sides).
 2. Standard grid + fusion for one frame vs a per-beam Python ray-stepping loop on the same scene
    (goal: >= 30x).
 3. The whole per-frame update (standard grid, features, fusion) on the default scene
    (goal: >= 2,000 frames per second; the sensor runs at 30 Hz).
 4. With --full: the 1,440-trial ``pasmap reproduce occupancy`` wall time (goal: < 5 minutes).
+
+Absolute times depend on what else the machine runs, so the load average is printed first; the
+ratios are measured in the same run and move much less.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -26,7 +32,7 @@ from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
 from pasmap.grid import GridGeometry
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, InverseSensorModel, scan_cell_states
-from pasmap.metrics import image_similarity_batch
+from pasmap.metrics import _image_similarity_batch_transform, image_similarity_batch
 from pasmap.pipeline import MappingConfig, driver_grid, map_episode
 from pasmap.raycast import ray_step_reference, segments_from_rectangles
 from pasmap.sim import StudyConfig, simulate_study
@@ -69,8 +75,11 @@ def bench_metric() -> float:
     ref = _best_of(lambda: [psi_scipy_pair(a[i], b[i]) for i in range(m)], 3) / m
     check = np.array([psi_scipy_pair(a[i], b[i]) for i in range(50)])
     np.testing.assert_allclose(image_similarity_batch(a[:50], b[:50]), check, rtol=1e-12)
+    transform = _best_of(lambda: _image_similarity_batch_transform(a, b, None), 3) / n
+    np.testing.assert_array_equal(_image_similarity_batch_transform(a, b, None), image_similarity_batch(a, b))
     ratio = ref / batch
-    print(f"metric: batch {batch * 1e6:.1f} us/pair, scipy per pair {ref * 1e6:.1f} us/pair -> {ratio:.1f}x (goal >= 10x)")
+    print(f"metric: batch {batch * 1e6:.1f} us/pair, scipy per pair {ref * 1e6:.1f} us/pair -> {ratio:.1f}x (goal >= 10x); "
+          f"bit-packed vs full distance transform batch ({transform * 1e6:.1f} us/pair): {transform / batch:.1f}x")
     return ratio
 
 
@@ -145,7 +154,7 @@ def _reference_states(origin, ranges, hit, lidar, geometry: GridGeometry, pose) 
 def bench_full() -> float:
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "pasmap.cli", "reproduce", "occupancy", "--out", out, "--no-progress"],
+        subprocess.run([sys.executable, "-m", "pasmap", "reproduce", "occupancy", "--out", out, "--no-progress"],
                        check=True, stdout=subprocess.DEVNULL)
         wall = time.perf_counter() - start
     print(f"full reproduce occupancy (1,440 trials): {wall:.0f} s = {wall / 300:.2f} of the 5-minute budget")
@@ -156,6 +165,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--full", action="store_true", help="also time the full 1,440-trial run")
     args = parser.parse_args()
+    load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
+    print(f"machine: {os.cpu_count()} CPUs, load average (1, 5, 15 min) {load}")
     metric_ratio = bench_metric()
     frame_ratio, fps = bench_frame()
     ok = metric_ratio >= 10 and frame_ratio >= 30 and fps >= 2000

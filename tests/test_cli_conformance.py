@@ -90,8 +90,10 @@ def sandbox(tmp_path, monkeypatch):
 
 
 def _fill(text: str, root: Path) -> str:
-    return text.format(data=root / "data.zip", file=root / "a_file", missing=root / "missing.zip",
-                       under_file=root / "a_file" / "out", unwritable="/sys/pasmap-out")
+    """Replace a placeholder; any other text (drawn values too) is passed as it is."""
+    places = {"{data}": root / "data.zip", "{file}": root / "a_file", "{missing}": root / "missing.zip",
+              "{under_file}": root / "a_file" / "out", "{unwritable}": "/sys/pasmap-out"}
+    return str(places.get(text, text))
 
 
 def _argv(command: str, option: str, value: str | list[str], root: Path) -> list[str]:
