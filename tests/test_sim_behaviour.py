@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections import Counter
 
 import numpy as np
 import pytest
 
-from pasmap.sim import SceneConfig, StudyConfig, default_subjects, simulate_study, simulate_trial
+from pasmap.sim import (
+    SceneConfig,
+    StudyConfig,
+    default_subjects,
+    scene_from_episode,
+    simulate_study,
+    simulate_trial,
+)
 from pasmap.sim.driver import DriverAgent, draw_driver_plan
 from pasmap.sim.world import disc_visible, driver_eye_xy, rectangle_disc_overlap
 from pasmap.trajectory import Episode
@@ -15,8 +23,12 @@ from pasmap.trajectory import Episode
 CONFIG = StudyConfig()
 SCENE = SceneConfig()
 DT = CONFIG.dt_s
-KERB_Y = SCENE.right_kerb_y_m - 0.3 - 0.1  # where pedestrians stand at the kerb
 SEED = 0
+
+
+def _kerb_y(ep: Episode) -> float:
+    """Where pedestrians stand at the kerb in this trial's street."""
+    return scene_from_episode(ep).right_kerb_y_m - 0.3 - 0.1
 
 
 @pytest.fixture(scope="module")
@@ -47,14 +59,16 @@ def test_pedestrian_hidden_behind_the_bus_stop_at_appearance(study: list[Episode
         k = int(np.argmax(ped.present))
         assert ped.present[k:].all()  # present from appearance to the end
         assert not _visible(ep)[k], ep.episode_id
-        assert ped.xy_m[k, 1] < SCENE.right_kerb_y_m - 1.0  # starts on the sidewalk
+        scene = scene_from_episode(ep)
+        assert ped.xy_m[k, 1] < scene.right_kerb_y_m - 1.0  # starts on the sidewalk
+        assert ped.xy_m[k, 0] < scene.crosswalk_near_x_m + 2.5
 
 
 def test_pedestrian_appears_while_the_driver_is_2_to_6_s_away(study: list[Episode]) -> None:
     for ep in _ped_trials(study):
         k = int(np.argmax(ep.others[0].present))
         front = ep.observed.xy_m[k, 0] + 2.25
-        tta = (SCENE.crosswalk_near_x_m - front) / ep.observed.speed_mps[0]
+        tta = (scene_from_episode(ep).crosswalk_near_x_m - front) / ep.observed.speed_mps[0]
         assert 1.7 < tta < 6.3 or k == 0
 
 
@@ -62,12 +76,13 @@ def test_standing_pedestrian_at_the_kerb_is_visible(study: list[Episode]) -> Non
     n_checked = 0
     for ep in _ped_trials(study, "stand"):
         ped = ep.others[0]
-        at_kerb = ped.present & (np.abs(ped.xy_m[:, 1] - KERB_Y) < 1e-9) & (ped.speed_mps == 0)
+        kerb_y = _kerb_y(ep)
+        at_kerb = ped.present & (np.abs(ped.xy_m[:, 1] - kerb_y) < 1e-9) & (ped.speed_mps == 0)
         ahead = ep.observed.xy_m[:, 0] + 2.25 < ped.xy_m[:, 0]
         mask = at_kerb & ahead
         n_checked += int(mask.sum())
         assert _visible(ep)[mask].all(), ep.episode_id
-        assert np.all(ped.xy_m[:, 1] <= KERB_Y + 1e-9)  # never steps into the road
+        assert np.all(ped.xy_m[:, 1] <= kerb_y + 1e-9)  # never steps into the road
     assert n_checked > 1000
 
 
@@ -84,9 +99,9 @@ def test_no_collisions_between_the_car_and_the_pedestrian(study: list[Episode]) 
 
 
 def test_pedestrian_never_walks_through_the_bus_stop(study: list[Episode]) -> None:
-    bus = SCENE.bus_stop()
     for ep in _ped_trials(study):
         ped = ep.others[0]
+        bus = scene_from_episode(ep).bus_stop()
         hit = rectangle_disc_overlap(
             np.array([bus.center_x_m, bus.center_y_m]),
             0.0,
@@ -109,12 +124,13 @@ def test_pedestrian_kinematics(study: list[Episode]) -> None:
         bound = np.maximum(ped.speed_mps[1:], ped.speed_mps[:-1]) * DT + 1e-9
         assert np.all(step[both] <= bound[both])
         # Once in the road the pedestrian keeps walking across (+y) until the trial ends.
-        in_road = p & (ped.xy_m[:, 1] > SCENE.right_kerb_y_m)
+        scene = scene_from_episode(ep)
+        in_road = p & (ped.xy_m[:, 1] > scene.right_kerb_y_m)
         if in_road.any():
             k = int(np.argmax(in_road))
             assert np.all(np.diff(ped.xy_m[k:, 1]) > 0)
             assert np.all(np.abs(ped.heading_rad[k:] - np.pi / 2) < 1e-12)
-            assert SCENE.crosswalk_near_x_m < ped.xy_m[k, 0] < SCENE.crosswalk_far_x_m
+            assert scene.crosswalk_near_x_m < ped.xy_m[k, 0] < scene.crosswalk_far_x_m
 
 
 def test_pedestrian_walks_off_the_far_side(study: list[Episode]) -> None:
@@ -125,11 +141,13 @@ def test_pedestrian_walks_off_the_far_side(study: list[Episode]) -> None:
     for i in range(40):
         ep = simulate_trial(cfg, subject, "cross", np.random.default_rng(i), i)
         y = ep.others[0].xy_m[:, 1]
-        if y[-1] > SCENE.left_edge_y_m:
+        if y[-1] > scene_from_episode(ep).left_edge_y_m:
             far_side += 1
             assert y[-1] == y.max()
     crossed = [
-        ep for ep in _ped_trials(study, "cross") if ep.others[0].xy_m[-1, 1] > SCENE.left_edge_y_m
+        ep
+        for ep in _ped_trials(study, "cross")
+        if ep.others[0].xy_m[-1, 1] > scene_from_episode(ep).left_edge_y_m
     ]
     assert far_side + len(crossed) > 0
 
@@ -137,13 +155,14 @@ def test_pedestrian_walks_off_the_far_side(study: list[Episode]) -> None:
 def test_yielding_drivers_keep_out_of_the_pedestrians_path(study: list[Episode]) -> None:
     """Whenever a pedestrian is in the car's lane ahead of it, the car stays clear and yields."""
     n_cases = 0
-    lane_top = SCENE.right_lane_center_y_m + SCENE.lane_width_m / 2
     for ep in _ped_trials(study):
+        scene = scene_from_episode(ep)
+        lane_top = scene.right_lane_center_y_m + scene.lane_width_m / 2
         ped = ep.others[0]
         front = ep.observed.xy_m[:, 0] + 2.25
         in_lane = (
             ped.present
-            & (ped.xy_m[:, 1] > SCENE.right_kerb_y_m - 0.3)
+            & (ped.xy_m[:, 1] > scene.right_kerb_y_m - 0.3)
             & (ped.xy_m[:, 1] < lane_top + 0.3)
         )
         ahead = in_lane & (front < ped.xy_m[:, 0])
@@ -161,6 +180,8 @@ def test_yielding_driver_stops_before_the_crosswalk() -> None:
     cfg = StudyConfig()
     for subject in default_subjects():
         plan = draw_driver_plan(cfg, subject, np.random.default_rng(subject.subject_id))
+        # Without crosswalk caution (its slower approach may not come to rest within a trial).
+        plan = dataclasses.replace(plan, caution_factor=1.0)
         driver = DriverAgent(subject, plan, cfg)
         x, v, a = 58.0 - 25.0 - 2.25, plan.initial_speed_mps, 0.0
         for k in range(cfg.n_max_steps - 1):
@@ -204,7 +225,11 @@ def test_driver_reacts_only_to_what_it_sees(study: list[Episode]) -> None:
         assert np.array_equal(ep.observed.speed_mps[:n], twin.observed.speed_mps[:n])
         checked += 1
         if ep.labels["driver_response"] == "none":
-            assert not vis[: ep.n_steps - int(2.0 / DT)].any()
+            looked_away = np.zeros(ep.n_steps, dtype=bool)
+            if ep.labels["driver_distraction_s"] != "none":
+                t0, t1 = (float(t) for t in ep.labels["driver_distraction_s"].split("-"))
+                looked_away = (ep.time_s >= t0 - 1e-9) & (ep.time_s < t1 - 1e-9)
+            assert not (vis & ~looked_away)[: ep.n_steps - int(2.0 / DT)].any()
         else:
             assert vis.any()
 
@@ -213,7 +238,7 @@ def test_wait_pedestrians_go_only_when_the_car_slows_or_has_passed(study: list[E
     n = 0
     for ep in _ped_trials(study, "wait"):
         ped = ep.others[0]
-        off = ped.present & (ped.xy_m[:, 1] > KERB_Y + 1e-9)
+        off = ped.present & (ped.xy_m[:, 1] > _kerb_y(ep) + 1e-9)
         if not off.any():
             continue
         k = int(np.argmax(off)) - 1
@@ -231,7 +256,7 @@ def test_wait_pedestrians_go_only_when_the_car_slows_or_has_passed(study: list[E
 def test_bold_crossers_leave_the_car_at_least_1_5_s(study: list[Episode]) -> None:
     for ep in _ped_trials(study, "cross"):
         ped = ep.others[0]
-        off = ped.present & (ped.xy_m[:, 1] > KERB_Y + 1e-9)
+        off = ped.present & (ped.xy_m[:, 1] > _kerb_y(ep) + 1e-9)
         if not off.any():
             continue
         k = int(np.argmax(off))

@@ -7,7 +7,13 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from pasmap.sim import StudyConfig, default_subjects, simulate_study, simulate_trial
+from pasmap.sim import (
+    StudyConfig,
+    default_subjects,
+    scene_from_episode,
+    simulate_study,
+    simulate_trial,
+)
 from pasmap.sim.simulate import assign_behaviours
 from pasmap.trajectory import AgentKind, Episode
 
@@ -25,7 +31,14 @@ def test_episode_interface(study: list[Episode]) -> None:
     for i, ep in enumerate(study):
         assert ep.episode_id == f"trial_{i:04d}"
         assert ep.group == f"subject_{i % 5}"
-        assert set(ep.labels) == {"pedestrian", "subject", "driver_response"}
+        assert set(ep.labels) == {
+            "pedestrian",
+            "subject",
+            "driver_response",
+            "scene",
+            "driver_caution",
+            "driver_distraction_s",
+        }
         assert ep.labels["subject"] == str(i % 5)
         assert ep.labels["driver_response"] in {"yield", "slow", "speed_up", "ignore", "none"}
         assert ep.time_s[0] == 0.0
@@ -34,9 +47,11 @@ def test_episode_interface(study: list[Episode]) -> None:
             assert track.agent_id == agent_id and track.kind == AgentKind.VEHICLE
             assert (track.length_m, track.width_m) == (4.5, 1.8)
             assert track.present.all()
-        assert len(ep.static_obstacles) == 3  # bus stop + two building facades
-        assert ep.static_obstacles[0] == StudyConfig().scene.bus_stop()
-        assert ep.static_obstacles[1:] == StudyConfig().scene.buildings()
+        scene = scene_from_episode(ep)
+        # The shelter (and parked car, if any) first, then the facade blocks on both sides.
+        assert ep.static_obstacles == scene.static_obstacles()
+        assert ep.static_obstacles[0] == scene.bus_stop()
+        assert ep.crosswalk == scene.crosswalk()
         if ep.labels["pedestrian"] == "none":
             assert ep.others == ()
             assert ep.labels["driver_response"] == "none"
@@ -52,7 +67,9 @@ def test_car_state_obeys_the_exact_update(study: list[Episode]) -> None:
         x, v = ep.observed.xy_m[:, 0], ep.observed.speed_mps
         a = np.diff(v) / DT
         np.testing.assert_allclose(x[1:], x[:-1] + v[:-1] * DT + 0.5 * a * DT**2, rtol=0, atol=1e-9)
-        assert np.all(ep.observed.xy_m[:, 1] == -1.75)
+        lane_y = scene_from_episode(ep).right_lane_center_y_m
+        assert np.all(ep.observed.xy_m[:, 1] == ep.observed.xy_m[0, 1])  # keeps its lane position
+        assert abs(ep.observed.xy_m[0, 1] - lane_y) <= CONFIG.scene_variation.lane_offset_max_m + 1e-9
         assert np.all(ep.observed.heading_rad == 0.0)
 
 
@@ -75,7 +92,8 @@ def test_initial_conditions(study: list[Episode]) -> None:
         gap = ep.observed.xy_m[0, 0] - ep.ego.xy_m[0, 0]
         assert 8.0 <= gap <= 12.0
         assert 0.9 * v0 - 1e-12 <= ep.ego.speed_mps[0] <= v0 + 1e-12
-        assert ep.observed.xy_m[0, 0] + 2.25 < 58.0  # starts before the crosswalk
+        # starts before the crosswalk
+        assert ep.observed.xy_m[0, 0] + 2.25 < scene_from_episode(ep).crosswalk_near_x_m
 
 
 def test_ego_moves_at_constant_velocity_exactly(study: list[Episode]) -> None:
@@ -83,7 +101,8 @@ def test_ego_moves_at_constant_velocity_exactly(study: list[Episode]) -> None:
         ego = ep.ego
         assert np.all(ego.speed_mps == ego.speed_mps[0])
         assert np.array_equal(ego.xy_m[:, 0], ego.xy_m[0, 0] + ego.speed_mps[0] * ep.time_s)
-        assert np.all(ego.xy_m[:, 1] == 1.75) and np.all(ego.heading_rad == 0.0)
+        lane_y = scene_from_episode(ep).left_lane_center_y_m
+        assert np.all(ego.xy_m[:, 1] == lane_y) and np.all(ego.heading_rad == 0.0)
 
 
 def test_trial_ends_at_the_first_end_condition(study: list[Episode]) -> None:
@@ -96,7 +115,7 @@ def test_trial_ends_at_the_first_end_condition(study: list[Episode]) -> None:
     n_min = CONFIG.n_min_steps
     for ep in study:
         rear = ep.observed.xy_m[:, 0] - 2.25
-        done = (rear > 62.0) | (ep.ego.xy_m[:, 0] + 2.25 >= rear)
+        done = (rear > scene_from_episode(ep).crosswalk_far_x_m) | (ep.ego.xy_m[:, 0] + 2.25 >= rear)
         assert done[-1] or ep.n_steps == CONFIG.n_max_steps
         assert not done[n_min - 1 : -1].any()
         assert not (ep.ego.xy_m[:-1, 0] + 2.25 >= rear[:-1]).any()  # the ego never overtakes

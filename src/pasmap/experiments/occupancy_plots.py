@@ -54,6 +54,7 @@ def write_figures(
     except ImportError:  # pragma: no cover - the simulator figures are optional here
         return
     sim_figures.plot_speed_profiles(episodes, out / "sim_speed_profiles.png")
+    sim_figures.plot_peak_deceleration(episodes, out / "sim_peak_deceleration.png")
 
 
 def pick_example(

@@ -1,8 +1,8 @@
-"""Figures that document the crosswalk simulator: speed profiles and population checks.
+"""Figures that document the crosswalk simulator: speed profiles, population checks, braking cue.
 
 ``python -m pasmap.experiments.sim_figures --out docs/figures`` simulates the default study and
-writes ``sim_speed_profiles.png`` and ``sim_population_checks.png``. matplotlib (Agg) is imported
-only inside the plotting functions.
+writes ``sim_speed_profiles.png``, ``sim_population_checks.png`` and ``sim_peak_deceleration.png``.
+matplotlib (Agg) is imported only inside the plotting functions.
 """
 
 from __future__ import annotations
@@ -17,21 +17,32 @@ from pathlib import Path
 
 import numpy as np
 
-from pasmap.sim import SceneConfig, StudyConfig, simulate_study
+from pasmap.sim import (
+    SceneConfig,
+    StudyConfig,
+    peak_deceleration_mps2,
+    simulate_study,
+)
 from pasmap.sim.world import disc_visible, driver_eye_xy
 from pasmap.trajectory import Episode
 
 __all__ = [
     "brake_reaction_time_s",
     "main",
+    "plot_peak_deceleration",
     "plot_population_checks",
     "plot_speed_profiles",
+    "speed_drop_at_crosswalk_mps",
     "summarise_study",
 ]
 
 BEHAVIOURS = ("none", "cross", "wait", "stand")
 RESPONSES = ("yield", "slow", "speed_up", "ignore", "none")
-_SUBJECT_COLOURS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d")
+#: Okabe-Ito colour-blind-safe qualitative palette (blue, orange, bluish green, reddish purple,
+#: black, vermillion, sky blue): the first five, one per subject, are far apart in hue and lightness.
+_SUBJECT_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#000000", "#D55E00", "#56B4E9")
+#: The braking cue of issue 7: a trial "brakes hard" when its peak 0.5 s mean deceleration exceeds this.
+HARD_BRAKE_MPS2 = 1.0
 #: Brake onset: the first deceleration beyond this after the pedestrian became visible [m/s^2].
 BRAKE_ONSET_MPS2 = 0.8
 
@@ -96,9 +107,34 @@ def summarise_study(episodes: Sequence[Episode]) -> dict:
     rts = [rt for ep in yields if (rt := brake_reaction_time_s(ep)) is not None]
     peak_decel = [float(-_accel(ep).min()) for ep in yields]
     min_speed = [float(ep.observed.speed_mps.min()) for ep in yields]
+    peaks = np.array([peak_deceleration_mps2(ep.time_s, ep.observed.speed_mps) for ep in episodes])
+    has_ped = np.array([ep.labels.get("pedestrian") != "none" for ep in episodes])
+    no_ped = [ep for ep in episodes if ep.labels.get("pedestrian") == "none"]
     return {
         "n_trials": len(episodes),
         "frames": int(sum(ep.n_steps for ep in episodes)),
+        "peak_decel_0p5s": {
+            "threshold_mps2": HARD_BRAKE_MPS2,
+            "share_above_without_pedestrian": float(np.mean(peaks[~has_ped] > HARD_BRAKE_MPS2))
+            if (~has_ped).any()
+            else None,
+            "share_above_with_pedestrian": float(np.mean(peaks[has_ped] > HARD_BRAKE_MPS2))
+            if has_ped.any()
+            else None,
+        },
+        "no_pedestrian": {
+            "speed_drop_at_crosswalk_mps_mean": float(np.mean([speed_drop_at_crosswalk_mps(ep) for ep in no_ped]))
+            if no_ped
+            else None,
+            "share_cautious": float(np.mean([ep.labels.get("driver_caution") == "yes" for ep in no_ped]))
+            if no_ped
+            else None,
+            "share_distracted": float(
+                np.mean([ep.labels.get("driver_distraction_s", "none") != "none" for ep in no_ped])
+            )
+            if no_ped
+            else None,
+        },
         "duration_s": {
             "mean": float(durations.mean()),
             "min": float(durations.min()),
@@ -123,6 +159,17 @@ def summarise_study(episodes: Sequence[Episode]) -> dict:
             "fraction_full_stop": float(np.mean(np.array(min_speed) < 0.05)) if yields else None,
         },
     }
+
+
+def speed_drop_at_crosswalk_mps(ep: Episode) -> float:
+    """Initial speed minus the speed when the front bumper reaches the crosswalk's near edge (or at
+    the end of the trial, if it ends before) [m/s]: the approach-speed reduction that before/after
+    crosswalk studies report (Knoblauch et al.: about 1 mph, 0.45 m/s)."""
+    cw = ep.crosswalk
+    near = cw.center_xy_m[0] - cw.width_m / 2
+    front = ep.observed.xy_m[:, 0] + ep.observed.length_m / 2
+    k = min(int(np.searchsorted(front, near)), ep.n_steps - 1)
+    return float(ep.observed.speed_mps[0] - ep.observed.speed_mps[k])
 
 
 def plot_speed_profiles(
@@ -173,17 +220,18 @@ def plot_speed_profiles(
                 color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)],
             )
         if eps:
-            width = eps[0].crosswalk.width_m
-            ax.axvspan(0.0, width, color="0.85", zorder=0)
+            widths = [ep.crosswalk.width_m for ep in eps]
+            ax.axvspan(0.0, min(widths), color="0.82", zorder=0)
+            ax.axvspan(min(widths), max(widths), color="0.92", zorder=0)
         counts = Counter(ep.labels["driver_response"] for ep in eps)
         text = ", ".join(f"{r} {counts[r] / max(len(eps), 1):.0%}" for r in RESPONSES if counts[r])
         ax.set_title(f"pedestrian: {behaviour}  (n={len(eps)})\n{text}", fontsize=9)
         ax.axhspan(4.47, 6.71, color="tab:blue", alpha=0.06, zorder=0)
         ax.grid(alpha=0.3)
     for ax in axes[1]:
-        ax.set_xlabel("front bumper - crosswalk near edge [m] (band shaded)")
+        ax.set_xlabel("front bumper - crosswalk near edge [m]")
     for ax in axes[:, 0]:
-        ax.set_ylabel("speed of the human-driven car [m/s]")
+        ax.set_ylabel("speed [m/s]")
     subjects = sorted({int(ep.labels.get("subject", "0")) for ep in episodes})
     handles = [
         plt.Line2D([], [], color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)], label=f"subject {k}")
@@ -191,10 +239,97 @@ def plot_speed_profiles(
     ]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.suptitle(
-        "Simulated speed profiles by pedestrian behaviour (instructed 10-15 mph shaded blue)",
+        "Speed of the human-driven car by pedestrian behaviour\n(instructed 10-15 mph shaded blue; "
+        "crosswalk band grey: narrowest band dark, up to the widest light)",
         fontsize=10,
     )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path) -> Path:
+    """Per-trial peak of the 0.5 s mean deceleration, trials with vs without a pedestrian (issue 7).
+
+    Left: empirical CDFs of the peak for the two groups, with the share above 1 m/s^2 in the
+    legend. Right: histogram of the peak in trials without a pedestrian, stacked by what made the
+    driver slow (crosswalk caution, a distraction, both, neither).
+
+    Parameters
+    ----------
+    episodes : sequence of Episode
+        Simulated trials (labels "pedestrian", "driver_caution", "driver_distraction_s").
+    path : str or Path
+        Output PNG.
+
+    Returns
+    -------
+    Path
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    peaks = np.array([peak_deceleration_mps2(ep.time_s, ep.observed.speed_mps) for ep in episodes])
+    has_ped = np.array([ep.labels.get("pedestrian") != "none" for ep in episodes])
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.9))
+    ax = axes[0]
+    for mask, label, colour in (
+        (~has_ped, "no pedestrian", _SUBJECT_COLOURS[0]),
+        (has_ped, "pedestrian", _SUBJECT_COLOURS[5]),
+    ):
+        if not mask.any():
+            continue
+        x = np.sort(peaks[mask])
+        share = float(np.mean(x > HARD_BRAKE_MPS2))
+        ax.step(
+            x,
+            np.arange(1, x.size + 1) / x.size,
+            where="post",
+            color=colour,
+            label=f"{label} (n={x.size}): {share:.0%} above {HARD_BRAKE_MPS2:g}",
+        )
+    ax.axvline(HARD_BRAKE_MPS2, color="0.4", ls="--", lw=1)
+    ax.set(
+        xlabel="peak 0.5 s mean deceleration of the true track [m/s$^2$]",
+        ylabel="share of trials at or below",
+        title="braking is evidence, not proof",
+        xlim=(0, None),
+        ylim=(0, 1.01),
+    )
+    ax.legend(fontsize=8, loc="lower right")
+    ax = axes[1]
+    groups: dict[str, list[float]] = {"neither": [], "caution": [], "distraction": [], "both": []}
+    for ep, p in zip(episodes, peaks, strict=True):
+        if ep.labels.get("pedestrian") != "none":
+            continue
+        caution = ep.labels.get("driver_caution") == "yes"
+        distracted = ep.labels.get("driver_distraction_s", "none") != "none"
+        key = "both" if caution and distracted else "caution" if caution else "distraction" if distracted else "neither"
+        groups[key].append(p)
+    bins = np.linspace(0.0, max(float(peaks.max()), 1.5) if peaks.size else 1.5, 31)
+    ax.hist(
+        [groups[k] for k in groups],
+        bins=bins,
+        stacked=True,
+        color=[_SUBJECT_COLOURS[i] for i in (4, 0, 1, 2)],
+        alpha=0.85,
+        label=[f"{k} ({len(v)})" for k, v in groups.items()],
+    )
+    ax.axvline(HARD_BRAKE_MPS2, color="0.4", ls="--", lw=1)
+    ax.set(
+        xlabel="peak 0.5 s mean deceleration [m/s$^2$]",
+        ylabel="trials",
+        title="no pedestrian: what made the driver slow",
+    )
+    ax.legend(fontsize=8, title="driver", title_fontsize=8)
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
@@ -304,7 +439,7 @@ def plot_population_checks(episodes: Sequence[Episode], path: str | Path) -> Pat
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Simulate the default study and write the two figures (and a JSON summary) to ``--out``."""
+    """Simulate the default study and write the three figures (and a JSON summary) to ``--out``."""
     parser = argparse.ArgumentParser(
         prog="python -m pasmap.experiments.sim_figures", description=__doc__
     )
@@ -320,12 +455,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     elapsed = time.perf_counter() - t0
     profiles = plot_speed_profiles(episodes, args.out / "sim_speed_profiles.png")
     checks = plot_population_checks(episodes, args.out / "sim_population_checks.png")
+    peaks = plot_peak_deceleration(episodes, args.out / "sim_peak_deceleration.png")
     summary = summarise_study(episodes)
     summary["simulate_study_s"] = elapsed
     text = json.dumps(summary, indent=2)
     if args.summary is not None:
         args.summary.write_text(text + "\n")
-    sys.stdout.write(f"wrote {profiles} and {checks}\n{text}\n")
+    sys.stdout.write(f"wrote {profiles}, {checks} and {peaks}\n{text}\n")
     return 0
 
 

@@ -5,21 +5,30 @@ an ego following at constant velocity, and a pedestrian who crosses, waits or st
 trials (Section III-A of Afolabi et al., 2018). See ``docs/simulator.md``.
 """
 
+from pasmap.sim.analysis import peak_deceleration_mps2
 from pasmap.sim.config import (
     PedestrianParams,
     SceneConfig,
+    SceneVariation,
     StudyConfig,
     SubjectParams,
+    TrafficConfig,
     default_subjects,
 )
+from pasmap.sim.scene import draw_scene, scene_from_episode
 from pasmap.sim.simulate import simulate_study, simulate_trial
 
 __all__ = [
     "PedestrianParams",
     "SceneConfig",
+    "SceneVariation",
     "StudyConfig",
     "SubjectParams",
+    "TrafficConfig",
     "default_subjects",
+    "draw_scene",
+    "peak_deceleration_mps2",
+    "scene_from_episode",
     "simulate_study",
     "simulate_trial",
 ]

@@ -7,163 +7,29 @@ published sources are documented in ``docs/simulator.md`` (figures from
 
 from __future__ import annotations
 
-import math
-import numbers
 from dataclasses import dataclass, field
 
-from pasmap.geometry import Rectangle
-from pasmap.trajectory import Crosswalk
+from pasmap.sim.scene import (
+    SceneConfig,
+    SceneVariation,
+    _check_positive,
+    _check_range,
+    _is_int,
+)
 
 __all__ = [
     "PEDESTRIAN_BEHAVIOURS",
     "PedestrianParams",
     "SceneConfig",
+    "SceneVariation",
     "StudyConfig",
     "SubjectParams",
+    "TrafficConfig",
     "default_subjects",
 ]
 
 #: Pedestrian behaviours of Section III-A ("none": no pedestrian in the trial).
 PEDESTRIAN_BEHAVIOURS: tuple[str, ...] = ("none", "cross", "wait", "stand")
-
-
-def _check_range(name: str, value: tuple[float, float], lo: float, hi: float) -> None:
-    if len(value) != 2 or not (lo <= value[0] <= value[1] <= hi):
-        raise ValueError(
-            f"{name} must be an interval (low, high) with {lo} <= low <= high <= {hi}, got {value}"
-        )
-
-
-def _is_int(value: object) -> bool:
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
-
-
-def _check_positive(obj: object, *names: str) -> None:
-    for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise ValueError(
-                f"{type(obj).__name__}.{name} must be a positive finite number, got {value!r}"
-            )
-
-
-@dataclass(frozen=True)
-class SceneConfig:
-    """Road, crosswalk and bus-stop geometry in the world frame (road along +x) [m].
-
-    Two same-direction lanes: the human-driven car in the right lane (centre ``right_lane_center_y_m``),
-    the ego in the left lane. The right kerb is at ``right_kerb_y_m`` (sidewalk below it), the left
-    road edge at ``left_edge_y_m``. The crosswalk band is ``crosswalk_width_m`` wide, centred at
-    ``crosswalk_center_x_m``; the bus-stop shelter stands on the right sidewalk just before it.
-    """
-
-    lane_width_m: float = 3.5
-    right_lane_center_y_m: float = -1.75
-    left_lane_center_y_m: float = 1.75
-    right_kerb_y_m: float = -3.5
-    left_edge_y_m: float = 3.5
-    crosswalk_center_x_m: float = 60.0
-    crosswalk_width_m: float = 4.0
-    bus_stop_center_x_m: float = 55.5
-    bus_stop_center_y_m: float = -4.6
-    bus_stop_length_m: float = 4.0
-    bus_stop_depth_m: float = 1.5
-    vehicle_length_m: float = 4.5
-    vehicle_width_m: float = 1.8
-    #: Driver's eye in the car's body frame (x forward, y left) [m]: left-hand drive, mid-cabin.
-    driver_eye_offset_m: tuple[float, float] = (-0.3, 0.35)
-    #: Building facades along both sides of the street, this far from the road edge (0 = none).
-    #: An urban street has them; they also keep the image similarity meaningful, since psi is
-    #: degenerate for maps with no occupied cell (see docs/simulator.md).
-    building_setback_m: float = 5.0
-    building_depth_m: float = 3.0
-    building_span_x_m: tuple[float, float] = (-50.0, 200.0)
-
-    def __post_init__(self) -> None:
-        _check_positive(
-            self,
-            "lane_width_m",
-            "crosswalk_width_m",
-            "bus_stop_length_m",
-            "bus_stop_depth_m",
-            "vehicle_length_m",
-            "vehicle_width_m",
-        )
-        eps = 1e-9
-        if abs(self.right_lane_center_y_m - self.lane_width_m / 2 - self.right_kerb_y_m) > eps:
-            raise ValueError(
-                "SceneConfig: right_kerb_y_m must be lane_width_m/2 to the right of the right lane centre"
-            )
-        if abs(self.left_lane_center_y_m - self.right_lane_center_y_m - self.lane_width_m) > eps:
-            raise ValueError(
-                "SceneConfig: the left lane centre must be one lane width left of the right lane centre"
-            )
-        if abs(self.left_lane_center_y_m + self.lane_width_m / 2 - self.left_edge_y_m) > eps:
-            raise ValueError(
-                "SceneConfig: left_edge_y_m must be lane_width_m/2 left of the left lane centre"
-            )
-        if self.bus_stop_center_y_m + self.bus_stop_depth_m / 2 > self.right_kerb_y_m + eps:
-            raise ValueError(
-                "SceneConfig: the bus stop must stand on the right sidewalk (below right_kerb_y_m)"
-            )
-        if self.bus_stop_center_x_m + self.bus_stop_length_m / 2 > self.crosswalk_near_x_m + eps:
-            raise ValueError("SceneConfig: the bus stop must end before the crosswalk's near edge")
-        if not (self.building_setback_m >= 0 and self.building_depth_m > 0):
-            raise ValueError("SceneConfig: building_setback_m must be >= 0 and building_depth_m > 0")
-        if self.building_span_x_m[0] >= self.building_span_x_m[1]:
-            raise ValueError("SceneConfig: building_span_x_m must be an interval (low, high)")
-        shelter_back_y_m = self.bus_stop_center_y_m - self.bus_stop_depth_m / 2
-        if self.building_setback_m > 0 and self.right_kerb_y_m - self.building_setback_m > shelter_back_y_m - 1.5:
-            raise ValueError("SceneConfig: buildings must leave 1.5 m behind the bus stop for the pedestrian")
-        if self.vehicle_width_m > self.lane_width_m:
-            raise ValueError("SceneConfig: vehicle_width_m must not exceed lane_width_m")
-
-    @property
-    def crosswalk_near_x_m(self) -> float:
-        """x of the crosswalk edge that the cars reach first [m]."""
-        return self.crosswalk_center_x_m - self.crosswalk_width_m / 2
-
-    @property
-    def crosswalk_far_x_m(self) -> float:
-        """x of the crosswalk edge that the cars reach last [m]."""
-        return self.crosswalk_center_x_m + self.crosswalk_width_m / 2
-
-    @property
-    def bus_stop_far_x_m(self) -> float:
-        """x of the shelter's downstream end (towards the crosswalk) [m]."""
-        return self.bus_stop_center_x_m + self.bus_stop_length_m / 2
-
-    @property
-    def bus_stop_back_y_m(self) -> float:
-        """y of the shelter's back face (away from the road) [m]."""
-        return self.bus_stop_center_y_m - self.bus_stop_depth_m / 2
-
-    def bus_stop(self) -> Rectangle:
-        """The bus-stop shelter as a static occluder."""
-        return Rectangle(
-            self.bus_stop_center_x_m,
-            self.bus_stop_center_y_m,
-            self.bus_stop_length_m,
-            self.bus_stop_depth_m,
-            0.0,
-        )
-
-    def buildings(self) -> tuple[Rectangle, ...]:
-        """Building facades on both sides of the street (none when ``building_setback_m`` is 0)."""
-        if self.building_setback_m == 0:
-            return ()
-        x0, x1 = self.building_span_x_m
-        length = x1 - x0
-        centre_x = (x0 + x1) / 2
-        offset = self.building_setback_m + self.building_depth_m / 2
-        return (
-            Rectangle(centre_x, self.right_kerb_y_m - offset, length, self.building_depth_m, 0.0),
-            Rectangle(centre_x, self.left_edge_y_m + offset, length, self.building_depth_m, 0.0),
-        )
-
-    def crosswalk(self) -> Crosswalk:
-        """The crossing band: centre line across the road (pedestrians walk along +y)."""
-        return Crosswalk((self.crosswalk_center_x_m, 0.0), math.pi / 2, self.crosswalk_width_m)
 
 
 @dataclass(frozen=True)
@@ -262,6 +128,25 @@ class SubjectParams:
     slow_factor_range: tuple[float, float] = (0.45, 0.75)
     speed_up_boost_mps_range: tuple[float, float] = (0.8, 2.0)
     stop_patience_range_s: tuple[float, float] = (1.5, 4.0)
+    #: Slowing without a pedestrian (stated assumptions, docs/simulator.md). Caution: in this share
+    #: of trials the driver eases off while approaching the crosswalk and bus stop, to this factor
+    #: of the desired speed, from this far before the crosswalk's near edge [m], until the front
+    #: has crossed it.
+    caution_probability: float = 0.35
+    caution_speed_factor_range: tuple[float, float] = (0.6, 0.9)
+    caution_onset_distance_range_m: tuple[float, float] = (15.0, 40.0)
+    #: Distraction: in this share of trials the driver looks away once, at a time drawn from
+    #: ``distraction_onset_range_s`` for ``distraction_duration_range_s``: the foot comes off the
+    #: accelerator (the car coasts at ``coast_decel_mps2``) and nothing new is seen. On looking
+    #: back, with ``recovery_brake_probability``, a corrective brake of ``recovery_brake_range_mps2``
+    #: for ``recovery_brake_duration_range_s``.
+    distraction_probability: float = 0.15
+    distraction_onset_range_s: tuple[float, float] = (0.5, 6.0)
+    distraction_duration_range_s: tuple[float, float] = (0.8, 2.0)
+    coast_decel_mps2: float = 0.4
+    recovery_brake_probability: float = 0.5
+    recovery_brake_range_mps2: tuple[float, float] = (1.0, 2.5)
+    recovery_brake_duration_range_s: tuple[float, float] = (0.3, 0.8)
 
     def __post_init__(self) -> None:
         if self.subject_id < 0:
@@ -282,7 +167,14 @@ class SubjectParams:
         for name in ("trial_speed_sd_mps", "speed_noise_sd_mps", "reaction_time_log_sd"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"SubjectParams.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("yield_probability", "speed_up_probability", "slow_probability"):
+        for name in (
+            "yield_probability",
+            "speed_up_probability",
+            "slow_probability",
+            "caution_probability",
+            "distraction_probability",
+            "recovery_brake_probability",
+        ):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(
                     f"SubjectParams.{name} must be a probability in [0, 1], got {getattr(self, name)}"
@@ -304,6 +196,18 @@ class SubjectParams:
         _check_range("slow_factor_range", self.slow_factor_range, 0.05, 1.0)
         _check_range("speed_up_boost_mps_range", self.speed_up_boost_mps_range, 0.0, 5.0)
         _check_range("stop_patience_range_s", self.stop_patience_range_s, 0.0, 30.0)
+        _check_range("caution_speed_factor_range", self.caution_speed_factor_range, 0.3, 1.0)
+        _check_range("caution_onset_distance_range_m", self.caution_onset_distance_range_m, 0.0, 200.0)
+        _check_range("distraction_onset_range_s", self.distraction_onset_range_s, 0.0, 60.0)
+        _check_range("distraction_duration_range_s", self.distraction_duration_range_s, 0.0, 10.0)
+        _check_range("recovery_brake_range_mps2", self.recovery_brake_range_mps2, 0.0, 6.0)
+        _check_range(
+            "recovery_brake_duration_range_s", self.recovery_brake_duration_range_s, 0.0, 5.0
+        )
+        if not 0.0 <= self.coast_decel_mps2 <= 2.0:
+            raise ValueError(
+                f"SubjectParams.coast_decel_mps2 must be in [0, 2] m/s^2, got {self.coast_decel_mps2}"
+            )
 
 
 def default_subjects() -> tuple[SubjectParams, ...]:
@@ -328,6 +232,7 @@ def default_subjects() -> tuple[SubjectParams, ...]:
             time_headway_s=1.5,
             min_gap_m=2.2,
             speed_noise_sd_mps=0.15,
+            caution_probability=0.45,
         ),
         SubjectParams(
             1,
@@ -344,6 +249,7 @@ def default_subjects() -> tuple[SubjectParams, ...]:
             min_gap_m=1.2,
             speed_noise_sd_mps=0.3,
             emergency_decel_mps2=8.0,
+            caution_probability=0.2,
         ),
         SubjectParams(
             2,
@@ -358,6 +264,7 @@ def default_subjects() -> tuple[SubjectParams, ...]:
             slow_probability=0.5,
             time_headway_s=1.2,
             min_gap_m=1.6,
+            caution_probability=0.35,
         ),
         SubjectParams(
             3,
@@ -374,6 +281,7 @@ def default_subjects() -> tuple[SubjectParams, ...]:
             min_gap_m=1.5,
             speed_noise_sd_mps=0.25,
             reaction_time_log_sd=0.25,
+            caution_probability=0.3,
         ),
         SubjectParams(
             4,
@@ -390,8 +298,53 @@ def default_subjects() -> tuple[SubjectParams, ...]:
             min_gap_m=2.0,
             speed_noise_sd_mps=0.12,
             pedal_time_s=0.35,
+            caution_probability=0.4,
         ),
     )
+
+
+@dataclass(frozen=True)
+class TrafficConfig:
+    """Other human-driven cars in the scene (issue 9: several drivers react to one pedestrian).
+
+    Off by default: the study then has one observed driver, as in the paper. Every extra car has its
+    own driver (a subject drawn at random from the study's subjects, with its own trial draws), sees
+    the pedestrian past the static occluders and the other cars, follows the car ahead in its lane
+    (IDM), and appears in ``Episode.others`` as a VEHICLE track with id ``car_<n>``.
+
+    Parameters
+    ----------
+    n_lead_cars : int
+        Cars ahead of the observed car in its lane (a queue before the crosswalk).
+    n_following_cars : int
+        Cars behind the observed car in its lane.
+    n_left_lane_cars : int
+        Cars in the left lane ahead of the ego, the first beside the observed car.
+    headway_range_s : (float, float)
+        Initial bumper-to-bumper time gap to the car ahead in the same lane, at the initial speed,
+        on top of the follower's minimum gap [s] (IDM headways 1.0-1.5 s and more in free traffic).
+    left_lane_offset_range_m : (float, float)
+        Initial position of the first left-lane car's centre relative to the observed car's [m].
+    """
+
+    n_lead_cars: int = 0
+    n_following_cars: int = 0
+    n_left_lane_cars: int = 0
+    headway_range_s: tuple[float, float] = (1.0, 2.5)
+    left_lane_offset_range_m: tuple[float, float] = (-2.0, 6.0)
+
+    def __post_init__(self) -> None:
+        for name in ("n_lead_cars", "n_following_cars", "n_left_lane_cars"):
+            value = getattr(self, name)
+            if not _is_int(value) or not 0 <= value <= 5:
+                raise ValueError(f"TrafficConfig.{name} must be an integer in [0, 5], got {value!r}")
+        _check_range("headway_range_s", self.headway_range_s, 0.3, 10.0)
+        _check_range("left_lane_offset_range_m", self.left_lane_offset_range_m, -10.0, 30.0)
+
+    @property
+    def n_cars(self) -> int:
+        """Number of extra human-driven cars."""
+        return self.n_lead_cars + self.n_following_cars + self.n_left_lane_cars
 
 
 @dataclass(frozen=True)
@@ -408,6 +361,13 @@ class StudyConfig:
         Time step [s] (paper: 30 Hz).
     pedestrian_fraction : float
         Fraction of trials with a pedestrian (paper: half), split evenly over cross / wait / stand.
+    scene : SceneConfig
+        The street; with ``scene_variation`` its vehicle size, eye point, crosswalk centre and
+        facade span are kept and the rest is drawn per trial.
+    scene_variation : SceneVariation or None
+        Ranges of the per-trial street; None drives every trial in ``scene`` itself.
+    traffic : TrafficConfig
+        Extra human-driven cars (default none: one observed driver).
     subjects : tuple of SubjectParams or None
         The subjects; None uses :func:`default_subjects`.
     instructed_speed_range_mps : (float, float)
@@ -429,6 +389,8 @@ class StudyConfig:
     dt_s: float = 1.0 / 30.0
     pedestrian_fraction: float = 0.5
     scene: SceneConfig = field(default_factory=SceneConfig)
+    scene_variation: SceneVariation | None = field(default_factory=SceneVariation)
+    traffic: TrafficConfig = field(default_factory=TrafficConfig)
     pedestrian: PedestrianParams = field(default_factory=PedestrianParams)
     subjects: tuple[SubjectParams, ...] | None = None
     instructed_speed_range_mps: tuple[float, float] = (4.47, 6.71)

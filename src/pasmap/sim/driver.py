@@ -23,6 +23,12 @@ On the first sighting the driver makes a discretionary choice (yield if a stop a
 slow, or ignore); a pedestrian seen stepping into the car's path forces a yield whatever was chosen.
 A yield ends when the pedestrian has cleared the lane, or after a stop of ``patience`` s when the
 pedestrian just stands.
+
+Drivers also slow without a pedestrian (so that braking is evidence, not proof): *caution* eases
+the desired speed off by a drawn factor from a drawn distance before the crosswalk until the front
+has crossed it; a *distraction* (a look away) lifts the foot off the accelerator so that the car
+coasts, hides new sightings, and may end with a short corrective brake. With a car ahead in the same
+lane (``TrafficConfig``) the IDM interaction term also follows it.
 """
 
 from __future__ import annotations
@@ -57,6 +63,16 @@ class DriverPlan:
         Uniforms for the yield / speed-up / slow choices.
     slow_factor, speed_up_boost_mps, patience_s : float
         Desired-speed factor when slowing, boost when speeding up [m/s], patience at a stop [s].
+    caution_factor : float
+        Desired-speed factor while cautious (1.0: this trial's driver is not cautious).
+    caution_onset_m : float
+        Distance of the front bumper before the crosswalk's near edge where caution starts [m].
+    distraction_steps : (int, int)
+        First step of the look away and first step looking back (equal: no distraction).
+    recovery_brake_mps2 : float
+        Corrective deceleration on looking back (0: none) [m/s^2].
+    recovery_brake_steps : int
+        How many steps the corrective brake is commanded.
     """
 
     initial_speed_mps: float
@@ -66,6 +82,11 @@ class DriverPlan:
     slow_factor: float
     speed_up_boost_mps: float
     patience_s: float
+    caution_factor: float = 1.0
+    caution_onset_m: float = 0.0
+    distraction_steps: tuple[int, int] = (0, 0)
+    recovery_brake_mps2: float = 0.0
+    recovery_brake_steps: int = 0
 
 
 def draw_driver_plan(
@@ -95,6 +116,18 @@ def draw_driver_plan(
     shocks = rng.standard_normal(n) * subject.speed_noise_sd_mps * math.sqrt(1.0 - phi * phi)
     shocks[0] = 0.0  # the deviation starts at 0: the car begins at exactly v0
     noise = lfilter([1.0], [1.0, -phi], shocks)  # eta_k = phi * eta_{k-1} + shock_k
+    u = rng.random(9)
+    dt = config.dt_s
+
+    def between(r: tuple[float, float], q: float) -> float:
+        return float(r[0] + (r[1] - r[0]) * q)
+
+    cautious = u[0] < subject.caution_probability
+    distracted = u[3] < subject.distraction_probability
+    on = int(round(between(subject.distraction_onset_range_s, u[4]) / dt))
+    off = on + int(round(between(subject.distraction_duration_range_s, u[5]) / dt))
+    braking = distracted and u[6] < subject.recovery_brake_probability
+    n_brake = int(round(between(subject.recovery_brake_duration_range_s, u[8]) / dt))
     return DriverPlan(
         initial_speed_mps=v0,
         reaction_time_s=rt,
@@ -103,6 +136,11 @@ def draw_driver_plan(
         slow_factor=float(rng.uniform(*subject.slow_factor_range)),
         speed_up_boost_mps=float(rng.uniform(*subject.speed_up_boost_mps_range)),
         patience_s=float(rng.uniform(*subject.stop_patience_range_s)),
+        caution_factor=between(subject.caution_speed_factor_range, u[1]) if cautious else 1.0,
+        caution_onset_m=between(subject.caution_onset_distance_range_m, u[2]),
+        distraction_steps=(on, off) if distracted else (0, 0),
+        recovery_brake_mps2=between(subject.recovery_brake_range_mps2, u[7]) if braking else 0.0,
+        recovery_brake_steps=n_brake if braking else 0,
     )
 
 
@@ -114,6 +152,11 @@ class DriverAgent:
     subject : SubjectParams
     plan : DriverPlan
     config : StudyConfig
+    scene : SceneConfig or None
+        The trial's street (None: ``config.scene``).
+    lane_top_y_m : float or None
+        y of the left edge of the car's lane (None: the right lane's); a pedestrian is in conflict
+        from the right kerb up to 0.6 m past it.
     """
 
     __slots__ = (
@@ -137,10 +180,22 @@ class DriverAgent:
         "slowed",
         "sped_up",
         "stop_time",
+        "caution_start_x",
+        "distract_on",
+        "distract_off",
+        "brake_off",
+        "coast",
     )
 
-    def __init__(self, subject: SubjectParams, plan: DriverPlan, config: StudyConfig) -> None:
-        scene: SceneConfig = config.scene
+    def __init__(
+        self,
+        subject: SubjectParams,
+        plan: DriverPlan,
+        config: StudyConfig,
+        scene: SceneConfig | None = None,
+        lane_top_y_m: float | None = None,
+    ) -> None:
+        scene = config.scene if scene is None else scene
         ped: PedestrianParams = config.pedestrian
         self.s = subject
         self.plan = plan
@@ -151,7 +206,11 @@ class DriverAgent:
         self.cw_x = scene.crosswalk_center_x_m
         self.band_half = scene.crosswalk_width_m / 2
         self.kerb_y = scene.right_kerb_y_m
-        self.lane_top_y = scene.right_lane_center_y_m + scene.lane_width_m / 2
+        self.lane_top_y = (
+            scene.right_lane_center_y_m + scene.lane_width_m / 2
+            if lane_top_y_m is None
+            else lane_top_y_m
+        )
         self.r = ped.radius_m
         self.accel_bound = config.accel_bound_mps2
         self.noise = plan.speed_noise_mps.tolist()
@@ -162,6 +221,14 @@ class DriverAgent:
         self.slowed = False
         self.sped_up = False
         self.stop_time = 0.0
+        self.caution_start_x = self.near_x - plan.caution_onset_m
+        self.distract_on, self.distract_off = plan.distraction_steps
+        self.brake_off = self.distract_off + plan.recovery_brake_steps
+        self.coast = subject.coast_decel_mps2
+
+    def distracted(self, k: int) -> bool:
+        """Whether the driver is looking away at step ``k`` (sees nothing new)."""
+        return self.distract_on <= k < self.distract_off
 
     @property
     def response(self) -> str:
@@ -205,6 +272,7 @@ class DriverAgent:
         v: float,
         a_prev: float,
         perceived: tuple[float, float, float] | None,
+        leader: tuple[float, float] | None = None,
     ) -> float:
         """The acceleration applied from step ``k`` to ``k + 1`` [m/s^2].
 
@@ -216,6 +284,8 @@ class DriverAgent:
             Car centre x [m], speed [m/s] and the previous step's acceleration [m/s^2].
         perceived : (x, y, speed) or None
             The pedestrian as last seen ``reaction_time`` ago, or None if never seen.
+        leader : (rear x, speed) or None
+            The car ahead in the same lane [m], [m/s], or None.
         """
         s = self.s
         front = x + self.half_len
@@ -241,6 +311,8 @@ class DriverAgent:
                 self.mode = CRUISE
 
         v_des = self.plan.initial_speed_mps + self.noise[k]
+        if self.caution_start_x <= front < self.far_x:
+            v_des *= self.plan.caution_factor
         a_max = s.max_accel_mps2
         if self.mode == SLOW:
             v_des *= self.plan.slow_factor
@@ -250,15 +322,28 @@ class DriverAgent:
         v_des = max(v_des, 0.5)
         ratio = v / v_des
         free = 1.0 - ratio * ratio * ratio * ratio
+        root_ab = 2.0 * math.sqrt(a_max * s.comfort_decel_mps2)
+        interaction = 0.0
         if self.mode == YIELD:
             obstacle = self.near_x if front <= self.near_x - 0.2 else px - self.r - 0.3
             gap = max(obstacle - front, 0.05)
-            s_star = s.min_gap_m + max(
-                0.0, v * s.time_headway_s + v * v / (2.0 * math.sqrt(a_max * s.comfort_decel_mps2))
-            )
-            a_cmd = a_max * (free - (s_star / gap) ** 2)
+            s_star = s.min_gap_m + max(0.0, v * s.time_headway_s + v * v / root_ab)
+            interaction = (s_star / gap) ** 2
+        if leader is not None:
+            gap = max(leader[0] - front, 0.05)
+            s_star = s.min_gap_m + max(0.0, v * s.time_headway_s + v * (v - leader[1]) / root_ab)
+            interaction = max(interaction, (s_star / gap) ** 2)
+        if interaction > 0.0:
+            a_cmd = a_max * (free - interaction)
         else:
             a_cmd = max(a_max * free, -s.comfort_decel_mps2)
+        if self.distract_on <= k < self.brake_off and self.mode != YIELD:
+            # Looking away: foot off the accelerator; on looking back, a short corrective brake.
+            # Only a car ahead (seen in the corner of the eye) makes the distracted driver brake more.
+            if k >= self.distract_off:
+                a_cmd = min(a_cmd, -self.plan.recovery_brake_mps2)
+            else:
+                a_cmd = min(a_cmd, -self.coast) if leader is not None else -self.coast
         a_cmd = min(max(a_cmd, -s.emergency_decel_mps2), self.accel_bound)
         a = a_prev + (a_cmd - a_prev) * min(1.0, self.dt / s.pedal_time_s)
         return max(a, -v / self.dt)

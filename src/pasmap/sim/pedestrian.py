@@ -115,8 +115,13 @@ def draw_pedestrian_plan(
     )
     # Not inside (or touching) the shelter: push such candidates behind it.
     inside = (cand[:, 0] < scene.bus_stop_far_x_m + r + 0.05) & (cand[:, 1] > back - r - 0.05)
-    cand[inside, 1] = back - r - params.start_behind_shelter_m + 0.3 * (cand[inside, 1] - back)
-    kerb_x = scene.crosswalk_near_x_m + float(rng.uniform(*params.crossing_x_offset_m))
+    # (the deeper the draw reached into the shelter, the further behind it, by at most 0.4 m).
+    depth_in = np.minimum(cand[inside, 1] - back, 2.0)
+    cand[inside, 1] = back - r - params.start_behind_shelter_m - 0.2 * np.maximum(depth_in, 0.0)
+    # Inside the band whatever its width: at most 0.6 m short of the far edge.
+    lo, hi = params.crossing_x_offset_m
+    hi = max(min(hi, scene.crosswalk_width_m - 0.6), min(lo, scene.crosswalk_width_m / 2))
+    kerb_x = scene.crosswalk_near_x_m + float(rng.uniform(min(lo, hi), hi))
     kerb_y = scene.right_kerb_y_m - r - 0.1
     gap_range = params.bold_gap_range_s if behaviour == "cross" else params.wait_gap_range_s
     gap = float(rng.uniform(*gap_range))
@@ -150,6 +155,7 @@ class PedestrianAgent:
         "path",
         "committed",
         "car_ref_speed",
+        "other_ref_speeds",
         "delay_left",
         "line_x",
         "far_x",
@@ -175,6 +181,7 @@ class PedestrianAgent:
         self.path: list[tuple[float, float]] = []
         self.committed = False
         self.car_ref_speed = -1.0
+        self.other_ref_speeds: tuple[float, ...] = ()
         self.delay_left = -1.0
         # The car's front must not have reached line_x, or its rear must have passed far_x.
         self.line_x = plan.kerb_xy_m[0] - self.r - 0.3
@@ -207,7 +214,9 @@ class PedestrianAgent:
             return True
         return (self.line_x - front_x) / car_speed - extra_s > gap_s
 
-    def _car_yielding(self, front_x: float, car_speed: float, car_accel: float) -> bool:
+    def _car_yielding(
+        self, front_x: float, car_speed: float, car_accel: float, ref_speed: float
+    ) -> bool:
         """The car visibly slows for the pedestrian: nearly stopped before the crossing line, or
         braking, well below its arrival speed, still >= 2 s away and able to stop comfortably."""
         room = self.line_x - front_x - 1.0
@@ -216,7 +225,7 @@ class PedestrianAgent:
         if car_speed < 1.0:
             return True
         return (
-            car_speed < self.slowed_ratio * self.car_ref_speed
+            car_speed < self.slowed_ratio * ref_speed
             and car_accel < -0.5
             and room / car_speed > 2.0
             and car_speed * car_speed / (2.0 * room) < 3.0
@@ -229,8 +238,19 @@ class PedestrianAgent:
             px, py = tx, ty
         return d
 
-    def advance(self, front_x: float, rear_x: float, car_speed: float, car_accel: float) -> None:
-        """Advance one step, seeing the car's current front/rear x [m], speed [m/s], accel [m/s^2]."""
+    def advance(
+        self,
+        front_x: float,
+        rear_x: float,
+        car_speed: float,
+        car_accel: float,
+        others: tuple[tuple[float, float, float, float], ...] = (),
+    ) -> None:
+        """Advance one step, seeing the car's current front/rear x [m], speed [m/s], accel [m/s^2].
+
+        ``others`` holds the same four numbers for every other human-driven car (either lane): the
+        pedestrian goes only when each car leaves the gap or (waiting) visibly yields.
+        """
         if not self.present:
             return
         dt, plan = self.dt, self.plan
@@ -240,7 +260,9 @@ class PedestrianAgent:
             if plan.behaviour == "cross" and not self.committed:
                 v = max(self.speed, 0.1)
                 if dist <= v * v / (2 * self.accel) + 0.4:
-                    self.committed = self._gap_ok(front_x, rear_x, car_speed, plan.gap_s, dist / v)
+                    self.committed = self._gap_ok(
+                        front_x, rear_x, car_speed, plan.gap_s, dist / v
+                    ) and all(self._gap_ok(f, b, s, plan.gap_s, dist / v) for f, b, s, _ in others)
             if not self.committed:
                 # Brake to arrive at rest: the remaining distance shrinks to 0 in finitely many steps.
                 target_speed = min(target_speed, math.sqrt(2 * self.accel * dist))
@@ -269,12 +291,20 @@ class PedestrianAgent:
                     self.phase = _KERB
                     self.speed = 0.0
                     self.car_ref_speed = car_speed
+                    self.other_ref_speeds = tuple(o[2] for o in others)
         elif self.phase == _KERB:
             if plan.behaviour == "stand":
                 return
-            go = self._gap_ok(front_x, rear_x, car_speed, plan.gap_s, 0.0)
-            if not go and plan.behaviour == "wait":
-                go = self._car_yielding(front_x, car_speed, car_accel)
+            wait = plan.behaviour == "wait"
+            go = self._gap_ok(front_x, rear_x, car_speed, plan.gap_s, 0.0) or (
+                wait and self._car_yielding(front_x, car_speed, car_accel, self.car_ref_speed)
+            )
+            if go and others:
+                go = all(
+                    self._gap_ok(f, b, s, plan.gap_s, 0.0)
+                    or (wait and self._car_yielding(f, s, a, ref))
+                    for (f, b, s, a), ref in zip(others, self.other_ref_speeds, strict=True)
+                )
             if self.delay_left < 0:
                 if go:
                     self.delay_left = (

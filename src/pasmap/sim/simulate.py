@@ -20,6 +20,7 @@ from tqdm import tqdm
 from pasmap.sim.config import PEDESTRIAN_BEHAVIOURS, StudyConfig, SubjectParams
 from pasmap.sim.driver import DriverAgent, draw_driver_plan
 from pasmap.sim.pedestrian import PedestrianAgent, draw_pedestrian_plan
+from pasmap.sim.scene import SCENE_LABEL, SceneConfig, draw_scene
 from pasmap.sim.world import disc_visible_scalar
 from pasmap.trajectory import AgentKind, Episode, Track
 
@@ -90,6 +91,54 @@ def simulate_study(config: StudyConfig, seed: int, progress: bool = False) -> li
     return episodes
 
 
+class _Car:
+    """Per-step state of one human-driven car (scalar floats for the inner loop)."""
+
+    __slots__ = (
+        "track_id",
+        "driver",
+        "x",
+        "v",
+        "a",
+        "y",
+        "eye_y",
+        "leader",
+        "delay",
+        "track_delay",
+        "last_seen",
+        "xs",
+        "vs",
+        "visible",
+        "left_lane",
+    )
+
+    def __init__(
+        self,
+        track_id: str,
+        driver: DriverAgent,
+        x: float,
+        v: float,
+        y: float,
+        eye_dy: float,
+        reaction_time_s: float,
+        tracking_delay_ratio: float,
+        dt: float,
+        left_lane: bool,
+    ) -> None:
+        self.track_id = track_id
+        self.driver = driver
+        self.x, self.v, self.a, self.y = x, v, 0.0, y
+        self.eye_y = y + eye_dy
+        self.leader: _Car | None = None
+        self.delay = int(round(reaction_time_s / dt))
+        self.track_delay = int(round(tracking_delay_ratio * reaction_time_s / dt))
+        self.last_seen = -1
+        self.xs: list[float] = []
+        self.vs: list[float] = []
+        self.visible: list[bool] = []
+        self.left_lane = left_lane
+
+
 def simulate_trial(
     config: StudyConfig,
     subject: SubjectParams,
@@ -103,17 +152,21 @@ def simulate_trial(
     ----------
     config : StudyConfig
     subject : SubjectParams
-        The driver; ``subject.subject_id`` names the group.
+        The observed driver; ``subject.subject_id`` names the group.
     behaviour : {"none", "cross", "wait", "stand"}
         The pedestrian's behaviour ("none": no pedestrian).
     rng : numpy.random.Generator
-        The trial's own generator.
+        The trial's own generator: it draws the street (``config.scene_variation``), the drivers,
+        the pedestrian and any extra cars.
     trial_index : int
         Trial number (for ``episode_id``).
 
     Returns
     -------
     Episode
+        ``others`` holds the pedestrian (if any) first, then the extra cars ``car_1``, ``car_2``,
+        ... (``config.traffic``). ``labels["scene"]`` holds the street as JSON
+        (:func:`pasmap.sim.scene.scene_from_episode`).
 
     Raises
     ------
@@ -124,8 +177,13 @@ def simulate_trial(
         raise ValueError(
             f"unknown pedestrian behaviour {behaviour!r}; expected one of {PEDESTRIAN_BEHAVIOURS}"
         )
-    scene, dt = config.scene, config.dt_s
+    dt = config.dt_s
+    if config.scene_variation is None:
+        scene, lane_offset = config.scene, 0.0
+    else:
+        scene, lane_offset = draw_scene(config.scene, config.scene_variation, rng)
     half = scene.vehicle_length_m / 2
+    half_w = scene.vehicle_width_m / 2
     lane_y = scene.right_lane_center_y_m
     eye_dx, eye_dy = scene.driver_eye_offset_m  # heading is 0: body and world axes coincide
     far_x = scene.crosswalk_far_x_m
@@ -142,7 +200,18 @@ def simulate_trial(
     lead = min(float(rng.uniform(*config.appearance_time_to_crosswalk_range_s)), tta0)
     appear_step = int(round((tta0 - lead) / dt))
 
-    driver = DriverAgent(subject, plan, config)
+    observed = _Car(
+        "driver",
+        DriverAgent(subject, plan, config, scene),
+        x,
+        v0,
+        lane_y + lane_offset,
+        eye_dy,
+        plan.reaction_time_s,
+        subject.tracking_delay_ratio,
+        dt,
+        False,
+    )
     ped: PedestrianAgent | None = None
     if behaviour != "none":
         ped = PedestrianAgent(
@@ -151,76 +220,92 @@ def simulate_trial(
             config.pedestrian,
             dt,
         )
+    cars = [observed, *_extra_cars(config, scene, observed, rng)]
+    extra = cars[1:]
+    left_cars = [c for c in extra if c.left_lane]
     r = config.pedestrian.radius_m
-    box = (
-        scene.bus_stop_center_x_m - scene.bus_stop_length_m / 2,
-        scene.bus_stop_center_x_m + scene.bus_stop_length_m / 2,
-        scene.bus_stop_center_y_m - scene.bus_stop_depth_m / 2,
-        scene.bus_stop_center_y_m + scene.bus_stop_depth_m / 2,
+    boxes = tuple(
+        (o.center_x_m - o.length_m / 2, o.center_x_m + o.length_m / 2,
+         o.center_y_m - o.width_m / 2, o.center_y_m + o.width_m / 2)
+        for o in scene.occluders()
     )
-    boxes = (box,)
-    delay = int(round(plan.reaction_time_s / dt))
-    track_delay = int(round(subject.tracking_delay_ratio * plan.reaction_time_s / dt))
     n_max, n_min = config.n_max_steps, config.n_min_steps
 
-    xs: list[float] = []
-    vs: list[float] = []
     p_x: list[float] = []
     p_y: list[float] = []
     p_v: list[float] = []
     p_h: list[float] = []
     p_present: list[bool] = []
-    p_visible: list[bool] = []
-    v = v0
-    a = 0.0
-    last_seen = -1
-    ey = lane_y + eye_dy
     for k in range(n_max):
         if ped is not None:
             if k == appear_step:
-                ped.appear(_hidden_start(ped, x + eye_dx, ey, v, boxes, r))
+                ped.appear(_hidden_start(ped, observed.x + eye_dx, observed.eye_y, observed.v, boxes, r))
             p_x.append(ped.x)
             p_y.append(ped.y)
             p_v.append(ped.speed)
             p_h.append(ped.heading)
             p_present.append(ped.present)
-            p_visible.append(
-                ped.present and disc_visible_scalar(x + eye_dx, ey, ped.x, ped.y, r, boxes)
-            )
-        xs.append(x)
-        vs.append(v)
-        rear = x - half
+            for car in cars:
+                if not ped.present:
+                    car.visible.append(False)
+                    continue
+                # The other cars hide the pedestrian too (all cars are axis-aligned boxes).
+                view = boxes
+                if extra:
+                    view = boxes + tuple(
+                        (c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars if c is not car
+                    )
+                car.visible.append(disc_visible_scalar(car.x + eye_dx, car.eye_y, ped.x, ped.y, r, view))
+        for car in cars:
+            car.xs.append(car.x)
+            car.vs.append(car.v)
+        rear = observed.x - half
+        ego_front = ego_x0 + ego_v * (k * dt) + half
         if k == n_max - 1 or (
-            k >= n_min - 1 and (rear > far_x or ego_x0 + ego_v * (k * dt) + half >= rear)
+            k >= n_min - 1
+            and (
+                rear > far_x
+                or ego_front >= rear
+                or (left_cars and any(ego_front >= c.x - half for c in left_cars))
+            )
         ):
             break
-        perceived = None
+        for car in cars:
+            perceived = None
+            if ped is not None:
+                # First sighting after the full reaction time; then tracked with the shorter delay.
+                # Nothing is seen while the driver looks away.
+                j = k - (car.delay if car.last_seen < 0 else car.track_delay)
+                drv = car.driver
+                if j > car.last_seen and car.visible[j] and not drv.distract_on <= j < drv.distract_off:
+                    car.last_seen = j
+                if car.last_seen >= 0:
+                    perceived = (p_x[car.last_seen], p_y[car.last_seen], p_v[car.last_seen])
+            leader = None if car.leader is None else (car.leader.x - half, car.leader.v)
+            car.a = car.driver.acceleration(k, car.x, car.v, car.a, perceived, leader)
         if ped is not None:
-            # First sighting after the full reaction time; then tracked with the shorter delay.
-            j = k - (delay if last_seen < 0 else track_delay)
-            if j > last_seen and p_visible[j]:
-                last_seen = j
-            if last_seen >= 0:
-                perceived = (p_x[last_seen], p_y[last_seen], p_v[last_seen])
-        a = driver.acceleration(k, x, v, a, perceived)
-        if ped is not None:
-            ped.advance(x + half, rear, v, a)
-        x = x + v * dt + 0.5 * a * dt * dt
-        v = max(0.0, v + a * dt)
+            seen_cars = tuple((c.x + half, c.x - half, c.v, c.a) for c in extra)
+            ped.advance(observed.x + half, rear, observed.v, observed.a, seen_cars)
+        for car in cars:
+            car.x = car.x + car.v * dt + 0.5 * car.a * dt * dt
+            car.v = max(0.0, car.v + car.a * dt)
 
-    n = len(xs)
+    n = len(observed.xs)
     time_s = np.asarray(np.arange(n) * dt, dtype=np.float64)
     length, width = scene.vehicle_length_m, scene.vehicle_width_m
-    observed = Track(
-        "driver",
-        AgentKind.VEHICLE,
-        np.column_stack([np.asarray(xs), np.full(n, lane_y)]),
-        np.zeros(n),
-        np.asarray(vs),
-        np.ones(n, dtype=bool),
-        length,
-        width,
-    )
+    tracks = [
+        Track(
+            car.track_id,
+            AgentKind.VEHICLE,
+            np.column_stack([np.asarray(car.xs), np.full(n, car.y)]),
+            np.zeros(n),
+            np.asarray(car.vs),
+            np.ones(n, dtype=bool),
+            length,
+            width,
+        )
+        for car in cars
+    ]
     ego = Track(
         "ego",
         AgentKind.VEHICLE,
@@ -246,21 +331,84 @@ def simulate_trial(
             ),
         )
     k_subj = subject.subject_id
+    labels = {
+        "pedestrian": behaviour,
+        "subject": str(k_subj),
+        "driver_response": observed.driver.response,
+        SCENE_LABEL: scene.to_json(),
+        "driver_caution": "yes" if plan.caution_factor < 1.0 else "no",
+        "driver_distraction_s": _distraction_label(plan.distraction_steps, dt),
+    }
+    for car in extra:
+        labels[f"{car.track_id}_subject"] = str(car.driver.s.subject_id)
+        labels[f"{car.track_id}_response"] = car.driver.response
+        labels[f"{car.track_id}_lane"] = "left" if car.left_lane else "right"
     return Episode(
         episode_id=f"trial_{trial_index:04d}",
         time_s=time_s,
-        observed=observed,
+        observed=tracks[0],
         ego=ego,
-        others=others,
-        static_obstacles=(scene.bus_stop(), *scene.buildings()),
+        others=others + tuple(tracks[1:]),
+        static_obstacles=scene.static_obstacles(),
         crosswalk=scene.crosswalk(),
         group=f"subject_{k_subj}",
-        labels={
-            "pedestrian": behaviour,
-            "subject": str(k_subj),
-            "driver_response": driver.response,
-        },
+        labels=labels,
     )
+
+
+def _distraction_label(steps: tuple[int, int], dt: float) -> str:
+    """``"<start>-<end>"`` in seconds (the driver sees nothing new in [start, end)), or "none"."""
+    on, off = steps
+    return "none" if off <= on else f"{on * dt!r}-{off * dt!r}"
+
+
+def _extra_cars(
+    config: StudyConfig, scene: SceneConfig, observed: _Car, rng: np.random.Generator
+) -> list[_Car]:
+    """The extra human-driven cars of ``config.traffic``, with their leaders set (no draws when
+    there are none)."""
+    traffic = config.traffic
+    if traffic.n_cars == 0:
+        return []
+    subjects = config.resolved_subjects()
+    length = scene.vehicle_length_m
+    eye_dy = scene.driver_eye_offset_m[1]
+    cars: list[_Car] = []
+
+    def make(x: float, y: float, left: bool) -> _Car:
+        subject = subjects[int(rng.integers(len(subjects)))]
+        plan = draw_driver_plan(config, subject, rng)
+        lane_top = (scene.left_edge_y_m if left else scene.right_lane_center_y_m + scene.lane_width_m / 2)
+        driver = DriverAgent(subject, plan, config, scene, lane_top_y_m=lane_top)
+        car = _Car(
+            f"car_{len(cars) + 1}", driver, x, plan.initial_speed_mps, y, eye_dy,
+            plan.reaction_time_s, subject.tracking_delay_ratio, config.dt_s, left,
+        )
+        cars.append(car)
+        return car
+
+    def spacing(v: float) -> float:
+        return length + 2.0 + v * float(rng.uniform(*traffic.headway_range_s))
+
+    ahead = observed
+    for _ in range(traffic.n_lead_cars):
+        car = make(ahead.x + spacing(ahead.v), scene.right_lane_center_y_m, False)
+        ahead.leader = car
+        ahead = car
+    behind = observed
+    for _ in range(traffic.n_following_cars):
+        car = make(behind.x - spacing(behind.v), scene.right_lane_center_y_m, False)
+        car.leader = behind
+        behind = car
+    x = observed.x + float(rng.uniform(*traffic.left_lane_offset_range_m))
+    previous: _Car | None = None
+    for _ in range(traffic.n_left_lane_cars):
+        car = make(x, scene.left_lane_center_y_m, True)
+        if previous is not None:
+            previous.leader = car
+        previous = car
+        x += spacing(car.v)
+    return cars
 
 
 def _hidden_start(
