@@ -92,6 +92,7 @@ def test_facades_are_blocks_separated_by_gaps_of_documented_length(scenes) -> No
                 if b.center_y_m == pytest.approx(side_y)
             )
             assert len(side) >= 2 and gaps
+            assert all(_inside(g0, VAR.facade_gap_span_x_m) for g0, _ in gaps)
             assert side[0][0] == pytest.approx(lo) or gaps[0][0] <= lo
             for (_, a1), (b0, _) in zip(side[:-1], side[1:], strict=True):
                 assert _inside(b0 - a1, VAR.facade_gap_length_range_m)  # a gap between blocks

@@ -70,13 +70,15 @@ def brake_reaction_time_s(ep: Episode, scene: SceneConfig | None = None) -> floa
 
     Brake onset is the first step at or after the first visibility from the driver's eye at which
     the car decelerates by more than ``BRAKE_ONSET_MPS2``; None without a pedestrian, a sighting or
-    a brake onset. This is what a driving-simulator study would measure (it includes the pedal lag).
+    a brake onset, or when the car was already braking that hard at the first sighting. This is what a driving-simulator study would measure (it includes the pedal lag).
     """
     scene = scene or SceneConfig()
     k_vis = _first_visible_step(ep, scene)
     if k_vis is None:
         return None
     a = _accel(ep)
+    if k_vis < a.size and a[k_vis] < -BRAKE_ONSET_MPS2:
+        return None  # already braking (caution, distraction) when the pedestrian came into view
     braking = np.flatnonzero(a[k_vis:] < -BRAKE_ONSET_MPS2)
     if braking.size == 0:
         return None

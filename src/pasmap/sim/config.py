@@ -331,7 +331,7 @@ class TrafficConfig:
     n_following_cars: int = 0
     n_left_lane_cars: int = 0
     headway_range_s: tuple[float, float] = (1.0, 2.5)
-    left_lane_offset_range_m: tuple[float, float] = (-2.0, 6.0)
+    left_lane_offset_range_m: tuple[float, float] = (2.0, 10.0)
 
     def __post_init__(self) -> None:
         for name in ("n_lead_cars", "n_following_cars", "n_left_lane_cars"):

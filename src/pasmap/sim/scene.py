@@ -289,6 +289,9 @@ class SceneVariation:
         to leave 1.5 m of sidewalk behind the shelter.
     facade_block_length_range_m, facade_gap_length_range_m : (float, float)
         The facades alternate blocks and gaps (side streets, driveways) of these lengths [m].
+    facade_gap_span_x_m : (float, float)
+        Gaps start only inside this stretch, the part of the street the trials' grids and lidar
+        reach [m]; outside it the facades are unbroken (fewer obstacles for the ray caster).
     parked_car_probability : float
         Share of trials with a car parked in a lay-by before the shelter.
     parked_car_gap_range_m : (float, float)
@@ -306,6 +309,7 @@ class SceneVariation:
     building_setback_range_m: tuple[float, float] = (4.5, 8.0)
     facade_block_length_range_m: tuple[float, float] = (20.0, 60.0)
     facade_gap_length_range_m: tuple[float, float] = (4.0, 12.0)
+    facade_gap_span_x_m: tuple[float, float] = (-10.0, 110.0)
     parked_car_probability: float = 0.3
     parked_car_gap_range_m: tuple[float, float] = (1.0, 6.0)
 
@@ -319,6 +323,7 @@ class SceneVariation:
         _check_range("building_setback_range_m", self.building_setback_range_m, 0.5, 30.0)
         _check_range("facade_block_length_range_m", self.facade_block_length_range_m, 1.0, 500.0)
         _check_range("facade_gap_length_range_m", self.facade_gap_length_range_m, 0.0, 100.0)
+        _check_range("facade_gap_span_x_m", self.facade_gap_span_x_m, -1e4, 1e4)
         _check_range("parked_car_gap_range_m", self.parked_car_gap_range_m, 0.5, 50.0)
         if not (self.lane_offset_sd_m >= 0 and self.lane_offset_max_m >= 0):
             raise ValueError("SceneVariation: lane_offset_sd_m and lane_offset_max_m must be >= 0")
@@ -377,7 +382,7 @@ def draw_scene(
         building = max(building, kerb - lay_by_back + 0.5)
     gaps = []
     for q in (u[9], u[10]):
-        gaps.append(_facade_gaps(base.building_span_x_m, v, q, rng))
+        gaps.append(_facade_gaps(v.facade_gap_span_x_m, v, q, rng))
     scene = dataclasses.replace(
         base,
         lane_width_m=w,
@@ -405,6 +410,7 @@ _N_FACADE_DRAWS = 12
 def _facade_gaps(
     span: tuple[float, float], v: SceneVariation, phase: float, rng: np.random.Generator
 ) -> tuple[tuple[float, float], ...]:
+    """Gaps starting inside ``span``, separated by blocks (a fixed number of draws)."""
     blocks = rng.uniform(*v.facade_block_length_range_m, _N_FACADE_DRAWS)
     lengths = rng.uniform(*v.facade_gap_length_range_m, _N_FACADE_DRAWS)
     gaps = []

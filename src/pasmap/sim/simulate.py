@@ -212,6 +212,9 @@ def simulate_trial(
         dt,
         False,
     )
+    # The extra cars draw before the pedestrian, so that a trial without one is the same until a
+    # driver first sees the pedestrian.
+    cars = [observed, *_extra_cars(config, scene, observed, rng)]
     ped: PedestrianAgent | None = None
     if behaviour != "none":
         ped = PedestrianAgent(
@@ -220,7 +223,6 @@ def simulate_trial(
             config.pedestrian,
             dt,
         )
-    cars = [observed, *_extra_cars(config, scene, observed, rng)]
     extra = cars[1:]
     left_cars = [c for c in extra if c.left_lane]
     r = config.pedestrian.radius_m
