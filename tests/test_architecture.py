@@ -13,7 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pasmap"
 LAYERS = [
     {"errors", "logodds", "geometry"},
     {"grid", "raycast", "trajectory"},
-    {"lidar", "raster", "actionlets", "sensor_models", "landmarks"},
+    {"lidar", "raster", "actionlets", "sensor_models", "landmarks", "tracking"},
     {"fusion", "metrics", "evaluation", "pipeline"},
     {"imputation"},
     {"sim", "datasets"},

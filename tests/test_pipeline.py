@@ -35,7 +35,7 @@ def _scene(n=31, ped_y=-1.5):
 
 
 def test_truth_hidden_and_features_on_hand_made_scene():
-    config = MappingConfig()
+    config = MappingConfig(tracker=None)  # true track: features in closed form
     frames = map_episode(_scene(ped_y=0.5), config)
     g = frames.geometry
     assert g.shape == (20, 30)

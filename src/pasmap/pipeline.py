@@ -3,7 +3,9 @@
 This is the shared Case 1 front end (simulator and real data alike). For each time step the grid
 is laid in the observed driver's body frame (ahead of its front bumper), the ego's lidar is swept
 against every vehicle, static obstacle and pedestrian, and the observed driver's actionlet
-features are computed from its track.
+features are computed from what the ego's tracker reports of that car (noisy positions, causally
+filtered; :mod:`pasmap.tracking`), never from its true speed. The grid itself stays in the true
+driver frame: that is where the map is scored.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
-from pasmap.raycast import segments_from_rectangles
+from pasmap.raycast import cast_rays, segments_from_rectangles
+from pasmap.tracking import TrackerConfig, estimate_track, measure_positions, track_rng
 from pasmap.trajectory import AgentKind, Episode
 
 __all__ = ["EpisodeFrames", "GridSpec", "MappingConfig", "driver_grid", "map_episode"]
@@ -58,6 +61,10 @@ class MappingConfig:
         Whether other vehicles are part of the ground-truth map.
     pedestrian_truth_radius_m : float or None
         Disc radius used for ground truth; None uses each pedestrian's own footprint.
+    tracker : TrackerConfig or None
+        How the ego perceives the observed car: features come from a Kalman estimate over noisy
+        positions. None reads the true track (the behaviour before the tracker existed; for
+        ablations only).
     """
 
     grid: GridSpec = field(default_factory=GridSpec)
@@ -67,6 +74,7 @@ class MappingConfig:
     truth_includes_static: bool = True
     truth_includes_vehicles: bool = False
     pedestrian_truth_radius_m: float | None = None
+    tracker: TrackerConfig | None = field(default_factory=TrackerConfig)
 
 
 @dataclass(frozen=True)
@@ -85,9 +93,17 @@ class EpisodeFrames:
     vehicle_cells : ndarray of shape (T, rows, cols), bool
         Cells covered by other vehicles or static obstacles.
     features : ndarray of shape (T, n_features)
-        Observed-driver window features.
+        Observed-driver window features (from the tracker's estimate).
     valid_step : ndarray of shape (T,), bool
         Steps with a full feature history.
+    distance_m, speed_mps, accel_mps2 : ndarray of shape (T,)
+        The tracker's causal estimate of the observed car's signed distance to the crosswalk
+        [m], speed [m/s] and acceleration [m/s^2]: features of any other window length can be
+        computed from these with :func:`pasmap.actionlets.window_features`.
+    pedestrian_present : ndarray of shape (T,), bool
+        Some pedestrian is in the scene.
+    pedestrian_seen : ndarray of shape (T,), bool
+        Some lidar beam's first return is on a pedestrian (the ego sees one).
     driver_pose : ndarray of shape (T, 3)
         ``(x_m, y_m, heading_rad)`` of the grid frame (the observed driver) in the world.
     geometry : GridGeometry
@@ -104,6 +120,11 @@ class EpisodeFrames:
     valid_step: NDArray[np.bool_]
     driver_pose: NDArray[np.float64]
     geometry: GridGeometry
+    distance_m: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    speed_mps: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    accel_mps2: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    pedestrian_present: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    pedestrian_seen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
 
     @property
     def n_steps(self) -> int:
@@ -196,6 +217,10 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     static_seg = segments_from_rectangles(static_corners)
     centers_world = world_from_body_points(centers_body[None], px[..., None], py[..., None], ph[..., None])
     states = np.empty((n_steps, *geometry.shape), dtype=np.int8)
+    seen = np.zeros(n_steps, dtype=bool)
+    present = (
+        np.any(np.stack([p.present for p in pedestrians]), axis=0) if pedestrians else np.zeros(n_steps, dtype=bool)
+    )
     for step in range(n_steps):
         pose = (float(poses[step, 0]), float(poses[step, 1]), float(poses[step, 2]))
         corners = [t.footprint(step).corners_xy_m() for t in vehicles if t.present[step]]
@@ -206,10 +231,18 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         states[step] = scan_cell_states(
             ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step]
         )
+        if discs.shape[0]:
+            seen[step] = pedestrian_seen_by_lidar(ego.xy_m[step], discs, seg, config.lidar)
 
-    distance = episode.crosswalk.signed_distance_m(driver.xy_m, driver.heading_rad)
-    accel = acceleration_mps2(episode.time_s, driver.speed_mps)
-    features, valid = window_features(episode.time_s, distance, driver.speed_mps, accel, config.window)
+    if config.tracker is None:
+        xy, speed = driver.xy_m, driver.speed_mps
+        accel = acceleration_mps2(episode.time_s, speed)
+    else:
+        measured = measure_positions(driver.xy_m, config.tracker, track_rng(config.tracker, episode.episode_id))
+        estimate = estimate_track(episode.time_s, measured, config.tracker)
+        xy, speed, accel = estimate.xy_m, estimate.speed_mps, estimate.accel_mps2
+    distance = episode.crosswalk.signed_distance_m(xy, driver.heading_rad)
+    features, valid = window_features(episode.time_s, distance, speed, accel, config.window)
     return EpisodeFrames(
         episode_id=episode.episode_id,
         group=episode.group,
@@ -221,4 +254,43 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         valid_step=valid,
         driver_pose=poses,
         geometry=geometry,
+        distance_m=np.asarray(distance, dtype=float),
+        speed_mps=np.asarray(speed, dtype=float),
+        accel_mps2=np.asarray(accel, dtype=float),
+        pedestrian_present=present,
+        pedestrian_seen=seen,
     )
+
+
+def pedestrian_seen_by_lidar(
+    origin_xy_m: NDArray[np.float64],
+    pedestrian_discs_xyr_m: NDArray[np.float64],
+    segments_xy_m: NDArray[np.float64],
+    lidar: Lidar,
+) -> bool:
+    """Whether a beam of ``lidar`` at ``origin_xy_m`` has its first return on a pedestrian disc.
+
+    Only the beams whose directions cross a disc are cast, once with and once without the
+    pedestrians: a beam that comes back shorter with them ended on one. Other pedestrians
+    occlude each other, as they do for the lidar.
+    """
+    origin = np.asarray(origin_xy_m, dtype=float)
+    discs = np.asarray(pedestrian_discs_xyr_m, dtype=float).reshape(-1, 3)
+    rel = discs[:, :2] - origin
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    reachable = dist - discs[:, 2] <= lidar.max_range_m
+    if not reachable.any():
+        return False
+    step = lidar.angular_step_rad
+    angles_all = lidar.angles_rad()
+    beams = []
+    for (dx, dy), d, r in zip(rel[reachable], dist[reachable], discs[reachable, 2], strict=True):
+        half = np.pi if d <= r else float(np.arcsin(min(r / d, 1.0)))
+        centre = np.arctan2(dy, dx)
+        lo = int(np.floor((centre - half + np.pi) / step))
+        hi = int(np.ceil((centre + half + np.pi) / step))
+        beams.append(np.arange(lo, hi + 1) % lidar.n_beams)
+    angles = angles_all[np.unique(np.concatenate(beams))]
+    with_peds, _ = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, discs)
+    without, _ = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, np.zeros((0, 3)))
+    return bool(np.any(with_peds < without - 1e-9))
