@@ -1,0 +1,363 @@
+"""Driver-evidence scores: how early and how surely a map says that someone is hidden.
+
+The question a driving stack asks of people as sensors is not "how similar is the map to the
+truth" but "is a pedestrian hidden there, and how early can we know?". These scores isolate what
+the observed driver adds beyond the static map:
+
+- **Pedestrian cells** are cells hidden from the ego (unknown in its standard grid) that no static
+  obstacle or other vehicle covers in that frame: only a pedestrian can occupy them.
+- **Pedestrian-cell AP/AUROC** rank the map's occupancy probability over those cells against the
+  truth.
+- **Frame detection**: a frame's score is the largest probability over its pedestrian cells; the
+  frame is positive when a pedestrian occupies one of them.
+- **Warning lead time**: a trial whose pedestrian is hidden at some scored step and later seen by
+  the ego's lidar (``t_lidar``, the first step a beam returns from it after it was hidden) is warned
+  at ``t_warn``, the first step at which the frame score reaches the warning threshold while the
+  pedestrian is hidden; lead = ``t_lidar - t_warn`` [s], 0 when no warning comes before the lidar.
+- **Warning threshold**: fixed on trials the model was not fitted on and that are not test trials
+  (validation trials), as the lowest value at which at most 10% of the trials without a hidden
+  pedestrian raise a warning at any step.
+- **Paired differences** (method minus reference) with percentile bootstrap intervals over test
+  trials, the same resampled trials for both methods.
+
+Average precision follows scikit-learn's definition (``sum_n (R_n - R_{n-1}) P_n`` over distinct
+thresholds, no interpolation) on scores binned in log-odds (:data:`LOGIT_BINS` bins over
+``[-LOGIT_RANGE, LOGIT_RANGE]``, ties within a bin share a threshold), so that per-trial
+histograms are enough: memory does not grow with the number of cells, and the bootstrap resamples
+trials by adding their histograms. Pure functions on arrays.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "LOGIT_BINS",
+    "LOGIT_RANGE",
+    "TrialEvidence",
+    "auroc_from_histograms",
+    "average_precision_from_histograms",
+    "bin_scores",
+    "calibrate_thresholds",
+    "driver_evidence_block",
+    "eligible_for_lead_time",
+    "frame_labels",
+    "frame_scores",
+    "lead_time_s",
+    "lead_time_curve",
+    "pedestrian_cells",
+    "score_histograms",
+    "warning_threshold",
+]
+
+#: Number of log-odds bins of the score histograms.
+LOGIT_BINS = 1000
+#: Scores are binned on log-odds in [-LOGIT_RANGE, LOGIT_RANGE] (probabilities 4.5e-5 .. 0.99995);
+#: scores beyond fall into the end bins.
+LOGIT_RANGE = 10.0
+
+
+def pedestrian_cells(hidden: ArrayLike, covered: ArrayLike) -> NDArray[np.bool_]:
+    """Cells hidden from the ego that no static obstacle or vehicle covers: shape as inputs."""
+    return np.asarray(hidden, dtype=bool) & ~np.asarray(covered, dtype=bool)
+
+
+def frame_scores(probability: ArrayLike, cells: ArrayLike) -> NDArray[np.float64]:
+    """Largest probability over each frame's pedestrian cells, shape (T,); 0 for a frame with none.
+
+    Parameters
+    ----------
+    probability : array_like of shape (T, rows, cols)
+    cells : array_like of shape (T, rows, cols), bool
+        Pedestrian cells (:func:`pedestrian_cells`).
+    """
+    p = np.asarray(probability, dtype=float)
+    return np.where(np.asarray(cells, dtype=bool), p, 0.0).max(axis=(1, 2))
+
+
+def frame_labels(truth: ArrayLike, cells: ArrayLike) -> NDArray[np.bool_]:
+    """Whether a pedestrian occupies one of the frame's pedestrian cells, shape (T,)."""
+    return (np.asarray(truth, dtype=bool) & np.asarray(cells, dtype=bool)).any(axis=(1, 2))
+
+
+def bin_scores(probability: ArrayLike) -> NDArray[np.int64]:
+    """Histogram bin of each probability: equal bins in log-odds, monotone in the probability."""
+    p = np.clip(np.asarray(probability, dtype=float), 1e-300, 1.0)
+    with np.errstate(divide="ignore"):
+        logit = np.log(p) - np.log1p(-np.minimum(p, 1.0 - 1e-16))
+    scaled = (logit + LOGIT_RANGE) * (LOGIT_BINS / (2.0 * LOGIT_RANGE))
+    return np.clip(np.floor(scaled), 0, LOGIT_BINS - 1).astype(np.int64)
+
+
+def score_histograms(probability: ArrayLike, label: ArrayLike) -> NDArray[np.int64]:
+    """Counts of negatives (row 0) and positives (row 1) per score bin, shape (2, LOGIT_BINS)."""
+    bins = bin_scores(np.asarray(probability).ravel())
+    y = np.asarray(label, dtype=bool).ravel()
+    out = np.zeros((2, LOGIT_BINS), dtype=np.int64)
+    out[0] = np.bincount(bins[~y], minlength=LOGIT_BINS)
+    out[1] = np.bincount(bins[y], minlength=LOGIT_BINS)
+    return out
+
+
+def average_precision_from_histograms(histograms: ArrayLike) -> NDArray[np.float64]:
+    """Average precision from score histograms, scikit-learn's definition with bins as thresholds.
+
+    Parameters
+    ----------
+    histograms : array_like of shape (..., 2, n_bins)
+        Negative and positive counts per bin (higher bin = higher score).
+
+    Returns
+    -------
+    ndarray of shape (...)
+        NaN where there is no positive.
+    """
+    h = np.asarray(histograms, dtype=float)
+    neg = h[..., 0, ::-1]
+    pos = h[..., 1, ::-1]
+    tp = np.cumsum(pos, axis=-1)
+    fp = np.cumsum(neg, axis=-1)
+    n_pos = tp[..., -1:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        precision = np.where(tp + fp > 0, tp / np.maximum(tp + fp, 1e-300), 0.0)
+        ap = np.sum(pos / np.where(n_pos > 0, n_pos, 1.0) * precision, axis=-1)
+    return np.where(n_pos[..., 0] > 0, ap, np.nan)
+
+
+def auroc_from_histograms(histograms: ArrayLike) -> NDArray[np.float64]:
+    """AUROC from score histograms (ties within a bin count one half), shape (...)."""
+    h = np.asarray(histograms, dtype=float)
+    neg, pos = h[..., 0, :], h[..., 1, :]
+    below = np.cumsum(neg, axis=-1) - neg
+    wins = np.sum(pos * below, axis=-1) + 0.5 * np.sum(pos * neg, axis=-1)
+    n = pos.sum(axis=-1) * neg.sum(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, wins / np.where(n > 0, n, 1.0), np.nan)
+
+
+@dataclass(frozen=True)
+class TrialEvidence:
+    """What one test trial contributes to the driver-evidence scores (small: O(steps + bins)).
+
+    Attributes
+    ----------
+    episode_id, group : str
+    time_s : ndarray of shape (T,)
+        Times of the scored steps [s].
+    frame_positive : ndarray of shape (T,), bool
+        A pedestrian occupies a pedestrian cell.
+    pedestrian_hidden : ndarray of shape (T,), bool
+        A pedestrian is in the scene and no lidar beam returns from any pedestrian.
+    pedestrian_seen : ndarray of shape (T,), bool
+        A lidar beam returns from a pedestrian.
+    frame_score : dict of str to ndarray of shape (T,)
+        Per method, :func:`frame_scores`.
+    cell_histograms : dict of str to ndarray of shape (2, LOGIT_BINS)
+        Per method, :func:`score_histograms` of the trial's pedestrian cells.
+    """
+
+    episode_id: str
+    group: str
+    time_s: NDArray[np.float64]
+    frame_positive: NDArray[np.bool_]
+    pedestrian_hidden: NDArray[np.bool_]
+    pedestrian_seen: NDArray[np.bool_]
+    frame_score: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    cell_histograms: dict[str, NDArray[np.int64]] = field(default_factory=dict)
+
+    @property
+    def has_hidden_pedestrian(self) -> bool:
+        """Some scored frame is positive (the trial is not one "without a pedestrian")."""
+        return bool(self.frame_positive.any())
+
+
+def eligible_for_lead_time(pedestrian_hidden: ArrayLike, pedestrian_seen: ArrayLike) -> int | None:
+    """``t_lidar``: first step the lidar sees a pedestrian after one was hidden; None if never."""
+    hidden = np.asarray(pedestrian_hidden, dtype=bool)
+    seen = np.asarray(pedestrian_seen, dtype=bool)
+    hidden_steps = np.flatnonzero(hidden)
+    if hidden_steps.size == 0:
+        return None
+    later = np.flatnonzero(seen[hidden_steps[0] + 1 :])
+    return None if later.size == 0 else int(hidden_steps[0] + 1 + later[0])
+
+
+def lead_time_s(
+    time_s: ArrayLike, score: ArrayLike, pedestrian_hidden: ArrayLike, t_lidar: int, threshold: float
+) -> float:
+    """Seconds from the first warning while the pedestrian is hidden to the lidar's first sight.
+
+    0 when no warning comes before ``t_lidar``.
+    """
+    t = np.asarray(time_s, dtype=float)
+    warn = (np.asarray(score, dtype=float) >= threshold) & np.asarray(pedestrian_hidden, dtype=bool)
+    warned = np.flatnonzero(warn[:t_lidar])
+    return 0.0 if warned.size == 0 else float(t[t_lidar] - t[warned[0]])
+
+
+def warning_threshold(negative_trial_max_scores: ArrayLike, max_false_share: float = 0.1) -> float:
+    """Lowest threshold at which at most ``max_false_share`` of the negative trials warn.
+
+    A trial warns when its largest frame score reaches the threshold. With n negative trials,
+    at most floor(share * n) may warn: the threshold is the next float above the
+    (floor(share * n) + 1)-th largest maximum (so that trial stays silent). Without negatives it
+    is 0 (every frame warns: nothing bounds false warnings).
+    """
+    if not 0 <= max_false_share < 1:
+        raise ValueError(f"max_false_share must lie in [0, 1), got {max_false_share}")
+    maxima = np.sort(np.asarray(negative_trial_max_scores, dtype=float))[::-1]
+    if maxima.size == 0:
+        return 0.0
+    allowed = int(np.floor(max_false_share * maxima.size + 1e-9))
+    if allowed >= maxima.size:
+        return 0.0
+    return float(np.nextafter(maxima[allowed], np.inf))
+
+
+def _max_score(trial: TrialEvidence, method: str) -> float:
+    s = trial.frame_score[method]
+    return float(s.max()) if s.size else 0.0
+
+
+def calibrate_thresholds(
+    trials: Sequence[TrialEvidence], methods: Sequence[str], max_false_share: float = 0.1
+) -> dict[str, float]:
+    """Warning threshold of each method from (validation) trials without a hidden pedestrian."""
+    negatives = [t for t in trials if not t.has_hidden_pedestrian]
+    return {m: warning_threshold([_max_score(t, m) for t in negatives], max_false_share) for m in methods}
+
+
+def _trial_lead(trial: TrialEvidence, method: str, threshold: float) -> float | None:
+    t_lidar = eligible_for_lead_time(trial.pedestrian_hidden, trial.pedestrian_seen)
+    if t_lidar is None:
+        return None
+    return lead_time_s(trial.time_s, trial.frame_score[method], trial.pedestrian_hidden, t_lidar, threshold)
+
+
+def lead_time_curve(
+    trials: Sequence[TrialEvidence], method: str, thresholds: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Mean lead time [s] over eligible trials and false-warning share for each threshold."""
+    th = np.asarray(thresholds, dtype=float)
+    negatives = np.array([_max_score(t, method) for t in trials if not t.has_hidden_pedestrian])
+    leads = np.zeros(th.size)
+    eligible = [t for t in trials if eligible_for_lead_time(t.pedestrian_hidden, t.pedestrian_seen) is not None]
+    for i, value in enumerate(th):
+        values = [_trial_lead(t, method, float(value)) for t in eligible]
+        leads[i] = float(np.mean(values)) if values else np.nan
+    false = (negatives[None, :] >= th[:, None]).mean(axis=1) if negatives.size else np.full(th.size, np.nan)
+    return leads, false
+
+
+def _bootstrap_weights(n: int, n_boot: int, seed: int) -> NDArray[np.float64]:
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 7001]))
+    return rng.multinomial(n, np.full(n, 1.0 / n), size=n_boot).astype(float) if n else np.zeros((n_boot, 0))
+
+
+def _interval(estimate: float, samples: NDArray[np.float64]) -> list[float]:
+    finite = samples[np.isfinite(samples)]
+    if finite.size == 0 or not np.isfinite(estimate):
+        return [float(estimate), float("nan"), float("nan")]
+    lo, hi = np.percentile(finite, [2.5, 97.5])
+    return [float(estimate), float(lo), float(hi)]
+
+
+def driver_evidence_block(
+    trials: Sequence[TrialEvidence],
+    methods: Sequence[str],
+    reference: str,
+    thresholds: Mapping[str, float],
+    n_boot: int = 1000,
+    seed: int = 0,
+) -> dict[str, object]:
+    """The ``driver_evidence`` block of a results table, from test trials.
+
+    Parameters
+    ----------
+    trials : sequence of TrialEvidence
+        Test trials, each with scores of every method.
+    methods : sequence of str
+        Methods to report (the reference among them).
+    reference : str
+        The method every other one is compared with (the distance-only calibrated model).
+    thresholds : mapping of str to float
+        Warning threshold of each method, fixed without the test trials.
+    n_boot : int
+        Bootstrap resamples of test trials.
+    seed : int
+        Seeds the resampling (the same resampled trials for every method).
+
+    Returns
+    -------
+    dict
+        ``{"reference", "methods": {m: {...}}, "paired_vs_reference": {m: {...}}, "n_test_trials",
+        "n_trials_with_hidden_pedestrian", "n_trials_without", "n_lead_time_trials",
+        "n_bootstrap"}``.
+    """
+    if reference not in methods:
+        raise ValueError(f"reference {reference!r} is not among the methods {list(methods)}")
+    n = len(trials)
+    weights = _bootstrap_weights(n, n_boot, seed)
+    negative = np.array([not t.has_hidden_pedestrian for t in trials])
+    eligible = np.array([eligible_for_lead_time(t.pedestrian_hidden, t.pedestrian_seen) is not None for t in trials])
+    per_method: dict[str, dict[str, float]] = {}
+    boot: dict[str, dict[str, NDArray[np.float64]]] = {}
+    point: dict[str, dict[str, float]] = {}
+    for method in methods:
+        threshold = float(thresholds[method])
+        cells = np.stack([t.cell_histograms[method] for t in trials]).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
+        frames = np.stack(
+            [score_histograms(t.frame_score[method], t.frame_positive) for t in trials]
+        ).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
+        cell_total = cells.sum(axis=0).reshape(2, LOGIT_BINS)
+        frame_total = frames.sum(axis=0).reshape(2, LOGIT_BINS)
+        leads = np.array([_trial_lead(t, method, threshold) if e else 0.0 for t, e in zip(trials, eligible, strict=True)])
+        warned_before = np.array(
+            [(_trial_lead(t, method, threshold) or 0.0) > 0 if e else False for t, e in zip(trials, eligible, strict=True)]
+        )
+        false_warning = np.array([_max_score(t, method) >= threshold for t in trials]) & negative
+        eligible_leads = leads[eligible]
+        point[method] = {
+            "pedestrian_cell_ap": float(average_precision_from_histograms(cell_total)),
+            "frame_ap": float(average_precision_from_histograms(frame_total)),
+            "lead_time_s_mean": float(eligible_leads.mean()) if eligible_leads.size else float("nan"),
+        }
+        per_method[method] = {
+            "pedestrian_cell_auroc": float(auroc_from_histograms(cell_total)),
+            "pedestrian_cell_ap": point[method]["pedestrian_cell_ap"],
+            "frame_auroc": float(auroc_from_histograms(frame_total)),
+            "frame_ap": point[method]["frame_ap"],
+            "lead_time_s_mean": point[method]["lead_time_s_mean"],
+            "lead_time_s_median": float(np.median(eligible_leads)) if eligible_leads.size else float("nan"),
+            "warned_before_lidar_share": float(warned_before[eligible].mean()) if eligible.any() else float("nan"),
+            "false_warning_trial_share": float(false_warning[negative].mean()) if negative.any() else float("nan"),
+            "warning_threshold": threshold,
+        }
+        with np.errstate(invalid="ignore", divide="ignore"):
+            boot[method] = {
+                "pedestrian_cell_ap": average_precision_from_histograms((weights @ cells).reshape(-1, 2, LOGIT_BINS)),
+                "frame_ap": average_precision_from_histograms((weights @ frames).reshape(-1, 2, LOGIT_BINS)),
+                "lead_time_s_mean": (weights @ (leads * eligible)) / (weights @ eligible.astype(float)),
+            }
+    paired: dict[str, dict[str, list[float]]] = {}
+    for method in methods:
+        if method == reference:
+            continue
+        paired[method] = {
+            key: _interval(point[method][key] - point[reference][key], boot[method][key] - boot[reference][key])
+            for key in ("pedestrian_cell_ap", "frame_ap", "lead_time_s_mean")
+        }
+    return {
+        "reference": reference,
+        "methods": per_method,
+        "paired_vs_reference": paired,
+        "n_test_trials": n,
+        "n_trials_with_hidden_pedestrian": int((~negative).sum()),
+        "n_trials_without": int(negative.sum()),
+        "n_lead_time_trials": int(eligible.sum()),
+        "n_bootstrap": int(n_boot),
+    }
