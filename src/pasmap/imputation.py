@@ -55,6 +55,13 @@ class ImputationConfig:
         accelerations.
     random_state : int
         Seed for k-means.
+    base_rate_alpha : float
+        Smoothing of the ``base_rate`` prior: (n_occupied + alpha) / (n + 2 alpha) per cell, over
+        the training frames in which the cell was hidden from the ego (when ``fit`` is given
+        the cell states; over all its frames otherwise).
+    prior_clamp : tuple of float
+        Probability bounds of the ``base_rate`` prior (OctoMap's clamping defaults 0.12 / 0.97),
+        so that no cell starts where the driver's evidence cannot move it.
     """
 
     n_actions: int = 10
@@ -65,6 +72,8 @@ class ImputationConfig:
     spatial_sigma_cells: float = 0.0
     feature_set: str = "all"
     random_state: int = 0
+    base_rate_alpha: float = 1.0
+    prior_clamp: tuple[float, float] = (0.12, 0.97)
 
     def __post_init__(self) -> None:
         if self.n_actions < 1:
@@ -79,6 +88,11 @@ class ImputationConfig:
             raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {self.feature_set!r}")
         if not self.spatial_sigma_cells >= 0:
             raise ValueError(f"spatial_sigma_cells must be >= 0, got {self.spatial_sigma_cells}")
+        if not self.base_rate_alpha > 0:
+            raise ValueError(f"base_rate_alpha must be positive, got {self.base_rate_alpha}")
+        low, high = self.prior_clamp
+        if not 0 < low < high < 1:
+            raise ValueError(f"prior_clamp must satisfy 0 < low < high < 1, got {self.prior_clamp}")
 
 
 def select_features(features: ArrayLike, feature_set: str) -> NDArray[np.float64]:
@@ -105,6 +119,9 @@ class PeopleAsSensors:
     encoder_ : ActionletEncoder
     sensor_model_ : EmpiricalCellModel
     grid_shape_ : tuple of int
+    hidden_rate_ : ndarray of shape (rows * cols,)
+        Smoothed occupancy rate of each cell over the training frames in which it was hidden
+        (the ``base_rate`` prior before clamping).
     """
 
     def __init__(self, config: ImputationConfig | None = None) -> None:
@@ -116,6 +133,7 @@ class PeopleAsSensors:
         truth: ArrayLike,
         valid: ArrayLike | None = None,
         encoder: ActionletEncoder | None = None,
+        cell_states: ArrayLike | None = None,
     ) -> PeopleAsSensors:
         """Learn actionlets and p(a | m_i) from training maps.
 
@@ -132,6 +150,10 @@ class PeopleAsSensors:
             An encoder already fitted on these ``features`` (restricted to ``feature_set``; reused
             to save k-means time when several estimators share one training set); fitted here if
             None.
+        cell_states : array_like of shape (N, rows, cols), int, optional
+            The ego's :class:`~pasmap.lidar.CellState` codes of each training map: the base-rate
+            prior is then estimated over the frames where each cell was hidden, the condition in
+            which it is used.
 
         Returns
         -------
@@ -154,6 +176,16 @@ class PeopleAsSensors:
         self.sensor_model_ = EmpiricalCellModel(
             alpha=cfg.alpha, spatial_sigma_cells=cfg.spatial_sigma_cells, grid_shape=self.grid_shape_
         ).fit(occ.reshape(occ.shape[0], -1), actions, cfg.n_actions, valid=mask)
+        counted = np.ones(occ.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+        if cell_states is not None:
+            states = np.asarray(cell_states)
+            if states.shape != occ.shape:
+                raise ValueError(f"cell_states must have shape {occ.shape}, got {states.shape}")
+            counted = counted & (states == CellState.UNKNOWN)
+        n_counted = counted.sum(axis=0).reshape(-1)
+        n_occupied = (occ & counted).sum(axis=0).reshape(-1)
+        alpha = cfg.base_rate_alpha
+        self.hidden_rate_ = (n_occupied + alpha) / (n_counted + 2.0 * alpha)
         return self
 
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
@@ -165,9 +197,9 @@ class PeopleAsSensors:
         states = np.asarray(cell_states, dtype=np.int64)
         prior = model.log_odds[states]
         if self.config.hidden_prior == "base_rate":
-            rate = self.sensor_model_.occupancy_rate_.reshape(self.grid_shape_)
-            base = log_odds_from_probability(rate)
-            prior = np.where(states == CellState.UNKNOWN, base, prior)
+            low, high = self.config.prior_clamp
+            rate = np.clip(self.hidden_rate_.reshape(self.grid_shape_), low, high)
+            prior = np.where(states == CellState.UNKNOWN, log_odds_from_probability(rate), prior)
         return prior
 
     def posterior(
@@ -284,6 +316,7 @@ def tune_by_grouped_cv(
         x = np.concatenate([features[i] for i in train])
         y = np.concatenate([truth[i] for i in train])
         m = np.concatenate([valid[i] for i in train])
+        s = np.concatenate([cell_states[i] for i in train])
         encoder = encoder_cache.get(train) if encoder_cache is not None else None
         if encoder is None:
             encoder = ActionletEncoder(
@@ -292,7 +325,7 @@ def tune_by_grouped_cv(
             if encoder_cache is not None:
                 encoder_cache[train] = encoder
         for sigma in sigmas:
-            estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(x, y, m, encoder)
+            estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(x, y, m, encoder, cell_states=s)
             for i in test.tolist():
                 post = estimator.posterior(features[i], cell_states[i], model)
                 held_out[sigma][i] = post

@@ -270,7 +270,7 @@ def driver_evidence_block(
     trials: Sequence[TrialEvidence],
     methods: Sequence[str],
     reference: str,
-    thresholds: Mapping[str, float],
+    thresholds: Mapping[str, float | Mapping[str, float]],
     n_boot: int = 1000,
     seed: int = 0,
 ) -> dict[str, object]:
@@ -284,8 +284,10 @@ def driver_evidence_block(
         Methods to report (the reference among them).
     reference : str
         The method every other one is compared with (the distance-only calibrated model).
-    thresholds : mapping of str to float
-        Warning threshold of each method, fixed without the test trials.
+    thresholds : mapping of str to float, or to a mapping of group to float
+        Warning threshold of each method, fixed without the test trials; per trial group where
+        each group was scored by its own model (leave one subject out). The reported
+        ``warning_threshold`` is then the mean over groups.
     n_boot : int
         Bootstrap resamples of test trials.
     seed : int
@@ -308,18 +310,23 @@ def driver_evidence_block(
     boot: dict[str, dict[str, NDArray[np.float64]]] = {}
     point: dict[str, dict[str, float]] = {}
     for method in methods:
-        threshold = float(thresholds[method])
+        given = thresholds[method]
+        per_group = dict(given) if isinstance(given, Mapping) else None
+        threshold = float(np.mean(list(per_group.values()))) if per_group else float(given)  # type: ignore[arg-type]
+
+        def threshold_of(trial: TrialEvidence, per_group=per_group, threshold=threshold) -> float:
+            return float(per_group[trial.group]) if per_group else threshold
+
         cells = np.stack([t.cell_histograms[method] for t in trials]).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
         frames = np.stack(
             [score_histograms(t.frame_score[method], t.frame_positive) for t in trials]
         ).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
         cell_total = cells.sum(axis=0).reshape(2, LOGIT_BINS)
         frame_total = frames.sum(axis=0).reshape(2, LOGIT_BINS)
-        leads = np.array([_trial_lead(t, method, threshold) if e else 0.0 for t, e in zip(trials, eligible, strict=True)])
-        warned_before = np.array(
-            [(_trial_lead(t, method, threshold) or 0.0) > 0 if e else False for t, e in zip(trials, eligible, strict=True)]
-        )
-        false_warning = np.array([_max_score(t, method) >= threshold for t in trials]) & negative
+        leads = np.array([(_trial_lead(t, method, threshold_of(t)) or 0.0) if e else 0.0
+                          for t, e in zip(trials, eligible, strict=True)])
+        warned_before = (leads > 0) & eligible
+        false_warning = np.array([_max_score(t, method) >= threshold_of(t) for t in trials]) & negative
         eligible_leads = leads[eligible]
         point[method] = {
             "pedestrian_cell_ap": float(average_precision_from_histograms(cell_total)),

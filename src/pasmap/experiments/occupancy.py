@@ -12,6 +12,7 @@ import multiprocessing
 import os
 import sys
 import time
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -23,11 +24,18 @@ from tqdm import tqdm
 
 from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
-from pasmap.evaluation import HistogramAuroc, TrialScores, summarise_psi
+from pasmap.evaluation import TrialScores, summarise_psi
+from pasmap.evaluation.driver_evidence import calibrate_thresholds, driver_evidence_block
 from pasmap.experiments.argtypes import positive_int, seed
+from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
+from pasmap.experiments.occupancy_scoring import (
+    HistogramSums,
+    TrialResult,
+    evidence_of_frames,
+    score_frames,
+)
 from pasmap.imputation import ImputationConfig, PeopleAsSensors, tune_by_grouped_cv
-from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
@@ -87,6 +95,11 @@ class OccupancyExperimentConfig:
         Score every n-th validation step during the k search (speed).
     workers : int
         Processes used to map trials (results do not depend on it).
+    max_false_warning_share : float
+        Warning thresholds allow at most this share of validation trials without a hidden
+        pedestrian to warn (issue 7: 10%).
+    n_bootstrap : int
+        Resamples of test trials for the paired intervals.
     """
 
     n_trials: int = 1440
@@ -100,6 +113,8 @@ class OccupancyExperimentConfig:
     threshold: float = 0.6
     validation_stride: int = 3
     workers: int = 2
+    max_false_warning_share: float = 0.1
+    n_bootstrap: int = 1000
 
     def __post_init__(self) -> None:
         if self.n_trials < 10:
@@ -147,14 +162,21 @@ def split_by_trial(
 
 _WORKER_STATE: dict[str, Any] = {}
 
+#: The driver-evidence reference: where the car is, not how it moves (the map prior).
+REFERENCE = "people_as_sensors_calibrated_distance_only"
+#: Variants refitted for the leave-one-subject-out evaluation (with the reference).
+LOSO_VARIANTS = ("people_as_sensors", "people_as_sensors_calibrated", REFERENCE)
+
 
 def _init_worker(
     mapping: MappingConfig,
     models: dict[str, PeopleAsSensors] | None,
     threshold: float,
     thresholds: dict[str, float] | None = None,
+    loso_models: dict[str, dict[str, PeopleAsSensors]] | None = None,
 ) -> None:
-    _WORKER_STATE.update(mapping=mapping, models=models, threshold=threshold, thresholds=thresholds or {})
+    _WORKER_STATE.update(mapping=mapping, models=models, threshold=threshold, thresholds=thresholds or {},
+                         loso_models=loso_models or {})
 
 
 def _map_only(episode: Episode) -> EpisodeFrames:
@@ -162,137 +184,77 @@ def _map_only(episode: Episode) -> EpisodeFrames:
 
 
 @dataclass(frozen=True)
-class _EpisodeResult:
-    episode_id: str
-    tau: NDArray[np.float64]
-    psi: dict[str, NDArray[np.float64]]
-    hidden_positive: dict[str, NDArray[np.int64]]
-    hidden_negative: dict[str, NDArray[np.int64]]
-    hidden_brier_sum: dict[str, float]
-    pedestrian_positive: dict[str, NDArray[np.int64]]
-    pedestrian_negative: dict[str, NDArray[np.int64]]
-    pedestrian_brier_sum: dict[str, float]
-    detection_positive: dict[str, NDArray[np.int64]]
-    detection_negative: dict[str, NDArray[np.int64]]
-    n_empty_map: dict[str, int]
-    n_hidden: int
-    n_hidden_occupied: int
-    n_hidden_dynamic: int
+class _ChunkResult:
+    trials: list[TrialResult]
+    sums: HistogramSums
 
 
-def _score_episode(episode: Episode) -> _EpisodeResult:
+def _score_chunk(episodes: list[Episode]) -> _ChunkResult:
+    """Map and score a chunk of test trials; histograms come back summed over the chunk."""
     mapping: MappingConfig = _WORKER_STATE["mapping"]
-    models: dict[str, PeopleAsSensors] = _WORKER_STATE["models"]
-    frames = map_episode(episode, mapping)
-    return score_frames(frames, models, mapping, _WORKER_STATE["threshold"], _WORKER_STATE["thresholds"])
+    sums = HistogramSums()
+    trials = []
+    for episode in episodes:
+        frames = map_episode(episode, mapping)
+        trials.append(score_frames(
+            frames, episode.labels.get("pedestrian", "unknown"), _WORKER_STATE["models"], mapping,
+            _WORKER_STATE["threshold"], _WORKER_STATE["thresholds"],
+            _WORKER_STATE["loso_models"].get(episode.group), sums,
+        ))  # fmt: skip
+    return _ChunkResult(trials, sums)
 
 
-def score_frames(
-    frames: EpisodeFrames,
-    models: dict[str, PeopleAsSensors],
-    mapping: MappingConfig,
-    threshold: float,
-    thresholds: dict[str, float] | None = None,
-) -> _EpisodeResult:
-    """psi per valid step for the standard grid and every model, plus hidden-cell statistics.
-
-    ``thresholds`` gives a model its own decision threshold (default ``threshold``).
-    """
-    thresholds = thresholds or {}
-    steps = np.flatnonzero(frames.valid_step)
-    truth = frames.truth[steps]
-    states = frames.cell_states[steps]
-    hidden = states == CellState.UNKNOWN
-    # Hidden cells off the static map: only a pedestrian can occupy them.
-    dynamic = hidden & ~frames.vehicle_cells[steps]
-    probabilities = {"standard_grid": frames.standard_grid(mapping.inverse_sensor_model)[steps]}
-    for name, model in models.items():
-        probabilities[name] = model.posterior(frames.features[steps], states, mapping.inverse_sensor_model)
-    psi, positive, negative, brier = {}, {}, {}, {}
-    ped_positive, ped_negative, ped_brier = {}, {}, {}
-    det_positive, det_negative, empty = {}, {}, {}
-    truth_has_occupied = truth.any(axis=(1, 2))
-    # Frame-level detection: is a pedestrian hidden anywhere off the static map? Scored by the
-    # largest occupancy probability among those cells; a model that only knows where the car is
-    # gives the same score with and without a pedestrian.
-    has_dynamic = dynamic.any(axis=(1, 2))
-    detected = (truth & dynamic).any(axis=(1, 2))[has_dynamic]
-    for name, prob in probabilities.items():
-        detector = HistogramAuroc()
-        detector.update(np.where(dynamic, prob, 0.0).max(axis=(1, 2))[has_dynamic], detected)
-        det_positive[name], det_negative[name] = detector.positive, detector.negative
-        occupied = prob >= thresholds.get(name, threshold)
-        psi[name] = image_similarity_batch(occupied, truth)
-        # Frames where psi pays its fixed empty-class penalty: no occupied cell, truth has some.
-        empty[name] = int((truth_has_occupied & ~occupied.any(axis=(1, 2))).sum())
-        auroc = HistogramAuroc()
-        auroc.update(prob[hidden], truth[hidden])
-        positive[name], negative[name], brier[name] = auroc.positive, auroc.negative, auroc.brier_sum
-        auroc = HistogramAuroc()
-        auroc.update(prob[dynamic], truth[dynamic])
-        ped_positive[name], ped_negative[name], ped_brier[name] = auroc.positive, auroc.negative, auroc.brier_sum
-    span = max(int(steps[-1] - steps[0]), 1)
-    return _EpisodeResult(
-        episode_id=frames.episode_id,
-        tau=(steps - steps[0]) / span,
-        psi=psi,
-        hidden_positive=positive,
-        hidden_negative=negative,
-        hidden_brier_sum=brier,
-        pedestrian_positive=ped_positive,
-        pedestrian_negative=ped_negative,
-        pedestrian_brier_sum=ped_brier,
-        detection_positive=det_positive,
-        detection_negative=det_negative,
-        n_empty_map=empty,
-        n_hidden=int(hidden.sum()),
-        n_hidden_occupied=int((hidden & truth).sum()),
-        n_hidden_dynamic=int(dynamic.sum()),
-    )
-
-
-def _parallel_map(func: Any, items: list[Episode], config: OccupancyExperimentConfig, desc: str,
+def _parallel_map(func: Any, items: list[Any], config: OccupancyExperimentConfig, desc: str,
                   models: dict[str, PeopleAsSensors] | None, progress: bool,
-                  thresholds: dict[str, float] | None = None) -> list[Any]:
-    init_args = (config.mapping, models, config.threshold, thresholds)
-    bar = tqdm(total=len(items), desc=desc, unit="trial", disable=not progress, file=sys.stderr)
-    results: list[Any] = []
-    if config.workers == 1 or len(items) < 8:
+                  thresholds: dict[str, float] | None = None,
+                  loso_models: dict[str, dict[str, PeopleAsSensors]] | None = None,
+                  unit: str = "trial", sizes: list[int] | None = None) -> Iterator[Any]:
+    """Results of ``func`` over ``items`` in order, as they come (so callers can reduce them)."""
+    init_args = (config.mapping, models, config.threshold, thresholds, loso_models)
+    bar = tqdm(total=sum(sizes) if sizes else len(items), desc=desc, unit=unit, disable=not progress,
+               file=sys.stderr)
+    if config.workers == 1 or len(items) < 4:
         _init_worker(*init_args)
-        for item in items:
-            results.append(func(item))
-            bar.update(1)
+        for index, item in enumerate(items):
+            yield func(item)
+            bar.update(sizes[index] if sizes else 1)
     else:
         # "spawn", not fork: forking after k-means has started OpenMP/BLAS threads can deadlock.
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(
             max_workers=config.workers, mp_context=context, initializer=_init_worker, initargs=init_args
         ) as pool:
-            for result in pool.map(func, items, chunksize=4):
-                results.append(result)
-                bar.update(1)
+            for index, result in enumerate(pool.map(func, items, chunksize=1 if sizes else 4)):
+                yield result
+                bar.update(sizes[index] if sizes else 1)
     bar.close()
-    return results
 
 
 # --- the experiment ---------------------------------------------------------------------------
 
 
-def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-    feats, truth = [], []
+def _stack_training(
+    frames: list[EpisodeFrames], stride: int = 1
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int8]]:
+    feats, truth, states = [], [], []
     for f in frames:
         steps = np.flatnonzero(f.valid_step)[::stride]
         feats.append(f.features[steps])
         truth.append(f.truth[steps])
-    return np.concatenate(feats), np.concatenate(truth)
+        states.append(f.cell_states[steps])
+    return np.concatenate(feats), np.concatenate(truth), np.concatenate(states)
 
 
-def _fit(config: OccupancyExperimentConfig, k: int, features: NDArray[np.float64], truth: NDArray[np.bool_],
-         variant: dict[str, Any] | None = None, encoders: dict[str, ActionletEncoder] | None = None) -> PeopleAsSensors:
+def _fit(config: OccupancyExperimentConfig, k: int, training: tuple[NDArray[Any], NDArray[Any], NDArray[Any]],
+         variant: dict[str, Any] | None = None, encoders: dict[str, ActionletEncoder] | None = None,
+         spatial_sigma_cells: float | None = None) -> PeopleAsSensors:
     """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means."""
+    features, truth, states = training
     options = replace(config.imputation, n_actions=k, random_state=config.seed, **(variant or {}))
+    if spatial_sigma_cells is not None:
+        options = replace(options, spatial_sigma_cells=spatial_sigma_cells)
     encoder = None if encoders is None else encoders.get(options.feature_set)
-    model = PeopleAsSensors(options).fit(features, truth, encoder=encoder)
+    model = PeopleAsSensors(options).fit(features, truth, encoder=encoder, cell_states=states)
     if encoders is not None:
         encoders[options.feature_set] = model.encoder_
     return model
@@ -308,20 +270,17 @@ def search_k(
 
     The calibrated variant's validation psi is recorded beside it (not used to choose).
     """
-    features, truth = _stack_training(train)
-    val_features, val_truth = _stack_training(validation, config.validation_stride)
-    val_states = np.concatenate(
-        [f.cell_states[np.flatnonzero(f.valid_step)[:: config.validation_stride]] for f in validation]
-    )
+    training = _stack_training(train)
+    val_features, val_truth, val_states = _stack_training(validation, config.validation_stride)
     rows = []
-    candidates = [k for k in config.k_candidates if k <= features.shape[0]]
+    candidates = [k for k in config.k_candidates if k <= training[0].shape[0]]
     for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr):
         encoders: dict[str, ActionletEncoder] = {}
-        model = _fit(config, k, features, truth, encoders=encoders)
+        model = _fit(config, k, training, encoders=encoders)
         prob = model.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         psi = image_similarity_batch(prob >= config.threshold, val_truth)
         row = {"k": int(k), "validation_psi": float(psi.mean())}
-        calibrated = _fit(config, k, features, truth, VARIANTS["people_as_sensors_calibrated"], encoders)
+        calibrated = _fit(config, k, training, VARIANTS["people_as_sensors_calibrated"], encoders)
         prob = calibrated.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
         rows.append(row)
@@ -331,11 +290,9 @@ def search_k(
 
 def _tune(
     config: OccupancyExperimentConfig,
-    k: int,
     train_frames: list[EpisodeFrames],
     models: dict[str, PeopleAsSensors],
-    features: NDArray[np.float64],
-    truth: NDArray[np.bool_],
+    training: tuple[NDArray[Any], NDArray[Any], NDArray[Any]],
     progress: bool,
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
@@ -348,13 +305,14 @@ def _tune(
         [np.ones(f.truth[s].shape, dtype=bool) for f, s in zip(train_frames, steps, strict=True)],
         [f.group for f in train_frames],
     )
+    features, truth, states = training
     thresholds: dict[str, float] = {}
     report: dict[str, Any] = {}
     for name in tqdm(TUNED_VARIANTS, desc="tuning", disable=not progress, file=sys.stderr):
         options = models[name].config
         tuned = tune_by_grouped_cv(*args, options, config.mapping.inverse_sensor_model, n_folds=5)
         chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
-        models[name] = PeopleAsSensors(chosen).fit(features, truth, encoder=models[name].encoder_)
+        models[name] = PeopleAsSensors(chosen).fit(features, truth, encoder=models[name].encoder_, cell_states=states)
         thresholds[name] = tuned.threshold
         report[name] = {
             "spatial_sigma_cells": tuned.spatial_sigma_cells,
@@ -364,6 +322,30 @@ def _tune(
             "psi_by_threshold": {str(key): value for key, value in tuned.psi_by_threshold.items()},
         }
     return thresholds, report
+
+
+def _loso_models(
+    config: OccupancyExperimentConfig, k: int, train_frames: list[EpisodeFrames], models: dict[str, PeopleAsSensors],
+    progress: bool,
+) -> dict[str, dict[str, PeopleAsSensors]]:
+    """Per held-out subject: the LOSO variants fitted on the other subjects' training trials.
+
+    Pooling strength is the one tuned on all training subjects (not re-tuned per fold).
+    """
+    out: dict[str, dict[str, PeopleAsSensors]] = {}
+    subjects = sorted({f.group for f in train_frames})
+    for subject in tqdm(subjects, desc="leave one subject out", disable=not progress, file=sys.stderr):
+        training = _stack_training([f for f in train_frames if f.group != subject])
+        encoders: dict[str, ActionletEncoder] = {}
+        out[subject] = {
+            name: _fit(config, k, training, VARIANTS[name], encoders, models[name].config.spatial_sigma_cells)
+            for name in LOSO_VARIANTS
+        }
+    return out
+
+
+def _chunks(items: list[Episode], size: int) -> list[list[Episode]]:
+    return [items[i : i + size] for i in range(0, len(items), size)]
 
 
 def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True) -> dict[str, Any]:
@@ -382,10 +364,10 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     t = lap("simulate_s", t)
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
 
-    fit_frames = _parallel_map(
+    fit_frames = list(_parallel_map(
         _map_only, [episodes[i] for i in split["train"] + split["validation"]], config, "mapping train/val", None,
         progress,
-    )
+    ))
     train_frames = fit_frames[: len(split["train"])]
     val_frames = fit_frames[len(split["train"]) :]
     t = lap("map_train_validation_s", t)
@@ -396,25 +378,56 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         k, k_search = config.n_actions, []
     t = lap("k_search_s", t)
 
-    features, truth = _stack_training(train_frames)
+    training = _stack_training(train_frames)
     encoders: dict[str, ActionletEncoder] = {}
-    models = {name: _fit(config, k, features, truth, variant, encoders) for name, variant in VARIANTS.items()}
+    models = {name: _fit(config, k, training, variant, encoders) for name, variant in VARIANTS.items()}
     t = lap("fit_s", t)
-    thresholds, tuning = _tune(config, k, train_frames, models, features, truth, progress)
+    thresholds, tuning = _tune(config, train_frames, models, training, progress)
+    loso_models = _loso_models(config, k, train_frames, models, progress)
     t = lap("tune_s", t)
 
+    # Warning thresholds: on validation trials (neither fitted on nor tested on).
+    methods = ["standard_grid", *VARIANTS]
+    mapping = config.mapping
+    val_evidence = [evidence_of_frames(f, models, mapping) for f in val_frames]
+    warning = calibrate_thresholds(val_evidence, methods, config.max_false_warning_share)
+    loso_methods = ["standard_grid", *LOSO_VARIANTS]
+    loso_warning: dict[str, dict[str, float]] = {m: {} for m in loso_methods}
+    for subject, fold_models in loso_models.items():
+        fold_val = [evidence_of_frames(f, fold_models, mapping) for f in val_frames if f.group != subject]
+        for name, value in calibrate_thresholds(fold_val, loso_methods, config.max_false_warning_share).items():
+            loso_warning[name][subject] = value
+    del fit_frames, val_frames, val_evidence
+    t = lap("warning_thresholds_s", t)
+
     test_episodes = [episodes[i] for i in split["test"]]
-    results: list[_EpisodeResult] = _parallel_map(_score_episode, test_episodes, config, "mapping test", models,
-                                                  progress, thresholds)
+    chunks = _chunks(test_episodes, 8)
+    sums = HistogramSums()
+    results: list[TrialResult] = []
+    for chunk in _parallel_map(_score_chunk, chunks, config, "mapping test", models, progress, thresholds,
+                               loso_models, sizes=[len(c) for c in chunks]):
+        sums.add(chunk.sums)  # reduced as it arrives: memory stays flat in the number of trials
+        results.extend(chunk.trials)
     t = lap("map_and_score_test_s", t)
 
-    table = _table(config, k, k_search, split, train_frames, test_episodes, results, features.shape[0])
+    table = _table(config, k, k_search, split, results, sums, training[0].shape[0])
     table["tuning"] = tuning
+    table["driver_evidence"] = driver_evidence_block(
+        [r.evidence for r in results], methods, REFERENCE, warning, config.n_bootstrap, config.seed
+    )
+    table["driver_evidence_leave_one_subject_out"] = driver_evidence_block(
+        [r.loso_evidence for r in results if r.loso_evidence is not None], loso_methods, REFERENCE, loso_warning,
+        config.n_bootstrap, config.seed,
+    )
+    table["driver_evidence_leave_one_subject_out"]["warning_threshold_by_subject"] = loso_warning
+    t = lap("driver_evidence_s", t)
     from pasmap.experiments import occupancy_plots
 
     occupancy_plots.write_figures(
         out, config, models["people_as_sensors"], episodes, split, results, models["people_as_sensors_calibrated"]
     )
+    occupancy_plots.write_lead_time_figure(out / "fig_lead_time.png", [r.evidence for r in results], methods,
+                                           warning)
     lap("figures_s", t)
     timings["total_s"] = round(time.perf_counter() - started, 3)
     write_json(out / "table1.json", table)
@@ -428,7 +441,19 @@ def _config_dict(config: OccupancyExperimentConfig) -> dict[str, Any]:
     payload = asdict(config)
     payload["study"] = asdict(StudyConfig(n_trials=config.n_trials))
     payload["variants"] = VARIANTS
+    payload["driver_evidence_reference"] = REFERENCE
+    payload["leave_one_subject_out_variants"] = list(LOSO_VARIANTS)
     return payload
+
+
+def _honest_psi(results: list[TrialResult], name: str) -> dict[str, float]:
+    psi = np.concatenate([r.psi[name] for r in results])
+    empty = np.concatenate([r.empty_penalty[name] for r in results])
+    return {
+        "avg": float(psi.mean()),
+        "empty_penalty_frame_share": float(empty.mean()),
+        "avg_without_penalty_frames": float(psi[~empty].mean()) if (~empty).any() else float("nan"),
+    }
 
 
 def _table(
@@ -436,31 +461,21 @@ def _table(
     k: int,
     k_search: list[dict[str, float]],
     split: dict[str, list[int]],
-    train_frames: list[EpisodeFrames],
-    test_episodes: list[Episode],
-    results: list[_EpisodeResult],
+    results: list[TrialResult],
+    sums: HistogramSums,
     n_train_maps: int,
 ) -> dict[str, Any]:
+    if not results:
+        raise PasmapError("no test trials to score: use more --trials")
     names = ["standard_grid", *VARIANTS]
     methods: dict[str, Any] = {}
     hidden: dict[str, Any] = {}
     for name in names:
         trials = [TrialScores(r.episode_id, r.psi[name], r.tau) for r in results]
         methods[name] = summarise_psi(trials)
-        auroc = HistogramAuroc()
-        ped = HistogramAuroc()
-        detection = HistogramAuroc()
-        for r in results:
-            detection.positive += r.detection_positive[name]
-            detection.negative += r.detection_negative[name]
-            auroc.positive += r.hidden_positive[name]
-            auroc.negative += r.hidden_negative[name]
-            auroc.brier_sum += r.hidden_brier_sum[name]
-            ped.positive += r.pedestrian_positive[name]
-            ped.negative += r.pedestrian_negative[name]
-            ped.brier_sum += r.pedestrian_brier_sum[name]
-        auroc.count = sum(r.n_hidden for r in results)
-        ped.count = sum(r.n_hidden_dynamic for r in results)
+        auroc = sums.auroc["hidden"][name]
+        ped = sums.auroc["pedestrian"][name]
+        detection = sums.auroc["detection"][name]
         hidden[name] = {
             "auroc": auroc.auroc,
             "brier": auroc.brier,
@@ -468,29 +483,26 @@ def _table(
             "pedestrian_brier": ped.brier,
             "hidden_pedestrian_detection_auroc": detection.auroc,
         }
-        n_maps = sum(r.tau.size for r in results)
-        methods[name]["frames_without_occupied_cell"] = sum(r.n_empty_map[name] for r in results) / n_maps
+    honest = {name: _honest_psi(results, name) for name in names}
 
     by_behaviour: dict[str, Any] = {}
-    labels = [e.labels.get("pedestrian", "unknown") for e in test_episodes]
-    for behaviour in sorted(set(labels)):
-        chosen = [r for r, lab in zip(results, labels, strict=True) if lab == behaviour]
+    for behaviour in sorted({r.behaviour for r in results}):
+        chosen = [r for r in results if r.behaviour == behaviour]
         by_behaviour[behaviour] = {
             "n_trials": len(chosen),
             **{name: summarise_psi([TrialScores(r.episode_id, r.psi[name], r.tau) for r in chosen]) for name in names},
         }
     by_subject: dict[str, Any] = {}
-    groups = [e.group for e in test_episodes]
-    for group in sorted(set(groups)):
-        chosen = [r for r, g in zip(results, groups, strict=True) if g == group]
+    for group in sorted({r.group for r in results}):
+        chosen = [r for r in results if r.group == group]
         by_subject[group] = {
             name: summarise_psi([TrialScores(r.episode_id, r.psi[name], r.tau) for r in chosen])["avg"]
             for name in names
         }
-    empty_fraction = {name: methods[name].pop("frames_without_occupied_cell") for name in names}
     return {
         "methods": {"standard_grid": methods["standard_grid"], "people_as_sensors": methods["people_as_sensors"]},
-        "frames_without_occupied_cell": empty_fraction,
+        "frames_without_occupied_cell": {name: honest[name]["empty_penalty_frame_share"] for name in names},
+        "psi_empty_penalty": honest,
         "variants": {name: methods[name] for name in VARIANTS if name != "people_as_sensors"},
         "hidden_cells": hidden,
         "by_pedestrian_behaviour": by_behaviour,
@@ -504,10 +516,10 @@ def _table(
         "n_validation_trials": len(split["validation"]),
         "n_test_trials": len(split["test"]),
         "n_train_maps": int(n_train_maps),
-        "n_test_maps": int(sum(r.tau.size for r in results)),
-        "n_test_hidden_cells": int(sum(r.n_hidden for r in results)),
-        "n_test_hidden_occupied_cells": int(sum(r.n_hidden_occupied for r in results)),
-        "n_test_hidden_dynamic_cells": int(sum(r.n_hidden_dynamic for r in results)),
+        "n_test_maps": int(sums.counts["n_maps"]),
+        "n_test_hidden_cells": int(sums.counts["n_hidden"]),
+        "n_test_hidden_occupied_cells": int(sums.counts["n_hidden_occupied"]),
+        "n_test_hidden_dynamic_cells": int(sums.counts["n_hidden_dynamic"]),
         "threshold": config.threshold,
     }
 
@@ -524,7 +536,14 @@ def table1_markdown(table: dict[str, Any]) -> str:
         rows.append([label[name] + ", paper", *[f"{paper[k]:.3f}" for k in keys]])
     for name, values in table["variants"].items():
         rows.append([f"{name} (variant), pasmap", *[f"{values[k]:.3f}" for k in keys]])
-    text = "# Table I: image similarity psi of occupancy grids (lower is better)\n\n"
+    text = "# Case 1 on the simulator: what the driver tells us, then Table I\n\n"
+    if "driver_evidence" in table:
+        text += driver_evidence_markdown(table["driver_evidence"], "Driver evidence, split by trial")
+        text += "\n" + driver_evidence_markdown(
+            table["driver_evidence_leave_one_subject_out"], "Driver evidence, a new driver (leave one subject out)"
+        )
+        text += "\n"
+    text += "## Table I: image similarity psi of occupancy grids (lower is better)\n\n"
     text += markdown_table(["Method", "Avg.", "t = 0", "t = T/2", "t = T"], rows)
     text += (
         f"\n{table['n_test_trials']} test trials ({table['n_test_maps']} maps), sensor model from "
@@ -538,6 +557,13 @@ def table1_markdown(table: dict[str, Any]) -> str:
         + ", ".join(f"{n} {v:.1%}" for n, v in table["frames_without_occupied_cell"].items())
         + ".\n"
     )
+    if "psi_empty_penalty" in table:
+        text += "\n## psi with and without the frames that pay the empty-class penalty\n\n"
+        text += markdown_table(
+            ["Method", "psi avg", "share of frames paying the penalty", "psi avg without those frames"],
+            [[n, f"{v['avg']:.3f}", f"{v['empty_penalty_frame_share']:.1%}", f"{v['avg_without_penalty_frames']:.3f}"]
+             for n, v in table["psi_empty_penalty"].items()],
+        )
     text += "\n## Hidden cells (unknown in the standard grid): how well the map ranks them\n\n"
     hidden_rows = [
         [n, f"{v['auroc']:.3f}", f"{v['brier']:.4f}", f"{v['pedestrian_auroc']:.3f}", f"{v['pedestrian_brier']:.4f}",

@@ -209,3 +209,44 @@ def _fig6(path: Path, results: list[Any]) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+#: Short labels of the methods in the driver-evidence figures.
+EVIDENCE_LABELS = {
+    "standard_grid": "standard grid",
+    "people_as_sensors": "paper recipe",
+    "people_as_sensors_hidden_only": "paper recipe, hidden cells only",
+    "people_as_sensors_calibrated": "calibrated (all features)",
+    "people_as_sensors_distance_only": "paper recipe, distance only",
+    "people_as_sensors_calibrated_distance_only": "calibrated, distance only (reference)",
+}
+
+
+def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], warning: dict[str, float]) -> None:
+    """Mean warning lead time against the share of trials without a hidden pedestrian that warn.
+
+    One curve per method over thresholds (quantiles of its frame scores), with the point at the
+    warning threshold fixed on validation trials marked. Test trials.
+    """
+    from pasmap.evaluation.driver_evidence import lead_time_curve
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    colours = plt.get_cmap("tab10")
+    for index, method in enumerate(methods):
+        scores = np.concatenate([t.frame_score[method] for t in trials])
+        grid = np.unique(np.concatenate([np.quantile(scores, np.linspace(0.0, 1.0, 41)), [warning[method]]]))
+        lead, false = lead_time_curve(trials, method, grid)
+        style = "--" if method.endswith("distance_only") else "-"
+        ax.plot(false, lead, style, color=colours(index), label=EVIDENCE_LABELS.get(method, method), lw=1.6)
+        at, at_false = lead_time_curve(trials, method, [warning[method]])
+        ax.plot(at_false, at, "o", color=colours(index), ms=6)
+    ax.axvline(0.1, color="0.5", lw=0.8, ls=":")
+    ax.set_xlabel("share of test trials without a hidden pedestrian that raise a warning")
+    ax.set_ylabel("mean warning lead before the ego's lidar [s]")
+    ax.set_title("Warning lead time vs false warnings (dots: threshold fixed on validation trials)", fontsize=10)
+    ax.set_xlim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
