@@ -39,6 +39,43 @@ def test_files_and_schema(quick_run):
     assert "| Standard grid, paper | 1.085 | 1.863 | 1.071 | 0.377 |" in md
 
 
+EVIDENCE_KEYS = {"pedestrian_cell_auroc", "pedestrian_cell_ap", "frame_auroc", "frame_ap", "lead_time_s_mean",
+                 "lead_time_s_median", "warned_before_lidar_share", "false_warning_trial_share", "warning_threshold"}
+
+
+def test_people_as_sensors_beats_the_standard_grid_on_psi(quick_run):
+    """Table I in kind, even on the quick run: lower psi on average and at t = 0, T/2, T."""
+    table = json.loads((quick_run / "table1.json").read_text())
+    standard = table["methods"]["standard_grid"]
+    calibrated = table["variants"]["people_as_sensors_calibrated"]
+    paper = table["methods"]["people_as_sensors"]
+    assert paper["avg"] < standard["avg"]
+    for key in KEYS:
+        assert calibrated[key] < standard[key], key
+
+
+def test_driver_evidence_block_schema(quick_run):
+    table = json.loads((quick_run / "table1.json").read_text())
+    for block_name in ("driver_evidence", "driver_evidence_leave_one_subject_out"):
+        block = table[block_name]
+        assert block["reference"] == "people_as_sensors_calibrated_distance_only"
+        assert block["reference"] in block["methods"]
+        for values in block["methods"].values():
+            assert set(values) == EVIDENCE_KEYS
+            assert all(isinstance(v, float) for v in values.values())
+        for name, paired in block["paired_vs_reference"].items():
+            assert name != block["reference"]
+            assert set(paired) == {"pedestrian_cell_ap", "frame_ap", "lead_time_s_mean"}
+            for estimate, low, high in paired.values():
+                assert low <= estimate + 1e-12 and estimate <= high + 1e-12
+    # The standard grid knows nothing about hidden cells: chance ranking, no warnings.
+    standard = table["driver_evidence"]["methods"]["standard_grid"]
+    assert standard["frame_auroc"] == 0.5 and standard["lead_time_s_mean"] == 0.0
+    assert (quick_run / "fig_lead_time.png").stat().st_size > 0
+    honest = table["psi_empty_penalty"]["standard_grid"]
+    assert honest["avg_without_penalty_frames"] <= honest["avg"]
+
+
 def test_same_seed_same_numbers(quick_run, tmp_path):
     # A different worker count must not change a digit.
     assert main(["reproduce", "occupancy", "--quick", "--out", str(tmp_path), "--no-progress", "--workers", "1"]) == 0

@@ -155,3 +155,21 @@ def test_block_prefers_the_informative_method_and_identical_methods_tie():
                           {"a": t.cell_histograms["good"], "b": t.cell_histograms["good"]}) for t in test]
     block = driver_evidence_block(twin, ["a", "b"], "a", {"a": 0.5, "b": 0.5}, n_boot=50)
     assert block["paired_vs_reference"]["b"]["frame_ap"] == [0.0, 0.0, 0.0]
+
+
+def test_trial_evidence_follows_the_pedestrian_the_lidar_sees_first_after_hiding():
+    from pasmap.evaluation.driver_evidence import threshold_rule, trial_evidence
+
+    n = 6
+    truth = np.zeros((n, 1, 2), bool)
+    truth[:, 0, 1] = True
+    hidden = np.ones_like(truth)
+    covered = np.zeros_like(truth)
+    hidden_each = np.array([[1, 1], [1, 1], [1, 1], [0, 1], [0, 1], [0, 0]], bool)
+    seen_each = np.array([[0, 0], [0, 0], [0, 0], [0, 0], [1, 0], [0, 1]], bool)
+    ev = trial_evidence("e", "g", np.arange(n) * 0.5, truth, hidden, covered, hidden_each, seen_each,
+                        {"m": np.full(truth.shape, 0.7)})
+    assert ev.pedestrian_hidden.tolist() == hidden_each[:, 0].tolist()  # seen at step 4, before the other
+    assert eligible_for_lead_time(ev.pedestrian_hidden, ev.pedestrian_seen) == 4
+    assert lead_time_s(ev.time_s, ev.frame_score["m"], ev.pedestrian_hidden, 4, 0.5) == pytest.approx(2.0)
+    assert threshold_rule([ev]) == "frames"  # every trial has a hidden pedestrian

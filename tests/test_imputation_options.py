@@ -83,3 +83,44 @@ def test_tuning_is_grouped_deterministic_and_falls_back() -> None:
     assert set(first.psi_by_threshold) and set(first.brier_by_sigma) == {0.0, 1.0, 2.0}
     fallback = tune_by_grouped_cv(feats, truth, states, valid, ["a"] * 4, config, model)
     assert fallback.n_folds == 0 and fallback.threshold == 0.6
+
+
+def test_no_hidden_cell_is_frozen_by_the_base_rate_prior():
+    """Cells always occupied or always free in training start inside OctoMap's clamp, so evidence moves them."""
+    from pasmap.imputation import ImputationConfig, PeopleAsSensors
+    from pasmap.lidar import CellState, InverseSensorModel
+    from pasmap.logodds import log_odds_from_probability
+
+    rng = np.random.default_rng(0)
+    n = 400
+    truth = np.zeros((n, 3, 4), dtype=bool)
+    truth[:, 0, 0] = True  # a facade: always occupied
+    truth[:, 1, 1] = rng.random(n) < 0.2
+    features = rng.normal(size=(n, 21))
+    states = np.full(truth.shape, CellState.UNKNOWN, dtype=np.int8)
+    model = PeopleAsSensors(ImputationConfig(n_actions=3, hidden_prior="base_rate", fuse_cells="hidden")).fit(
+        features, truth, cell_states=states
+    )
+    prior = model.prior_log_odds(states[:1], InverseSensorModel())
+    low, high = log_odds_from_probability(np.array([0.12, 0.97]))
+    assert np.all(prior >= low - 1e-12) and np.all(prior <= high + 1e-12)
+    # Smoothed (n_occ + 1) / (n + 2): the always-occupied cell is below 1, the never-occupied above 0.
+    assert model.hidden_rate_.reshape(3, 4)[0, 0] == pytest.approx((n + 1) / (n + 2))
+    assert model.hidden_rate_.reshape(3, 4)[2, 3] == pytest.approx(1 / (n + 2))
+    # Every cell's posterior responds to evidence: d p / d llr = p (1 - p) >= 0.12 * 0.88 * ... > 0.02.
+    p = 1.0 / (1.0 + np.exp(-prior))
+    assert np.all(p * (1 - p) > 0.02)
+
+
+def test_base_rate_counts_only_frames_where_the_cell_was_hidden():
+    from pasmap.imputation import ImputationConfig, PeopleAsSensors
+    from pasmap.lidar import CellState
+
+    truth = np.zeros((4, 1, 1), dtype=bool)
+    truth[:2] = True  # occupied in the first two frames, where the ego saw it
+    states = np.array([CellState.OCCUPIED, CellState.OCCUPIED, CellState.UNKNOWN, CellState.UNKNOWN],
+                      dtype=np.int8).reshape(4, 1, 1)
+    model = PeopleAsSensors(ImputationConfig(n_actions=1, hidden_prior="base_rate")).fit(
+        np.zeros((4, 21)), truth, cell_states=states
+    )
+    assert model.hidden_rate_[0] == pytest.approx((0 + 1) / (2 + 2))

@@ -81,3 +81,34 @@ def test_needs_an_ego():
     no_ego = Episode("x", episode.time_s, episode.observed, None, episode.others, (), episode.crosswalk, "g")
     with pytest.raises(ValueError, match="ego"):
         map_episode(no_ego, MappingConfig())
+
+
+def test_pedestrian_hidden_behind_the_car_and_seen_beside_it():
+    hidden = map_episode(_scene(ped_y=0.0), MappingConfig())  # straight ahead, behind the observed car
+    assert not hidden.pedestrian_seen.any() and hidden.pedestrian_present.all()
+    assert hidden.pedestrian_hidden_each[:, 0].all()
+    beside = map_episode(_scene(ped_y=-6.0), MappingConfig())  # 6 m to the right: in the ego's view
+    assert beside.pedestrian_seen.all() and beside.pedestrian_seen_each[:, 0].all()
+    assert not beside.pedestrian_hidden_each.any()
+
+
+def test_pedestrians_seen_by_lidar_against_a_per_beam_reference():
+    """Seen if a beam's first return is on the disc: compare with casting every beam."""
+    from pasmap.lidar import Lidar
+    from pasmap.pipeline import pedestrians_seen_by_lidar
+    from pasmap.raycast import cast_rays
+
+    rng = np.random.default_rng(3)
+    lidar = Lidar()
+    wall = np.array([[[8.0, -1.0], [8.0, 1.0]]])  # a short wall 8 m ahead
+    for _ in range(30):
+        discs = np.column_stack([rng.uniform(2, 20, 3), rng.uniform(-4, 4, 3), np.full(3, 0.3)])
+        got = pedestrians_seen_by_lidar(np.zeros(2), discs, wall, lidar)
+        angles = lidar.angles_rad()
+        expected = np.zeros(3, bool)
+        for j in range(3):
+            others = np.delete(discs, j, axis=0)
+            with_j, _ = cast_rays(np.zeros(2), angles, lidar.max_range_m, wall, discs)
+            without_j, _ = cast_rays(np.zeros(2), angles, lidar.max_range_m, wall, others)
+            expected[j] = np.any(with_j < without_j - 1e-9)
+        assert np.array_equal(got, expected)

@@ -104,6 +104,11 @@ class EpisodeFrames:
         Some pedestrian is in the scene.
     pedestrian_seen : ndarray of shape (T,), bool
         Some lidar beam's first return is on a pedestrian (the ego sees one).
+    pedestrian_seen_each : ndarray of shape (T, D), bool
+        Per pedestrian track (``episode.pedestrians`` order): a beam's first return is on it.
+    pedestrian_hidden_each : ndarray of shape (T, D), bool
+        Per pedestrian: it covers a cell hidden from the ego that no obstacle covers (a
+        pedestrian cell) and no beam returns from it.
     driver_pose : ndarray of shape (T, 3)
         ``(x_m, y_m, heading_rad)`` of the grid frame (the observed driver) in the world.
     geometry : GridGeometry
@@ -125,6 +130,8 @@ class EpisodeFrames:
     accel_mps2: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     pedestrian_present: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     pedestrian_seen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    pedestrian_seen_each: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    pedestrian_hidden_each: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
 
     @property
     def n_steps(self) -> int:
@@ -174,6 +181,8 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
 
     # Ground truth and vehicle cells, all steps at once, in the driver frame.
     truth = np.zeros((n_steps, *geometry.shape), dtype=bool)
+    ped_body_xy = np.zeros((n_steps, 0, 2))
+    ped_radius = np.zeros((1, 0))
     if pedestrians:
         ped_xy = np.stack([p.xy_m for p in pedestrians], axis=1)  # (T, D, 2)
         radius = (
@@ -181,9 +190,10 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
             if config.pedestrian_truth_radius_m is None
             else config.pedestrian_truth_radius_m
         )
+        ped_body_xy = body_from_world_points(ped_xy, px, py, ph)
+        ped_radius = np.broadcast_to(np.asarray(radius, dtype=float), (1, len(pedestrians)))
         truth |= cells_covered_by_discs_batch(
-            geometry, body_from_world_points(ped_xy, px, py, ph), radius,
-            np.stack([p.present for p in pedestrians], axis=1),
+            geometry, ped_body_xy, radius, np.stack([p.present for p in pedestrians], axis=1),
         )
     covered_static = np.zeros_like(truth)
     if statics:
@@ -217,7 +227,7 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     static_seg = segments_from_rectangles(static_corners)
     centers_world = world_from_body_points(centers_body[None], px[..., None], py[..., None], ph[..., None])
     states = np.empty((n_steps, *geometry.shape), dtype=np.int8)
-    seen = np.zeros(n_steps, dtype=bool)
+    seen_each = np.zeros((n_steps, len(pedestrians)), dtype=bool)
     present = (
         np.any(np.stack([p.present for p in pedestrians]), axis=0) if pedestrians else np.zeros(n_steps, dtype=bool)
     )
@@ -225,14 +235,22 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         pose = (float(poses[step, 0]), float(poses[step, 1]), float(poses[step, 2]))
         corners = [t.footprint(step).corners_xy_m() for t in vehicles if t.present[step]]
         seg = np.concatenate([static_seg, segments_from_rectangles(np.array(corners).reshape(-1, 4, 2))])
+        alive = [j for j, p in enumerate(pedestrians) if p.present[step]]
         discs = np.array(
-            [[p.xy_m[step, 0], p.xy_m[step, 1], p.width_m / 2.0] for p in pedestrians if p.present[step]]
+            [[pedestrians[j].xy_m[step, 0], pedestrians[j].xy_m[step, 1], pedestrians[j].width_m / 2.0] for j in alive]
         ).reshape(-1, 3)
         states[step] = scan_cell_states(
             ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step]
         )
         if discs.shape[0]:
-            seen[step] = pedestrian_seen_by_lidar(ego.xy_m[step], discs, seg, config.lidar)
+            seen_each[step, alive] = pedestrians_seen_by_lidar(ego.xy_m[step], discs, seg, config.lidar)
+    hidden_each = np.zeros_like(seen_each)
+    if pedestrians:
+        open_cells = (states == CellState.UNKNOWN) & ~vehicle_cells
+        for j, p in enumerate(pedestrians):
+            own = cells_covered_by_discs_batch(geometry, ped_body_xy[:, j : j + 1], ped_radius[:, j : j + 1],
+                                               p.present[:, None])
+            hidden_each[:, j] = (own & open_cells).any(axis=(1, 2)) & ~seen_each[:, j]
 
     if config.tracker is None:
         xy, speed = driver.xy_m, driver.speed_mps
@@ -258,31 +276,33 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         speed_mps=np.asarray(speed, dtype=float),
         accel_mps2=np.asarray(accel, dtype=float),
         pedestrian_present=present,
-        pedestrian_seen=seen,
+        pedestrian_seen=seen_each.any(axis=1),
+        pedestrian_seen_each=seen_each,
+        pedestrian_hidden_each=hidden_each,
     )
 
 
-def pedestrian_seen_by_lidar(
+def pedestrians_seen_by_lidar(
     origin_xy_m: NDArray[np.float64],
     pedestrian_discs_xyr_m: NDArray[np.float64],
     segments_xy_m: NDArray[np.float64],
     lidar: Lidar,
-) -> bool:
-    """Whether a beam of ``lidar`` at ``origin_xy_m`` has its first return on a pedestrian disc.
+) -> NDArray[np.bool_]:
+    """Which pedestrian discs a beam of ``lidar`` at ``origin_xy_m`` has its first return on, shape (D,).
 
     Only the beams whose directions cross a disc are cast, once with and once without the
-    pedestrians: a beam that comes back shorter with them ended on one. Other pedestrians
-    occlude each other, as they do for the lidar.
+    pedestrians: a beam that comes back shorter with them ended on a pedestrian, the one whose
+    rim its end point lies on. Pedestrians occlude each other, as they do for the lidar.
     """
     origin = np.asarray(origin_xy_m, dtype=float)
     discs = np.asarray(pedestrian_discs_xyr_m, dtype=float).reshape(-1, 3)
+    seen = np.zeros(discs.shape[0], dtype=bool)
     rel = discs[:, :2] - origin
     dist = np.hypot(rel[:, 0], rel[:, 1])
     reachable = dist - discs[:, 2] <= lidar.max_range_m
     if not reachable.any():
-        return False
+        return seen
     step = lidar.angular_step_rad
-    angles_all = lidar.angles_rad()
     beams = []
     for (dx, dy), d, r in zip(rel[reachable], dist[reachable], discs[reachable, 2], strict=True):
         half = np.pi if d <= r else float(np.arcsin(min(r / d, 1.0)))
@@ -290,7 +310,14 @@ def pedestrian_seen_by_lidar(
         lo = int(np.floor((centre - half + np.pi) / step))
         hi = int(np.ceil((centre + half + np.pi) / step))
         beams.append(np.arange(lo, hi + 1) % lidar.n_beams)
-    angles = angles_all[np.unique(np.concatenate(beams))]
+    angles = lidar.angles_rad()[np.unique(np.concatenate(beams))]
     with_peds, _ = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, discs)
     without, _ = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, np.zeros((0, 3)))
-    return bool(np.any(with_peds < without - 1e-9))
+    on_pedestrian = with_peds < without - 1e-9
+    if on_pedestrian.any():
+        a = angles[on_pedestrian]
+        ends = origin + with_peds[on_pedestrian, None] * np.stack([np.cos(a), np.sin(a)], axis=-1)
+        rim = np.abs(np.hypot(ends[:, None, 0] - discs[None, :, 0], ends[:, None, 1] - discs[None, :, 1])
+                     - discs[None, :, 2])
+        seen[np.unique(np.argmin(rim, axis=1))] = True
+    return seen

@@ -51,6 +51,8 @@ __all__ = [
     "lead_time_curve",
     "pedestrian_cells",
     "score_histograms",
+    "threshold_rule",
+    "trial_evidence",
     "warning_threshold",
 ]
 
@@ -151,9 +153,9 @@ class TrialEvidence:
     frame_positive : ndarray of shape (T,), bool
         A pedestrian occupies a pedestrian cell.
     pedestrian_hidden : ndarray of shape (T,), bool
-        A pedestrian is in the scene and no lidar beam returns from any pedestrian.
+        The followed pedestrian occupies a pedestrian cell and no lidar beam returns from it.
     pedestrian_seen : ndarray of shape (T,), bool
-        A lidar beam returns from a pedestrian.
+        A lidar beam returns from the followed pedestrian.
     frame_score : dict of str to ndarray of shape (T,)
         Per method, :func:`frame_scores`.
     cell_histograms : dict of str to ndarray of shape (2, LOGIT_BINS)
@@ -173,6 +175,67 @@ class TrialEvidence:
     def has_hidden_pedestrian(self) -> bool:
         """Some scored frame is positive (the trial is not one "without a pedestrian")."""
         return bool(self.frame_positive.any())
+
+
+def trial_evidence(
+    episode_id: str,
+    group: str,
+    time_s: ArrayLike,
+    truth: ArrayLike,
+    hidden: ArrayLike,
+    covered: ArrayLike,
+    pedestrian_hidden_each: ArrayLike,
+    pedestrian_seen_each: ArrayLike,
+    probabilities: Mapping[str, NDArray[np.float64]],
+) -> TrialEvidence:
+    """The driver-evidence record of one trial from its scored frames.
+
+    Parameters
+    ----------
+    episode_id, group : str
+    time_s : array_like of shape (T,)
+    truth, hidden, covered : array_like of shape (T, rows, cols), bool
+        Ground truth, cells hidden from the ego, cells no pedestrian can be in (static obstacles,
+        vehicles, cells without ground truth).
+    pedestrian_hidden_each, pedestrian_seen_each : array_like of shape (T, D), bool
+        Per pedestrian: it occupies a pedestrian cell unseen; a lidar beam returns from it.
+    probabilities : mapping of str to ndarray of shape (T, rows, cols)
+        Each method's occupancy probabilities.
+
+    Notes
+    -----
+    The lead time follows one pedestrian: among those hidden at some step and later seen, the one
+    the lidar sees first (else the first one hidden). With one pedestrian (the simulator) that is
+    simply the pedestrian.
+    """
+    y = np.asarray(truth, dtype=bool)
+    cells = pedestrian_cells(hidden, covered)
+    positive = frame_labels(y, cells)
+    hidden_each = np.asarray(pedestrian_hidden_each, dtype=bool).reshape(y.shape[0], -1)
+    seen_each = np.asarray(pedestrian_seen_each, dtype=bool).reshape(y.shape[0], -1)
+    chosen, best = None, None
+    for j in range(hidden_each.shape[1]):
+        t_lidar = eligible_for_lead_time(hidden_each[:, j], seen_each[:, j])
+        if t_lidar is not None and (best is None or t_lidar < best):
+            chosen, best = j, t_lidar
+    if chosen is None:
+        first = [int(np.argmax(hidden_each[:, j])) if hidden_each[:, j].any() else None
+                 for j in range(hidden_each.shape[1])]
+        candidates = [(f, j) for j, f in enumerate(first) if f is not None]
+        chosen = min(candidates)[1] if candidates else None
+    n = y.shape[0]
+    ped_hidden = hidden_each[:, chosen] if chosen is not None else np.zeros(n, dtype=bool)
+    ped_seen = seen_each[:, chosen] if chosen is not None else np.zeros(n, dtype=bool)
+    return TrialEvidence(
+        episode_id=episode_id,
+        group=group,
+        time_s=np.asarray(time_s, dtype=float),
+        frame_positive=positive,
+        pedestrian_hidden=ped_hidden.copy(),
+        pedestrian_seen=ped_seen.copy(),
+        frame_score={name: frame_scores(p, cells) for name, p in probabilities.items()},
+        cell_histograms={name: score_histograms(p[cells], y[cells]).astype(np.int32) for name, p in probabilities.items()},
+    )
 
 
 def eligible_for_lead_time(pedestrian_hidden: ArrayLike, pedestrian_seen: ArrayLike) -> int | None:
@@ -223,12 +286,30 @@ def _max_score(trial: TrialEvidence, method: str) -> float:
     return float(s.max()) if s.size else 0.0
 
 
+def threshold_rule(trials: Sequence[TrialEvidence]) -> str:
+    """"trials" when some calibration trial has no hidden pedestrian, else "frames" (see below)."""
+    return "trials" if any(not t.has_hidden_pedestrian for t in trials) else "frames"
+
+
 def calibrate_thresholds(
     trials: Sequence[TrialEvidence], methods: Sequence[str], max_false_share: float = 0.1
 ) -> dict[str, float]:
-    """Warning threshold of each method from (validation) trials without a hidden pedestrian."""
+    """Warning threshold of each method from calibration (validation or out-of-fold) trials.
+
+    The lowest threshold at which at most ``max_false_share`` of the trials without a hidden
+    pedestrian warn at any step. Where every calibration trial has a hidden pedestrian at some
+    step (real interactions: DUT), the same rule is applied to frames instead: at most that share
+    of the frames without one warn (:func:`threshold_rule` says which was used).
+    """
     negatives = [t for t in trials if not t.has_hidden_pedestrian]
-    return {m: warning_threshold([_max_score(t, m) for t in negatives], max_false_share) for m in methods}
+    if negatives:
+        return {m: warning_threshold([_max_score(t, m) for t in negatives], max_false_share) for m in methods}
+    return {
+        m: warning_threshold(
+            np.concatenate([t.frame_score[m][~t.frame_positive] for t in trials]) if trials else [], max_false_share
+        )
+        for m in methods
+    }
 
 
 def _trial_lead(trial: TrialEvidence, method: str, threshold: float) -> float | None:

@@ -31,8 +31,16 @@ from pasmap.datasets.crosswalk import CrosswalkEstimate
 from pasmap.datasets.dut import DutClip, infer_dut_crosswalk, load_dut
 from pasmap.datasets.dut_interactions import DutInteractionConfig, interactions_from_dut
 from pasmap.errors import PasmapError
+from pasmap.evaluation.driver_evidence import (
+    TrialEvidence,
+    calibrate_thresholds,
+    driver_evidence_block,
+    threshold_rule,
+    trial_evidence,
+)
 from pasmap.experiments.argtypes import int_at_least, seed
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
+from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
 from pasmap.geometry import world_from_body_points
 from pasmap.imputation import (
@@ -51,6 +59,8 @@ __all__ = ["DutExperimentConfig", "Placement", "PreparedInteraction", "add_argum
 METHODS = ("standard_grid", "people_as_sensors", "people_as_sensors_calibrated", "people_as_sensors_hidden_only",
            "calibrated_prior_only")
 REFERENCES = ("standard_grid", "calibrated_prior_only")
+#: The driver-evidence reference: the calibrated model on the distance feature alone (the map prior).
+EVIDENCE_REFERENCE = "calibrated_distance_only"
 #: Calibrated methods whose threshold (and sigma) are tuned on training clips: name -> options.
 CALIBRATED_VARIANTS: dict[str, dict[str, Any]] = {
     "people_as_sensors_calibrated": {},
@@ -126,6 +136,9 @@ class DutExperimentConfig:
         identical). The final models are fitted on every training frame.
     n_bootstrap : int
         Bootstrap resamples of interactions for the 95% intervals.
+    max_false_warning_share : float
+        Warning thresholds allow at most this share of (out-of-fold, training) interactions
+        without a hidden pedestrian to warn.
     """
 
     seed: int = 0
@@ -143,6 +156,7 @@ class DutExperimentConfig:
     inner_folds: int = 4
     tuning_stride: int = 3
     n_bootstrap: int = 2000
+    max_false_warning_share: float = 0.1
 
     def __post_init__(self) -> None:
         if not self.placements:
@@ -242,6 +256,7 @@ class _FoldCache:
 def evaluate_split(
     data: list[PreparedInteraction], split: str, config: DutExperimentConfig, cache: _FoldCache,
     progress: bool, desc: str, keep_posteriors: bool = False, feature_ablations: bool = False,
+    evidence: list[TrialEvidence] | None = None, warning: dict[str, dict[str, float]] | None = None,
 ) -> tuple[dict[str, list[InteractionScores]], list[dict[str, Any]], dict[str, list[NDArray[np.float64]]]]:
     """Leave one group (clip or session) out: fit on the others, score the held-out interactions.
 
@@ -250,6 +265,10 @@ def evaluate_split(
     feature_ablations : bool
         Also score the calibrated method on the distance feature only and on the motion
         features only (:data:`FEATURE_ABLATIONS`).
+    evidence, warning : list and dict, optional
+        When given, filled with the driver-evidence record of every held-out interaction (in
+        ``data`` order) and, per method, each held-out group's warning threshold, fixed on
+        out-of-fold scores of that fold's training interactions (:func:`_fold_warning`).
 
     Returns
     -------
@@ -282,6 +301,7 @@ def evaluate_split(
         x = np.concatenate([data[i].features for i in train])
         y = np.concatenate([data[i].truth for i in train])
         m = np.concatenate([data[i].valid for i in train])
+        s = np.concatenate([data[i].cell_states for i in train])
         if x.shape[0] < base.n_actions:
             raise PasmapError(f"fold without {held_out}: {x.shape[0]} training maps, fewer than k = {base.n_actions}")
         every = slice(None, None, config.tuning_stride)  # neighbouring frames are near-duplicates
@@ -290,7 +310,7 @@ def evaluate_split(
                       [groups[i] for i in train])
         models: dict[str, tuple[PeopleAsSensors, float]] = {}
         for name, options in fixed.items():
-            models[name] = (PeopleAsSensors(options).fit(x, y, m, cache.encoder(options, x, train)),
+            models[name] = (PeopleAsSensors(options).fit(x, y, m, cache.encoder(options, x, train), cell_states=s),
                             config.paper_threshold)
         fold: dict[str, Any] = {"held_out": held_out, "n_train_interactions": len(train),
                                 "n_train_maps": int(x.shape[0])}
@@ -300,10 +320,15 @@ def evaluate_split(
             tuned = tune_by_grouped_cv(*train_args, options, ism, sigmas, config.threshold_candidates,
                                        config.inner_folds, inner)
             chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
-            models[name] = (PeopleAsSensors(chosen).fit(x, y, m, cache.encoder(chosen, x, train)), tuned.threshold)
+            models[name] = (PeopleAsSensors(chosen).fit(x, y, m, cache.encoder(chosen, x, train), cell_states=s),
+                            tuned.threshold)
             fold[name] = {"sigma_cells": tuned.spatial_sigma_cells, "threshold": tuned.threshold,
                           "inner_folds": tuned.n_folds}
         folds.append(fold)
+        if warning is not None:
+            for name, value in _fold_warning(data, train, groups, {n: mo.config for n, (mo, _) in models.items()},
+                                             config).items():
+                warning.setdefault(name, {})[held_out] = value
         for i in test:
             d = data[i]
             probabilities = {"standard_grid": (ism.probabilities[d.cell_states.astype(np.int64)], config.paper_threshold)}
@@ -313,7 +338,60 @@ def evaluate_split(
                 scores[name][i] = score_interaction(prob, d.truth, d.cell_states, d.valid, threshold)
                 if keep_posteriors:
                     posteriors[name][i] = prob
+            if evidence is not None:
+                evidence.append(_evidence(d, groups[i], {n: p for n, (p, _) in probabilities.items()}))
+    if evidence is not None:  # back in data order (folds visit groups in sorted order)
+        order = {d.episode.episode_id: index for index, d in enumerate(data)}
+        evidence.sort(key=lambda e: order[e.episode_id])
     return scores, folds, posteriors  # type: ignore[return-value]
+
+
+def _evidence(d: PreparedInteraction, group: str, probabilities: dict[str, NDArray[np.float64]]) -> TrialEvidence:
+    """Driver-evidence record of one interaction: pedestrian cells are hidden, scored, vehicle-free cells."""
+    return trial_evidence(
+        d.episode.episode_id, group, d.frames.time_s[d.steps], d.truth, d.cell_states == CellState.UNKNOWN,
+        ~d.valid, d.frames.pedestrian_hidden_each[d.steps], d.frames.pedestrian_seen_each[d.steps], probabilities,
+    )
+
+
+def _fold_warning(
+    data: list[PreparedInteraction], train: tuple[int, ...], groups: list[str],
+    options: dict[str, ImputationConfig], config: DutExperimentConfig,
+) -> dict[str, float]:
+    """Warning thresholds of one outer fold from out-of-fold scores of its training interactions.
+
+    The training groups are dealt into ``inner_folds`` folds (sorted, round robin, as in
+    :func:`pasmap.imputation.tune_by_grouped_cv`); each is scored by models with the outer fold's
+    options fitted on the others. A model never scores interactions it was fitted on.
+    """
+    ism = config.mapping.inverse_sensor_model
+    unique = sorted({groups[i] for i in train})
+    n_folds = min(config.inner_folds, len(unique))
+    names = ["standard_grid", *options]
+    if n_folds < 2:
+        return dict.fromkeys(names, 0.0)
+    fold_of = {g: k % n_folds for k, g in enumerate(unique)}
+    oof: list[TrialEvidence] = []
+    for k in range(n_folds):
+        inner_train = [i for i in train if fold_of[groups[i]] != k]
+        inner_test = [i for i in train if fold_of[groups[i]] == k]
+        x = np.concatenate([data[i].features for i in inner_train])
+        y = np.concatenate([data[i].truth for i in inner_train])
+        m = np.concatenate([data[i].valid for i in inner_train])
+        s = np.concatenate([data[i].cell_states for i in inner_train])
+        fitted = {}
+        for name, opts in options.items():
+            if x.shape[0] < opts.n_actions:
+                continue
+            fitted[name] = PeopleAsSensors(opts).fit(x, y, m, cell_states=s)
+        for i in inner_test:
+            d = data[i]
+            probs = {"standard_grid": ism.probabilities[d.cell_states.astype(np.int64)]}
+            probs.update({n: model.posterior(d.features, d.cell_states, ism) for n, model in fitted.items()})
+            for name in options:  # a model that could not be fitted warns never (score 0)
+                probs.setdefault(name, np.zeros_like(probs["standard_grid"]))
+            oof.append(_evidence(d, groups[i], probs))
+    return calibrate_thresholds(oof, names, config.max_false_warning_share)
 
 
 def _hidden_share(data: list[PreparedInteraction]) -> dict[str, float]:
@@ -341,6 +419,7 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
     clips = load_dut(dut_path, clips=config.clips, scene="intersection")
     by_name = {c.name: c for c in clips}
     estimate = infer_dut_crosswalk(clips)
+    crosswalk_per_fold = _crosswalk_per_fold(clips, estimate)
     cache = _FoldCache()
     main, *others = config.placements
     per_placement: dict[str, Any] = {}
@@ -354,9 +433,11 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
             raise PasmapError(f"{dut_path}: found {len(episodes)} observed-driver interaction(s); need at least 2")
         data = prepare(episodes, by_name, config, progress, f"mapping ({placement.name})")
         is_main = placement is main
+        evidence: list[TrialEvidence] | None = [] if is_main else None
+        warning: dict[str, dict[str, float]] | None = {} if is_main else None
         scores, folds, posteriors = evaluate_split(data, "clip", config, cache, progress,
                                                    f"leave one clip out ({placement.name})", keep_posteriors=is_main,
-                                                   feature_ablations=is_main)
+                                                   feature_ablations=is_main, evidence=evidence, warning=warning)
         summary = bootstrap_summary(scores, config.n_bootstrap, config.seed, REFERENCES)
         per_placement[placement.name] = {
             "behind_m": placement.behind_m, "left_m": placement.left_m,
@@ -389,7 +470,14 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
                 "crosswalk": _crosswalk_dict(estimate),
                 **_hidden_share(data),
             }
+            assert evidence is not None and warning is not None
+            names = list(evidence[0].frame_score) if evidence else []
+            table["driver_evidence"] = driver_evidence_block(evidence, names, EVIDENCE_REFERENCE, warning,
+                                                             config.n_bootstrap, config.seed)
+            table["driver_evidence"]["warning_threshold_by_clip"] = warning
+            table["driver_evidence"]["warning_threshold_rule"] = threshold_rule(evidence)
     table["placements"] = per_placement
+    table["crosswalk_per_fold"] = crosswalk_per_fold
     table["seed"] = config.seed
     table["n_bootstrap"] = config.n_bootstrap
     from pasmap.experiments import dut_plots
@@ -400,6 +488,39 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
     write_json(out / "config.json", {"experiment": "dut", "dut": str(dut_path), **_config_dict(config)})
     table["_run_time_s"] = round(time.perf_counter() - started, 1)  # not written: files stay reproducible
     return table
+
+
+def _crosswalk_per_fold(clips: list[DutClip], estimate: CrosswalkEstimate) -> dict[str, Any]:
+    """The crossing band inferred without each clip, against the band from all clips.
+
+    The band is a map prior (where the crosswalk is); inferring it inside each leave-one-clip-out
+    fold from the training clips only is the leak-free alternative. This records how far each
+    fold's band lies from the one used, so that a reader can see whether it matters.
+    """
+    rows = {}
+    cw = estimate.crosswalk
+    for clip in clips:
+        rest = [c for c in clips if c.name != clip.name]
+        if not rest:
+            continue
+        try:
+            other = infer_dut_crosswalk(rest).crosswalk
+        except PasmapError as error:  # too few crossings without this clip
+            rows[clip.name] = {"error": str(error)}
+            continue
+        heading = float(np.degrees(np.angle(np.exp(1j * (other.line_heading_rad - cw.line_heading_rad)))))
+        rows[clip.name] = {
+            "center_shift_m": float(np.hypot(*(np.asarray(other.center_xy_m) - np.asarray(cw.center_xy_m)))),
+            "line_heading_change_deg": heading,
+            "width_change_m": float(other.width_m - cw.width_m),
+        }
+    ok = [r for r in rows.values() if "error" not in r]
+    return {
+        "folds": rows,
+        "max_center_shift_m": max((r["center_shift_m"] for r in ok), default=float("nan")),
+        "max_abs_heading_change_deg": max((abs(r["line_heading_change_deg"]) for r in ok), default=float("nan")),
+        "max_abs_width_change_m": max((abs(r["width_change_m"]) for r in ok), default=float("nan")),
+    }
 
 
 def _interaction_row(d: PreparedInteraction) -> dict[str, Any]:
@@ -473,6 +594,16 @@ def dut_markdown(table: dict[str, Any]) -> str:
              f"{table['n_frames']} scored frames; ego {table['main_placement']}; "
              f"95% bootstrap intervals over interactions ({table['n_bootstrap']} resamples). "
              "psi: lower is better; AUROC: higher is better; Brier: lower is better.\n\n")
+    if "driver_evidence" in table:
+        text += driver_evidence_markdown(table["driver_evidence"], "Driver evidence, leave one clip out")
+        text += ("\nOn DUT the trials are interactions; a trial \"without a pedestrian\" is one whose pedestrians "
+                 "never occupy a hidden, scored cell. Warning thresholds come from out-of-fold scores of each "
+                 "fold's training clips.\n\n")
+    if "crosswalk_per_fold" in table:
+        band = table["crosswalk_per_fold"]
+        text += (f"Crossing band inferred without each clip, against the band from all clips: centre moves at most "
+                 f"{band['max_center_shift_m']:.2f} m, heading {band['max_abs_heading_change_deg']:.2f} deg, width "
+                 f"{band['max_abs_width_change_m']:.2f} m.\n\n")
     text += "## Leave one clip out\n\n" + markdown_table(header, _method_rows(methods))
     session = table["session_split"]
     text += "\n## Leave one session out\n\n"

@@ -9,12 +9,15 @@ from pasmap.experiments.io import markdown_table
 __all__ = ["driver_evidence_markdown"]
 
 
-def _fmt(value: float, digits: int = 3) -> str:
-    return "n/a" if value != value else f"{value:.{digits}f}"  # NaN != NaN
+def _fmt(value: float | None, digits: int = 3) -> str:
+    """A number, or "n/a" for NaN (None once it went through JSON)."""
+    return "n/a" if value is None or value != value else f"{value:.{digits}f}"  # NaN != NaN
 
 
 def _interval(values: list[float], digits: int = 3) -> str:
     estimate, low, high = values
+    if estimate is None or estimate != estimate:
+        return "n/a"
     return f"{estimate:+.{digits}f} [{_fmt(low, digits)}, {_fmt(high, digits)}]"
 
 

@@ -19,8 +19,7 @@ from pasmap.evaluation.driver_evidence import (
     TrialEvidence,
     frame_labels,
     frame_scores,
-    pedestrian_cells,
-    score_histograms,
+    trial_evidence,
 )
 from pasmap.imputation import PeopleAsSensors
 from pasmap.lidar import CellState
@@ -110,20 +109,11 @@ def evidence_of_frames(
     steps = np.flatnonzero(frames.valid_step)
     if probabilities is None:
         probabilities = _probabilities(frames, steps, models, mapping)
-    truth = frames.truth[steps]
-    cells = pedestrian_cells(frames.cell_states[steps] == CellState.UNKNOWN, frames.vehicle_cells[steps])
-    positive = frame_labels(truth, cells)
-    hidden = frames.pedestrian_present[steps] & ~frames.pedestrian_seen[steps]
-    return TrialEvidence(
-        episode_id=frames.episode_id,
-        group=frames.group,
-        time_s=frames.time_s[steps],
-        frame_positive=positive,
-        pedestrian_hidden=hidden,
-        pedestrian_seen=frames.pedestrian_seen[steps].copy(),
-        frame_score={name: frame_scores(p, cells) for name, p in probabilities.items()},
-        cell_histograms={name: score_histograms(p[cells], truth[cells]).astype(np.int32)
-                         for name, p in probabilities.items()},
+    return trial_evidence(
+        frames.episode_id, frames.group, frames.time_s[steps], frames.truth[steps],
+        frames.cell_states[steps] == CellState.UNKNOWN, frames.vehicle_cells[steps],
+        frames.pedestrian_hidden_each[steps], frames.pedestrian_seen_each[steps],
+        probabilities,
     )
 
 
