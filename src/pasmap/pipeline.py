@@ -276,7 +276,7 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         speed_mps=np.asarray(speed, dtype=float),
         accel_mps2=np.asarray(accel, dtype=float),
         pedestrian_present=present,
-        pedestrian_seen=seen_each.any(axis=1),
+        pedestrian_seen=np.asarray(seen_each.any(axis=1), dtype=bool),
         pedestrian_seen_each=seen_each,
         pedestrian_hidden_each=hidden_each,
     )

@@ -328,7 +328,7 @@ def lead_time_curve(
     leads = np.zeros(th.size)
     eligible = [t for t in trials if eligible_for_lead_time(t.pedestrian_hidden, t.pedestrian_seen) is not None]
     for i, value in enumerate(th):
-        values = [_trial_lead(t, method, float(value)) for t in eligible]
+        values = [_trial_lead(t, method, float(value)) or 0.0 for t in eligible]
         leads[i] = float(np.mean(values)) if values else np.nan
     false = (negatives[None, :] >= th[:, None]).mean(axis=1) if negatives.size else np.full(th.size, np.nan)
     return leads, false

@@ -497,7 +497,7 @@ def _crosswalk_per_fold(clips: list[DutClip], estimate: CrosswalkEstimate) -> di
     fold from the training clips only is the leak-free alternative. This records how far each
     fold's band lies from the one used, so that a reader can see whether it matters.
     """
-    rows = {}
+    rows: dict[str, dict[str, Any]] = {}
     cw = estimate.crosswalk
     for clip in clips:
         rest = [c for c in clips if c.name != clip.name]

@@ -139,11 +139,12 @@ def score_frames(
     dynamic = hidden & ~frames.vehicle_cells[steps]
     probabilities = _probabilities(frames, steps, models, mapping)
     truth_has_occupied = truth.any(axis=(1, 2))
-    psi, empty = {}, {}
+    psi: dict[str, NDArray[np.float64]] = {}
+    empty: dict[str, NDArray[np.bool_]] = {}
     for name, prob in probabilities.items():
         occupied = prob >= thresholds.get(name, threshold)
         psi[name] = image_similarity_batch(occupied, truth)
-        empty[name] = truth_has_occupied & ~occupied.any(axis=(1, 2))
+        empty[name] = np.asarray(truth_has_occupied & ~occupied.any(axis=(1, 2)), dtype=bool)
         if sums is not None:
             sums.update("hidden", name, prob[hidden], truth[hidden])
             sums.update("pedestrian", name, prob[dynamic], truth[dynamic])
