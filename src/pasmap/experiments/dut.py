@@ -595,10 +595,13 @@ def dut_markdown(table: dict[str, Any]) -> str:
              f"95% bootstrap intervals over interactions ({table['n_bootstrap']} resamples). "
              "psi: lower is better; AUROC: higher is better; Brier: lower is better.\n\n")
     if "driver_evidence" in table:
-        text += driver_evidence_markdown(table["driver_evidence"], "Driver evidence, leave one clip out")
-        text += ("\nOn DUT the trials are interactions; a trial \"without a pedestrian\" is one whose pedestrians "
-                 "never occupy a hidden, scored cell. Warning thresholds come from out-of-fold scores of each "
-                 "fold's training clips.\n\n")
+        text += driver_evidence_markdown(
+            table["driver_evidence"], "Driver evidence, leave one clip out",
+            "Trials are interactions. Warning thresholds come from out-of-fold scores of each fold's training "
+            "clips; every interaction has a hidden pedestrian at some frame, so the thresholds let at most 10% of "
+            "the out-of-fold frames without one warn, and the false-warning share of trials is undefined (n/a).",
+        )
+        text += "\n"
     if "crosswalk_per_fold" in table:
         band = table["crosswalk_per_fold"]
         text += (f"Crossing band inferred without each clip, against the band from all clips: centre moves at most "

@@ -21,8 +21,18 @@ def _interval(values: list[float], digits: int = 3) -> str:
     return f"{estimate:+.{digits}f} [{_fmt(low, digits)}, {_fmt(high, digits)}]"
 
 
-def driver_evidence_markdown(block: dict[str, Any], title: str = "What the driver tells us") -> str:
-    """Two tables: every method's driver-evidence scores, and paired differences to the reference."""
+VALIDATION_NOTE = (
+    "Warning thresholds are fixed on validation trials (at most 10% of those without a hidden pedestrian warn)."
+)
+
+
+def driver_evidence_markdown(
+    block: dict[str, Any], title: str = "What the driver tells us", note: str = VALIDATION_NOTE
+) -> str:
+    """Two tables: every method's driver-evidence scores, and paired differences to the reference.
+
+    ``note`` says how the warning thresholds were fixed.
+    """
     rows = []
     for name, m in block["methods"].items():
         rows.append([
@@ -41,8 +51,7 @@ def driver_evidence_markdown(block: dict[str, Any], title: str = "What the drive
     text += (
         f"\n{block['n_test_trials']} test trials: {block['n_trials_with_hidden_pedestrian']} with a pedestrian hidden "
         f"in a pedestrian cell, {block['n_trials_without']} without; {block['n_lead_time_trials']} trials whose "
-        "pedestrian is hidden and later seen by the lidar give a lead time. Warning thresholds are fixed on "
-        "validation trials (at most 10% of those without a hidden pedestrian warn).\n"
+        f"pedestrian is hidden and later seen by the lidar give a lead time. {note}\n"
     )
     paired = [
         [name, _interval(d["pedestrian_cell_ap"]), _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
