@@ -59,4 +59,12 @@ def driver_evidence_markdown(
     ]
     text += f"\n### Paired differences to the reference ({block['reference']}), 95% bootstrap intervals over test trials\n\n"
     text += markdown_table(["Method", "ped.-cell AP", "frame AP", "mean lead [s]"], paired)
+    extra = block.get("paired_vs_pedestrian_layer_reference")
+    if extra:
+        text += "\nThe pedestrian layer against its own distance-only reference (same intervals):\n\n"
+        text += markdown_table(
+            ["Method", "ped.-cell AP", "frame AP", "mean lead [s]"],
+            [[name, _interval(d["pedestrian_cell_ap"]), _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
+             for name, d in extra.items()],
+        )
     return text

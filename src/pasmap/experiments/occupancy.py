@@ -16,7 +16,7 @@ from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -59,6 +59,13 @@ VARIANTS: dict[str, dict[str, str]] = {
     "people_as_sensors_distance_only": {"fuse_cells": "all", "hidden_prior": "unknown", "feature_set": "distance_only"},
     "people_as_sensors_calibrated_distance_only": {
         "fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": "distance_only",
+    },
+    # The pedestrian layer: the same calibrated model fitted on where pedestrians are (static
+    # obstacles removed from the truth), so that its posterior over pedestrian cells is about
+    # pedestrians, not about a facade that may or may not stand there in this trial's street.
+    "pedestrian_layer_calibrated": {"fuse_cells": "hidden", "hidden_prior": "base_rate", "target": "pedestrians"},
+    "pedestrian_layer_calibrated_distance_only": {
+        "fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": "distance_only", "target": "pedestrians",
     },
 }
 
@@ -164,8 +171,11 @@ _WORKER_STATE: dict[str, Any] = {}
 
 #: The driver-evidence reference: where the car is, not how it moves (the map prior).
 REFERENCE = "people_as_sensors_calibrated_distance_only"
-#: Variants refitted for the leave-one-subject-out evaluation (with the reference).
-LOSO_VARIANTS = ("people_as_sensors", "people_as_sensors_calibrated", REFERENCE)
+#: The pedestrian layer's own distance-only reference (paired differences reported beside).
+PEDESTRIAN_REFERENCE = "pedestrian_layer_calibrated_distance_only"
+#: Variants refitted for the leave-one-subject-out evaluation (with the references).
+LOSO_VARIANTS = ("people_as_sensors", "people_as_sensors_calibrated", REFERENCE, "pedestrian_layer_calibrated",
+                 PEDESTRIAN_REFERENCE)
 
 
 def _init_worker(
@@ -233,24 +243,37 @@ def _parallel_map(func: Any, items: list[Any], config: OccupancyExperimentConfig
 # --- the experiment ---------------------------------------------------------------------------
 
 
-def _stack_training(
-    frames: list[EpisodeFrames], stride: int = 1
-) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.int8]]:
-    feats, truth, states = [], [], []
+class _Training(NamedTuple):
+    features: NDArray[np.float64]
+    truth: NDArray[np.bool_]
+    states: NDArray[np.int8]
+    pedestrian_truth: NDArray[np.bool_]
+
+
+def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> _Training:
+    feats, truth, states, peds = [], [], [], []
     for f in frames:
         steps = np.flatnonzero(f.valid_step)[::stride]
         feats.append(f.features[steps])
         truth.append(f.truth[steps])
         states.append(f.cell_states[steps])
-    return np.concatenate(feats), np.concatenate(truth), np.concatenate(states)
+        peds.append(f.truth[steps] & ~f.vehicle_cells[steps])
+    return _Training(np.concatenate(feats), np.concatenate(truth), np.concatenate(states), np.concatenate(peds))
 
 
-def _fit(config: OccupancyExperimentConfig, k: int, training: tuple[NDArray[Any], NDArray[Any], NDArray[Any]],
+def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
          variant: dict[str, Any] | None = None, encoders: dict[str, ActionletEncoder] | None = None,
          spatial_sigma_cells: float | None = None) -> PeopleAsSensors:
-    """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means."""
-    features, truth, states = training
-    options = replace(config.imputation, n_actions=k, random_state=config.seed, **(variant or {}))
+    """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means.
+
+    A variant with ``"target": "pedestrians"`` learns the pedestrian layer (truth without static
+    obstacles); the others learn occupancy by anything, as the paper does.
+    """
+    options_given = dict(variant or {})
+    target = options_given.pop("target", "occupancy")
+    features, states = training.features, training.states
+    truth = training.pedestrian_truth if target == "pedestrians" else training.truth
+    options = replace(config.imputation, n_actions=k, random_state=config.seed, **options_given)
     if spatial_sigma_cells is not None:
         options = replace(options, spatial_sigma_cells=spatial_sigma_cells)
     encoder = None if encoders is None else encoders.get(options.feature_set)
@@ -271,9 +294,9 @@ def search_k(
     The calibrated variant's validation psi is recorded beside it (not used to choose).
     """
     training = _stack_training(train)
-    val_features, val_truth, val_states = _stack_training(validation, config.validation_stride)
+    val_features, val_truth, val_states, _ = _stack_training(validation, config.validation_stride)
     rows = []
-    candidates = [k for k in config.k_candidates if k <= training[0].shape[0]]
+    candidates = [k for k in config.k_candidates if k <= training.features.shape[0]]
     for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr):
         encoders: dict[str, ActionletEncoder] = {}
         model = _fit(config, k, training, encoders=encoders)
@@ -292,7 +315,7 @@ def _tune(
     config: OccupancyExperimentConfig,
     train_frames: list[EpisodeFrames],
     models: dict[str, PeopleAsSensors],
-    training: tuple[NDArray[Any], NDArray[Any], NDArray[Any]],
+    training: _Training,
     progress: bool,
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
@@ -305,7 +328,7 @@ def _tune(
         [np.ones(f.truth[s].shape, dtype=bool) for f, s in zip(train_frames, steps, strict=True)],
         [f.group for f in train_frames],
     )
-    features, truth, states = training
+    features, truth, states = training.features, training.truth, training.states
     thresholds: dict[str, float] = {}
     report: dict[str, Any] = {}
     for name in tqdm(TUNED_VARIANTS, desc="tuning", disable=not progress, file=sys.stderr):
@@ -410,7 +433,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         results.extend(chunk.trials)
     t = lap("map_and_score_test_s", t)
 
-    table = _table(config, k, k_search, split, results, sums, training[0].shape[0])
+    table = _table(config, k, k_search, split, results, sums, training.features.shape[0])
     table["tuning"] = tuning
     table["driver_evidence"] = driver_evidence_block(
         [r.evidence for r in results], methods, REFERENCE, warning, config.n_bootstrap, config.seed
@@ -420,6 +443,13 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         config.n_bootstrap, config.seed,
     )
     table["driver_evidence_leave_one_subject_out"]["warning_threshold_by_subject"] = loso_warning
+    for key, trials, warn in (("driver_evidence", [r.evidence for r in results], warning),
+                              ("driver_evidence_leave_one_subject_out",
+                               [r.loso_evidence for r in results if r.loso_evidence is not None], loso_warning)):
+        pair = ["pedestrian_layer_calibrated", PEDESTRIAN_REFERENCE]
+        table[key]["paired_vs_pedestrian_layer_reference"] = driver_evidence_block(
+            trials, pair, PEDESTRIAN_REFERENCE, {m: warn[m] for m in pair}, config.n_bootstrap, config.seed
+        )["paired_vs_reference"]
     t = lap("driver_evidence_s", t)
     from pasmap.experiments import occupancy_plots
 
