@@ -220,6 +220,8 @@ EVIDENCE_LABELS = {
     "people_as_sensors_calibrated": "calibrated (all features)",
     "people_as_sensors_distance_only": "paper recipe, distance only",
     "people_as_sensors_calibrated_distance_only": "calibrated, distance only (reference)",
+    "pedestrian_layer_calibrated": "pedestrian layer, calibrated",
+    "pedestrian_layer_calibrated_distance_only": "pedestrian layer, distance only",
 }
 
 
@@ -232,13 +234,23 @@ def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], wa
     from pasmap.evaluation.driver_evidence import lead_time_curve
 
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    colours = plt.get_cmap("tab10")
+    colours = plt.get_cmap("tab10")  # ten distinct colours; methods here are at most eight
     for index, method in enumerate(methods):
+        # Thresholds at the breakpoints of the false-warning share (maxima of the trials without a
+        # pedestrian) and at quantiles of all frame scores.
         scores = np.concatenate([t.frame_score[method] for t in trials])
-        grid = np.unique(np.concatenate([np.quantile(scores, np.linspace(0.0, 1.0, 41)), [warning[method]]]))
+        negative_max = np.array([t.frame_score[method].max() for t in trials if not t.has_hidden_pedestrian])
+        grid = np.unique(np.concatenate([
+            np.quantile(scores, np.linspace(0.0, 1.0, 41)),
+            np.quantile(negative_max, np.linspace(0.0, 1.0, 61)) if negative_max.size else [],
+            np.nextafter(negative_max, np.inf) if negative_max.size <= 200 else [],
+            [warning[method], 1.0 + 1e-9],
+        ]))
         lead, false = lead_time_curve(trials, method, grid)
+        order = np.lexsort((lead, false))
         style = "--" if method.endswith("distance_only") else "-"
-        ax.plot(false, lead, style, color=colours(index), label=EVIDENCE_LABELS.get(method, method), lw=1.6)
+        ax.plot(false[order], lead[order], style, color=colours(index), label=EVIDENCE_LABELS.get(method, method),
+                lw=1.6, marker=".", ms=3, drawstyle="steps-post")
         at, at_false = lead_time_curve(trials, method, [warning[method]])
         ax.plot(at_false, at, "o", color=colours(index), ms=6)
     ax.axvline(0.1, color="0.5", lw=0.8, ls=":")
