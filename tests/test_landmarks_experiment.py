@@ -186,8 +186,10 @@ def test_overlapping_train_and_test_videos_are_refused(tmp_path: Path) -> None:
         run_landmarks(data, LandmarkConfig(**SMALL), tmp_path / "out", data, progress=False)
 
 
-def test_cli_bad_train_fraction_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
-    status = main(["reproduce", "landmarks", "--jaad", "x.zip", "--train-fraction", "1.5"])
+def test_cli_bad_train_fraction_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "x.zip").write_bytes(b"")  # the CLI checks that --jaad exists before anything else
+    status = main(["reproduce", "landmarks", "--jaad", str(tmp_path / "x.zip"), "--train-fraction", "1.5",
+                   "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert status == 2 and "train_fraction must be in (0, 1)" in err and err.count("\n") == 1
 

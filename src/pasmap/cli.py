@@ -5,8 +5,9 @@ Each experiment module owns its own arguments (``add_arguments``) and entry poin
 user errors into one-line messages:
 
 - ``--no-progress`` silences progress bars on every command;
-- integer and fraction options that all commands share (``--seed``, ``--n-splits``,
-  ``--train-fraction``, ``--timeout``) are range-checked when parsed;
+- integer options that the commands share (``--seed``, ``--n-splits``, ``--timeout``) are
+  range-checked when parsed; a config error that starts with an option's name (``train_fraction
+  must be ...``) is reported under the option (``--train-fraction: ...``);
 - paths are checked before any work starts: inputs (``--jaad``, ``--test-jaad``, ``--dut``) must
   exist, output folders (``--out``, ``--cache-dir``, ``--dest``) must be folders, or creatable;
 - a :class:`~pasmap.errors.PasmapError` (or an ``OSError``) raised later ends in one line on
@@ -63,10 +64,10 @@ _REPRODUCE: dict[str, tuple[Callable[[], object], str]] = {
 }
 
 #: Checked types for options that a module declares with a plain ``int``/``float`` (by dest).
+#: (``--train-fraction`` is left to the landmark config, whose one-line message names it.)
 _CHECKED_TYPES: dict[str, Callable[[str], object]] = {
     "seed": argtypes.seed,
     "n_splits": argtypes.int_in_range(1, 1000),
-    "train_fraction": argtypes.open_fraction,
     "timeout": argtypes.positive_float,
 }
 #: Options naming data that must exist (a file or a folder).
@@ -190,6 +191,14 @@ def _remove_if_empty(folders: list[Path]) -> None:
             pass
 
 
+def _under_option(message: str, options: dict[str, str]) -> str:
+    """``"train_fraction must ..."`` -> ``"--train-fraction: train_fraction must ..."``."""
+    for dest, option in options.items():
+        if message.startswith(f"{dest} ") and not message.startswith(option):
+            return f"{option}: {message}"
+    return message
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit status (2 for a user error, with one line on stderr)."""
     parser = build_parser()
@@ -200,7 +209,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except PasmapError as error:
         _remove_if_empty(created)
-        print(f"pasmap: error: {error}", file=sys.stderr)
+        print(f"pasmap: error: {_under_option(str(error), getattr(args, '_options', {}))}", file=sys.stderr)
         return 2
     except OSError as error:
         _remove_if_empty(created)
