@@ -135,7 +135,7 @@ def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
     ism = config.mapping.inverse_sensor_model
     n = max(len(examples), 1)
     n_cols = 3 if calibrated is None else 4
-    fig, axes = plt.subplots(n, n_cols, figsize=(5 * n_cols, 2.5 * n + 1.0), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(n, n_cols, figsize=(5 * n_cols, 3.1 * n + 1.2), squeeze=False, layout="constrained")
     mesh = None
     for row, (title, (episode, frames, step)) in enumerate(examples.items()):
         standard = frames.standard_grid(ism)[step]
@@ -200,12 +200,16 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         xs = np.arange(k)
         ax_bar.bar(xs - 0.2, lik[1, order], 0.4, label="p(a | cell occupied)", color="tab:red")
         ax_bar.bar(xs + 0.2, lik[0, order], 0.4, label="p(a | cell free)", color="tab:gray")
-        labels = [
-            f"{centroids[i, 0]:.0f} m\n{centroids[i, n_samples]:.1f} m/s\n{centroids[i, -1]:+.1f} m/s²" for i in order
-        ]
-        ax_bar.set_xticks(xs, labels, fontsize=10 if k <= 6 else 8)
+        if k <= 8:
+            labels = [f"{centroids[i, 0]:.0f} m\n{centroids[i, n_samples]:.1f} m/s\n{centroids[i, -1]:+.1f} m/s²"
+                      for i in order]
+            ax_bar.set_xticks(xs, labels, fontsize=10 if k <= 6 else 9)
+            ax_bar.set_xlabel("actionlet a (centroid: distance to the crosswalk, speed, acceleration)", fontsize=11)
+        else:  # too many for three lines each: the distance alone, every other one when crowded
+            step = 1 if k <= 16 else 2
+            ax_bar.set_xticks(xs[::step], [f"{centroids[i, 0]:.0f}" for i in order[::step]], fontsize=9)
+            ax_bar.set_xlabel("actionlet a, labelled by its centroid's distance to the crosswalk [m]", fontsize=11)
         ax_bar.tick_params(axis="y", labelsize=10)
-        ax_bar.set_xlabel("actionlet a (centroid: distance to the crosswalk, speed, acceleration)", fontsize=11)
         ax_bar.set_ylabel("probability", fontsize=11)
         ax_bar.set_title(f"Driver sensor model p(a | m) at cell {cell}\n{k} actionlets, sorted by distance to the "
                          "crosswalk", fontsize=12)
