@@ -82,9 +82,6 @@ def main() -> None:
             "ElementTree.parse, zip": best_of(et_zip, args.repeat),
             "load_jaad, folder": best_of(lambda: load_jaad(folder), args.repeat),
             "load_jaad, zip": best_of(lambda: load_jaad(args.jaad), args.repeat),
-            "load_jaad, zip, general path only": best_of(
-                lambda: load_jaad(args.jaad, fast=False), args.repeat
-            ),
             "load_jaad, zip, warm npz cache": best_of(
                 lambda: load_jaad(args.jaad, cache=True, cache_dir=cache), args.repeat
             ),
@@ -96,7 +93,6 @@ def main() -> None:
     print("ratios (ElementTree.parse time / loader time, same source):")
     print(f"  folder:            {base_f / timings['load_jaad, folder']:.2f}x")
     print(f"  zip:               {base_z / timings['load_jaad, zip']:.2f}x")
-    print(f"  zip, general path: {base_z / timings['load_jaad, zip, general path only']:.2f}x")
     print(f"  zip, warm cache:   {base_z / timings['load_jaad, zip, warm npz cache']:.2f}x")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import time
 import zipfile
@@ -106,14 +107,19 @@ def test_hand_built_records(tmp_path: Path) -> None:
     np.testing.assert_array_equal(v.boxes.height_px, [100, 101, 200])
 
 
-def test_general_path_gives_the_same_records(tmp_path: Path) -> None:
-    root = write_tree(tmp_path, annotation(TWO_TRACKS))
-    fast, slow = load_jaad(root), load_jaad(root, fast=False)
+def test_layout_does_not_change_the_records(tmp_path: Path) -> None:
+    # the same document pretty-printed, attributes in reverse order, a comment in every box
+    plain = write_tree(tmp_path / "plain", annotation(TWO_TRACKS))
+    odd = annotation(TWO_TRACKS).replace("><", ">\n  <").replace("</box>", "<!-- c --></box>")
+    odd = re.sub(
+        r"<box ([^>]*)>",
+        lambda m: "<box " + " ".join(reversed(m.group(1).split(" "))) + ">",
+        odd,
+    )
+    a, b = load_jaad(plain).videos[0], load_jaad(write_tree(tmp_path / "odd", odd)).videos[0]
     for name in ("frame", "track", "label", "occlusion", "occluded", "ltrb_px"):
-        np.testing.assert_array_equal(
-            getattr(fast.videos[0].boxes, name), getattr(slow.videos[0].boxes, name)
-        )
-    assert fast.videos[0].track_ids == slow.videos[0].track_ids
+        np.testing.assert_array_equal(getattr(a.boxes, name), getattr(b.boxes, name))
+    assert a.track_ids == b.track_ids == ("0_9_1", "0_9_2b")
 
 
 def test_non_canonical_but_valid_xml_is_read_by_the_tree_path(tmp_path: Path) -> None:
@@ -228,12 +234,11 @@ def test_hostile_vehicle_file_is_refused(tmp_path: Path) -> None:
         load_jaad(root)
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_truncated_file(tmp_path: Path, fast: bool) -> None:
+def test_truncated_file(tmp_path: Path) -> None:
     text = annotation(TWO_TRACKS)
     root = write_tree(tmp_path, text[: len(text) // 2 + 37])
     with pytest.raises(DataFormatError, match=r"video_0009\.xml: malformed XML.*line 1"):
-        load_jaad(root, fast=fast)
+        load_jaad(root)
 
 
 def test_mismatched_tag(tmp_path: Path) -> None:
@@ -242,24 +247,22 @@ def test_mismatched_tag(tmp_path: Path) -> None:
         load_jaad(root)
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_missing_attribute(tmp_path: Path, fast: bool) -> None:
+def test_missing_attribute(tmp_path: Path) -> None:
     tracks = '<track label="ped">' + box(0, 1, 2, 3, 40).replace(' ytl="2"', "") + "</track>"
     with pytest.raises(
         DataFormatError,
         match=r"video_0009\.xml: <box> #0 \(frame='0'\) of track '0_9_1' is missing attribute 'ytl'",
     ):
-        load_jaad(write_tree(tmp_path, annotation(tracks)), fast=fast)
+        load_jaad(write_tree(tmp_path, annotation(tracks)))
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_negative_height(tmp_path: Path, fast: bool) -> None:
+def test_negative_height(tmp_path: Path) -> None:
     tracks = '<track label="ped">' + box(0, 1, 2, 3, 40) + box(1, 10, 300, 20, 250) + "</track>"
     with pytest.raises(
         DataFormatError,
         match=r'video_0009\.xml: <box frame="1"> of track \'0_9_1\' has non-positive height',
     ):
-        load_jaad(write_tree(tmp_path, annotation(tracks)), fast=fast)
+        load_jaad(write_tree(tmp_path, annotation(tracks)))
 
 
 def test_bad_values_are_named(tmp_path: Path) -> None:

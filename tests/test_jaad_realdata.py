@@ -65,15 +65,18 @@ def test_against_a_plain_elementtree_reading(jaad, jaad_zip: Path) -> None:
             assert [names[a] for a in v.action] == [f.get("action") for f in vroot.findall("frame")]
 
 
-def test_fast_and_general_paths_agree_on_real_files(jaad_zip: Path) -> None:
-    some = ["video_0002", "video_0020", "video_0062", "video_0227"]
-    fast, slow = load_jaad(jaad_zip, videos=some), load_jaad(jaad_zip, videos=some, fast=False)
-    for a, b in zip(fast.videos, slow.videos, strict=True):
-        assert a.track_ids == b.track_ids and a.road_type == b.road_type
-        for name in ("frame", "track", "label", "occlusion", "occluded", "ltrb_px"):
-            np.testing.assert_array_equal(getattr(a.boxes, name), getattr(b.boxes, name))
-        for name in ("action", "ped_crossing", "ped_sign", "stop_sign", "traffic_light"):
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+def test_traffic_files_against_elementtree(jaad, jaad_zip: Path) -> None:
+    """Traffic context of a few videos, read independently with ElementTree."""
+    with zipfile.ZipFile(jaad_zip) as z:
+        for vid in ("video_0002", "video_0020", "video_0062", "video_0227"):
+            root = ET.fromstring(z.read(f"JAAD-master/annotations_traffic/{vid}_traffic.xml"))
+            frames = root.findall("frame")
+            v = jaad.video(vid)
+            assert v.road_type == root.findtext("road_type")
+            for name in ("ped_crossing", "ped_sign", "stop_sign"):
+                assert getattr(v, name).tolist() == [f.get(name) == "1" for f in frames]
+            lights = [("n/a", "red", "green")[c] for c in v.traffic_light]
+            assert lights == [f.get("traffic_light") for f in frames]
 
 
 def test_the_shared_zip_passes_fetch_verification(jaad_zip: Path) -> None:

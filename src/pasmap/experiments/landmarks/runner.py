@@ -1,0 +1,190 @@
+"""Case 2 runner and command line: ``pasmap reproduce landmarks``.
+
+``pasmap reproduce landmarks --jaad PATH [--test-jaad PATH] [--samples boxes|nearest] [--seed S]
+[--out DIR]``: with one data path, repeated random splits by video; with a separate test path, train
+on all of the first and test on all of the second. Writes ``table2.json``, ``table2.md``,
+``config.json`` and the two figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from pasmap.datasets.jaad import JaadDataset, load_jaad
+from pasmap.errors import PasmapError
+from pasmap.experiments import argtypes
+from pasmap.experiments.io import ensure_out_dir, write_json
+from pasmap.experiments.landmarks.config import (
+    SAMPLE_SELECTIONS,
+    SELECTION_CRITERIA,
+    LandmarkConfig,
+    LandmarkSamples,
+    extract_samples,
+)
+from pasmap.experiments.landmarks.models import SplitResult, figure_data, run_split
+from pasmap.experiments.landmarks.report import config_record, markdown, table2
+
+__all__ = ["add_arguments", "main", "run_from_args", "run_landmarks"]
+
+
+def _video_split(
+    samples: LandmarkSamples, n_videos: int, fraction: float, seed: int
+) -> tuple[LandmarkSamples, LandmarkSamples, int, int]:
+    """Split the samples by video: ``fraction`` of the videos (at least one) train."""
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(n_videos)
+    n_train = max(1, int(round(fraction * n_videos)))
+    if n_train >= n_videos:
+        raise PasmapError("need at least two videos to split into train and test")
+    train_videos = np.sort(order[:n_train])
+    is_train = np.isin(samples.video, train_videos)
+    return samples.subset(is_train), samples.subset(~is_train), n_train, n_videos - n_train
+
+
+def run_landmarks(
+    train_data: JaadDataset,
+    config: LandmarkConfig,
+    out_dir: Path,
+    test_data: JaadDataset | None = None,
+    *,
+    progress: bool = True,
+) -> dict:
+    """Run Case 2 and write ``table2.json``, ``table2.md``, ``config.json`` and the figures.
+
+    Returns
+    -------
+    dict
+        The content of ``table2.json``.
+    """
+    from threadpoolctl import threadpool_limits
+
+    # Small dense problems: one BLAS thread is ~10x faster than several contending ones.
+    with threadpool_limits(limits=1):
+        return _run_landmarks(train_data, config, out_dir, test_data, progress=progress)
+
+
+def _run_landmarks(
+    train_data: JaadDataset,
+    config: LandmarkConfig,
+    out_dir: Path,
+    test_data: JaadDataset | None,
+    *,
+    progress: bool,
+) -> dict:
+    from tqdm import tqdm
+
+    samples = extract_samples(train_data, config)
+    results: list[SplitResult] = []
+    counts: list[tuple[int, int, int, int]] = []
+    if test_data is not None:
+        shared = sorted(set(train_data.video_ids) & set(test_data.video_ids))
+        if shared:
+            raise PasmapError(
+                f"{test_data.source}: {len(shared)} test videos are also training videos "
+                f"({', '.join(shared[:3])}{' ...' if len(shared) > 3 else ''}); scores would be in-sample"
+            )
+        test = extract_samples(test_data, config)
+        runs = [(samples, test, len(train_data), len(test_data), config.seed)]
+    else:
+        runs = []
+        for k in range(config.n_splits):
+            train, test, n_tr, n_te = _video_split(
+                samples, len(train_data), config.train_fraction, config.seed + k
+            )
+            runs.append((train, test, n_tr, n_te, config.seed + k))
+    for train, test, n_tr, n_te, seed in tqdm(
+        runs, desc="landmark splits", unit="split", disable=not progress, file=sys.stderr
+    ):
+        if len(test) == 0:
+            raise PasmapError("the test videos hold no sample")
+        results.append(run_split(train, test, config, seed))
+        counts.append((len(train), len(test), n_tr, n_te))
+
+    table = table2(results, counts, config, separate_test=test_data is not None)
+    out_dir = ensure_out_dir(out_dir)
+    write_json(out_dir / "table2.json", table)
+    table = json.loads((out_dir / "table2.json").read_text(encoding="utf-8"))  # NaN -> None
+    (out_dir / "table2.md").write_text(markdown(table), encoding="utf-8")
+    write_json(out_dir / "config.json", config_record(config, train_data, test_data))
+    from pasmap.experiments.landmarks import plots
+
+    plots.draw_all(figure_data(results[0], config), out_dir)
+    return table
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pasmap reproduce landmarks``."""
+    parser.add_argument("--jaad", required=True, type=Path, help="JAAD annotation zip or folder")
+    parser.add_argument(
+        "--test-jaad",
+        type=Path,
+        default=None,
+        help="a second JAAD zip/folder to test on (then --jaad is used whole for training)",
+    )
+    parser.add_argument(
+        "--seed", type=argtypes.seed, default=0, help="first split seed (default 0)"
+    )
+    parser.add_argument(
+        "--n-splits",
+        type=argtypes.positive_int,
+        default=5,
+        help="random video splits without --test-jaad (default 5)",
+    )
+    parser.add_argument(
+        "--train-fraction",
+        type=float,
+        default=0.2,
+        help="fraction of videos used for training without --test-jaad (default 0.2, the paper's)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("results/landmarks"), help="output folder")
+    parser.add_argument(
+        "--cache-dir",
+        type=Path,
+        default=None,
+        help="cache for parsed annotations (default: $XDG_CACHE_HOME/pasmap)",
+    )
+    parser.add_argument(
+        "--selection",
+        choices=SELECTION_CRITERIA,
+        default="macro_log_gain",
+        help="CV criterion of the extended model (default: macro_log_gain)",
+    )
+    parser.add_argument(
+        "--samples",
+        choices=SAMPLE_SELECTIONS,
+        default="boxes",
+        help="one sample per occluded pedestrian box (boxes, default) or per frame for its "
+        "tallest pedestrian when occluded (nearest)",
+    )
+    parser.add_argument("--no-cache", action="store_true", help="do not read or write a cache")
+    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Entry point of ``pasmap reproduce landmarks``."""
+    config = LandmarkConfig(
+        seed=args.seed,
+        n_splits=args.n_splits,
+        train_fraction=args.train_fraction,
+        selection_criterion=args.selection,
+        samples=args.samples,
+    )
+    load = {"cache": not args.no_cache, "cache_dir": args.cache_dir, "progress": not args.quiet}
+    train = load_jaad(args.jaad, **load)
+    test = load_jaad(args.test_jaad, **load) if args.test_jaad is not None else None
+    table = run_landmarks(train, config, Path(args.out), test, progress=not args.quiet)
+    print(markdown(table))
+    print(f"wrote {Path(args.out) / 'table2.json'}", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - convenience
+    parser = argparse.ArgumentParser(prog="pasmap reproduce landmarks")
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
