@@ -4,8 +4,10 @@ Usage::
 
     python benchmarks/bench_jaad_loader.py [--jaad ../shared/data/jaad/JAAD-trainval.zip] [--repeat 3]
 
-Everything is measured in the same run on the same machine (best of ``--repeat``); the printed ratios
-are ``ElementTree time / loader time`` (above 1: the loader is faster). The baseline only parses the
+Everything is measured in the same run on the same machine (best of ``--repeat``), as wall-clock
+time and as this process's CPU time (on a shared machine the CPU time is the steadier of the two:
+other processes' load inflates the wall clock); the printed ratios are ``ElementTree time / loader
+time`` (above 1: the loader is faster). The baseline only parses the
 XML (``annotations/``, ``annotations_vehicle/``, ``annotations_traffic/`` of every video) and builds
 no records, so it is a lower bound on what any ElementTree-based loader (such as the official
 ``jaad_data.py``) costs. The zip is extracted to a temporary folder for the folder measurements;
@@ -37,14 +39,24 @@ def _members(archive: zipfile.ZipFile) -> list[str]:
     )
 
 
-def best_of(fn: Callable[[], object], repeat: int) -> float:
-    times = []
+def best_of(
+    candidates: dict[str, Callable[[], object]], repeat: int
+) -> dict[str, tuple[float, float]]:
+    """Best wall-clock and best CPU time [s] of each candidate over ``repeat`` rounds.
+
+    The candidates run interleaved (one call of each per round), so that a change in the machine's
+    load during the run affects all of them alike.
+    """
+    wall: dict[str, list[float]] = {name: [] for name in candidates}
+    cpu: dict[str, list[float]] = {name: [] for name in candidates}
     for _ in range(repeat):
-        gc.collect()
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+        for name, fn in candidates.items():
+            gc.collect()
+            start, start_cpu = time.perf_counter(), time.process_time()
+            fn()
+            wall[name].append(time.perf_counter() - start)
+            cpu[name].append(time.process_time() - start_cpu)
+    return {name: (min(wall[name]), min(cpu[name])) for name in candidates}
 
 
 def main() -> None:
@@ -77,23 +89,30 @@ def main() -> None:
 
         cache = Path(tmp) / "cache"
         load_jaad(args.jaad, cache=True, cache_dir=cache)  # fill the cache once
-        timings = {
-            "ElementTree.parse, folder": best_of(et_folder, args.repeat),
-            "ElementTree.parse, zip": best_of(et_zip, args.repeat),
-            "load_jaad, folder": best_of(lambda: load_jaad(folder), args.repeat),
-            "load_jaad, zip": best_of(lambda: load_jaad(args.jaad), args.repeat),
-            "load_jaad, zip, warm npz cache": best_of(
-                lambda: load_jaad(args.jaad, cache=True, cache_dir=cache), args.repeat
-            ),
-        }
+        timings = best_of(
+            {
+                "ElementTree.parse, folder": et_folder,
+                "ElementTree.parse, zip": et_zip,
+                "load_jaad, folder": lambda: load_jaad(folder),
+                "load_jaad, zip": lambda: load_jaad(args.jaad),
+                "load_jaad, zip, warm npz cache": lambda: load_jaad(
+                    args.jaad, cache=True, cache_dir=cache
+                ),
+            },
+            args.repeat,
+        )
     print(f"{n_videos} videos, {len(names)} XML files, best of {args.repeat}")
-    for label, seconds in timings.items():
-        print(f"  {label:40s} {seconds:7.3f} s")
-    base_f, base_z = timings["ElementTree.parse, folder"], timings["ElementTree.parse, zip"]
-    print("ratios (ElementTree.parse time / loader time, same source):")
-    print(f"  folder:            {base_f / timings['load_jaad, folder']:.2f}x")
-    print(f"  zip:               {base_z / timings['load_jaad, zip']:.2f}x")
-    print(f"  zip, warm cache:   {base_z / timings['load_jaad, zip, warm npz cache']:.2f}x")
+    print(f"  {'':40s} {'wall':>8s} {'CPU':>8s}")
+    for label, (wall, cpu) in timings.items():
+        print(f"  {label:40s} {wall:7.3f}s {cpu:7.3f}s")
+    print("ratios (ElementTree.parse time / loader time, same source), wall / CPU:")
+    for label, base, ours in (
+        ("folder", "ElementTree.parse, folder", "load_jaad, folder"),
+        ("zip", "ElementTree.parse, zip", "load_jaad, zip"),
+        ("zip, warm cache", "ElementTree.parse, zip", "load_jaad, zip, warm npz cache"),
+    ):
+        (bw, bc), (ow, oc) = timings[base], timings[ours]
+        print(f"  {label:18s} {bw / ow:6.2f}x / {bc / oc:6.2f}x")
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """The dependency direction of STYLE.md: a module imports only from layers to its left.
 
-Also: matplotlib only in plotting modules, and no pickle anywhere in the package.
+Also: matplotlib only in plotting modules, no pickle anywhere in the package, and no import cycle
+(between layers, inside a layer, inside a package).
 """
 
 from __future__ import annotations
@@ -78,3 +79,94 @@ def test_matplotlib_only_in_plot_modules_and_no_pickle():
             assert "plot" in path.stem or "figures" in path.stem, f"{path} imports matplotlib"
         assert not any(m.split(".")[0] in {"pickle", "dill", "joblib"} for m in imports), f"{path} uses pickle"
         assert "allow_pickle=True" not in path.read_text(), path
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    parts = rel.parts[:-1] if rel.parts[-1] == "__init__" else rel.parts
+    return ".".join(parts)
+
+
+def _import_targets(path: Path, known: set[str]) -> set[str]:
+    """pasmap modules that ``path`` imports (anywhere in the file: top level, functions,
+    TYPE_CHECKING blocks); ``from package import name`` counts as the submodule when one exists."""
+    tree = ast.parse(path.read_text())
+    here = _module_name(path)
+    package = here if path.name == "__init__.py" else here.rpartition(".")[0]
+    targets = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:  # relative import
+                anchor = package.split(".")
+                anchor = anchor[: len(anchor) - (node.level - 1)]
+                base = ".".join([*anchor, base] if base else anchor)
+            # a submodule when one has that name, else an attribute of the module ``base``
+            names = [
+                f"{base}.{alias.name}" if f"{base}.{alias.name}" in known else base
+                for alias in node.names
+            ]
+        else:
+            continue
+        for name in names:
+            while name and name not in known:
+                name = name.rpartition(".")[0]
+            if name and name != here:
+                targets.add(name)
+    return targets
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for nxt in sorted(graph.get(node, ())):
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in on_stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                top = stack.pop()
+                on_stack.discard(top)
+                component.append(top)
+                if top == node:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return found
+
+
+def test_cycle_finder_on_a_hand_made_graph():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}, "e": {"e"}}
+    assert _cycles(graph) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_no_import_cycle_anywhere():
+    """No circle between modules: across layers, within a layer and within one package.
+
+    Importing a submodule also runs its package's ``__init__``; that implicit edge is not counted
+    (a package may re-export its submodules), but an explicit import of the package is.
+    """
+    paths = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
+    known = set(paths)
+    graph = {name: _import_targets(path, known) for name, path in paths.items()}
+    cycles = _cycles(graph)
+    assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)

@@ -354,3 +354,48 @@ def test_damaged_cache_is_rebuilt(tmp_path: Path) -> None:
     (file,) = cache.glob("*.npz")
     file.write_bytes(b"garbage")
     assert load_jaad(FIXTURE, cache=True, cache_dir=cache).video_ids == ("video_0004", "video_0061")
+
+
+def test_doctype_in_utf16_is_refused(tmp_path: Path) -> None:
+    # a byte scan for "<!DOCTYPE" cannot see it in UTF-16; the parsed document's info must
+    root = write_tree(tmp_path, annotation(TWO_TRACKS))
+    path = root / "annotations" / "video_0009.xml"
+    path.write_bytes(
+        ('<?xml version="1.0" encoding="utf-16"?><!DOCTYPE annotations [<!ENTITY e "x">]>')
+        .encode("utf-16")
+        + annotation(TWO_TRACKS).encode("utf-16")[2:]  # without a second byte-order mark
+    )
+    with pytest.raises(DataFormatError, match=r"video_0009\.xml: refusing .*DOCTYPE annotations"):
+        load_jaad(root)
+
+
+def test_undefined_entity_and_deep_nesting_are_malformed(tmp_path: Path) -> None:
+    entity = annotation(TWO_TRACKS).replace("<version>1.1</version>", "<version>&v;</version>")
+    with pytest.raises(DataFormatError, match=r"video_0009\.xml: malformed XML.*'v' not defined"):
+        load_jaad(write_tree(tmp_path / "a", entity))
+    deep = annotation("<x>" * 300 + "</x>" * 300)  # libxml2's limit without huge_tree: 256
+    with pytest.raises(DataFormatError, match=r"video_0009\.xml: malformed XML.*[Ee]xcessive depth"):
+        load_jaad(write_tree(tmp_path / "b", deep))
+
+
+def test_errors_in_traffic_file_name_file_and_frame(tmp_path: Path) -> None:
+    bad = traffic(3).replace('id="1" ped_crossing="0"', 'id="1" ped_crossing="2"')
+    with pytest.raises(
+        DataFormatError, match=r"video_0009_traffic\.xml: <frame id=\"1\"> has ped_crossing='2'"
+    ):
+        load_jaad(write_tree(tmp_path / "a", annotation(TWO_TRACKS), traffic_xml=bad))
+    twice = traffic(3).replace('<frame id="2"', '<frame id="1"')
+    with pytest.raises(DataFormatError, match=r'_traffic\.xml: <frame id="1"> appears twice'):
+        load_jaad(write_tree(tmp_path / "b", annotation(TWO_TRACKS), traffic_xml=twice))
+
+
+def test_cli_reports_a_hostile_file_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pasmap.cli import main
+
+    root = write_tree(tmp_path / "data", BILLION_LAUGHS)
+    status = main(["reproduce", "landmarks", "--jaad", str(root), "--no-cache", "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1
+    assert "video_0009.xml" in err and "DOCTYPE" in err and "Traceback" not in err

@@ -208,3 +208,124 @@ def test_layering_of_the_case2_modules() -> None:
     import pasmap.landmarks as core
 
     assert not any(name.startswith("sklearn") for name in vars(core))
+
+
+# ---------------------------------------------------------------------------------------------
+# Sample selection (boxes / nearest), the bounds, and what the results files record.
+
+
+def _one_video_tree(root: Path, frames: list[list[tuple[str, float, float, int]]]) -> Path:
+    """One 1920x1080 clip; per frame a list of (label, u, h, occluded) boxes, one track each."""
+    for sub in ("annotations", "annotations_vehicle", "annotations_traffic"):
+        (root / sub).mkdir(parents=True, exist_ok=True)
+    tracks: dict[int, list[str]] = {}
+    labels: dict[int, str] = {}
+    for f, boxes in enumerate(frames):
+        for k, (label, u, h, occluded) in enumerate(boxes):
+            tracks.setdefault(k * 10 + f, []).append(_box(f, u, h, occluded, f"t{k}_{f}"))
+            labels[k * 10 + f] = label
+    body = "".join(
+        f'<track label="{labels[t]}">' + "".join(b) + "</track>" for t, b in sorted(tracks.items())
+    )
+    n = len(frames)
+    (root / "annotations" / "video_0001.xml").write_text(
+        HEADER.format(vid="video_0001", n=n) + body + "</annotations>"
+    )
+    acts = "".join(f'<frame action="stopped" id="{i}" />' for i in range(n))
+    (root / "annotations_vehicle" / "video_0001_vehicle.xml").write_text(
+        f"<vehicle_info>{acts}</vehicle_info>"
+    )
+    traffic = "".join(
+        f'<frame id="{i}" ped_crossing="0" ped_sign="0" stop_sign="0" traffic_light="n/a" />'
+        for i in range(n)
+    )
+    (root / "annotations_traffic" / "video_0001_traffic.xml").write_text(
+        f"<traffic_scene><road_type>street</road_type>{traffic}</traffic_scene>"
+    )
+    return root
+
+
+def test_nearest_takes_the_tallest_pedestrian_of_each_frame_when_occluded(tmp_path: Path) -> None:
+    # Z = 900 * 1.7 / h: h = 200 px -> 7.65 m, h = 100 px -> 15.3 m, h = 60 px -> 25.5 m.
+    # X = (u - 960) * 1.7 / h: u = 2000, h = 100 -> 17.7 m, outside the grid (|X| <= 12.5 m).
+    frames = [
+        [("ped", 960, 200, 1), ("pedestrian", 1000, 60, 1)],  # tallest occluded: 1 sample
+        [("ped", 960, 200, 0), ("ped", 900, 60, 1)],  # tallest visible: none
+        [("people", 960, 300, 1), ("ped", 960, 100, 1)],  # a group is no pedestrian: the ped
+        [("ped", 2000, 100, 1), ("ped", 960, 60, 1)],  # tallest outside the grid: none
+    ]
+    data = load_jaad(_one_video_tree(tmp_path, frames))
+    boxes = extract_samples(data, LandmarkConfig(samples="boxes"))
+    nearest = extract_samples(data, LandmarkConfig(samples="nearest"))
+    assert sorted(boxes.frame.tolist()) == [0, 0, 1, 2, 3]
+    assert nearest.frame.tolist() == [0, 2]
+    np.testing.assert_allclose(nearest.xz_m[:, 1], [900 * 1.7 / 200, 900 * 1.7 / 100])
+    np.testing.assert_allclose(nearest.xz_m[:, 0], [0.0, 0.0])
+
+
+def test_samples_choice_is_recorded_and_checked(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    data_dir = make_tree(tmp_path / "data", 8, seed=6)
+    out = tmp_path / "out"
+    argv = ["reproduce", "landmarks", "--jaad", str(data_dir), "--samples", "nearest"]
+    argv += ["--n-splits", "1", "--train-fraction", "0.5", "--out", str(out), "--no-cache"]
+    assert main([*argv, "--quiet"]) == 0
+    table = json.loads((out / "table2.json").read_text())
+    config = json.loads((out / "config.json").read_text())
+    assert table["samples"] == config["samples"] == "nearest"
+    assert "samples: nearest" in (out / "table2.md").read_text()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["reproduce", "landmarks", "--jaad", str(data_dir), "--samples", "all"])
+    assert exit_info.value.code == 2 and "invalid choice: 'all'" in capsys.readouterr().err
+    with pytest.raises(PasmapError, match="samples must be one of"):
+        LandmarkConfig(samples="all")
+
+
+def _hand_samples(cells_xz: list[tuple[float, float]], actions: list[int]):  # noqa: ANN202
+    from pasmap.experiments.landmarks import LandmarkSamples
+    from pasmap.landmarks import hard_cell_masses
+
+    grid = LandmarkConfig().grid()
+    xz = np.array(cells_xz, dtype=float)
+    hard = hard_cell_masses(xz, grid)
+    n = len(xz)
+    return LandmarkSamples(
+        video_ids=("video_0001",),
+        video=np.zeros(n, dtype=np.int64),
+        frame=np.arange(n, dtype=np.int64),
+        action=np.array(actions, dtype=np.int64),
+        xz_m=xz,
+        context=np.zeros((n, 6)),
+        soft_truth=hard,
+        hard_truth=hard,
+    )
+
+
+def test_point_mass_range_bounds_action_only_posteriors_and_beats_the_reference() -> None:
+    from pasmap.experiments.landmarks.models import empirical_reference, point_mass_range
+
+    stopped = ACTIONS.index("stopped")
+    # three stopped samples in the cell around (0, 5) m, one in the cell around (5, 5) m
+    test = _hand_samples([(0, 5), (0, 5), (0, 5), (5, 5)], [stopped] * 4)
+    bounds = point_mass_range(test)["stopped"]
+    assert (bounds["min_cell"], bounds["max_cell"]) == (0.0, 0.75)
+    # one action only: p(a | c) = 1 in both populated cells, so the posterior is 1/2 on each and
+    # the mean score is (3 * 0.5 + 1 * 0.5) / 4 = 0.5, below all mass on the first cell (0.75)
+    reference = empirical_reference(test, LandmarkConfig())
+    assert reference.hard.mean() == pytest.approx(0.5)
+    # any posterior that depends on the action alone lies inside the range
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.dirichlet(np.ones(15))
+        mean_score = float((test.hard_truth @ q).mean())
+        assert bounds["min_cell"] - 1e-12 <= mean_score <= bounds["max_cell"] + 1e-12
+
+
+def test_nearest_run_is_deterministic(tmp_path: Path) -> None:
+    data = load_jaad(make_tree(tmp_path / "data", 8, seed=8))
+    config = LandmarkConfig(seed=3, n_splits=2, train_fraction=0.5, samples="nearest", **SMALL)
+    first = run_landmarks(data, config, tmp_path / "a", progress=False)
+    second = run_landmarks(data, config, tmp_path / "b", progress=False)
+    assert first == second
+    for name in ("table2.json", "config.json", "table2.md"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()

@@ -100,15 +100,9 @@ def _xpath(expression: str) -> etree.XPath:
 #: Box attributes, in the order of the value table's columns (alphabetical, as CVAT writes them).
 _FIELDS = ("frame", "keyframe", "occluded", "outside", "xbr", "xtl", "ybr", "ytl")
 _FIELD_VALUES = {name: _xpath(f"track/box/@{name}") for name in _FIELDS}
-#: Every box attribute value in document order, and a count that is 0 exactly when every box has
-#: the eight attributes of _FIELDS in that order (one traversal instead of eight).
+#: Every box attribute value in document order (one traversal instead of one per name).
 _ALL_VALUES = _xpath("track/box/@*")
-_LAYOUT_FAULTS = _xpath(
-    f"count(track/box[count(@*) != {len(_FIELDS)}])"
-    + "".join(
-        f' + count(track/box/@*[{i + 1}][name() != "{name}"])' for i, name in enumerate(_FIELDS)
-    )
-)
+_BOXES = _xpath("track/box")
 #: The first occlusion attribute of each box and its first text node: at most one string per box.
 _OCCLUSION_VALUES = _xpath('track/box/attribute[@name="occlusion"][1]/text()[1]')
 _COUNT_BOXES = _xpath("count(box)")
@@ -263,7 +257,8 @@ def _box_values(root: _Element, n: int) -> NDArray[np.float64] | None:
     """The (n, 8) table of box attributes, or ``None`` when one is missing or not a number."""
     if n == 0:
         return np.zeros((0, len(_FIELDS)))
-    if _LAYOUT_FAULTS(root) == 0:
+    # the attribute names of every box, in order: when all are _FIELDS, @* tiles the table
+    if set(map(tuple, map(_Element.keys, _BOXES(root)))) == {_FIELDS}:
         values = _as_floats(_ALL_VALUES(root))
         return None if values is None else values.reshape(n, len(_FIELDS))
     columns = []
