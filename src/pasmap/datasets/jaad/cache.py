@@ -109,7 +109,7 @@ def _dataset_from_arrays(a: dict[str, np.ndarray], source: str) -> JaadDataset:
             JaadVideo(
                 **{name: str(a[f"video_{name}"][i]) for name in _VIDEO_STR},  # type: ignore[arg-type]  # mypy matches **dict to every field
                 **{name: int(a[f"video_{name}"][i]) for name in _VIDEO_INT},  # type: ignore[arg-type]  # mypy matches **dict to every field
-                **{name: a[f"frame_{name}"][fs] for name in _FRAME_ARRAYS},
+                **{name: a[f"frame_{name}"][fs] for name in _FRAME_ARRAYS},  # type: ignore[arg-type]  # mypy matches **dict to every field
                 track_ids=tuple(str(t) for t in a["track_ids"][ts]),
                 track_labels=a["track_labels"][ts],
                 boxes=boxes,

@@ -19,6 +19,7 @@ from typing import NoReturn
 
 import numpy as np
 from lxml import etree
+from lxml.etree import _Element
 from numpy.typing import NDArray
 
 from pasmap.datasets.jaad.records import (
@@ -34,7 +35,6 @@ __all__ = ["AnnotationMeta", "BoxColumns", "read_annotation", "read_traffic", "r
 _PARSER = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False)
 _DOCTYPE = re.compile(rb"<!DOCTYPE\s*([^\s\[>]*)")
 _POSITION_SUFFIX = re.compile(r", line \d+, column \d+$")
-_Element = etree._Element
 
 
 # --------------------------------------------------------------------------------------------------

@@ -120,12 +120,13 @@ def draw_all(data: FigureData, out_dir: Path) -> list[Path]:
     panels = list(data.stopped.items())
     vmax = max(float(p.max()) for _, p in panels)
     fig, axes = plt.subplots(1, len(panels), figsize=(11, 5.0), layout="constrained")
-    mesh = None
-    for ax, (title, posterior) in zip(np.atleast_1d(axes), panels, strict=True):
-        mesh = draw_posterior(
+    meshes = [
+        draw_posterior(
             ax, posterior, *edges, pedestrian_xz=data.example_xz_m, vmax=vmax, title=title
         )
-    fig.colorbar(mesh, ax=list(np.atleast_1d(axes)), shrink=0.8, label="p(cell | stopped)")
+        for ax, (title, posterior) in zip(np.atleast_1d(axes), panels, strict=True)
+    ]
+    fig.colorbar(meshes[0], ax=list(np.atleast_1d(axes)), shrink=0.8, label="p(cell | stopped)")
     _legend(fig, pedestrian=data.example_xz_m is not None)
     fig.suptitle(
         f"Posterior over the occluded cells, camera car stopped (Fig. 8; samples: {data.samples})"
@@ -139,11 +140,14 @@ def draw_all(data: FigureData, out_dir: Path) -> list[Path]:
         2, n, figsize=(3.0 * n + 1.0, 8.2), layout="constrained", squeeze=False
     )
     vmax = max(max(float(a.max()), float(b.max())) for _, a, b in data.by_action)
+    meshes = []
     for col, (name, linear, extended) in enumerate(data.by_action):
         label = name.replace("_", " ")
-        mesh = draw_posterior(axes[0, col], linear, *edges, vmax=vmax, title=f"{label}: linear")
+        meshes.append(
+            draw_posterior(axes[0, col], linear, *edges, vmax=vmax, title=f"{label}: linear")
+        )
         draw_posterior(axes[1, col], extended, *edges, vmax=vmax, title=f"{label}: extended")
-    fig.colorbar(mesh, ax=axes.ravel().tolist(), shrink=0.6, label="p(cell | action)")
+    fig.colorbar(meshes[0], ax=axes.ravel().tolist(), shrink=0.6, label="p(cell | action)")
     _legend(fig, pedestrian=False)
     fig.suptitle(
         "p(cell | action) with a uniform prior (extended model: no traffic context in view; "
