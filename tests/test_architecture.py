@@ -14,7 +14,7 @@ LAYERS = [
     {"errors", "logodds", "geometry"},
     {"grid", "raycast", "trajectory"},
     {"lidar", "raster", "actionlets", "sensor_models", "landmarks"},
-    {"fusion", "metrics", "evaluation", "pipeline"},
+    {"fusion", "metrics", "evaluation", "pipeline", "model_io"},
     {"imputation"},
     {"sim", "datasets"},
     {"experiments"},

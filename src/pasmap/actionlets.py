@@ -8,6 +8,7 @@ actions the driver sensor model is defined over.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -164,5 +165,42 @@ class ActionletEncoder:
 
     def centroids(self) -> NDArray[np.float64]:
         """Cluster centres in original feature units, shape (n_actions, n_features)."""
-        x = np.asarray(self.kmeans_.cluster_centers_)
+        x = self.centers_
         return self.scaler_.inverse_transform(x / self._weights(x.shape[1]))
+
+    # --- plain-array state (npz + JSON, no pickle; see pasmap.model_io) -----------------------
+
+    def state_arrays(self) -> dict[str, NDArray[Any]]:
+        """Fitted state as plain arrays: scaler mean and scale, k-means centres (weighted space)."""
+        return {"mean": self.scaler_.mean_, "scale": self.scaler_.scale_, "centers": self.centers_}
+
+    def state_meta(self) -> dict[str, Any]:
+        """Hyperparameters as JSON-able values."""
+        return {
+            "n_actions": int(self.n_actions), "group_weighting": str(self.group_weighting),
+            "n_init": int(self.n_init), "random_state": int(self.random_state),
+        }
+
+    @classmethod
+    def from_state(cls, arrays: dict[str, NDArray[Any]], meta: dict[str, Any]) -> ActionletEncoder:
+        """Rebuild a fitted encoder from :meth:`state_arrays` and :meth:`state_meta`.
+
+        The rebuilt encoder predicts, transforms and reports centroids exactly as the fitted one
+        (it has no ``kmeans_``: k-means is not refitted).
+        """
+        encoder = cls(int(meta["n_actions"]), str(meta["group_weighting"]), int(meta["n_init"]), int(meta["random_state"]))
+        mean = np.asarray(arrays["mean"], dtype=float)
+        scale = np.asarray(arrays["scale"], dtype=float)
+        centers = np.asarray(arrays["centers"], dtype=float)
+        if mean.ndim != 1 or scale.shape != mean.shape or centers.shape != (encoder.n_actions, mean.size):
+            raise ValueError(
+                f"encoder state: mean {mean.shape}, scale {scale.shape}, centers {centers.shape} "
+                f"do not fit {encoder.n_actions} actionlets"
+            )
+        scaler = StandardScaler()
+        scaler.mean_, scaler.scale_, scaler.var_ = mean, scale, scale**2
+        scaler.n_features_in_ = int(mean.size)
+        scaler.n_samples_seen_ = 0
+        encoder.scaler_ = scaler
+        encoder.centers_ = centers
+        return encoder

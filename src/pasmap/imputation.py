@@ -8,7 +8,9 @@ threshold 0.6) and expose the documented alternatives.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -18,6 +20,7 @@ from pasmap.fusion import fuse_log_likelihood_ratio
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.metrics import image_similarity_batch
+from pasmap.model_io import config_from_json, read_estimator, write_estimator
 from pasmap.sensor_models.empirical import EmpiricalCellModel
 
 __all__ = ["ImputationConfig", "PeopleAsSensors", "TuningResult", "select_features", "tune_by_grouped_cv"]
@@ -193,6 +196,26 @@ class PeopleAsSensors:
         if self.config.fuse_cells == "hidden":
             llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
         return probability_from_log_odds(fuse_log_likelihood_ratio(self.prior_log_odds(states, model), llr))
+
+    def save(self, directory: str | Path, extra: dict[str, Any] | None = None) -> Path:
+        """Write the fitted estimator to ``directory`` (npz + JSON, see :mod:`pasmap.model_io`).
+
+        Every fitted attribute (ending in ``_``) is saved, components through their
+        ``state_arrays`` / ``state_meta``; ``extra`` is free JSON metadata. Returns the directory.
+        """
+        fitted = {k: v for k, v in vars(self).items() if k.endswith("_")}
+        if not fitted:
+            raise ValueError("PeopleAsSensors: call fit before save")
+        return write_estimator(directory, type(self).__name__, asdict(self.config), fitted, extra)
+
+    @classmethod
+    def load(cls, directory: str | Path) -> PeopleAsSensors:
+        """Read an estimator written by :meth:`save`; a bad file raises ``PasmapError`` naming it."""
+        saved = read_estimator(directory, cls.__name__)
+        model = cls(config_from_json(ImputationConfig, saved.config, Path(directory) / "model.json"))
+        for name, value in saved.attributes.items():
+            setattr(model, name, value)
+        return model
 
 
 #: Decision thresholds searched by :func:`tune_by_grouped_cv` (above the standard grid's 0.1 for

@@ -11,6 +11,8 @@ Gaussian kernel before normalising, so that sparsely observed cells borrow evide
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -123,3 +125,35 @@ class EmpiricalCellModel:
         act = np.asarray(actions, dtype=np.int64)
         table = (self.log_lik_[1] - self.log_lik_[0]).T  # (n_actions, n_cells)
         return table[act]
+
+    # --- plain-array state (npz + JSON, no pickle; see pasmap.model_io) -----------------------
+
+    def state_arrays(self) -> dict[str, NDArray[Any]]:
+        """Fitted state as plain arrays."""
+        return {"counts": self.counts_, "log_lik": self.log_lik_, "occupancy_rate": self.occupancy_rate_}
+
+    def state_meta(self) -> dict[str, Any]:
+        """Hyperparameters and sizes as JSON-able values."""
+        return {
+            "alpha": float(self.alpha),
+            "spatial_sigma_cells": float(self.spatial_sigma_cells),
+            "grid_shape": None if self.grid_shape is None else [int(v) for v in self.grid_shape],
+            "n_cells": int(self.n_cells_),
+            "n_actions": int(self.n_actions_),
+        }
+
+    @classmethod
+    def from_state(cls, arrays: dict[str, NDArray[Any]], meta: dict[str, Any]) -> EmpiricalCellModel:
+        """Rebuild a fitted model from :meth:`state_arrays` and :meth:`state_meta`."""
+        shape = meta["grid_shape"]
+        model = cls(float(meta["alpha"]), float(meta["spatial_sigma_cells"]), None if shape is None else (int(shape[0]), int(shape[1])))
+        model.n_cells_, model.n_actions_ = int(meta["n_cells"]), int(meta["n_actions"])
+        model.counts_ = np.asarray(arrays["counts"], dtype=float)
+        model.log_lik_ = np.asarray(arrays["log_lik"], dtype=float)
+        model.occupancy_rate_ = np.asarray(arrays["occupancy_rate"], dtype=float)
+        expected = (2, model.n_cells_, model.n_actions_)
+        if model.log_lik_.shape != expected or model.counts_.shape != expected:
+            raise ValueError(f"sensor model state: tables of shape {model.log_lik_.shape}, meta says {expected}")
+        if model.occupancy_rate_.shape != (model.n_cells_,):
+            raise ValueError(f"sensor model state: occupancy rate of shape {model.occupancy_rate_.shape}")
+        return model
