@@ -1,0 +1,305 @@
+"""The online occlusion mapper: sensor frames in, world-frame occupancy estimates out.
+
+One object holds the state: the world-aligned log-odds grid around the ego and one ring buffer
+per track. :meth:`OcclusionMapper.update` checks the whole frame first and changes state only
+once everything is computed, so a bad frame leaves the mapper exactly as it was.
+
+Per frame:
+
+1. the standard grid from the measured ranges (0.9 / 0.1 / 0.5 in log-odds) in the world grid;
+2. every tracked vehicle with a full feature window is an observed driver (nearest to the ego
+   first, at most ``max_drivers``): its posterior is computed in its own frame with the fitted
+   model exactly as the batch pipeline does, turned into evidence (posterior minus unknown
+   prior, in log-odds) and resampled into the world grid;
+3. the drivers' evidence is combined (log-odds sum or Dempster-Shafer) and changes only cells
+   the ego cannot see;
+4. "one_shot": the map is that frame's result; "filtered": each cell's log-odds decays towards
+   the prior with time constant ``tau``, cells the lidar observes are reset to the measurement,
+   driver evidence is added with gain ``1 - exp(-dt / tau)`` and hidden cells are clamped to
+   OctoMap's [0.12, 0.97].
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pasmap.errors import PasmapError
+from pasmap.geometry import world_from_body_points
+from pasmap.grid import GridGeometry
+from pasmap.imputation import PeopleAsSensors
+from pasmap.lidar import CellState
+from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
+from pasmap.online.config import MapperConfig
+from pasmap.online.frames import SensorFrame, check_frame
+from pasmap.online.fusion_rules import dempster_shafer, log_odds_sum
+from pasmap.online.resample import resample_into_world
+from pasmap.online.standard import beam_ends, cell_states_from_ranges
+from pasmap.online.tracks import TrackBuffers
+from pasmap.pipeline import driver_grid
+from pasmap.trajectory import AgentKind
+
+__all__ = ["DriverEvidence", "MapEstimate", "OcclusionMapper"]
+
+
+@dataclass(frozen=True)
+class DriverEvidence:
+    """What one observed driver contributed to a frame.
+
+    Attributes
+    ----------
+    track_id : str
+    pose : (x_m, y_m, heading_rad)
+        The tracked pose that places its grid.
+    geometry : GridGeometry
+        Its driver-frame grid.
+    features : ndarray of shape (n_features,)
+        Window features from the track buffer.
+    evidence_log_odds : ndarray of shape geometry.shape
+        Posterior log-odds of a hidden cell minus the unknown prior.
+    posterior : ndarray of shape geometry.shape or None
+        In "one_shot" mode, the driver-frame posterior exactly as
+        :meth:`pasmap.imputation.PeopleAsSensors.posterior` gives it for the ego's scan in this
+        frame (the batch pipeline's map); None in "filtered" mode.
+    """
+
+    track_id: str
+    pose: tuple[float, float, float]
+    geometry: GridGeometry
+    features: NDArray[np.float64]
+    evidence_log_odds: NDArray[np.float64]
+    posterior: NDArray[np.float64] | None
+
+
+@dataclass(frozen=True)
+class MapEstimate:
+    """The mapper's output for one frame, on the world-aligned grid around the ego.
+
+    Attributes
+    ----------
+    time_s : float
+    geometry : GridGeometry
+        The world grid (its frame is the world frame).
+    log_odds : ndarray of shape geometry.shape
+        Fused occupancy log-odds.
+    standard_log_odds : ndarray of shape geometry.shape
+        The ego-only, one-shot standard grid.
+    cell_states : ndarray of shape geometry.shape, int8
+        :class:`pasmap.lidar.CellState` codes of this frame's scan.
+    drivers : tuple of DriverEvidence
+    ego_pose : (x_m, y_m, heading_rad)
+    """
+
+    time_s: float
+    geometry: GridGeometry
+    log_odds: NDArray[np.float64]
+    standard_log_odds: NDArray[np.float64]
+    cell_states: NDArray[np.int8]
+    drivers: tuple[DriverEvidence, ...]
+    ego_pose: tuple[float, float, float]
+
+    @property
+    def probability(self) -> NDArray[np.float64]:
+        """Fused occupancy probability, shape geometry.shape."""
+        return probability_from_log_odds(self.log_odds)
+
+    @property
+    def standard(self) -> NDArray[np.float64]:
+        """Standard-grid probability (ego only), shape geometry.shape."""
+        return probability_from_log_odds(self.standard_log_odds)
+
+    @property
+    def hidden(self) -> NDArray[np.bool_]:
+        """Cells the ego cannot see in this frame."""
+        return np.asarray(self.cell_states == CellState.UNKNOWN)
+
+
+def _readonly(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a.flags.writeable = False
+    return a
+
+
+class OcclusionMapper:
+    """Online people-as-sensors occupancy mapping in the world frame.
+
+    Parameters
+    ----------
+    model : PeopleAsSensors
+        A fitted model (for example :meth:`PeopleAsSensors.load`).
+    config : MapperConfig, optional
+
+    Raises
+    ------
+    PasmapError
+        If the model is not fitted or was fitted on another driver grid.
+    """
+
+    def __init__(self, model: PeopleAsSensors, config: MapperConfig | None = None) -> None:
+        self.model = model
+        self.config = config or MapperConfig()
+        cfg = self.config
+        shape = getattr(model, "grid_shape_", None)
+        reference = driver_grid(cfg.driver_grid, 4.5)
+        if shape is None:
+            raise PasmapError("OcclusionMapper needs a fitted model (fit it or load a saved one)")
+        if tuple(shape) != reference.shape:
+            raise PasmapError(
+                f"the model was fitted on a {tuple(shape)} driver grid, MapperConfig.driver_grid gives {reference.shape}"
+            )
+        ism = cfg.inverse_sensor_model
+        self._ism = ism
+        self._l0 = float(ism.log_odds[CellState.UNKNOWN])
+        self._state_log_odds = ism.log_odds
+        lo, hi = cfg.clamp_probability
+        self._clamp = (float(log_odds_from_probability(lo)), float(log_odds_from_probability(hi)))
+        self._unknown = np.full(reference.shape, CellState.UNKNOWN, dtype=np.int8)
+        n = cfg.n_cells_side
+        self._n = n
+        self._lattice = GridGeometry((0.0, 0.0), cfg.resolution_m, (n, n)).cell_centers_xy_m()
+        self._driver_geometry: dict[float, GridGeometry] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the map and every track."""
+        cfg = self.config
+        self._time_s: float | None = None
+        self._origin_ij: tuple[int, int] | None = None
+        self._log_odds: NDArray[np.float64] | None = None
+        self._buffers = TrackBuffers(int(cfg.track_capacity), cfg.max_gap_s, cfg.track_timeout_s)
+
+    @property
+    def time_s(self) -> float | None:
+        """Time of the last accepted frame (None before the first)."""
+        return self._time_s
+
+    def _geometry_for(self, length_m: float) -> GridGeometry:
+        geometry = self._driver_geometry.get(length_m)
+        if geometry is None:
+            geometry = self._driver_geometry[length_m] = driver_grid(self.config.driver_grid, length_m)
+        return geometry
+
+    def _shifted_memory(self, origin_ij: tuple[int, int]) -> NDArray[np.float64]:
+        """The previous log-odds on the grid at ``origin_ij`` (new cells at the prior)."""
+        n = self._n
+        out = np.full((n, n), self._l0)
+        if self._log_odds is None or self._origin_ij is None:
+            return out
+        dj = origin_ij[0] - self._origin_ij[0]
+        di = origin_ij[1] - self._origin_ij[1]
+        if abs(di) >= n or abs(dj) >= n:
+            return out
+        out[max(-di, 0) : n - max(di, 0), max(-dj, 0) : n - max(dj, 0)] = self._log_odds[
+            max(di, 0) : n - max(-di, 0), max(dj, 0) : n - max(-dj, 0)
+        ]
+        return out
+
+    def update(self, frame: SensorFrame) -> MapEstimate:
+        """Take one frame; return the map estimate at its time.
+
+        Raises
+        ------
+        PasmapError
+            For a bad frame (ranges of the wrong length or NaN, a non-finite pose, time not
+            increasing, an unknown agent kind, ...); the mapper's state is then unchanged.
+        """
+        cfg = self.config
+        check_frame(frame, cfg.lidar.n_beams, self._time_s)
+        saved_buffers = self._buffers.copy()
+        try:
+            estimate, log_odds, origin_ij = self._compute(frame)
+        except Exception:
+            self._buffers = saved_buffers
+            raise
+        self._time_s = float(frame.time_s)
+        self._log_odds = log_odds
+        self._origin_ij = origin_ij
+        return estimate
+
+    def _compute(self, frame: SensorFrame) -> tuple[MapEstimate, NDArray[np.float64], tuple[int, int]]:
+        cfg, model = self.config, self.model
+        res, n = cfg.resolution_m, self._n
+        ego = (float(frame.ego_x_m), float(frame.ego_y_m), float(frame.ego_heading_rad))
+        origin_ij = (int(math.floor(ego[0] / res)) - n // 2, int(math.floor(ego[1] / res)) - n // 2)
+        geometry = GridGeometry((origin_ij[0] * res, origin_ij[1] * res), res, (n, n))
+        centres = self._lattice + np.array(geometry.origin_xy_m)
+        sweep = beam_ends(frame.ranges_m, np.array(ego[:2]), ego[2], cfg.lidar)
+        states = cell_states_from_ranges(sweep, cfg.lidar, geometry, (0.0, 0.0, 0.0), centres)
+        standard = self._state_log_odds[states]
+        hidden = states == CellState.UNKNOWN
+
+        self._buffers.update(float(frame.time_s), frame.agents)
+        crosswalk = frame.crosswalk if frame.crosswalk is not None else cfg.crosswalk
+        drivers: list[DriverEvidence] = []
+        if crosswalk is not None and cfg.max_drivers > 0:
+            candidates = []
+            for tid, buffer in self._buffers.tracks.items():
+                if buffer.kind != AgentKind.VEHICLE or buffer.last_time_s != frame.time_s:
+                    continue
+                features = buffer.features(cfg.window, crosswalk)
+                if features is None:
+                    continue
+                pose = buffer.pose()
+                candidates.append((math.hypot(pose[0] - ego[0], pose[1] - ego[1]), tid, pose, features, buffer.length_m))
+            candidates.sort(key=lambda c: (c[0], c[1]))
+            for _, tid, pose, features, length in candidates[: cfg.max_drivers]:
+                drivers.append(self._driver(sweep, tid, pose, features, length))
+
+        evidence = np.zeros((n, n))
+        covered = np.zeros((n, n), dtype=bool)
+        if drivers:
+            layers = []
+            for d in drivers:
+                values, inside = resample_into_world(d.evidence_log_odds, d.geometry, d.pose, geometry)
+                layers.append(values)
+                covered |= inside
+            stack = np.stack(layers)
+            if cfg.fusion == "log_odds_sum":
+                evidence = log_odds_sum(stack)
+            else:
+                p = probability_from_log_odds(self._l0 + stack)
+                p[np.isnan(stack)] = np.nan
+                evidence = log_odds_from_probability(dempster_shafer(p, cfg.ds_ignorance)) - self._l0
+        apply = hidden & covered
+
+        if cfg.mode == "one_shot":
+            log_odds = standard.copy()
+            log_odds[apply] = self._l0 + evidence[apply]
+        else:
+            memory = self._shifted_memory(origin_ij)
+            if self._time_s is None:
+                decay = 0.0
+            else:
+                decay = math.exp(-(float(frame.time_s) - self._time_s) / cfg.memory_time_constant_s)
+            gain = cfg.evidence_gain if cfg.evidence_gain is not None else 1.0 - decay
+            log_odds = self._l0 + decay * (memory - self._l0)
+            log_odds[apply] += gain * evidence[apply]
+            lo, hi = self._clamp
+            log_odds = np.where(hidden, np.clip(log_odds, lo, hi), standard)
+        estimate = MapEstimate(
+            time_s=float(frame.time_s),
+            geometry=geometry,
+            log_odds=_readonly(log_odds),
+            standard_log_odds=_readonly(standard),
+            cell_states=states,
+            drivers=tuple(drivers),
+            ego_pose=ego,
+        )
+        return estimate, log_odds, origin_ij
+
+    def _driver(self, sweep, tid: str, pose: tuple[float, float, float], features: NDArray[np.float64], length_m: float) -> DriverEvidence:  # type: ignore[no-untyped-def]
+        cfg, model = self.config, self.model
+        geometry = self._geometry_for(length_m)
+        ism = self._ism
+        if cfg.mode == "one_shot":
+            centres = world_from_body_points(geometry.cell_centers_xy_m(), *pose)
+            driver_states = cell_states_from_ranges(sweep, cfg.lidar, geometry, pose, centres)
+            both = model.posterior(np.stack([features, features]), np.stack([driver_states, self._unknown]), ism)
+            posterior, hidden_posterior = both[0], both[1]
+        else:
+            posterior = None
+            hidden_posterior = model.posterior(features[None], self._unknown[None], ism)[0]
+        evidence = log_odds_from_probability(hidden_posterior) - self._l0
+        return DriverEvidence(tid, pose, geometry, features, evidence, posterior)
