@@ -158,8 +158,14 @@ class OcclusionMapper:
         self._unknown = np.full(reference.shape, CellState.UNKNOWN, dtype=np.int8)
         n = cfg.n_cells_side
         self._n = n
-        self._lattice = GridGeometry((0.0, 0.0), cfg.resolution_m, (n, n)).cell_centers_xy_m()
+        self._lattice_m = (np.arange(n) + 0.5) * cfg.resolution_m
         self._driver_geometry: dict[float, GridGeometry] = {}
+        # For a table model (k-means actionlets + EmpiricalCellModel) a hidden cell's posterior
+        # depends on the features only through the actionlet: cache it per actionlet.
+        self._per_action = getattr(model, "encoder_", None) is not None and type(
+            getattr(model, "sensor_model_", None)
+        ).__name__ == "EmpiricalCellModel"
+        self._evidence_by_action: dict[int, NDArray[np.float64]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -224,9 +230,13 @@ class OcclusionMapper:
         ego = (float(frame.ego_x_m), float(frame.ego_y_m), float(frame.ego_heading_rad))
         origin_ij = (int(math.floor(ego[0] / res)) - n // 2, int(math.floor(ego[1] / res)) - n // 2)
         geometry = GridGeometry((origin_ij[0] * res, origin_ij[1] * res), res, (n, n))
-        centres = self._lattice + np.array(geometry.origin_xy_m)
+        # Relative to the ego in float32 (world coordinates may be large; offsets are < 100 m).
+        xs = (geometry.origin_xy_m[0] - ego[0] + self._lattice_m)[None, :].astype(np.float32)
+        ys = (geometry.origin_xy_m[1] - ego[1] + self._lattice_m)[:, None].astype(np.float32)
         sweep = beam_ends(frame.ranges_m, np.array(ego[:2]), ego[2], cfg.lidar)
-        states = cell_states_from_ranges(sweep, cfg.lidar, geometry, (0.0, 0.0, 0.0), centres)
+        states = cell_states_from_ranges(
+            sweep, cfg.lidar, geometry, (0.0, 0.0, 0.0), xs, ys, relative=True
+        )
         standard = self._state_log_odds[states]
         hidden = states == CellState.UNKNOWN
 
@@ -249,7 +259,11 @@ class OcclusionMapper:
 
         evidence = np.zeros((n, n))
         covered = np.zeros((n, n), dtype=bool)
-        if drivers:
+        if len(drivers) == 1 and cfg.fusion == "log_odds_sum":
+            d = drivers[0]
+            values, covered = resample_into_world(d.evidence_log_odds, d.geometry, d.pose, geometry, fill=0.0)
+            evidence = values
+        elif drivers:
             layers = []
             for d in drivers:
                 values, inside = resample_into_world(d.evidence_log_odds, d.geometry, d.pose, geometry)
@@ -295,11 +309,24 @@ class OcclusionMapper:
         ism = self._ism
         if cfg.mode == "one_shot":
             centres = world_from_body_points(geometry.cell_centers_xy_m(), *pose)
-            driver_states = cell_states_from_ranges(sweep, cfg.lidar, geometry, pose, centres)
+            driver_states = cell_states_from_ranges(sweep, cfg.lidar, geometry, pose, centres[..., 0], centres[..., 1])
             both = model.posterior(np.stack([features, features]), np.stack([driver_states, self._unknown]), ism)
             posterior, hidden_posterior = both[0], both[1]
+            evidence = log_odds_from_probability(hidden_posterior) - self._l0
         else:
             posterior = None
-            hidden_posterior = model.posterior(features[None], self._unknown[None], ism)[0]
-        evidence = log_odds_from_probability(hidden_posterior) - self._l0
+            evidence = self._hidden_evidence(features)
         return DriverEvidence(tid, pose, geometry, features, evidence, posterior)
+
+    def _hidden_evidence(self, features: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Posterior log-odds of a hidden cell minus the unknown prior, shape of the driver grid."""
+        model = self.model
+        if not self._per_action:
+            post = model.posterior(features[None], self._unknown[None], self._ism)[0]
+            return log_odds_from_probability(post) - self._l0
+        action = int(model.actions(features[None])[0])
+        cached = self._evidence_by_action.get(action)
+        if cached is None:
+            post = model.posterior(features[None], self._unknown[None], self._ism)[0]
+            cached = self._evidence_by_action[action] = _readonly(log_odds_from_probability(post) - self._l0)
+        return cached

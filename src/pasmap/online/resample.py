@@ -7,10 +7,11 @@ cells inside the source grid's bounding box are transformed.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
-from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 
 __all__ = ["resample_into_world"]
@@ -44,23 +45,34 @@ def resample_into_world(
     """
     out = np.full(world.shape, fill, dtype=float)
     covered = np.zeros(world.shape, dtype=bool)
+    px, py, heading = source_pose
+    c, s = math.cos(heading), math.sin(heading)
+    # World bounding box of the source grid: its centre plus the rotated half extents.
     x0, x1, y0, y1 = source.extent_m
-    corners = world_from_body_points(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), *source_pose)
+    hx, hy = (x1 - x0) / 2.0, (y1 - y0) / 2.0
+    mx, my = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    cx, cy = px + c * mx - s * my, py + s * mx + c * my
+    rx, ry = abs(c) * hx + abs(s) * hy, abs(s) * hx + abs(c) * hy
     res = world.resolution_m
     wx0, wy0 = world.origin_xy_m
     rows, cols = world.shape
-    j0 = max(int(np.floor((corners[:, 0].min() - wx0) / res)), 0)
-    j1 = min(int(np.ceil((corners[:, 0].max() - wx0) / res)), cols)
-    i0 = max(int(np.floor((corners[:, 1].min() - wy0) / res)), 0)
-    i1 = min(int(np.ceil((corners[:, 1].max() - wy0) / res)), rows)
+    j0 = max(math.floor((cx - rx - wx0) / res), 0)
+    j1 = min(math.ceil((cx + rx - wx0) / res), cols)
+    i0 = max(math.floor((cy - ry - wy0) / res), 0)
+    i1 = min(math.ceil((cy + ry - wy0) / res), rows)
     if i0 >= i1 or j0 >= j1:
         return out, covered
-    xs = wx0 + (np.arange(j0, j1) + 0.5) * res
-    ys = wy0 + (np.arange(i0, i1) + 0.5) * res
-    centres = np.stack(np.meshgrid(xs, ys), axis=-1)
-    ij, inside = source.ij_from_xy(body_from_world_points(centres, *source_pose))
-    block = np.full(inside.shape, fill, dtype=float)
-    block[inside] = values[ij[inside, 0], ij[inside, 1]]
-    out[i0:i1, j0:j1] = block
+    # Body-frame coordinates of the block's cell centres, by broadcasting rows and columns.
+    ex = wx0 + (np.arange(j0, j1) + 0.5) * res - px
+    ey = wy0 + (np.arange(i0, i1) + 0.5) * res - py
+    bx = c * ex[None, :] + s * ey[:, None]
+    by = -s * ex[None, :] + c * ey[:, None]
+    sx0, sy0 = source.origin_xy_m
+    col = np.floor((bx - sx0) / source.resolution_m)
+    row = np.floor((by - sy0) / source.resolution_m)
+    srows, scols = source.shape
+    inside = (row >= 0) & (row < srows) & (col >= 0) & (col < scols)
+    flat = np.where(inside, row * scols + col, 0).astype(np.int64)
+    out[i0:i1, j0:j1] = np.where(inside, values.reshape(-1)[flat], fill)
     covered[i0:i1, j0:j1] = inside
     return out, covered

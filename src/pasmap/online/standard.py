@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from pasmap.geometry import body_from_world_points
+from pasmap.geometry import wrap_angle
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, Lidar
 
@@ -26,18 +26,21 @@ class BeamEnds:
     origin_xy_m : ndarray of shape (2,)
     heading_rad : float
         Direction of beam ``n_beams / 2`` (the sensor's forward axis).
-    free_range_m : ndarray of shape (n_beams,)
-        How far each beam saw free space [m].
+    heading_rad : float
+        Sensor heading wrapped to [-pi, pi).
+    free_range_sq_m2 : ndarray of shape (3 n_beams,)
+        Square of how far each beam saw free space [m^2], three times over (index ``k + n_beams``
+        for beam ``k``, and its neighbours either side wrap around).
     ends_xy_m : ndarray of shape (n_hits, 2)
         World positions of the returns [m].
     """
 
     def __init__(
-        self, origin_xy_m: NDArray[np.float64], heading_rad: float, free_range_m: NDArray[np.float64], ends_xy_m: NDArray[np.float64]
+        self, origin_xy_m: NDArray[np.float64], heading_rad: float, free_range_sq_m2: NDArray[np.float64], ends_xy_m: NDArray[np.float64]
     ) -> None:
         self.origin_xy_m = origin_xy_m
         self.heading_rad = heading_rad
-        self.free_range_m = free_range_m
+        self.free_range_sq_m2 = free_range_sq_m2
         self.ends_xy_m = ends_xy_m
 
 
@@ -46,9 +49,30 @@ def beam_ends(ranges_m: NDArray[np.float64], origin_xy_m: NDArray[np.float64], h
     origin = np.asarray(origin_xy_m, dtype=float)
     hit = ranges_m <= lidar.max_range_m
     free = np.where(hit, ranges_m, float(lidar.max_range_m))
-    angles = heading_rad + lidar.angles_rad()[hit]
-    ends = origin + ranges_m[hit, None] * np.stack([np.cos(angles), np.sin(angles)], -1)
-    return BeamEnds(origin, float(heading_rad), free, ends)
+    # cos(h + a) = cos h cos a - sin h sin a: the sensor-frame directions are computed once per
+    # lidar; at h = 0 this is bit-identical to cos(a), sin(a).
+    cos_a, sin_a = _directions(lidar)
+    ch, sh = np.cos(heading_rad), np.sin(heading_rad)
+    r = ranges_m[hit]
+    ca, sa = cos_a[hit], sin_a[hit]
+    ends = np.empty((r.size, 2))
+    ends[:, 0] = origin[0] + r * (ch * ca - sh * sa)
+    ends[:, 1] = origin[1] + r * (sh * ca + ch * sa)
+    # Three copies of the table: a beam index computed from a bearing in [-2 pi, 2 pi] plus
+    # n_beams always lands inside, which replaces a modulo per cell by one offset.
+    table = np.tile(free * free, 3)
+    return BeamEnds(origin, float(wrap_angle(heading_rad)), table, ends)
+
+
+_DIRECTIONS: dict[tuple[int, float], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+
+
+def _directions(lidar: Lidar) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    key = (lidar.n_beams, lidar.max_range_m)
+    if key not in _DIRECTIONS:
+        angles = lidar.angles_rad()
+        _DIRECTIONS[key] = (np.cos(angles), np.sin(angles))
+    return _DIRECTIONS[key]
 
 
 def cell_states_from_ranges(
@@ -56,7 +80,9 @@ def cell_states_from_ranges(
     lidar: Lidar,
     geometry: GridGeometry,
     grid_pose: tuple[float, float, float],
-    cell_centers_world_xy_m: NDArray[np.float64],
+    cell_x_m: NDArray[np.float64],
+    cell_y_m: NDArray[np.float64],
+    relative: bool = False,
 ) -> NDArray[np.int8]:
     """:class:`pasmap.lidar.CellState` code of every cell of a grid posed at ``grid_pose``.
 
@@ -69,22 +95,36 @@ def cell_states_from_ranges(
         The grid in its own frame.
     grid_pose : (x_m, y_m, heading_rad)
         Pose of the grid frame in the world.
-    cell_centers_world_xy_m : ndarray of shape (rows, cols, 2)
-        World positions of the cell centres.
+    cell_x_m, cell_y_m : ndarray broadcastable to (rows, cols)
+        World coordinates of the cell centres (separate arrays: numpy is slow on a trailing
+        axis of length 2; a world-aligned grid passes a row and a column). Bearings and
+        distances are computed in their dtype (the mapper passes float32 for its world grid,
+        three times faster in ``arctan2``; float64 reproduces the batch pipeline bit for bit).
+    relative : bool
+        The cell coordinates are already relative to the sweep's origin.
 
     Returns
     -------
     ndarray of shape (rows, cols), int8
     """
-    rel = cell_centers_world_xy_m - sweep.origin_xy_m
-    r_cell = np.hypot(rel[..., 0], rel[..., 1])
-    bearing = np.arctan2(rel[..., 1], rel[..., 0]) - sweep.heading_rad
-    beam = np.rint((bearing + np.pi) / lidar.angular_step_rad).astype(np.int64) % lidar.n_beams
-    states = np.full(geometry.shape, CellState.UNKNOWN, dtype=np.int8)
-    states[r_cell < sweep.free_range_m[beam]] = CellState.FREE
+    dx = cell_x_m if relative else cell_x_m - sweep.origin_xy_m[0]
+    dy = cell_y_m if relative else cell_y_m - sweep.origin_xy_m[1]
+    bearing = np.arctan2(dy, dx) - sweep.heading_rad
+    beam = np.rint((bearing + np.pi) / lidar.angular_step_rad).astype(np.intp) + lidar.n_beams
+    # Squared distances instead of numpy's slow hypot: the same comparison up to rounding at an
+    # exact tie (the batch-equality test would show a difference).
+    free = np.broadcast_to(dx * dx + dy * dy < sweep.free_range_sq_m2[beam], geometry.shape)
+    states = np.where(free, np.int8(CellState.FREE), np.int8(CellState.UNKNOWN))
     if sweep.ends_xy_m.shape[0]:
-        ends = body_from_world_points(sweep.ends_xy_m, *grid_pose)
-        ij, inside = geometry.ij_from_xy(ends)
-        ij = ij[inside]
-        states[ij[:, 0], ij[:, 1]] = CellState.OCCUPIED
+        px, py, heading = grid_pose
+        ex = sweep.ends_xy_m[:, 0] - px
+        ey = sweep.ends_xy_m[:, 1] - py
+        if heading != 0.0:
+            c, s = np.cos(heading), np.sin(heading)
+            ex, ey = c * ex + s * ey, -s * ex + c * ey
+        col = np.floor((ex - geometry.origin_xy_m[0]) / geometry.resolution_m)
+        row = np.floor((ey - geometry.origin_xy_m[1]) / geometry.resolution_m)
+        rows, cols = geometry.shape
+        inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+        states[row[inside].astype(np.int64), col[inside].astype(np.int64)] = CellState.OCCUPIED
     return states

@@ -113,11 +113,21 @@ class TrackBuffer:
                 return None
         elif t[0] > now - spec.window_s:
             return None  # the ring has overwritten part of the window
-        sample_t = now + np.linspace(-spec.window_s, 0.0, spec.n_samples)
+        sample_t = now + _offsets(spec)
         speeds = np.interp(sample_t, t, rows[:, _V])
         accels = np.interp(sample_t, t, rows[:, _A])
         distance = crosswalk.signed_distance_m(rows[-1:, _X:_H], rows[-1:, _H])
         return np.concatenate([np.asarray(distance, dtype=float).reshape(1), speeds, accels])
+
+
+_OFFSETS: dict[tuple[float, int], NDArray[np.float64]] = {}
+
+
+def _offsets(spec: WindowSpec) -> NDArray[np.float64]:
+    key = (spec.window_s, spec.n_samples)
+    if key not in _OFFSETS:
+        _OFFSETS[key] = np.linspace(-spec.window_s, 0.0, spec.n_samples)
+    return _OFFSETS[key]
 
 
 @dataclass
