@@ -16,6 +16,7 @@ LAYERS = [
     {"lidar", "raster", "actionlets", "sensor_models", "landmarks"},
     {"fusion", "metrics", "evaluation", "pipeline", "model_io"},
     {"imputation"},
+    {"online"},
     {"sim", "datasets"},
     {"experiments"},
     {"cli"},

@@ -1,0 +1,153 @@
+"""Online building blocks against hand-made truths: standard grid, resampling, fusion rules, tracks."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from pasmap.grid import GridGeometry
+from pasmap.lidar import CellState, Lidar
+from pasmap.logodds import log_odds_from_probability
+from pasmap.online.fusion_rules import (
+    dempster_combine,
+    dempster_shafer,
+    log_odds_sum,
+    masses_from_probability,
+    pignistic_probability,
+)
+from pasmap.online.frames import TrackedAgent
+from pasmap.online.resample import resample_into_world
+from pasmap.online.standard import beam_ends, cell_states_from_ranges
+from pasmap.online.tracks import TrackBuffer
+from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
+from pasmap.trajectory import AgentKind, Crosswalk
+
+
+def _states(ranges, heading=0.0, lidar=None, geometry=None):
+    lidar = lidar or Lidar(n_beams=360, max_range_m=20.0)
+    geometry = geometry or GridGeometry((-10.0, -10.0), 1.0, (20, 20))
+    sweep = beam_ends(np.asarray(ranges, dtype=float), np.zeros(2), heading, lidar)
+    centres = geometry.cell_centers_xy_m()
+    return cell_states_from_ranges(sweep, lidar, geometry, (0.0, 0.0, 0.0), centres[..., 0], centres[..., 1])
+
+
+def test_wall_at_5_m_free_before_occupied_at_unknown_beyond():
+    lidar = Lidar(n_beams=360, max_range_m=20.0)
+    angles = lidar.angles_rad()
+    ranges = np.full(360, np.inf)
+    wall = np.abs(angles) < np.radians(40)  # a wall x = 5.2 in front of the sensor
+    ranges[wall] = 5.2 / np.cos(angles[wall])
+    states = _states(ranges, lidar=lidar)
+    row = 10  # y in [0, 1)
+    assert states[row, 10:15].tolist() == [CellState.FREE] * 5  # x = 0.5 .. 4.5
+    assert states[row, 15] == CellState.OCCUPIED  # the return at x = 5.2
+    assert (states[row, 16:] == CellState.UNKNOWN).all()
+    # No return: free out to the range everywhere else within 20 m.
+    assert states[10, 5] == CellState.FREE and states[0, 10] == CellState.FREE
+
+
+
+def test_heading_rotates_the_beams():
+    ranges = np.full(360, np.inf)
+    ranges[180] = 5.2  # the sensor's forward beam; the sensor faces +y
+    states = _states(ranges, heading=np.pi / 2)
+    assert states[15, 10] == CellState.OCCUPIED  # (x, y) = (0.x, 5.2)
+    assert states[15, 9] != CellState.OCCUPIED
+
+
+def test_resampling_a_known_grid_shifted_and_rotated():
+    source = GridGeometry((0.0, 0.0), 1.0, (2, 3))  # rows along body y, cols along body x
+    values = np.arange(6, dtype=float).reshape(2, 3)
+    world = GridGeometry((-10.0, -10.0), 1.0, (20, 20))
+    # Pure shift by (2, 3): cell (i, j) lands on world cell (i + 3 + 10, j + 2 + 10).
+    out, covered = resample_into_world(values, source, (2.0, 3.0, 0.0), world)
+    np.testing.assert_array_equal(out[13:15, 12:15], values)
+    assert covered.sum() == 6 and np.isnan(out[~covered]).all()
+    # Rotation by +90 degrees about (5, 5): body +x is world +y, body +y is world -x.
+    out, covered = resample_into_world(values, source, (5.0, 5.0, np.pi / 2), world)
+    assert covered.sum() == 6
+    for i, j in itertools.product(range(2), range(3)):
+        bx, by = j + 0.5, i + 0.5
+        wx, wy = 5.0 - by, 5.0 + bx
+        wi, wj = int(np.floor(wy + 10)), int(np.floor(wx + 10))
+        assert out[wi, wj] == values[i, j]
+
+
+def test_resampling_outside_the_world_grid_is_empty():
+    world = GridGeometry((0.0, 0.0), 1.0, (5, 5))
+    out, covered = resample_into_world(np.ones((2, 2)), GridGeometry((0.0, 0.0), 1.0, (2, 2)), (50.0, 50.0, 0.3), world, 0.0)
+    assert not covered.any() and (out == 0).all()
+
+
+def test_log_odds_sum_order_independent_and_nan_neutral():
+    rng = np.random.default_rng(0)
+    e = rng.normal(size=(4, 3, 3))
+    e[1, 0, 0] = np.nan
+    ref = log_odds_sum(e)
+    for perm in itertools.permutations(range(4)):
+        np.testing.assert_allclose(log_odds_sum(e[list(perm)]), ref, rtol=0, atol=1e-12)
+    assert ref[0, 0] == pytest.approx(e[0, 0, 0] + e[2, 0, 0] + e[3, 0, 0])
+
+
+def test_dempster_shafer_closed_forms():
+    # One driver: BetP = 0.95 p + 0.025.
+    p = np.array([[0.0, 0.3, 1.0]])
+    np.testing.assert_allclose(dempster_shafer(p), 0.95 * p[0] + 0.025)
+    # Masses as MAVOI assigns them.
+    np.testing.assert_allclose(masses_from_probability(np.array(0.8)), [0.76, 0.19, 0.05])
+    # Two drivers, by hand: m1 = (.76, .19, .05), m2 = (.57, .38, .05).
+    m1, m2 = np.array([0.76, 0.19, 0.05]), np.array([0.57, 0.38, 0.05])
+    k = 0.76 * 0.38 + 0.19 * 0.57
+    o = (0.76 * 0.57 + 0.76 * 0.05 + 0.05 * 0.57) / (1 - k)
+    u = 0.05 * 0.05 / (1 - k)
+    assert pignistic_probability(dempster_combine(m1, m2)) == pytest.approx(o + u / 2)
+    assert dempster_shafer(np.array([[0.8], [0.6]]))[0] == pytest.approx(o + u / 2)
+    # A driver that does not cover a cell (NaN) is the vacuous mass; no driver gives 0.5.
+    np.testing.assert_allclose(dempster_shafer(np.array([[0.8], [np.nan]])), dempster_shafer(np.array([[0.8]])))
+    assert dempster_shafer(np.full((1, 1), np.nan))[0] == pytest.approx(0.5)
+
+
+def test_dempster_shafer_order_independent():
+    rng = np.random.default_rng(1)
+    p = rng.random((4, 5, 5))
+    p[2, 1, 1] = np.nan
+    ref = dempster_shafer(p)
+    for perm in itertools.permutations(range(4)):
+        np.testing.assert_allclose(dempster_shafer(p[list(perm)]), ref, rtol=0, atol=1e-12)
+
+
+def _agent(t, x, v=None, tid="car"):
+    return TrackedAgent(tid, AgentKind.VEHICLE, x, 0.0, 0.0, speed_mps=v)
+
+
+def test_track_buffer_features_equal_batch_window_features():
+    t = np.arange(40) / 30.0
+    speed = 5.0 + np.sin(t * 3.0)
+    x = np.cumsum(speed) / 30.0
+    crosswalk = Crosswalk((20.0, 0.0), np.pi / 2, 3.0)
+    spec = WindowSpec()
+    ref, valid = window_features(t, crosswalk.signed_distance_m(np.column_stack([x, 0 * x]), 0 * x), speed, acceleration_mps2(t, speed), spec)
+    buffer = TrackBuffer(24)  # smaller than the track: the ring wraps
+    for k in range(40):
+        buffer.append(float(t[k]), _agent(t[k], float(x[k]), float(speed[k])), max_gap_s=0.25)
+        got = buffer.features(spec, crosswalk)
+        assert (got is not None) == bool(valid[k])
+        if got is not None:
+            np.testing.assert_allclose(got, ref[k], rtol=0, atol=1e-12)
+
+
+def test_track_gap_restarts_the_window():
+    buffer = TrackBuffer(64)
+    crosswalk = Crosswalk((20.0, 0.0), np.pi / 2, 3.0)
+    for k in range(20):
+        buffer.append(k / 30.0, _agent(k / 30.0, k * 0.2, 6.0), max_gap_s=0.25)
+    assert buffer.features(WindowSpec(), crosswalk) is not None
+    buffer.append(2.0, _agent(2.0, 10.0, 6.0), max_gap_s=0.25)  # back after 1.4 s
+    assert len(buffer) == 1 and buffer.features(WindowSpec(), crosswalk) is None
+
+
+def test_clamp_bounds_are_octomaps():
+    lo, hi = log_odds_from_probability(0.12), log_odds_from_probability(0.97)
+    assert lo == pytest.approx(-1.9924, abs=1e-4) and hi == pytest.approx(3.4761, abs=1e-4)
