@@ -17,6 +17,7 @@ LAYERS = [
     {"fusion", "metrics", "evaluation", "pipeline", "model_io"},
     {"imputation"},
     {"online"},
+    {"export"},
     {"sim", "datasets"},
     {"experiments"},
     {"cli"},
