@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from pasmap.grid import GridGeometry
 
-__all__ = ["resample_into_world"]
+__all__ = ["resample_into_world", "sample_world"]
 
 
 def resample_into_world(
@@ -76,3 +76,13 @@ def resample_into_world(
     out[i0:i1, j0:j1] = np.where(inside, values.reshape(-1)[flat], fill)
     covered[i0:i1, j0:j1] = inside
     return out, covered
+
+
+def sample_world(
+    world_values: NDArray[np.float64], world: GridGeometry, points_xy_m: NDArray[np.float64], fill: float = np.nan
+) -> NDArray[np.float64]:
+    """Values of the world cells that contain ``points_xy_m`` (..., 2) [m]; ``fill`` outside."""
+    ij, inside = world.ij_from_xy(points_xy_m)
+    out = np.full(inside.shape, fill, dtype=float)
+    out[inside] = world_values[ij[inside, 0], ij[inside, 1]]
+    return out
