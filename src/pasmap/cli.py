@@ -34,6 +34,24 @@ def _dut() -> object:
     return dut
 
 
+def _online() -> object:
+    from pasmap.experiments import online
+
+    return online
+
+
+def _fit_occupancy() -> object:
+    from pasmap.experiments import fit_occupancy
+
+    return fit_occupancy
+
+
+def _replay() -> object:
+    from pasmap.experiments import replay
+
+    return replay
+
+
 def _fetch() -> object:
     from pasmap.datasets import fetch
 
@@ -44,6 +62,7 @@ _REPRODUCE: dict[str, tuple[Callable[[], object], str]] = {
     "occupancy": (_occupancy, "Case 1 (Table I, Figs. 4-6) on the built-in crosswalk simulator"),
     "landmarks": (_landmarks, "Case 2 (Table II, Fig. 8) on the JAAD dataset"),
     "dut": (_dut, "Case 1 on real drivers: the DUT crosswalk trajectories"),
+    "online": (_online, "the online mapper: one shot vs memory, one vs several drivers, log-odds vs Dempster-Shafer"),
 }
 
 
@@ -65,6 +84,11 @@ def build_parser() -> argparse.ArgumentParser:
     data_commands = data.add_subparsers(dest="data_command", required=True, metavar="ACTION")
     fetch = data_commands.add_parser("fetch", help="download a public dataset's annotations")
     _attach(fetch, _fetch)
+
+    fit = commands.add_parser("fit", help="fit and save a model")
+    fit_commands = fit.add_subparsers(dest="fit_command", required=True, metavar="MODEL")
+    _attach(fit_commands.add_parser("occupancy", help="people-as-sensors occupancy model on the simulator"), _fit_occupancy)
+    _attach(commands.add_parser("replay", help="run the online mapper over a trial or DUT clip; MCAP, GIF, JSON"), _replay)
     return parser
 
 

@@ -1,0 +1,98 @@
+"""``pasmap fit occupancy``: fit a people-as-sensors model on simulated trials and save it.
+
+Trials are split by trial within each subject (as ``reproduce occupancy`` does); the model is
+fitted on the training trials; the online mapper's warning threshold (and the standard grid's)
+is fixed on the validation trials (at most 10% of those without a hidden pedestrian warn) and
+saved with the model, with the study, the split and the mapping configuration, so that
+``pasmap replay`` can report lead times on trials the model never saw.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from pasmap.errors import PasmapError
+from pasmap.evaluation.driver_evidence import calibrate_thresholds
+from pasmap.experiments.argtypes import positive_int, seed
+from pasmap.experiments.occupancy import VARIANTS, split_by_trial
+from pasmap.experiments.online import evaluate_trial, fit_model, study_config
+from pasmap.imputation import PeopleAsSensors
+from pasmap.online import MapperConfig
+from pasmap.pipeline import MappingConfig, map_episode
+from pasmap.sim import simulate_study
+
+__all__ = ["add_arguments", "fit_and_save", "mapper_config_of", "run_from_args"]
+
+#: Short names accepted by ``--model`` (and every full variant name).
+MODEL_KINDS = {"paper": "people_as_sensors", "calibrated": "people_as_sensors_calibrated", **{k: k for k in VARIANTS}}
+
+
+def mapper_config_of(extra: dict[str, Any], base: MapperConfig | None = None) -> MapperConfig:
+    """A MapperConfig with the driver grid and window the model was fitted with (from its ``extra``)."""
+    from dataclasses import replace
+
+    from pasmap.actionlets import WindowSpec
+    from pasmap.pipeline import GridSpec
+
+    config = base or MapperConfig()
+    mapping = extra.get("mapping", {})
+    if "grid" in mapping:
+        config = replace(config, driver_grid=GridSpec(**mapping["grid"]))
+    if "window" in mapping:
+        config = replace(config, window=WindowSpec(**mapping["window"]))
+    return config
+
+
+def fit_and_save(
+    n_trials: int, seed_value: int, kind: str, n_actions: int, out: Path, progress: bool = True,
+    train_fraction: float = 0.2, validation_fraction: float = 0.1,
+) -> tuple[PeopleAsSensors, dict[str, Any]]:
+    """Simulate, fit, fix the warning thresholds on validation trials and save to ``out``."""
+    if kind not in MODEL_KINDS:
+        raise PasmapError(f"unknown --model {kind!r}; one of {sorted(MODEL_KINDS)}")
+    variant = MODEL_KINDS[kind]
+    study, _ = study_config(n_trials)
+    episodes = simulate_study(study, seed=seed_value, progress=progress)
+    split = split_by_trial([e.group for e in episodes], train_fraction, validation_fraction, seed_value)
+    mapping = MappingConfig()
+    training = [map_episode(episodes[i], mapping) for i in tqdm(split["train"], desc="mapping training trials", disable=not progress, file=sys.stderr)]
+    model = fit_model(training, variant, n_actions, seed_value)
+    methods = {"online": MapperConfig(lidar=mapping.lidar, driver_grid=mapping.grid, window=mapping.window)}
+    records = [evaluate_trial(episodes[i], model, mapping, methods)[0]
+               for i in tqdm(split["validation"], desc="validation trials", disable=not progress, file=sys.stderr)]
+    thresholds = calibrate_thresholds(records, ["online", "standard_grid"])
+    extra = {
+        "fitted_on": "pasmap simulator",
+        "variant": variant,
+        "study": {"n_trials": n_trials, "seed": seed_value},
+        "split": split,
+        "mapping": {"grid": asdict(mapping.grid), "window": asdict(mapping.window)},
+        "warning_threshold": thresholds,
+        "warning_threshold_mapper": "MapperConfig() (filtered, log-odds sum, all drivers)",
+    }
+    model.save(out, extra=extra)
+    return model, extra
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pasmap fit occupancy``."""
+    parser.add_argument("--trials", type=positive_int, default=200, help="simulated trials (20%% fit, 10%% fix thresholds)")
+    parser.add_argument("--seed", type=seed, default=0)
+    parser.add_argument("--model", default="calibrated", help=f"model kind: one of {sorted(MODEL_KINDS)}")
+    parser.add_argument("--k", type=positive_int, default=10, help="actionlets")
+    parser.add_argument("--out", type=Path, required=True, help="model folder to write")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """Entry point of ``pasmap fit occupancy``."""
+    if args.trials < 10:
+        raise PasmapError(f"--trials must be at least 10, got {args.trials}")
+    _, extra = fit_and_save(args.trials, args.seed, args.model, args.k, args.out)
+    print(f"wrote {args.out} (warning thresholds {extra['warning_threshold']})")
+    return 0
