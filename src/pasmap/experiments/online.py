@@ -189,6 +189,8 @@ def run(config: OnlineExperimentConfig, out_dir: Path, progress: bool = True) ->
     study, several = study_config(config.n_trials, config.lead_cars, config.left_lane_cars)
     episodes = simulate_study(study, seed=config.seed, progress=progress)
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
+    if not split["test"] or not split["validation"]:
+        raise PasmapError(f"{config.n_trials} trials leave no validation or test trials; use more --trials")
     training = [map_episode(episodes[i], config.mapping) for i in tqdm(split["train"], desc="mapping training trials", disable=not progress, file=sys.stderr)]
     model = fit_model(training, config.variant, config.n_actions, config.seed)
     methods = _mapper_configs(config.mapping)
