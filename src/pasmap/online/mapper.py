@@ -35,8 +35,8 @@ from pasmap.lidar import CellState
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.online.config import MapperConfig
 from pasmap.online.frames import SensorFrame, check_frame
-from pasmap.online.fusion_rules import dempster_shafer, log_odds_sum
-from pasmap.online.resample import resample_into_world
+from pasmap.online.fusion_rules import dempster_combine, masses_from_probability, pignistic_probability
+from pasmap.online.resample import resample_block
 from pasmap.online.standard import beam_ends, cell_states_from_ranges
 from pasmap.online.tracks import TrackBuffers
 from pasmap.pipeline import driver_grid
@@ -259,23 +259,27 @@ class OcclusionMapper:
 
         evidence = np.zeros((n, n))
         covered = np.zeros((n, n), dtype=bool)
-        if len(drivers) == 1 and cfg.fusion == "log_odds_sum":
-            d = drivers[0]
-            values, covered = resample_into_world(d.evidence_log_odds, d.geometry, d.pose, geometry, fill=0.0)
-            evidence = values
-        elif drivers:
-            layers = []
+        if cfg.fusion == "log_odds_sum":
             for d in drivers:
-                values, inside = resample_into_world(d.evidence_log_odds, d.geometry, d.pose, geometry)
-                layers.append(values)
-                covered |= inside
-            stack = np.stack(layers)
-            if cfg.fusion == "log_odds_sum":
-                evidence = log_odds_sum(stack)
-            else:
-                p = probability_from_log_odds(self._l0 + stack)
-                p[np.isnan(stack)] = np.nan
-                evidence = log_odds_from_probability(dempster_shafer(p, cfg.ds_ignorance)) - self._l0
+                found = resample_block(d.evidence_log_odds, d.geometry, d.pose, geometry)
+                if found is not None:
+                    where, block, inside = found
+                    evidence[where] += block  # 0 outside the driver's grid
+                    covered[where] |= inside
+        elif drivers:
+            # Dempster-Shafer: masses start vacuous (m(Omega) = 1) and each driver is combined
+            # into the block it covers; uncovered cells stay vacuous (BetP = 0.5).
+            masses = np.zeros((n, n, 3))
+            masses[..., 2] = 1.0
+            for d in drivers:
+                found = resample_block(d.evidence_log_odds, d.geometry, d.pose, geometry)
+                if found is None:
+                    continue
+                where, block, inside = found
+                p = np.where(inside, probability_from_log_odds(self._l0 + block), np.nan)
+                masses[where] = dempster_combine(masses[where], masses_from_probability(p, cfg.ds_ignorance))
+                covered[where] |= inside
+            evidence = log_odds_from_probability(pignistic_probability(masses)) - self._l0
         apply = hidden & covered
 
         if cfg.mode == "one_shot":

@@ -14,7 +14,50 @@ from numpy.typing import NDArray
 
 from pasmap.grid import GridGeometry
 
-__all__ = ["resample_into_world", "sample_world"]
+__all__ = ["resample_block", "resample_into_world", "sample_world"]
+
+
+def resample_block(
+    values: NDArray[np.float64],
+    source: GridGeometry,
+    source_pose: tuple[float, float, float],
+    world: GridGeometry,
+) -> tuple[tuple[slice, slice], NDArray[np.float64], NDArray[np.bool_]] | None:
+    """The world block that a posed source grid can cover, its values and coverage.
+
+    Returns ``((rows, cols), block_values, inside)`` with slices into the world grid (values are
+    0 where ``inside`` is False), or None when the source grid misses the world grid.
+    """
+    px, py, heading = source_pose
+    c, s = math.cos(heading), math.sin(heading)
+    # World bounding box of the source grid: its centre plus the rotated half extents.
+    x0, x1, y0, y1 = source.extent_m
+    hx, hy = (x1 - x0) / 2.0, (y1 - y0) / 2.0
+    mx, my = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    cx, cy = px + c * mx - s * my, py + s * mx + c * my
+    rx, ry = abs(c) * hx + abs(s) * hy, abs(s) * hx + abs(c) * hy
+    res = world.resolution_m
+    wx0, wy0 = world.origin_xy_m
+    rows, cols = world.shape
+    j0 = max(math.floor((cx - rx - wx0) / res), 0)
+    j1 = min(math.ceil((cx + rx - wx0) / res), cols)
+    i0 = max(math.floor((cy - ry - wy0) / res), 0)
+    i1 = min(math.ceil((cy + ry - wy0) / res), rows)
+    if i0 >= i1 or j0 >= j1:
+        return None
+    # Source-grid column and row (in cells, fractional) of each block cell centre: each is a
+    # sum of a row term and a column term, so only two 2-D additions are needed.
+    inv = 1.0 / source.resolution_m
+    sx0, sy0 = source.origin_xy_m
+    ex = wx0 + (np.arange(j0, j1) + 0.5) * res - px
+    ey = wy0 + (np.arange(i0, i1) + 0.5) * res - py
+    col = ((c * ex - sx0) * inv)[None, :] + (s * ey * inv)[:, None]
+    row = (-s * ex * inv)[None, :] + ((c * ey - sy0) * inv)[:, None]
+    srows, scols = source.shape
+    inside = (col >= 0) & (col < scols) & (row >= 0) & (row < srows)
+    flat = row.astype(np.intp) * scols + col.astype(np.intp)  # truncation = floor where inside
+    block = np.where(inside, values.reshape(-1).take(flat, mode="clip"), 0.0)
+    return (slice(i0, i1), slice(j0, j1)), block, inside
 
 
 def resample_into_world(
@@ -45,36 +88,11 @@ def resample_into_world(
     """
     out = np.full(world.shape, fill, dtype=float)
     covered = np.zeros(world.shape, dtype=bool)
-    px, py, heading = source_pose
-    c, s = math.cos(heading), math.sin(heading)
-    # World bounding box of the source grid: its centre plus the rotated half extents.
-    x0, x1, y0, y1 = source.extent_m
-    hx, hy = (x1 - x0) / 2.0, (y1 - y0) / 2.0
-    mx, my = (x0 + x1) / 2.0, (y0 + y1) / 2.0
-    cx, cy = px + c * mx - s * my, py + s * mx + c * my
-    rx, ry = abs(c) * hx + abs(s) * hy, abs(s) * hx + abs(c) * hy
-    res = world.resolution_m
-    wx0, wy0 = world.origin_xy_m
-    rows, cols = world.shape
-    j0 = max(math.floor((cx - rx - wx0) / res), 0)
-    j1 = min(math.ceil((cx + rx - wx0) / res), cols)
-    i0 = max(math.floor((cy - ry - wy0) / res), 0)
-    i1 = min(math.ceil((cy + ry - wy0) / res), rows)
-    if i0 >= i1 or j0 >= j1:
-        return out, covered
-    # Body-frame coordinates of the block's cell centres, by broadcasting rows and columns.
-    ex = wx0 + (np.arange(j0, j1) + 0.5) * res - px
-    ey = wy0 + (np.arange(i0, i1) + 0.5) * res - py
-    bx = c * ex[None, :] + s * ey[:, None]
-    by = -s * ex[None, :] + c * ey[:, None]
-    sx0, sy0 = source.origin_xy_m
-    col = np.floor((bx - sx0) / source.resolution_m)
-    row = np.floor((by - sy0) / source.resolution_m)
-    srows, scols = source.shape
-    inside = (row >= 0) & (row < srows) & (col >= 0) & (col < scols)
-    flat = np.where(inside, row * scols + col, 0).astype(np.int64)
-    out[i0:i1, j0:j1] = np.where(inside, values.reshape(-1)[flat], fill)
-    covered[i0:i1, j0:j1] = inside
+    found = resample_block(values, source, source_pose, world)
+    if found is not None:
+        where, block, inside = found
+        out[where] = np.where(inside, block, fill)
+        covered[where] = inside
     return out, covered
 
 
