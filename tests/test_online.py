@@ -251,3 +251,20 @@ def test_world_grid_follows_the_ego_and_keeps_memory():
     ib, jb = int(5.5 - b.geometry.origin_xy_m[1]), int(10.5 - b.geometry.origin_xy_m[0])
     assert a.cell_states[ia, ja] == CellState.FREE and b.cell_states[ib, jb] == CellState.UNKNOWN
     assert b.log_odds[ib, jb] == pytest.approx(math.exp(-0.1) * log_odds_from_probability(0.1))
+
+
+def test_with_the_tracker_online_features_equal_the_batch_ones(study):
+    """The adapter reports the Kalman estimate the batch pipeline computes (same noise draws)."""
+    episodes, _, models, _ = study
+    mapping = MappingConfig()  # the tracker on, as the batch pipeline runs by default
+    if getattr(mapping, "tracker", None) is None:
+        pytest.skip("no tracker in this pipeline")
+    batch = map_episode(episodes[5], mapping)
+    mapper = OcclusionMapper(models["calibrated"], MapperConfig(mode="one_shot", max_drivers=1))
+    compared = 0
+    for step, frame in enumerate(frames_from_episode(episodes[5], mapping.lidar, tracker=mapping.tracker)):
+        estimate = mapper.update(frame)
+        if batch.valid_step[step]:
+            np.testing.assert_allclose(estimate.drivers[0].features, batch.features[step], rtol=0, atol=1e-9)
+            compared += 1
+    assert compared > 100
