@@ -12,7 +12,13 @@ from pasmap.errors import PasmapError
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, Lidar
 from pasmap.logodds import log_odds_from_probability
-from pasmap.online import MapperConfig, OcclusionMapper, SensorFrame, TrackedAgent, frames_from_episode
+from pasmap.online import (
+    MapperConfig,
+    OcclusionMapper,
+    SensorFrame,
+    TrackedAgent,
+    frames_from_episode,
+)
 from pasmap.online.resample import resample_into_world
 from pasmap.pipeline import GridSpec, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study

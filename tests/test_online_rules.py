@@ -7,9 +7,11 @@ import itertools
 import numpy as np
 import pytest
 
+from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, Lidar
 from pasmap.logodds import log_odds_from_probability
+from pasmap.online.frames import TrackedAgent
 from pasmap.online.fusion_rules import (
     dempster_combine,
     dempster_shafer,
@@ -17,11 +19,9 @@ from pasmap.online.fusion_rules import (
     masses_from_probability,
     pignistic_probability,
 )
-from pasmap.online.frames import TrackedAgent
 from pasmap.online.resample import resample_into_world
 from pasmap.online.standard import beam_ends, cell_states_from_ranges
 from pasmap.online.tracks import TrackBuffer
-from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
 from pasmap.trajectory import AgentKind, Crosswalk
 
 

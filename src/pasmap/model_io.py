@@ -151,19 +151,20 @@ def write_estimator(
             cls = type(value).__name__
             if known.get(cls) is not type(value):
                 raise PasmapError(f"cannot save attribute {name}: {cls} is not a public sensor model or encoder")
-            state = value.state_arrays()
+            component: Any = value
+            state = component.state_arrays()
             for key, arr in state.items():
                 arr = np.asarray(arr)
                 if arr.dtype == object:
                     raise PasmapError(f"cannot save {name}.{key}: object arrays need pickle")
                 arrays[f"{name}.{key}"] = arr
-            components[name] = {"class": cls, "meta": _plain(value.state_meta()), "arrays": sorted(state)}
+            components[name] = {"class": cls, "meta": _plain(component.state_meta()), "arrays": sorted(state)}
         elif _jsonable(_plain(value)):
             attributes[name] = _plain(value)
         else:
             raise PasmapError(f"cannot save attribute {name} of type {type(value).__name__} without pickle")
     buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
+    np.savez(buffer, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as allow_pickle
     payload = buffer.getvalue()
     document = {
         "format": FORMAT_NAME,

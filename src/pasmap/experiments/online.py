@@ -23,7 +23,11 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from pasmap.errors import PasmapError
-from pasmap.evaluation.driver_evidence import TrialEvidence, calibrate_thresholds, driver_evidence_block
+from pasmap.evaluation.driver_evidence import (
+    TrialEvidence,
+    calibrate_thresholds,
+    driver_evidence_block,
+)
 from pasmap.experiments.argtypes import positive_int, seed
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, write_json

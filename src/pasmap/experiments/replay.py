@@ -18,8 +18,8 @@ from pasmap.evaluation.driver_evidence import driver_evidence_block, eligible_fo
 from pasmap.experiments.argtypes import int_at_least, positive_int, seed
 from pasmap.experiments.fit_occupancy import mapper_config_of
 from pasmap.experiments.io import ensure_out_dir, write_json
-from pasmap.experiments.online import driver_frame_probability, study_config
 from pasmap.experiments.occupancy_scoring import evidence_of_frames
+from pasmap.experiments.online import driver_frame_probability, study_config
 from pasmap.export import Box, ReplayStep, write_replay_gif, write_replay_mcap
 from pasmap.imputation import PeopleAsSensors
 from pasmap.model_io import read_estimator

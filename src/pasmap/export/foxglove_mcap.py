@@ -87,11 +87,15 @@ def write_replay_mcap(path: str | Path, steps: Sequence[ReplayStep], start_ns: i
             pose = messages.Pose(position=messages.Vector3(x=box.x_m, y=box.y_m, z=h / 2), orientation=quaternion(box.heading_rad))
             size = messages.Vector3(x=box.length_m, y=box.width_m, z=h)
             colour = messages.Color(r=r, g=g, b=b, a=a)
-            common = {"timestamp": stamp(ns), "frame_id": "world", "id": f"{box.kind}/{box.box_id}", "metadata": [
-                messages.KeyValuePair(key="kind", value=box.kind)]}
+            metadata = [messages.KeyValuePair(key="kind", value=box.kind)]
+            entity_id = f"{box.kind}/{box.box_id}"
             if box.kind == "pedestrian_truth":
-                return messages.SceneEntity(**common, cylinders=[messages.CylinderPrimitive(pose=pose, size=size, bottom_scale=1.0, top_scale=1.0, color=colour)])
-            return messages.SceneEntity(**common, cubes=[messages.CubePrimitive(pose=pose, size=size, color=colour)])
+                cylinder = messages.CylinderPrimitive(pose=pose, size=size, bottom_scale=1.0, top_scale=1.0, color=colour)
+                return messages.SceneEntity(
+                    timestamp=stamp(ns), frame_id="world", id=entity_id, metadata=metadata, cylinders=[cylinder]
+                )
+            cube = messages.CubePrimitive(pose=pose, size=size, color=colour)
+            return messages.SceneEntity(timestamp=stamp(ns), frame_id="world", id=entity_id, metadata=metadata, cubes=[cube])
 
         for step in steps:
             ns = _log_time_ns(step.time_s, start_ns)

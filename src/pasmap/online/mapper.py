@@ -35,9 +35,13 @@ from pasmap.lidar import CellState
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.online.config import MapperConfig
 from pasmap.online.frames import SensorFrame, check_frame
-from pasmap.online.fusion_rules import dempster_combine, masses_from_probability, pignistic_probability
+from pasmap.online.fusion_rules import (
+    dempster_combine,
+    masses_from_probability,
+    pignistic_probability,
+)
 from pasmap.online.resample import resample_block
-from pasmap.online.standard import beam_ends, cell_states_from_ranges
+from pasmap.online.standard import BeamEnds, beam_ends, cell_states_from_ranges
 from pasmap.online.tracks import TrackBuffers
 from pasmap.pipeline import driver_grid
 from pasmap.trajectory import AgentKind
@@ -225,7 +229,7 @@ class OcclusionMapper:
         return estimate
 
     def _compute(self, frame: SensorFrame) -> tuple[MapEstimate, NDArray[np.float64], tuple[int, int]]:
-        cfg, model = self.config, self.model
+        cfg = self.config
         res, n = cfg.resolution_m, self._n
         ego = (float(frame.ego_x_m), float(frame.ego_y_m), float(frame.ego_heading_rad))
         origin_ij = (int(math.floor(ego[0] / res)) - n // 2, int(math.floor(ego[1] / res)) - n // 2)
@@ -307,7 +311,9 @@ class OcclusionMapper:
         )
         return estimate, log_odds, origin_ij
 
-    def _driver(self, sweep, tid: str, pose: tuple[float, float, float], features: NDArray[np.float64], length_m: float) -> DriverEvidence:  # type: ignore[no-untyped-def]
+    def _driver(
+        self, sweep: BeamEnds, tid: str, pose: tuple[float, float, float], features: NDArray[np.float64], length_m: float
+    ) -> DriverEvidence:
         cfg, model = self.config, self.model
         geometry = self._geometry_for(length_m)
         ism = self._ism

@@ -8,6 +8,8 @@ when a beam's end point lies in it, unknown otherwise. Here the ranges come from
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -80,8 +82,8 @@ def cell_states_from_ranges(
     lidar: Lidar,
     geometry: GridGeometry,
     grid_pose: tuple[float, float, float],
-    cell_x_m: NDArray[np.float64],
-    cell_y_m: NDArray[np.float64],
+    cell_x_m: NDArray[np.floating[Any]],
+    cell_y_m: NDArray[np.floating[Any]],
     relative: bool = False,
 ) -> NDArray[np.int8]:
     """:class:`pasmap.lidar.CellState` code of every cell of a grid posed at ``grid_pose``.
