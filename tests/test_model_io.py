@@ -100,3 +100,33 @@ def test_other_format_version_and_unknown_config_field(tmp_path):
 def test_unfitted_model_cannot_be_saved(tmp_path):
     with pytest.raises(ValueError, match="fit"):
         PeopleAsSensors().save(tmp_path)
+
+
+def _sensor_model_classes():
+    import pasmap.sensor_models as sm
+
+    return [getattr(sm, n) for n in sm.__all__ if isinstance(getattr(sm, n), type) and hasattr(getattr(sm, n), "from_state")]
+
+
+@pytest.mark.parametrize("cls", _sensor_model_classes(), ids=lambda c: c.__name__)
+def test_every_sensor_model_round_trips_through_model_io(tmp_path, cls):
+    """Every exported sensor model with the state protocol saves and loads inside an estimator."""
+    import inspect
+
+    rng = np.random.default_rng(5)
+    occupied = rng.random((60, 8)) < 0.4
+    features = rng.normal(size=(60, 21))
+    params = list(inspect.signature(cls.fit).parameters)
+    if params[1] == "features":  # a behaviour model reads the features
+        model = cls().fit(features, occupied)
+        probe = features[:7]
+    else:  # a table over actionlets
+        actions = rng.integers(0, 4, size=60)
+        model = cls().fit(occupied, actions, 4)
+        probe = np.arange(4)
+    from pasmap.model_io import read_estimator, write_estimator
+
+    write_estimator(tmp_path, "Probe", {}, {"sensor_model_": model})
+    back = read_estimator(tmp_path, "Probe").attributes["sensor_model_"]
+    assert type(back) is cls
+    np.testing.assert_array_equal(back.log_likelihood_ratio(probe), model.log_likelihood_ratio(probe))
