@@ -35,6 +35,7 @@ from pasmap.experiments.occupancy import VARIANTS, split_by_trial
 from pasmap.experiments.occupancy_scoring import evidence_of_frames
 from pasmap.geometry import world_from_body_points
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
+from pasmap.lidar import CellState
 from pasmap.online import MapEstimate, MapperConfig, OcclusionMapper, frames_from_episode
 from pasmap.online.resample import sample_world
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
@@ -51,6 +52,7 @@ __all__ = [
     "run_from_args",
     "run_mapper",
     "study_config",
+    "with_world_cell_states",
 ]
 
 #: Online mapper variants compared (name -> MapperConfig options); the first is the reference.
@@ -164,6 +166,24 @@ def driver_frame_probability(
     return out
 
 
+def with_world_cell_states(estimates: list[MapEstimate], batch: EpisodeFrames) -> EpisodeFrames:
+    """``batch`` with its cell states replaced by the mapper's world cell states at the driver's cells.
+
+    Pedestrian cells are then the cells the *mapper* counts as hidden (nearest world cell to each
+    driver-frame cell centre), the same for every method; the truth, the vehicle cells and the
+    lidar sightings stay the batch pipeline's. Without this a driver cell hidden in the batch scan
+    could read a world cell the ego sees (a return at 0.9), which is not driver evidence.
+    """
+    centres = batch.geometry.cell_centers_xy_m()
+    states = batch.cell_states.copy()
+    for step in np.flatnonzero(batch.valid_step):
+        x, y, h = batch.driver_pose[step]
+        points = world_from_body_points(centres, x, y, h)
+        estimate = estimates[step]
+        states[step] = sample_world(estimate.cell_states.astype(float), estimate.geometry, points, fill=float(CellState.UNKNOWN))
+    return replace(batch, cell_states=states)
+
+
 def evaluate_trial(
     episode: Episode, model: PeopleAsSensors, mapping: MappingConfig, methods: dict[str, MapperConfig]
 ) -> tuple[TrialEvidence, dict[str, float], int]:
@@ -179,7 +199,8 @@ def evaluate_trial(
         n_drivers = max(n_drivers, max((len(e.drivers) for e in estimates), default=0))
     # The ego-only grid is the same under every method: read it from the last one.
     probabilities["standard_grid"] = driver_frame_probability(estimates, batch, which="standard")
-    return evidence_of_frames(batch, {}, mapping, probabilities=probabilities), rates, n_drivers
+    scored = with_world_cell_states(estimates, batch)
+    return evidence_of_frames(scored, {}, mapping, probabilities=probabilities), rates, n_drivers
 
 
 def _mapper_configs(mapping: MappingConfig) -> dict[str, MapperConfig]:

@@ -19,7 +19,7 @@ from pasmap.experiments.argtypes import int_at_least, positive_int, seed
 from pasmap.experiments.fit_occupancy import mapper_config_of
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.occupancy_scoring import evidence_of_frames
-from pasmap.experiments.online import driver_frame_probability, study_config
+from pasmap.experiments.online import driver_frame_probability, study_config, with_world_cell_states
 from pasmap.export import Box, ReplayStep, write_replay_gif, write_replay_mcap
 from pasmap.imputation import PeopleAsSensors
 from pasmap.model_io import read_estimator
@@ -31,11 +31,13 @@ from pasmap.trajectory import Episode
 __all__ = ["add_arguments", "replay", "run_from_args"]
 
 
-def _sim_episode(extra: dict[str, Any], seed_value: int | None, trial: int | None, n_trials: int | None) -> Episode:
+def _sim_episode(
+    extra: dict[str, Any], seed_value: int | None, trial: int | None, n_trials: int | None, cars: tuple[int, int] = (0, 0)
+) -> Episode:
     study = extra.get("study", {})
     n = n_trials or int(study.get("n_trials", 200))
     s = seed_value if seed_value is not None else int(study.get("seed", 0))
-    episodes = simulate_study(study_config(n)[0], seed=s)
+    episodes = simulate_study(study_config(n, *cars)[0], seed=s)
     if trial is None:
         # The first test trial (never fitted on, never used for thresholds) with a pedestrian.
         test = extra.get("split", {}).get("test", list(range(n))) if s == int(study.get("seed", -1)) else list(range(n))
@@ -82,13 +84,17 @@ def _steps(episode: Episode, frames: list[SensorFrame], estimates: list[MapEstim
 
 
 def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_value: int | None = None,
-           trial: int | None = None, n_trials: int | None = None, gif_frames: int = 60) -> dict[str, Any]:
-    """Replay one episode (a simulated trial by default) and write the three files."""
+           trial: int | None = None, n_trials: int | None = None, gif_frames: int = 60,
+           cars: tuple[int, int] = (0, 0)) -> dict[str, Any]:
+    """Replay one episode (a simulated trial by default) and write the three files.
+
+    ``cars`` adds (queued ahead, left lane) human-driven cars to the simulated scene.
+    """
     model = PeopleAsSensors.load(model_dir)
     extra = read_estimator(model_dir, "PeopleAsSensors").extra
     out = ensure_out_dir(out_dir)
     if episode is None:
-        episode = _sim_episode(extra, seed_value, trial, n_trials)
+        episode = _sim_episode(extra, seed_value, trial, n_trials, cars)
     config = mapper_config_of(extra)
     mapping = MappingConfig(grid=GridSpec(**extra["mapping"]["grid"])) if "grid" in extra.get("mapping", {}) else MappingConfig()
     frames = list(frames_from_episode(episode, mapping.lidar, tracker=mapping.tracker))
@@ -99,7 +105,7 @@ def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_
     batch = map_episode(episode, mapping)
     probabilities = {"online": driver_frame_probability(estimates, batch),
                      "standard_grid": driver_frame_probability(estimates, batch, which="standard")}
-    record = evidence_of_frames(batch, {}, mapping, probabilities=probabilities)
+    record = evidence_of_frames(with_world_cell_states(estimates, batch), {}, mapping, probabilities=probabilities)
     saved = extra.get("warning_threshold")
     thresholds = {m: float(saved[m]) if saved and m in saved else 0.5 for m in ("online", "standard_grid")}
     block = driver_evidence_block([record], ["online", "standard_grid"], "standard_grid", thresholds, n_boot=10)
@@ -131,6 +137,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed, default=None, help="study seed (default: the model's)")
     parser.add_argument("--trial", type=int_at_least(0), default=None, help="trial index (default: first test trial with a pedestrian)")
     parser.add_argument("--trials", type=positive_int, default=None, help="study size (default: the model's)")
+    parser.add_argument("--lead-cars", type=int_at_least(0), default=0, help="simulated cars queued ahead of the observed car")
+    parser.add_argument("--left-lane-cars", type=int_at_least(0), default=0, help="simulated cars in the left lane")
     parser.add_argument("--dut", type=Path, default=None, help="DUT.zip: replay a real clip instead")
     parser.add_argument("--clip", default=None, help="DUT clip name (with --dut)")
     parser.add_argument("--vehicle", type=int_at_least(0), default=0, help="which interaction of the clip (with --dut)")
@@ -144,6 +152,7 @@ def run_from_args(args: argparse.Namespace) -> int:
         if not args.clip:
             raise PasmapError("--dut needs --clip")
         episode = _dut_episode(args.dut, args.clip, args.vehicle)
-    summary = replay(args.model, args.out, episode, args.seed, args.trial, args.trials)
+    summary = replay(args.model, args.out, episode, args.seed, args.trial, args.trials,
+                     cars=(args.lead_cars, args.left_lane_cars))
     print(f"{summary['episode_id']}: {summary['frames']} frames at {summary['frames_per_second']:.0f} frames/s; wrote {args.out}")
     return 0
