@@ -262,14 +262,12 @@ class OcclusionMapper:
                 drivers.append(self._driver(sweep, tid, pose, features, length))
 
         evidence = np.zeros((n, n))
-        covered = np.zeros((n, n), dtype=bool)
         if cfg.fusion == "log_odds_sum":
             for d in drivers:
                 found = resample_block(d.evidence_log_odds, d.geometry, d.pose, geometry)
                 if found is not None:
-                    where, block, inside = found
+                    where, block, _ = found
                     evidence[where] += block  # 0 outside the driver's grid
-                    covered[where] |= inside
         elif drivers:
             # Dempster-Shafer: masses start vacuous (m(Omega) = 1) and each driver is combined
             # into the block it covers; uncovered cells stay vacuous (BetP = 0.5).
@@ -282,13 +280,11 @@ class OcclusionMapper:
                 where, block, inside = found
                 p = np.where(inside, probability_from_log_odds(self._l0 + block), np.nan)
                 masses[where] = dempster_combine(masses[where], masses_from_probability(p, cfg.ds_ignorance))
-                covered[where] |= inside
             evidence = log_odds_from_probability(pignistic_probability(masses)) - self._l0
-        apply = hidden & covered
-
+        # Evidence is exactly 0 where no driver covers a cell (sum of nothing; vacuous mass,
+        # BetP = 0.5), so it can be applied to every hidden cell without a coverage mask.
         if cfg.mode == "one_shot":
-            log_odds = standard.copy()
-            log_odds[apply] = self._l0 + evidence[apply]
+            log_odds = np.where(hidden, self._l0 + evidence, standard)
         else:
             memory = self._shifted_memory(origin_ij)
             if self._time_s is None:
@@ -296,8 +292,7 @@ class OcclusionMapper:
             else:
                 decay = math.exp(-(float(frame.time_s) - self._time_s) / cfg.memory_time_constant_s)
             gain = cfg.evidence_gain if cfg.evidence_gain is not None else 1.0 - decay
-            log_odds = self._l0 + decay * (memory - self._l0)
-            log_odds[apply] += gain * evidence[apply]
+            log_odds = self._l0 + decay * (memory - self._l0) + gain * evidence
             lo, hi = self._clamp
             log_odds = np.where(hidden, np.clip(log_odds, lo, hi), standard)
         estimate = MapEstimate(

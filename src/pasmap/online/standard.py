@@ -115,7 +115,9 @@ def cell_states_from_ranges(
     beam = np.rint((bearing + np.pi) / lidar.angular_step_rad).astype(np.intp) + lidar.n_beams
     # Squared distances instead of numpy's slow hypot: the same comparison up to rounding at an
     # exact tie (the batch-equality test would show a difference).
-    free = np.broadcast_to(dx * dx + dy * dy < sweep.free_range_sq_m2[beam], geometry.shape)
+    free = dx * dx + dy * dy < sweep.free_range_sq_m2[beam]
+    if free.shape != geometry.shape:
+        raise ValueError(f"cell coordinates give shape {free.shape}, the grid has {geometry.shape}")
     states = np.where(free, np.int8(CellState.FREE), np.int8(CellState.UNKNOWN))
     if sweep.ends_xy_m.shape[0]:
         px, py, heading = grid_pose
