@@ -173,3 +173,9 @@ def test_trial_evidence_follows_the_pedestrian_the_lidar_sees_first_after_hiding
     assert eligible_for_lead_time(ev.pedestrian_hidden, ev.pedestrian_seen) == 4
     assert lead_time_s(ev.time_s, ev.frame_score["m"], ev.pedestrian_hidden, 4, 0.5) == pytest.approx(2.0)
     assert threshold_rule([ev]) == "frames"  # every trial has a hidden pedestrian
+
+
+def test_block_without_trials_reports_undefined_scores():
+    block = driver_evidence_block([], ["a", "b"], "a", {"a": 0.5, "b": 0.5}, n_boot=10)
+    assert block["n_test_trials"] == 0
+    assert np.isnan(block["methods"]["b"]["frame_ap"])

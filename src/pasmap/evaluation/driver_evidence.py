@@ -385,8 +385,10 @@ def driver_evidence_block(
         raise ValueError(f"reference {reference!r} is not among the methods {list(methods)}")
     n = len(trials)
     weights = _bootstrap_weights(n, n_boot, seed)
-    negative = np.array([not t.has_hidden_pedestrian for t in trials])
-    eligible = np.array([eligible_for_lead_time(t.pedestrian_hidden, t.pedestrian_seen) is not None for t in trials])
+    negative = np.array([not t.has_hidden_pedestrian for t in trials], dtype=bool)
+    eligible = np.array(
+        [eligible_for_lead_time(t.pedestrian_hidden, t.pedestrian_seen) is not None for t in trials], dtype=bool
+    )
     per_method: dict[str, dict[str, float]] = {}
     boot: dict[str, dict[str, NDArray[np.float64]]] = {}
     point: dict[str, dict[str, float]] = {}
@@ -405,9 +407,9 @@ def driver_evidence_block(
         cell_total = cells.sum(axis=0).reshape(2, LOGIT_BINS)
         frame_total = frames.sum(axis=0).reshape(2, LOGIT_BINS)
         leads = np.array([(_trial_lead(t, method, threshold_of(t)) or 0.0) if e else 0.0
-                          for t, e in zip(trials, eligible, strict=True)])
+                          for t, e in zip(trials, eligible, strict=True)], dtype=float)
         warned_before = (leads > 0) & eligible
-        false_warning = np.array([_max_score(t, method) >= threshold_of(t) for t in trials]) & negative
+        false_warning = np.array([_max_score(t, method) >= threshold_of(t) for t in trials], dtype=bool) & negative
         eligible_leads = leads[eligible]
         point[method] = {
             "pedestrian_cell_ap": float(average_precision_from_histograms(cell_total)),
