@@ -259,7 +259,7 @@ def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], wa
     ax.set_title("Warning lead time vs false warnings (dots: threshold fixed on validation trials)", fontsize=10)
     ax.set_xlim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
