@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import time
 import zipfile
@@ -106,14 +107,19 @@ def test_hand_built_records(tmp_path: Path) -> None:
     np.testing.assert_array_equal(v.boxes.height_px, [100, 101, 200])
 
 
-def test_general_path_gives_the_same_records(tmp_path: Path) -> None:
-    root = write_tree(tmp_path, annotation(TWO_TRACKS))
-    fast, slow = load_jaad(root), load_jaad(root, fast=False)
+def test_layout_does_not_change_the_records(tmp_path: Path) -> None:
+    # the same document pretty-printed, attributes in reverse order, a comment in every box
+    plain = write_tree(tmp_path / "plain", annotation(TWO_TRACKS))
+    odd = annotation(TWO_TRACKS).replace("><", ">\n  <").replace("</box>", "<!-- c --></box>")
+    odd = re.sub(
+        r"<box ([^>]*)>",
+        lambda m: "<box " + " ".join(reversed(m.group(1).split(" "))) + ">",
+        odd,
+    )
+    a, b = load_jaad(plain).videos[0], load_jaad(write_tree(tmp_path / "odd", odd)).videos[0]
     for name in ("frame", "track", "label", "occlusion", "occluded", "ltrb_px"):
-        np.testing.assert_array_equal(
-            getattr(fast.videos[0].boxes, name), getattr(slow.videos[0].boxes, name)
-        )
-    assert fast.videos[0].track_ids == slow.videos[0].track_ids
+        np.testing.assert_array_equal(getattr(a.boxes, name), getattr(b.boxes, name))
+    assert a.track_ids == b.track_ids == ("0_9_1", "0_9_2b")
 
 
 def test_non_canonical_but_valid_xml_is_read_by_the_tree_path(tmp_path: Path) -> None:
@@ -228,12 +234,11 @@ def test_hostile_vehicle_file_is_refused(tmp_path: Path) -> None:
         load_jaad(root)
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_truncated_file(tmp_path: Path, fast: bool) -> None:
+def test_truncated_file(tmp_path: Path) -> None:
     text = annotation(TWO_TRACKS)
     root = write_tree(tmp_path, text[: len(text) // 2 + 37])
     with pytest.raises(DataFormatError, match=r"video_0009\.xml: malformed XML.*line 1"):
-        load_jaad(root, fast=fast)
+        load_jaad(root)
 
 
 def test_mismatched_tag(tmp_path: Path) -> None:
@@ -242,24 +247,22 @@ def test_mismatched_tag(tmp_path: Path) -> None:
         load_jaad(root)
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_missing_attribute(tmp_path: Path, fast: bool) -> None:
+def test_missing_attribute(tmp_path: Path) -> None:
     tracks = '<track label="ped">' + box(0, 1, 2, 3, 40).replace(' ytl="2"', "") + "</track>"
     with pytest.raises(
         DataFormatError,
         match=r"video_0009\.xml: <box> #0 \(frame='0'\) of track '0_9_1' is missing attribute 'ytl'",
     ):
-        load_jaad(write_tree(tmp_path, annotation(tracks)), fast=fast)
+        load_jaad(write_tree(tmp_path, annotation(tracks)))
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_negative_height(tmp_path: Path, fast: bool) -> None:
+def test_negative_height(tmp_path: Path) -> None:
     tracks = '<track label="ped">' + box(0, 1, 2, 3, 40) + box(1, 10, 300, 20, 250) + "</track>"
     with pytest.raises(
         DataFormatError,
         match=r'video_0009\.xml: <box frame="1"> of track \'0_9_1\' has non-positive height',
     ):
-        load_jaad(write_tree(tmp_path, annotation(tracks)), fast=fast)
+        load_jaad(write_tree(tmp_path, annotation(tracks)))
 
 
 def test_bad_values_are_named(tmp_path: Path) -> None:
@@ -351,3 +354,48 @@ def test_damaged_cache_is_rebuilt(tmp_path: Path) -> None:
     (file,) = cache.glob("*.npz")
     file.write_bytes(b"garbage")
     assert load_jaad(FIXTURE, cache=True, cache_dir=cache).video_ids == ("video_0004", "video_0061")
+
+
+def test_doctype_in_utf16_is_refused(tmp_path: Path) -> None:
+    # a byte scan for "<!DOCTYPE" cannot see it in UTF-16; the parsed document's info must
+    root = write_tree(tmp_path, annotation(TWO_TRACKS))
+    path = root / "annotations" / "video_0009.xml"
+    path.write_bytes(
+        ('<?xml version="1.0" encoding="utf-16"?><!DOCTYPE annotations [<!ENTITY e "x">]>')
+        .encode("utf-16")
+        + annotation(TWO_TRACKS).encode("utf-16")[2:]  # without a second byte-order mark
+    )
+    with pytest.raises(DataFormatError, match=r"video_0009\.xml: refusing .*DOCTYPE annotations"):
+        load_jaad(root)
+
+
+def test_undefined_entity_and_deep_nesting_are_malformed(tmp_path: Path) -> None:
+    entity = annotation(TWO_TRACKS).replace("<version>1.1</version>", "<version>&v;</version>")
+    with pytest.raises(DataFormatError, match=r"video_0009\.xml: malformed XML.*'v' not defined"):
+        load_jaad(write_tree(tmp_path / "a", entity))
+    deep = annotation("<x>" * 300 + "</x>" * 300)  # libxml2's limit without huge_tree: 256
+    with pytest.raises(DataFormatError, match=r"video_0009\.xml: malformed XML.*[Ee]xcessive depth"):
+        load_jaad(write_tree(tmp_path / "b", deep))
+
+
+def test_errors_in_traffic_file_name_file_and_frame(tmp_path: Path) -> None:
+    bad = traffic(3).replace('id="1" ped_crossing="0"', 'id="1" ped_crossing="2"')
+    with pytest.raises(
+        DataFormatError, match=r"video_0009_traffic\.xml: <frame id=\"1\"> has ped_crossing='2'"
+    ):
+        load_jaad(write_tree(tmp_path / "a", annotation(TWO_TRACKS), traffic_xml=bad))
+    twice = traffic(3).replace('<frame id="2"', '<frame id="1"')
+    with pytest.raises(DataFormatError, match=r'_traffic\.xml: <frame id="1"> appears twice'):
+        load_jaad(write_tree(tmp_path / "b", annotation(TWO_TRACKS), traffic_xml=twice))
+
+
+def test_cli_reports_a_hostile_file_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pasmap.cli import main
+
+    root = write_tree(tmp_path / "data", BILLION_LAUGHS)
+    status = main(["reproduce", "landmarks", "--jaad", str(root), "--no-cache", "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2 and err.count("\n") == 1
+    assert "video_0009.xml" in err and "DOCTYPE" in err and "Traceback" not in err
