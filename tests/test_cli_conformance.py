@@ -51,11 +51,12 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("landmarks", "--jaad", ["{missing}"]),
     ("landmarks", "--test-jaad", ["{missing}"]),
     ("landmarks", "--seed", SEED_BAD),
-    ("landmarks", "--n-splits", ["0", "-2", "1000000", "many"]),
+    ("landmarks", "--n-splits", ["0", "-2", "many"]),  # no upper bound: the landmarks module allows any count
     ("landmarks", "--train-fraction", ["0", "1", "-0.5", "1.5", "nan", "inf", "x"]),
     ("landmarks", "--out", OUTPUT_BAD),
     ("landmarks", "--cache-dir", OUTPUT_BAD),
     ("landmarks", "--selection", ["best", ""]),
+    ("landmarks", "--samples", ["all", ""]),
     ("dut", "--dut", ["{missing}"]),
     ("dut", "--seed", SEED_BAD),
     ("dut", "--clips", [["--clips", "intersection_01,intersection_01"]]),
@@ -72,7 +73,8 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
 def sandbox(tmp_path, monkeypatch):
     """A working folder with a data file and a file; the experiments' work fails the test."""
     from pasmap.datasets import fetch
-    from pasmap.experiments import dut, landmarks, occupancy
+    from pasmap.experiments import dut, occupancy
+    from pasmap.experiments.landmarks import runner as landmarks
 
     def work_started(*_args, **_kwargs):
         raise AssertionError("validation did not stop the command before work started")
@@ -234,7 +236,7 @@ INT_RANGES = [
     ("occupancy", "--k", 1, None),
     ("occupancy", "--workers", 1, os.cpu_count() or 1),
     ("landmarks", "--seed", 0, 2**32 - 1),
-    ("landmarks", "--n-splits", 1, 1000),
+    ("landmarks", "--n-splits", 1, None),
     ("dut", "--seed", 0, 2**32 - 1),
     ("dut", "--bootstrap", 10, 100_000),
 ]
