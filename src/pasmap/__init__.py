@@ -10,7 +10,7 @@ the names below that pull in scikit-learn or the simulator are imported on first
 from __future__ import annotations
 
 from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from pasmap.errors import DataFormatError, PasmapError
 
@@ -53,15 +53,6 @@ __all__ = [
     "map_episode",
     "simulate_study",
 ]
-
-if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs only
-    from pasmap.grid import GridGeometry
-    from pasmap.imputation import ImputationConfig, NotFittedError, PeopleAsSensors
-    from pasmap.lidar import CellState, InverseSensorModel, Lidar
-    from pasmap.metrics import image_similarity, image_similarity_batch
-    from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
-    from pasmap.sim import StudyConfig, simulate_study
-
 
 def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
