@@ -122,6 +122,19 @@ def test_layout_does_not_change_the_records(tmp_path: Path) -> None:
     assert a.track_ids == b.track_ids == ("0_9_1", "0_9_2b")
 
 
+def test_one_reordered_box_does_not_change_the_records(tmp_path: Path) -> None:
+    # only the last box has its attributes in another order: the @* tiling must not be used
+    plain = write_tree(tmp_path / "plain", annotation(TWO_TRACKS))
+    text = annotation(TWO_TRACKS)
+    head, _, last = text.rpartition("<box ")
+    attrs, _, tail = last.partition(">")
+    mixed = head + "<box " + " ".join(reversed(attrs.split(" "))) + ">" + tail
+    assert mixed != text
+    a, b = load_jaad(plain).videos[0], load_jaad(write_tree(tmp_path / "mixed", mixed)).videos[0]
+    for name in ("frame", "track", "label", "occlusion", "occluded", "ltrb_px"):
+        np.testing.assert_array_equal(getattr(a.boxes, name), getattr(b.boxes, name))
+
+
 def test_non_canonical_but_valid_xml_is_read_by_the_tree_path(tmp_path: Path) -> None:
     # attributes reordered, whitespace, a comment and an escaped character: not the fast layout
     odd = (

@@ -5,7 +5,7 @@ entity is ever expanded (``resolve_entities=False, no_network=True, load_dtd=Fal
 huge_tree=False``), and any document type declaration is refused outright, so no entity can even be
 declared. ``huge_tree=False`` keeps libxml2's limits on depth and text size.
 
-Values are pulled out of the parsed tree in bulk (compiled XPath, one call per attribute) and checked
+Values are pulled out of the parsed tree in bulk (compiled XPath: every box attribute in one call) and checked
 as arrays. Only when a check fails does a per-element walk run, to name the element and the value at
 fault; every error is a :class:`~pasmap.errors.DataFormatError` whose message starts with the file.
 """
@@ -102,7 +102,7 @@ _FIELDS = ("frame", "keyframe", "occluded", "outside", "xbr", "xtl", "ybr", "ytl
 _FIELD_VALUES = {name: _xpath(f"track/box/@{name}") for name in _FIELDS}
 #: Every box attribute value in document order (one traversal instead of one per name).
 _ALL_VALUES = _xpath("track/box/@*")
-_BOXES = _xpath("track/box")
+_FIELD_LIST = list(_FIELDS)
 #: The first occlusion attribute of each box and its first text node: at most one string per box.
 _OCCLUSION_VALUES = _xpath('track/box/attribute[@name="occlusion"][1]/text()[1]')
 _COUNT_BOXES = _xpath("count(box)")
@@ -243,14 +243,12 @@ def _as_floats(texts: list[str]) -> NDArray[np.float64] | None:
 
 
 def _code_array(values: list[str], mapping: dict[str, int], *, strip: bool) -> NDArray[np.int8]:
-    """Codes of ``values`` (-1 where a value is not in ``mapping``)."""
-    if not values:
-        return np.zeros(0, dtype=np.int8)
-    unique, inverse = np.unique(np.array(values, dtype=str), return_inverse=True)
-    lookup = np.array(
-        [mapping.get(u.strip() if strip else u, -1) for u in unique.tolist()], dtype=np.int8
-    )
-    return lookup[inverse.ravel()]
+    """Codes of ``values`` (-1 where a value is not in ``mapping``).
+
+    Each distinct value is looked up once; the per-value step is a C-level dict lookup.
+    """
+    table = {v: mapping.get(v.strip() if strip else v, -1) for v in set(values)}
+    return np.fromiter(map(table.__getitem__, values), dtype=np.int8, count=len(values))
 
 
 def _box_values(root: _Element, n: int) -> NDArray[np.float64] | None:
@@ -258,7 +256,12 @@ def _box_values(root: _Element, n: int) -> NDArray[np.float64] | None:
     if n == 0:
         return np.zeros((0, len(_FIELDS)))
     # the attribute names of every box, in order: when all are _FIELDS, @* tiles the table
-    if set(map(tuple, map(_Element.keys, _BOXES(root)))) == {_FIELDS}:
+    # (iterchildren walks track/box in C without building the XPath result list)
+    if all(
+        _FIELD_LIST == box.keys()
+        for track in root.iterchildren("track")
+        for box in track.iterchildren("box")
+    ):
         values = _as_floats(_ALL_VALUES(root))
         return None if values is None else values.reshape(n, len(_FIELDS))
     columns = []
