@@ -417,7 +417,10 @@ def tune_by_grouped_cv(
     fold = np.array([fold_of_group[g] for g in groups])
     brier_sum = dict.fromkeys(sigmas, 0.0)
     brier_count = 0
-    held_out: dict[float, list[NDArray[np.float64]]] = {s: [None] * len(groups) for s in sigmas}  # type: ignore[list-item]  # placeholders, all filled below
+    # psi sums per (sigma, threshold) over held-out frames, accumulated fold by fold: no held-out
+    # posterior is kept, so memory does not grow with the number of training episodes.
+    psi_sum = {s: dict.fromkeys(thresholds, 0.0) for s in sigmas}
+    n_frames = 0
     for k in range(folds):
         train = tuple(int(i) for i in np.flatnonzero(fold != k))
         test = np.flatnonzero(fold == k)
@@ -436,19 +439,15 @@ def tune_by_grouped_cv(
             estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(x, y, m, encoder, cell_states=s)
             for i in test.tolist():
                 post = estimator.posterior(features[i], cell_states[i], model)
-                held_out[sigma][i] = post
                 hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]
                 brier_sum[sigma] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
+                for threshold in thresholds:
+                    psi_sum[sigma][threshold] += float(image_similarity_batch(post >= threshold, truth[i], valid[i]).sum())
                 if sigma == sigmas[0]:
                     brier_count += int(hidden.sum())
+                    n_frames += int(post.shape[0])
     brier = {float(s): brier_sum[s] / max(brier_count, 1) for s in sigmas}
     best_sigma = min(sigmas, key=lambda s: (round(brier[float(s)], 12), s))
-    posts = np.concatenate(held_out[best_sigma])
-    all_truth = np.concatenate(list(truth))
-    all_valid = np.concatenate(list(valid))
-    psi_by_threshold = {}
-    for threshold in thresholds:  # one batch over all held-out frames: psi is per frame
-        psi = image_similarity_batch(posts >= threshold, all_truth, all_valid)
-        psi_by_threshold[float(threshold)] = float(psi.mean())
+    psi_by_threshold = {float(t): psi_sum[best_sigma][t] / max(n_frames, 1) for t in thresholds}
     best_threshold = min(thresholds, key=lambda t: (round(psi_by_threshold[float(t)], 12), abs(t - 0.6)))
     return TuningResult(float(best_sigma), float(best_threshold), brier, psi_by_threshold, folds)

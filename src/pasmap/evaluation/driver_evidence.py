@@ -31,9 +31,11 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
 
 __all__ = [
     "LOGIT_BINS",
@@ -43,6 +45,8 @@ __all__ = [
     "average_precision_from_histograms",
     "bin_scores",
     "calibrate_thresholds",
+    "compact_histogram",
+    "dense_histogram",
     "driver_evidence_block",
     "eligible_for_lead_time",
     "frame_labels",
@@ -158,8 +162,9 @@ class TrialEvidence:
         A lidar beam returns from the followed pedestrian.
     frame_score : dict of str to ndarray of shape (T,)
         Per method, :func:`frame_scores`.
-    cell_histograms : dict of str to ndarray of shape (2, LOGIT_BINS)
-        Per method, :func:`score_histograms` of the trial's pedestrian cells.
+    cell_histograms : dict of str to (2, LOGIT_BINS) counts
+        Per method, :func:`score_histograms` of the trial's pedestrian cells, dense or
+        :func:`compact_histogram` (sparse; what :func:`trial_evidence` stores).
     """
 
     episode_id: str
@@ -169,7 +174,7 @@ class TrialEvidence:
     pedestrian_hidden: NDArray[np.bool_]
     pedestrian_seen: NDArray[np.bool_]
     frame_score: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    cell_histograms: dict[str, NDArray[np.int64]] = field(default_factory=dict)
+    cell_histograms: dict[str, Any] = field(default_factory=dict)
 
     @property
     def has_hidden_pedestrian(self) -> bool:
@@ -234,8 +239,21 @@ def trial_evidence(
         pedestrian_hidden=ped_hidden.copy(),
         pedestrian_seen=ped_seen.copy(),
         frame_score={name: frame_scores(p, cells) for name, p in probabilities.items()},
-        cell_histograms={name: score_histograms(p[cells], y[cells]).astype(np.int32) for name, p in probabilities.items()},
+        cell_histograms={name: compact_histogram(score_histograms(p[cells], y[cells]))
+                         for name, p in probabilities.items()},
     )
+
+
+def compact_histogram(histogram: ArrayLike) -> sparse.csr_array:
+    """A (2, n_bins) count histogram stored sparsely (a trial fills few bins): constant-size records."""
+    return sparse.csr_array(np.asarray(histogram, dtype=np.int32))
+
+
+def dense_histogram(histogram: ArrayLike | sparse.sparray) -> NDArray[np.int64]:
+    """The (2, n_bins) counts of a dense or :func:`compact_histogram` histogram."""
+    if sparse.issparse(histogram):
+        return np.asarray(histogram.toarray(), dtype=np.int64)  # type: ignore[union-attr]
+    return np.asarray(histogram, dtype=np.int64)
 
 
 def eligible_for_lead_time(pedestrian_hidden: ArrayLike, pedestrian_seen: ArrayLike) -> int | None:
@@ -400,7 +418,8 @@ def driver_evidence_block(
         def threshold_of(trial: TrialEvidence, per_group=per_group, threshold=threshold) -> float:
             return float(per_group[trial.group]) if per_group else threshold
 
-        cells = np.stack([t.cell_histograms[method] for t in trials]).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
+        cells = (np.stack([dense_histogram(t.cell_histograms[method]) for t in trials]).reshape(n, -1) if n
+                 else np.zeros((0, 2 * LOGIT_BINS)))
         frames = np.stack(
             [score_histograms(t.frame_score[method], t.frame_positive) for t in trials]
         ).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
