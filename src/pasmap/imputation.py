@@ -19,12 +19,17 @@ from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.metrics import image_similarity_batch
 from pasmap.sensor_models.empirical import EmpiricalCellModel
+from pasmap.sensor_models.gmm import GaussianActionletModel
+from pasmap.sensor_models.learned import MLPCellModel
 
 __all__ = ["ImputationConfig", "PeopleAsSensors", "TuningResult", "select_features", "tune_by_grouped_cv"]
 
 FUSE_CELLS = ("all", "hidden")
 FEATURE_SETS = ("all", "distance_only", "motion_only")
 HIDDEN_PRIORS = ("unknown", "base_rate")
+#: Driver sensor models: the paper's hard k-means actionlets with a counted table, soft (Gaussian
+#: mixture) actionlets, and a learned per-cell classifier turned into a likelihood ratio.
+SENSOR_MODELS = ("kmeans", "gmm", "mlp")
 
 
 @dataclass(frozen=True)
@@ -54,7 +59,13 @@ class ImputationConfig:
         crosswalk (an ablation: where the car is, not how it moves), or only speeds and
         accelerations.
     random_state : int
-        Seed for k-means.
+        Seed for k-means (and the other sensor models).
+    sensor_model : {"kmeans", "gmm", "mlp"}
+        "kmeans" is the paper's recipe (hard actionlets, counted table); "gmm" uses ``n_actions``
+        Gaussian-mixture components as soft actionlets
+        (:class:`pasmap.sensor_models.GaussianActionletModel`); "mlp" a learned per-cell
+        classifier (:class:`pasmap.sensor_models.MLPCellModel`). ``group_weighting`` and
+        ``spatial_sigma_cells`` apply to "kmeans" only.
     """
 
     n_actions: int = 10
@@ -65,8 +76,11 @@ class ImputationConfig:
     spatial_sigma_cells: float = 0.0
     feature_set: str = "all"
     random_state: int = 0
+    sensor_model: str = "kmeans"
 
     def __post_init__(self) -> None:
+        if self.sensor_model not in SENSOR_MODELS:
+            raise ValueError(f"sensor_model must be one of {SENSOR_MODELS}, got {self.sensor_model!r}")
         if self.n_actions < 1:
             raise ValueError(f"n_actions must be at least 1, got {self.n_actions}")
         if not self.alpha > 0:
@@ -103,7 +117,8 @@ class PeopleAsSensors:
     Attributes
     ----------
     encoder_ : ActionletEncoder
-    sensor_model_ : EmpiricalCellModel
+        Only for ``sensor_model = "kmeans"``.
+    sensor_model_ : EmpiricalCellModel, GaussianActionletModel or MLPCellModel
     grid_shape_ : tuple of int
     """
 
@@ -141,6 +156,18 @@ class PeopleAsSensors:
         if occ.ndim != 3 or occ.dtype != np.bool_:
             raise ValueError(f"truth must be a boolean array of shape (N, rows, cols), got {occ.dtype} {occ.shape}")
         cfg = self.config
+        self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
+        mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
+        if cfg.sensor_model != "kmeans":
+            model = (
+                GaussianActionletModel(cfg.n_actions, alpha=cfg.alpha, random_state=cfg.random_state)
+                if cfg.sensor_model == "gmm"
+                else MLPCellModel(self.grid_shape_, random_state=cfg.random_state)
+            )
+            self.sensor_model_ = model.fit(
+                select_features(features, cfg.feature_set), occ.reshape(occ.shape[0], -1), mask
+            )
+            return self
         if encoder is None:
             encoder = ActionletEncoder(
                 n_actions=cfg.n_actions, group_weighting=cfg.group_weighting, random_state=cfg.random_state
@@ -149,16 +176,20 @@ class PeopleAsSensors:
             raise ValueError(f"encoder has {encoder.n_actions} actionlets, config asks for {cfg.n_actions}")
         self.encoder_ = encoder
         actions = self.actions(features)
-        self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
-        mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
         self.sensor_model_ = EmpiricalCellModel(
             alpha=cfg.alpha, spatial_sigma_cells=cfg.spatial_sigma_cells, grid_shape=self.grid_shape_
         ).fit(occ.reshape(occ.shape[0], -1), actions, cfg.n_actions, valid=mask)
         return self
 
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
-        """Actionlet of each feature vector, shape (N,)."""
+        """Actionlet of each feature vector, shape (N,) (hard k-means models only)."""
         return self.encoder_.predict(select_features(features, self.config.feature_set))
+
+    def log_likelihood_ratio(self, features: ArrayLike) -> NDArray[np.float64]:
+        """Driver evidence log p(b | m_i = 1) - log p(b | m_i = 0) per map and cell, shape (N, n_cells)."""
+        if isinstance(self.sensor_model_, EmpiricalCellModel):
+            return self.sensor_model_.log_likelihood_ratio(self.actions(features))
+        return self.sensor_model_.log_likelihood_ratio(select_features(features, self.config.feature_set))
 
     def prior_log_odds(self, cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
         """Log-odds before fusion: the standard grid, with hidden cells set by ``hidden_prior``."""
@@ -189,7 +220,7 @@ class PeopleAsSensors:
         """
         states = np.asarray(cell_states)
         n = states.shape[0]
-        llr = self.sensor_model_.log_likelihood_ratio(self.actions(features)).reshape(n, *self.grid_shape_)
+        llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
         if self.config.fuse_cells == "hidden":
             llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
         return probability_from_log_odds(fuse_log_likelihood_ratio(self.prior_log_odds(states, model), llr))
