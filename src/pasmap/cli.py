@@ -34,6 +34,12 @@ def _dut() -> object:
     return dut
 
 
+def _sensor_models() -> object:
+    from pasmap.experiments import sensor_models
+
+    return sensor_models
+
+
 def _fetch() -> object:
     from pasmap.datasets import fetch
 
@@ -44,6 +50,7 @@ _REPRODUCE: dict[str, tuple[Callable[[], object], str]] = {
     "occupancy": (_occupancy, "Case 1 (Table I, Figs. 4-6) on the built-in crosswalk simulator"),
     "landmarks": (_landmarks, "Case 2 (Table II, Fig. 8) on the JAAD dataset"),
     "dut": (_dut, "Case 1 on real drivers: the DUT crosswalk trajectories"),
+    "sensor-models": (_sensor_models, "driver sensor models compared: history, k-means/GMM actionlets, learned"),
 }
 
 

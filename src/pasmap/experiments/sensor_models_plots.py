@@ -1,0 +1,63 @@
+"""Figures of ``pasmap reproduce sensor-models``: differences to the reference, reliability. Headless (Agg).
+
+Plots take the plain result table (``sensor_models.json``'s content), nothing else.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = ["write_figures"]
+
+
+def write_figures(out: Path, table: dict[str, Any]) -> None:
+    """Write ``fig_sensor_models.png`` and ``fig_sensor_models_reliability.png`` into ``out``."""
+    _differences(out / "fig_sensor_models.png", table)
+    _reliability(out / "fig_sensor_models_reliability.png", table)
+
+
+def _differences(path: Path, table: dict[str, Any]) -> None:
+    block = table["driver_evidence"]
+    names = list(block["paired_vs_reference"])
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for ax, key, label in zip(
+        axes, ("frame_ap", "lead_time_s_mean", "pedestrian_cell_ap"),
+        ("frame AP", "mean warning lead [s]", "pedestrian-cell AP"), strict=True,
+    ):
+        values = np.array([block["paired_vs_reference"][n][key] for n in names], dtype=float)
+        y = np.arange(len(names))
+        err = np.abs(values[:, 1:] - values[:, :1]).T
+        colours = ["tab:green" if n == table["best"] else "tab:blue" for n in names]
+        ax.barh(y, values[:, 0], xerr=np.nan_to_num(err), color=colours, capsize=3)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_yticks(y, names)
+        ax.set_xlabel(f"{label} minus {block['reference']}")
+    axes[0].set_title("paired differences, 95% bootstrap over test trials", loc="left", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _reliability(path: Path, table: dict[str, Any]) -> None:
+    fig, ax = plt.subplots(figsize=(4.6, 4.2))
+    ax.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--")
+    for name, rel in table["reliability_validation"].items():
+        count, positive, prob_sum = (np.asarray(r, dtype=float) for r in rel)
+        keep = count > 0
+        ax.plot(prob_sum[keep] / count[keep], positive[keep] / count[keep], marker="o", ms=3, label=name)
+    ax.set_xlabel("predicted occupancy (pedestrian cells, validation)")
+    ax.set_ylabel("observed frequency")
+    ax.set_xscale("symlog", linthresh=0.01)
+    ax.set_yscale("symlog", linthresh=0.01)
+    ax.legend(fontsize=7)
+    ax.set_title("reliability on validation trials", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
