@@ -154,6 +154,7 @@ class SensorModelsConfig:
     workers: int = 2
     scheduler: str | None = None
     test_chunk: int = 8
+    families: tuple[str, ...] = FAMILIES
     mapping: MappingConfig = field(default_factory=MappingConfig)
 
     def __post_init__(self) -> None:
@@ -165,6 +166,8 @@ class SensorModelsConfig:
             raise PasmapError("k candidates must be positive")
         if self.fit_stride < 1 or self.test_chunk < 1 or self.workers < 1:
             raise PasmapError("fit_stride, test_chunk and workers must be at least 1")
+        if REFERENCE not in self.families or not set(self.families) <= set(FAMILIES) or len(self.families) < 2:
+            raise PasmapError(f"families must include {REFERENCE!r} and another of {FAMILIES}, got {self.families}")
 
     def grid(self) -> list[ModelSpec]:
         """Every grid point searched on validation trials."""
@@ -176,7 +179,7 @@ class SensorModelsConfig:
                 specs += [ModelSpec("kmeans", h, k, seed_) for k in self.kmeans_k]
                 specs += [ModelSpec("gmm", h, k, seed_) for k in self.gmm_k]
                 specs.append(ModelSpec("mlp", h, 0, seed_))
-        return specs
+        return [s for s in specs if s.family in self.families]
 
 
 def quick_config(seed: int = 0) -> SensorModelsConfig:
@@ -518,6 +521,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "'synchronous' runs without Dask)")
     parser.add_argument("--workers", type=positive_int, default=2, help="local Dask worker processes (default 2)")
     parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials, small grid)")
+    parser.add_argument("--families", nargs="+", choices=FAMILIES, default=None,
+                        help=f"families to compare (default all: {' '.join(FAMILIES)}; {REFERENCE} is required)")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
@@ -527,8 +532,73 @@ def run_from_args(args: argparse.Namespace) -> int:
     overrides: dict[str, Any] = {"scheduler": args.scheduler, "workers": args.workers}
     if args.trials is not None:
         overrides["n_trials"] = args.trials
+    if args.families is not None:
+        overrides["families"] = tuple(args.families)
     config = replace(config, **overrides)
     table = run(config, args.out, progress=not args.no_progress)
     print(sensor_models_markdown(table))
     print(f"results written to {args.out}/")
     return 0
+
+
+# --- choosing a sensor model on training clips (DUT) ----------------------------------------
+
+
+def select_sensor_model_by_grouped_cv(
+    features: list[NDArray[np.float64]],
+    truth: list[NDArray[np.bool_]],
+    cell_states: list[NDArray[np.int8]],
+    valid: list[NDArray[np.bool_]],
+    groups: list[str],
+    candidates: dict[str, ImputationConfig],
+    inverse_sensor_model: Any,
+    n_folds: int = 4,
+) -> tuple[str, dict[str, float]]:
+    """Choose a sensor model on training episodes only: held-out log-loss of hidden valid cells.
+
+    For real data (``pasmap reproduce dut`` fits per fold on training clips): groups (clips or
+    sessions) are dealt round-robin into ``n_folds`` inner folds, as
+    :func:`pasmap.imputation.tune_by_grouped_cv` does; each candidate is fitted on the other folds
+    and scored by the mean log-loss (a proper scoring rule: it rewards calibration as well as
+    ranking) of its posterior on the held-out hidden cells with ground truth.
+
+    Parameters
+    ----------
+    features, truth, cell_states, valid : list over training episodes
+        Per episode: features (n, n_features), truth (n, rows, cols) bool, cell states, valid mask.
+    groups : list of str
+        Group of each episode.
+    candidates : dict of str to ImputationConfig
+        Named estimator options (for example ``{"kmeans": ..., "gmm": ..., "mlp": ...}``).
+    inverse_sensor_model : InverseSensorModel
+    n_folds : int
+
+    Returns
+    -------
+    best : str
+        The candidate with the lowest held-out log-loss (ties: first in ``candidates``).
+    log_loss : dict of str to float
+    """
+    unique = sorted(set(groups))
+    folds = min(n_folds, len(unique))
+    if folds < 2:
+        raise PasmapError("select_sensor_model_by_grouped_cv needs at least two groups")
+    fold_of = {g: i % folds for i, g in enumerate(unique)}
+    fold = np.array([fold_of[g] for g in groups])
+    loss = dict.fromkeys(candidates, 0.0)
+    count = 0
+    for k in range(folds):
+        train = np.flatnonzero(fold != k)
+        x = np.concatenate([features[i] for i in train])
+        y = np.concatenate([truth[i] for i in train])
+        m = np.concatenate([valid[i] for i in train])
+        fitted = {name: PeopleAsSensors(options).fit(x, y, m) for name, options in candidates.items()}
+        for i in np.flatnonzero(fold == k):
+            hidden = (cell_states[i] == CellState.UNKNOWN) & valid[i]
+            count += int(hidden.sum())
+            for name, model in fitted.items():
+                p = np.clip(model.posterior(features[i], cell_states[i], inverse_sensor_model)[hidden], 1e-9, 1 - 1e-9)
+                label = truth[i][hidden]
+                loss[name] += float(-np.sum(np.where(label, np.log(p), np.log1p(-p))))
+    scores = {name: value / max(count, 1) for name, value in loss.items()}
+    return min(candidates, key=lambda name: scores[name]), scores
