@@ -284,7 +284,8 @@ def fit_spec(spec: ModelSpec, train: list[_TrialData], n_window_samples: int) ->
     """Fit one grid point on training trials."""
     x = np.concatenate([_features(t, spec.history_s, n_window_samples) for t in train])
     y = np.concatenate([t.truth for t in train])
-    return PeopleAsSensors(estimator_config(spec)).fit(x, y)
+    states = np.concatenate([t.cell_states for t in train])
+    return PeopleAsSensors(estimator_config(spec)).fit(x, y, cell_states=states)
 
 
 def _validate(spec: ModelSpec, shared: _Shared) -> ValidationResult:
@@ -592,7 +593,8 @@ def select_sensor_model_by_grouped_cv(
         x = np.concatenate([features[i] for i in train])
         y = np.concatenate([truth[i] for i in train])
         m = np.concatenate([valid[i] for i in train])
-        fitted = {name: PeopleAsSensors(options).fit(x, y, m) for name, options in candidates.items()}
+        s = np.concatenate([cell_states[i] for i in train])
+        fitted = {name: PeopleAsSensors(options).fit(x, y, m, cell_states=s) for name, options in candidates.items()}
         for i in np.flatnonzero(fold == k):
             hidden = (cell_states[i] == CellState.UNKNOWN) & valid[i]
             count += int(hidden.sum())
