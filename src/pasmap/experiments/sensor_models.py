@@ -42,10 +42,10 @@ from pasmap.evaluation.driver_evidence import (
     average_precision_from_histograms,
     calibrate_thresholds,
     driver_evidence_block,
-    frame_labels,
-    frame_scores,
     pedestrian_cells,
     score_histograms,
+    threshold_rule,
+    trial_evidence,
 )
 from pasmap.experiments.argtypes import positive_int, seed
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
@@ -145,7 +145,7 @@ class SensorModelsConfig:
     validation_fraction: float = 0.1
     histories_s: tuple[float, ...] = (0.5, 1.0, 2.0, 3.0)
     n_window_samples: int = 10
-    kmeans_k: tuple[int, ...] = (2, 5, 10, 20, 50, 100)
+    kmeans_k: tuple[int, ...] = (5, 10, 20, 50, 100)
     gmm_k: tuple[int, ...] = (5, 10, 20, 50, 100)
     model_seeds: tuple[int, ...] = (0,)
     fit_stride: int = 3
@@ -205,8 +205,8 @@ class _TrialData:
     truth: NDArray[np.bool_]  # (n, rows, cols)
     cell_states: NDArray[np.int8]
     covered: NDArray[np.bool_]
-    pedestrian_present: NDArray[np.bool_]  # (n,)
-    pedestrian_seen: NDArray[np.bool_]
+    pedestrian_hidden_each: NDArray[np.bool_]  # (n, D)
+    pedestrian_seen_each: NDArray[np.bool_]
 
 
 def _trial_data(frames: EpisodeFrames, stride: int = 1) -> _TrialData:
@@ -215,7 +215,7 @@ def _trial_data(frames: EpisodeFrames, stride: int = 1) -> _TrialData:
         frames.episode_id, frames.group, frames.time_s,
         np.stack([frames.distance_m, frames.speed_mps, frames.accel_mps2]), steps,
         frames.truth[steps], frames.cell_states[steps], frames.vehicle_cells[steps],
-        frames.pedestrian_present[steps], frames.pedestrian_seen[steps],
+        frames.pedestrian_hidden_each[steps], frames.pedestrian_seen_each[steps],
     )
 
 
@@ -235,14 +235,10 @@ class _Shared:
 
 
 def _evidence(trial: _TrialData, probabilities: dict[str, NDArray[np.float64]]) -> TrialEvidence:
-    cells = pedestrian_cells(trial.cell_states == CellState.UNKNOWN, trial.covered)
-    return TrialEvidence(
-        episode_id=trial.episode_id, group=trial.group, time_s=trial.time_s[trial.steps],
-        frame_positive=frame_labels(trial.truth, cells),
-        pedestrian_hidden=trial.pedestrian_present & ~trial.pedestrian_seen,
-        pedestrian_seen=trial.pedestrian_seen,
-        frame_score={m: frame_scores(p, cells) for m, p in probabilities.items()},
-        cell_histograms={m: score_histograms(p[cells], trial.truth[cells]) for m, p in probabilities.items()},
+    return trial_evidence(
+        trial.episode_id, trial.group, trial.time_s[trial.steps], trial.truth,
+        trial.cell_states == CellState.UNKNOWN, trial.covered, trial.pedestrian_hidden_each,
+        trial.pedestrian_seen_each, probabilities,
     )
 
 
@@ -408,6 +404,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
     ]
     methods = [REFERENCE, *[f for f in FAMILIES if f != REFERENCE and f in chosen], PAPER]
     thresholds = calibrate_thresholds(val_trials, methods)
+    rule = threshold_rule(val_trials)
 
     t = time.perf_counter()
     fit_times = {}
@@ -447,6 +444,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
             n: {"history_s": s.history_s, "k": s.k, "seed": s.seed} for n, s in chosen.items()}},
         "grid": grid_table,
         "reliability_validation": {n: r.reliability.tolist() for n, r in val_by_name.items()},
+        "warning_threshold_rule": rule,
         "seed": config.seed,
         "n_trials": config.n_trials,
         "n_train_trials": len(split["train"]),

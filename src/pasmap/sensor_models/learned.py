@@ -155,20 +155,22 @@ class MLPCellModel:
         if x.ndim != 2 or x.shape[1] != self.mean_.shape[0]:
             raise ValueError(f"features must have shape (N, {self.mean_.shape[0]}), got {x.shape}")
         z = (x - self.mean_) / self.scale_
-        first_w, first_b = self.coefs_[0], self.intercepts_[0]
+        # float32 forward pass (the network was trained to float32-level precision anyway);
+        # the first layer is split into the behaviour part (per map) and the position part (per
+        # cell), so the (N * n_cells) input matrix is never built.
+        first_w = self.coefs_[0].astype(np.float32)
         n_feat = z.shape[1]
-        # First layer split into the behaviour part (per map) and the position part (per cell),
-        # so the (N * n_cells) input matrix is never built.
-        h_map = z @ first_w[:n_feat]  # (N, H)
-        h_cell = self._positions() @ first_w[n_feat:] + first_b  # (n_cells, H)
+        h_map = z.astype(np.float32) @ first_w[:n_feat]  # (N, H)
+        h_cell = self._positions().astype(np.float32) @ first_w[n_feat:] + self.intercepts_[0].astype(np.float32)
+        layers = [(w.astype(np.float32), b.astype(np.float32)) for w, b in zip(self.coefs_[1:], self.intercepts_[1:], strict=True)]
         out = np.empty((x.shape[0], self.n_cells_))
         chunk = max(1, 65536 // self.n_cells_)
         for start in range(0, x.shape[0], chunk):
             h = np.maximum(h_map[start : start + chunk, None, :] + h_cell[None, :, :], 0.0)
-            for w, b in zip(self.coefs_[1:-1], self.intercepts_[1:-1], strict=True):
+            for w, b in layers[:-1]:
                 h = np.maximum(h @ w + b, 0.0)
-            logit = (h @ self.coefs_[-1] + self.intercepts_[-1])[..., 0]
-            out[start : start + chunk] = logit
+            w, b = layers[-1]
+            out[start : start + chunk] = (h @ w + b)[..., 0]
         return out + np.log(self.free_rate_)
 
     def log_likelihood_ratio(self, features: ArrayLike) -> NDArray[np.float64]:
