@@ -140,6 +140,8 @@ class PeopleAsSensors:
         (the ``base_rate`` prior before clamping).
     """
 
+    sensor_model_: EmpiricalCellModel | GaussianActionletModel | MLPCellModel
+
     def __init__(self, config: ImputationConfig | None = None) -> None:
         self.config = config or ImputationConfig()
 

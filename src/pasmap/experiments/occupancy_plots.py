@@ -17,6 +17,7 @@ from pasmap.geometry import world_from_body_points  # noqa: E402
 from pasmap.imputation import PeopleAsSensors  # noqa: E402
 from pasmap.lidar import CellState  # noqa: E402
 from pasmap.pipeline import EpisodeFrames, map_episode  # noqa: E402
+from pasmap.sensor_models.empirical import EmpiricalCellModel  # noqa: E402
 from pasmap.trajectory import Episode  # noqa: E402
 
 __all__ = ["draw_map_panel", "pick_example", "write_figures"]
@@ -156,7 +157,9 @@ def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
 def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors) -> None:
     fig, (ax_grid, ax_bar) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [1.2, 1]})
     example = examples.get("driver slows down") or next(iter(examples.values()), None)
-    k = model.sensor_model_.n_actions_
+    table = model.sensor_model_
+    assert isinstance(table, EmpiricalCellModel), "Fig. 4 shows the paper's counted k-means model"
+    k = table.n_actions_
     centroids = model.encoder_.centroids()
     n_samples = (centroids.shape[1] - 1) // 2
     if example is not None:
@@ -171,7 +174,7 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         ax_grid.set_xlabel("ahead of the driver's centre, x [m]")
         ax_grid.set_ylabel("left of the driver y [m]")
         flat = cell[0] * frames.geometry.shape[1] + cell[1]
-        lik = np.exp(model.sensor_model_.log_likelihood()[:, flat, :])
+        lik = np.exp(table.log_likelihood()[:, flat, :])
         order = np.argsort(centroids[:, 0])
         xs = np.arange(k)
         ax_bar.bar(xs - 0.2, lik[1, order], 0.4, label="p(a | cell occupied)", color="tab:red")

@@ -342,7 +342,7 @@ def _select(results: list[ValidationResult]) -> tuple[dict[str, ModelSpec], list
     rows: dict[tuple[str, float, int], list[ValidationResult]] = {}
     for r in results:
         rows.setdefault((r.spec.family, r.spec.history_s, r.spec.k), []).append(r)
-    table = []
+    table: list[dict[str, Any]] = []
     for (family, h, k), rs in rows.items():
         table.append({
             "family": family, "history_s": h, "k": k,
