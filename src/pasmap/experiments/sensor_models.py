@@ -73,6 +73,8 @@ __all__ = [
 FAMILIES = ("distance_only", "kmeans", "gmm", "mlp")
 REFERENCE = "distance_only"
 PAPER = "kmeans_paper"
+#: What the models learn: the pedestrian layer or occupancy by anything.
+TARGETS = ("pedestrians", "occupancy")
 #: Reliability-diagram bins of pedestrian-cell probabilities.
 N_RELIABILITY_BINS = 10
 
@@ -136,6 +138,13 @@ class SensorModelsConfig:
         None: a local cluster; "synchronous": no Dask; else a scheduler address.
     test_chunk : int
         Test trials per Dask task.
+    families : tuple of str
+        Families compared (the reference among them).
+    target : {"pedestrians", "occupancy"}
+        What the behaviour families and the reference learn: the pedestrian layer (ground truth
+        without static obstacles and vehicles; the scene varies per trial, so static occupancy
+        would otherwise swamp the pedestrian signal) or occupancy by anything (the paper).
+        ``kmeans_paper`` always learns occupancy.
     mapping : MappingConfig
     """
 
@@ -155,6 +164,7 @@ class SensorModelsConfig:
     scheduler: str | None = None
     test_chunk: int = 8
     families: tuple[str, ...] = FAMILIES
+    target: str = "pedestrians"
     mapping: MappingConfig = field(default_factory=MappingConfig)
 
     def __post_init__(self) -> None:
@@ -166,6 +176,8 @@ class SensorModelsConfig:
             raise PasmapError("k candidates must be positive")
         if self.fit_stride < 1 or self.test_chunk < 1 or self.workers < 1:
             raise PasmapError("fit_stride, test_chunk and workers must be at least 1")
+        if self.target not in TARGETS:
+            raise PasmapError(f"target must be one of {TARGETS}, got {self.target!r}")
         if REFERENCE not in self.families or not set(self.families) <= set(FAMILIES) or len(self.families) < 2:
             raise PasmapError(f"families must include {REFERENCE!r} and another of {FAMILIES}, got {self.families}")
 
@@ -232,6 +244,7 @@ class _Shared:
     mapping: MappingConfig
     n_window_samples: int
     threshold: float
+    target: str = "occupancy"
 
 
 def _evidence(trial: _TrialData, probabilities: dict[str, NDArray[np.float64]]) -> TrialEvidence:
@@ -276,17 +289,22 @@ class ValidationResult:
         return float(average_precision_from_histograms(np.sum([t.cell_histograms["m"] for t in self.trials], axis=0)))
 
 
-def fit_spec(spec: ModelSpec, train: list[_TrialData], n_window_samples: int) -> PeopleAsSensors:
-    """Fit one grid point on training trials."""
+def fit_spec(
+    spec: ModelSpec, train: list[_TrialData], n_window_samples: int, target: str = "occupancy"
+) -> PeopleAsSensors:
+    """Fit one grid point on training trials (``target``: see :class:`SensorModelsConfig`)."""
     x = np.concatenate([_features(t, spec.history_s, n_window_samples) for t in train])
-    y = np.concatenate([t.truth for t in train])
+    if target == "pedestrians" and spec.family != PAPER:
+        y = np.concatenate([t.truth & ~t.covered for t in train])
+    else:
+        y = np.concatenate([t.truth for t in train])
     states = np.concatenate([t.cell_states for t in train])
     return PeopleAsSensors(estimator_config(spec)).fit(x, y, cell_states=states)
 
 
 def _validate(spec: ModelSpec, shared: _Shared) -> ValidationResult:
     start = time.perf_counter()
-    model = fit_spec(spec, shared.train, shared.n_window_samples)
+    model = fit_spec(spec, shared.train, shared.n_window_samples, shared.target)
     fit_s = time.perf_counter() - start
     isd = shared.mapping.inverse_sensor_model
     trials, psi, reliability, n_frames = [], [], np.zeros((3, N_RELIABILITY_BINS)), 0
@@ -379,6 +397,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
         train=[_trial_data(f, config.fit_stride) for f in frames[:n_train]],
         validation=[_trial_data(f) for f in frames[n_train:]],
         mapping=config.mapping, n_window_samples=config.n_window_samples, threshold=config.threshold,
+        target=config.target,
     )
     del frames
     timings["simulate_and_map_s"] = time.perf_counter() - t
@@ -412,7 +431,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
     for name in methods:
         start = time.perf_counter()
         with threadpool_limits(limits=1):
-            models[name] = fit_spec(chosen[name], shared.train, config.n_window_samples)
+            models[name] = fit_spec(chosen[name], shared.train, config.n_window_samples, config.target)
         fit_times[name] = time.perf_counter() - start
     timings["refit_s"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -445,6 +464,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
         "grid": grid_table,
         "reliability_validation": {n: r.reliability.tolist() for n, r in val_by_name.items()},
         "warning_threshold_rule": rule,
+        "target": config.target,
         "seed": config.seed,
         "n_trials": config.n_trials,
         "n_train_trials": len(split["train"]),
@@ -472,7 +492,9 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
         f"Seed {table['seed']}, {table['n_trials']} trials ({table['n_train_trials']} train, "
         f"{table['n_validation_trials']} validation, {table['n_test_trials']} test). Every choice (history, "
         f"k, warning threshold) on validation trials; best by validation frame AP: **{table['best']}**. "
-        f"Reference: `{ref}` (where the car is, not how it moves).\n\n"
+        f"Reference: `{ref}` (where the car is, not how it moves). Models learn the "
+        f"{'pedestrian layer' if table.get('target') == 'pedestrians' else 'occupancy by anything'} "
+        "(`kmeans_paper`: occupancy, the paper's recipe).\n\n"
     )
     rows = []
     for name, m in block["methods"].items():
@@ -522,13 +544,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials, small grid)")
     parser.add_argument("--families", nargs="+", choices=FAMILIES, default=None,
                         help=f"families to compare (default all: {' '.join(FAMILIES)}; {REFERENCE} is required)")
+    parser.add_argument("--target", choices=TARGETS, default="pedestrians",
+                        help="what the models learn: the pedestrian layer (default) or occupancy by anything")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce sensor-models``."""
     config = quick_config(args.seed) if args.quick else SensorModelsConfig(seed=args.seed)
-    overrides: dict[str, Any] = {"scheduler": args.scheduler, "workers": args.workers}
+    overrides: dict[str, Any] = {"scheduler": args.scheduler, "workers": args.workers, "target": args.target}
     if args.trials is not None:
         overrides["n_trials"] = args.trials
     if args.families is not None:
