@@ -102,3 +102,16 @@ def test_people_as_sensors_uses_any_model(name):
     post = estimator.posterior(np.array([[-1.5, 0.0], [1.5, 0.0]]), states, InverseSensorModel())
     assert post.shape == (2, *GRID)
     assert post[0, 0, 0] > post[1, 0, 0] + 0.3  # braking raises cell 0
+
+
+@pytest.mark.parametrize("name", ["gmm", "mlp"])
+def test_people_as_sensors_save_load_round_trip(name, tmp_path):
+    x, occ = _data(n=1500)
+    truth = occ.reshape(-1, *GRID)
+    config = ImputationConfig(n_actions=4, sensor_model=name, fuse_cells="hidden", hidden_prior="base_rate")
+    estimator = PeopleAsSensors(config).fit(x, truth)
+    estimator.save(tmp_path / "model")
+    loaded = PeopleAsSensors.load(tmp_path / "model")
+    states = np.full((5, *GRID), CellState.UNKNOWN, dtype=np.int8)
+    isd = InverseSensorModel()
+    np.testing.assert_array_equal(loaded.posterior(x[:5], states, isd), estimator.posterior(x[:5], states, isd))
