@@ -39,9 +39,9 @@ class MLPCellModel:
 
     Parameters
     ----------
-    grid_shape : tuple of int
+    grid_shape : tuple of int, optional
         ``(rows, cols)`` of the flattened cells (the position inputs are row and column scaled to
-        [-1, 1]).
+        [-1, 1]); None treats the cells as one row.
     hidden_layer_sizes : tuple of int, default (64, 64)
     l2 : float, default 1e-4
         L2 penalty (``MLPClassifier.alpha``).
@@ -64,11 +64,13 @@ class MLPCellModel:
     prior_log_odds_ : ndarray of shape (n_cells,)
         log-odds of the model's mean posterior per cell over training maps.
     occupancy_rate_ : ndarray of shape (n_cells,)
+    grid_shape_ : tuple of int
+        The grid the positions were laid on.
     n_cells_ : int
     """
 
     def __init__(
-        self, grid_shape: tuple[int, int], hidden_layer_sizes: tuple[int, ...] = (64, 64), l2: float = 1e-4,
+        self, grid_shape: tuple[int, int] | None = None, hidden_layer_sizes: tuple[int, ...] = (64, 64), l2: float = 1e-4,
         max_pairs: int = 200_000, max_iter: int = 60, prior_maps: int = 2000, random_state: int = 0,
     ) -> None:
         self.grid_shape = grid_shape
@@ -80,7 +82,7 @@ class MLPCellModel:
         self.random_state = random_state
 
     def _positions(self) -> NDArray[np.float64]:
-        rows, cols = self.grid_shape
+        rows, cols = self.grid_shape_
         r, c = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
         scale = np.array([max(rows - 1, 1), max(cols - 1, 1)], dtype=float)
         return (np.column_stack([r.ravel(), c.ravel()]) / scale) * 2.0 - 1.0  # (n_cells, 2)
@@ -103,7 +105,9 @@ class MLPCellModel:
         self
         """
         x, occ, mask = check_fit_inputs(features, occupied, valid)
-        n_cells = int(np.prod(self.grid_shape))
+        shape = (1, occ.shape[1]) if self.grid_shape is None else self.grid_shape
+        self.grid_shape_ = (int(shape[0]), int(shape[1]))
+        n_cells = self.grid_shape_[0] * self.grid_shape_[1]
         if occ.shape[1] != n_cells:
             raise ValueError(f"occupied has {occ.shape[1]} cells, grid_shape {self.grid_shape} has {n_cells}")
         rng = np.random.default_rng(self.random_state)
@@ -194,7 +198,7 @@ class MLPCellModel:
     def state_meta(self) -> dict[str, Any]:
         """Hyperparameters and the format tag."""
         return {
-            "format": FORMAT, "grid_shape": [int(v) for v in self.grid_shape],
+            "format": FORMAT, "grid_shape": [int(v) for v in self.grid_shape_],
             "hidden_layer_sizes": [int(v) for v in self.hidden_layer_sizes], "l2": float(self.l2),
             "max_pairs": int(self.max_pairs), "max_iter": int(self.max_iter), "prior_maps": int(self.prior_maps),
             "random_state": int(self.random_state), "n_layers": len(self.coefs_),
@@ -216,5 +220,6 @@ class MLPCellModel:
         model.free_rate_ = float(arrays["free_rate"])
         model.coefs_ = [np.asarray(arrays[f"coef_{i}"], dtype=float) for i in range(int(meta["n_layers"]))]
         model.intercepts_ = [np.asarray(arrays[f"intercept_{i}"], dtype=float) for i in range(int(meta["n_layers"]))]
-        model.n_cells_ = int(np.prod(model.grid_shape))
+        model.grid_shape_ = (int(meta["grid_shape"][0]), int(meta["grid_shape"][1]))
+        model.n_cells_ = model.grid_shape_[0] * model.grid_shape_[1]
         return model
