@@ -22,6 +22,7 @@ LAYERS = [
     {"sim", "datasets"},
     {"experiments"},
     {"cli"},
+    {"__main__"},
 ]
 
 

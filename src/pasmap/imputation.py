@@ -14,8 +14,10 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
 
 from pasmap.actionlets import ActionletEncoder
+from pasmap.errors import PasmapError
 from pasmap.fusion import fuse_log_likelihood_ratio
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
@@ -25,7 +27,15 @@ from pasmap.sensor_models.empirical import EmpiricalCellModel
 from pasmap.sensor_models.gmm import GaussianActionletModel
 from pasmap.sensor_models.learned import MLPCellModel
 
-__all__ = ["ImputationConfig", "PeopleAsSensors", "TuningResult", "select_features", "tune_by_grouped_cv"]
+__all__ = [
+    "ImputationConfig",
+    "NotFittedError",
+    "PeopleAsSensors",
+    "TooFewMapsError",
+    "TuningResult",
+    "select_features",
+    "tune_by_grouped_cv",
+]
 
 FUSE_CELLS = ("all", "hidden")
 FEATURE_SETS = ("all", "distance_only", "motion_only")
@@ -125,6 +135,18 @@ def select_features(features: ArrayLike, feature_set: str) -> NDArray[np.float64
     raise ValueError(f"feature_set must be one of {FEATURE_SETS}, got {feature_set!r}")
 
 
+class NotFittedError(PasmapError, _SklearnNotFittedError):
+    """An estimator was used before ``fit`` (scikit-learn's convention).
+
+    It is scikit-learn's ``sklearn.exceptions.NotFittedError`` (so also a ``ValueError`` and an
+    ``AttributeError``) and a :class:`~pasmap.errors.PasmapError`.
+    """
+
+
+class TooFewMapsError(PasmapError):
+    """Fewer training maps (with a full feature window) than actionlets k to cluster them into."""
+
+
 class PeopleAsSensors:
     """Impute occupancy from an observed driver's actions (paper Sec. II-B, II-C-1).
 
@@ -155,8 +177,16 @@ class PeopleAsSensors:
         valid: ArrayLike | None = None,
         encoder: ActionletEncoder | None = None,
         cell_states: ArrayLike | None = None,
+        *,
+        valid_step: ArrayLike | None = None,
     ) -> PeopleAsSensors:
         """Learn actionlets and p(a | m_i) from training maps.
+
+        Steps without a full feature window are **masked**: pass ``valid_step`` (for example
+        :attr:`pasmap.pipeline.EpisodeFrames.valid_step`) and only its True rows are clustered and
+        counted. Their window features hold the track's first sample in place of the missing
+        history, which looks like a real feature vector, so they cannot be recognised from
+        ``features`` alone. Rows with a non-finite feature are refused.
 
         Parameters
         ----------
@@ -175,14 +205,37 @@ class PeopleAsSensors:
             The ego's :class:`~pasmap.lidar.CellState` codes of each training map: the base-rate
             prior is then estimated over the frames where each cell was hidden, the condition in
             which it is used.
+        valid_step : array_like of shape (N,), bool, optional
+            Rows with a full feature window; the others are left out of the fit (features, truth,
+            ``valid`` and ``cell_states`` alike). All rows if None.
 
         Returns
         -------
         self
+
+        Raises
+        ------
+        ValueError
+            For inconsistent shapes, non-boolean truth or non-finite features.
+        TooFewMapsError
+            When fewer (valid) maps than ``n_actions`` are left to fit the actionlets.
         """
         occ = np.asarray(truth)
         if occ.ndim != 3 or occ.dtype != np.bool_:
             raise ValueError(f"truth must be a boolean array of shape (N, rows, cols), got {occ.dtype} {occ.shape}")
+        x = np.asarray(features, dtype=float)
+        if x.ndim != 2 or x.shape[0] != occ.shape[0]:
+            raise ValueError(f"features must have shape (N, n_features) with N = {occ.shape[0]} maps, got {x.shape}")
+        if valid_step is not None:
+            keep = np.asarray(valid_step)
+            if keep.dtype != np.bool_ or keep.shape != (occ.shape[0],):
+                raise ValueError(f"valid_step must be a boolean array of shape ({occ.shape[0]},), got {keep.dtype} {keep.shape}")
+            x, occ = x[keep], occ[keep]
+            valid = None if valid is None else np.asarray(valid)[keep]
+            cell_states = None if cell_states is None else np.asarray(cell_states)[keep]
+        if not np.isfinite(x).all():
+            bad = int((~np.isfinite(x).all(axis=1)).sum())
+            raise ValueError(f"{bad} feature row(s) hold NaN or inf; leave them out with valid_step")
         cfg = self.config
         self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
         mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
@@ -198,39 +251,69 @@ class PeopleAsSensors:
         self.hidden_rate_ = (n_occupied + alpha) / (n_counted + 2.0 * alpha)
         if cfg.sensor_model == "gmm":
             self.sensor_model_ = GaussianActionletModel(cfg.n_actions, alpha=cfg.alpha, random_state=cfg.random_state)
-            self.sensor_model_.fit(select_features(features, cfg.feature_set), occ.reshape(occ.shape[0], -1), mask)
+            self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), mask)
             return self
         if cfg.sensor_model == "mlp":
             # Learn from the pairs the evidence is used on: hidden cells when the states are known.
             pairs = counted.reshape(occ.shape[0], -1) if cell_states is not None else mask
             self.sensor_model_ = MLPCellModel(self.grid_shape_, random_state=cfg.random_state)
-            self.sensor_model_.fit(select_features(features, cfg.feature_set), occ.reshape(occ.shape[0], -1), pairs)
+            self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), pairs)
             return self
+        if encoder is None and x.shape[0] < cfg.n_actions:
+            raise TooFewMapsError(
+                f"k = {cfg.n_actions} actionlets need at least {cfg.n_actions} training maps with a full "
+                f"feature window, got {x.shape[0]}"
+            )
         if encoder is None:
             encoder = ActionletEncoder(
                 n_actions=cfg.n_actions, group_weighting=cfg.group_weighting, random_state=cfg.random_state
-            ).fit(select_features(features, cfg.feature_set))
+            ).fit(select_features(x, cfg.feature_set))
         elif encoder.n_actions != cfg.n_actions:
             raise ValueError(f"encoder has {encoder.n_actions} actionlets, config asks for {cfg.n_actions}")
         self.encoder_ = encoder
-        actions = self.actions(features)
+        actions = self.actions(x)
         self.sensor_model_ = EmpiricalCellModel(
             alpha=cfg.alpha, spatial_sigma_cells=cfg.spatial_sigma_cells, grid_shape=self.grid_shape_
         ).fit(occ.reshape(occ.shape[0], -1), actions, cfg.n_actions, valid=mask)
         return self
 
+    def _check_fitted(self, method: str) -> None:
+        if not hasattr(self, "sensor_model_"):
+            raise NotFittedError(
+                f"this PeopleAsSensors is not fitted yet: call fit(features, truth) before {method}()"
+            )
+
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
-        """Actionlet of each feature vector, shape (N,) (hard k-means models only)."""
+        """Actionlet of each feature vector, shape (N,) (hard k-means models only).
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        ValueError
+            For a sensor model without hard actionlets (``sensor_model`` "gmm" or "mlp").
+        """
+        if not hasattr(self, "encoder_"):
+            self._check_fitted("actions")
+            raise ValueError(f"sensor_model {self.config.sensor_model!r} has no hard actionlets")
         return self.encoder_.predict(select_features(features, self.config.feature_set))
 
     def log_likelihood_ratio(self, features: ArrayLike) -> NDArray[np.float64]:
         """Driver evidence log p(b | m_i = 1) - log p(b | m_i = 0) per map and cell, shape (N, n_cells)."""
+        self._check_fitted("log_likelihood_ratio")
         if isinstance(self.sensor_model_, EmpiricalCellModel):
             return self.sensor_model_.log_likelihood_ratio(self.actions(features))
         return self.sensor_model_.log_likelihood_ratio(select_features(features, self.config.feature_set))
 
     def prior_log_odds(self, cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
-        """Log-odds before fusion: the standard grid, with hidden cells set by ``hidden_prior``."""
+        """Log-odds before fusion: the standard grid, with hidden cells set by ``hidden_prior``.
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
+        """
+        self._check_fitted("prior_log_odds")
         states = np.asarray(cell_states, dtype=np.int64)
         prior = model.log_odds[states]
         if self.config.hidden_prior == "base_rate":
@@ -255,7 +338,13 @@ class PeopleAsSensors:
         Returns
         -------
         ndarray of shape (N, rows, cols)
+
+        Raises
+        ------
+        NotFittedError
+            Before :meth:`fit`.
         """
+        self._check_fitted("posterior")
         states = np.asarray(cell_states)
         n = states.shape[0]
         llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
