@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pasmap.evaluation.driver_evidence import dense_histogram
 from pasmap.experiments import sensor_models as sm
 from pasmap.experiments.sweep import SYNCHRONOUS, run_tasks
 from pasmap.pipeline import MappingConfig
@@ -34,7 +35,7 @@ def _summary(result: sm.ValidationResult):
     return (
         result.spec,
         [t.frame_score["m"].tolist() for t in result.trials],
-        [t.cell_histograms["m"].tolist() for t in result.trials],
+        [dense_histogram(t.cell_histograms["m"]).tolist() for t in result.trials],
         result.reliability.tolist(),
         result.psi_mean,
     )

@@ -41,6 +41,7 @@ from pasmap.evaluation.driver_evidence import (
     TrialEvidence,
     average_precision_from_histograms,
     calibrate_thresholds,
+    dense_histogram,
     driver_evidence_block,
     pedestrian_cells,
     score_histograms,
@@ -286,7 +287,8 @@ class ValidationResult:
     @property
     def cell_ap(self) -> float:
         """Validation pedestrian-cell AP."""
-        return float(average_precision_from_histograms(np.sum([t.cell_histograms["m"] for t in self.trials], axis=0)))
+        hist = np.sum([dense_histogram(t.cell_histograms["m"]) for t in self.trials], axis=0)
+        return float(average_precision_from_histograms(hist))
 
 
 def fit_spec(
