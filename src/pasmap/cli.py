@@ -51,6 +51,12 @@ def _dut() -> object:
     return dut
 
 
+def _sensor_models() -> object:
+    from pasmap.experiments import sensor_models
+
+    return sensor_models
+
+
 def _online() -> object:
     from pasmap.experiments import online
 
@@ -80,6 +86,7 @@ _REPRODUCE: dict[str, tuple[Callable[[], object], str]] = {
     "landmarks": (_landmarks, "Case 2 (Table II, Fig. 8) on the JAAD dataset"),
     "dut": (_dut, "Case 1 on real drivers: the DUT crosswalk trajectories"),
     "online": (_online, "the online mapper: one shot vs memory, one vs several drivers, log-odds vs Dempster-Shafer"),
+    "sensor-models": (_sensor_models, "driver sensor models compared: history, k-means/GMM actionlets, learned"),
 }
 
 #: Checked types for options that a module declares with a plain ``int``/``float`` (by dest).

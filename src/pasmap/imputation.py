@@ -24,6 +24,8 @@ from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.metrics import image_similarity_batch
 from pasmap.model_io import config_from_json, read_estimator, write_estimator
 from pasmap.sensor_models.empirical import EmpiricalCellModel
+from pasmap.sensor_models.gmm import GaussianActionletModel
+from pasmap.sensor_models.learned import MLPCellModel
 
 __all__ = [
     "ImputationConfig",
@@ -38,6 +40,9 @@ __all__ = [
 FUSE_CELLS = ("all", "hidden")
 FEATURE_SETS = ("all", "distance_only", "motion_only")
 HIDDEN_PRIORS = ("unknown", "base_rate")
+#: Driver sensor models: the paper's hard k-means actionlets with a counted table, soft (Gaussian
+#: mixture) actionlets, and a learned per-cell classifier turned into a likelihood ratio.
+SENSOR_MODELS = ("kmeans", "gmm", "mlp")
 
 
 @dataclass(frozen=True)
@@ -67,7 +72,7 @@ class ImputationConfig:
         crosswalk (an ablation: where the car is, not how it moves), or only speeds and
         accelerations.
     random_state : int
-        Seed for k-means.
+        Seed for k-means (and the other sensor models).
     base_rate_alpha : float
         Smoothing of the ``base_rate`` prior: (n_occupied + alpha) / (n + 2 alpha) per cell, over
         the training frames in which the cell was hidden from the ego (when ``fit`` is given
@@ -75,6 +80,13 @@ class ImputationConfig:
     prior_clamp : tuple of float
         Probability bounds of the ``base_rate`` prior (OctoMap's clamping defaults 0.12 / 0.97),
         so that no cell starts where the driver's evidence cannot move it.
+    sensor_model : {"kmeans", "gmm", "mlp"}
+        "kmeans" is the paper's recipe (hard actionlets, counted table); "gmm" uses ``n_actions``
+        Gaussian-mixture components as soft actionlets
+        (:class:`pasmap.sensor_models.GaussianActionletModel`); "mlp" a learned per-cell
+        classifier (:class:`pasmap.sensor_models.MLPCellModel`, trained on the (map, cell) pairs
+        hidden from the ego when ``fit`` is given the cell states). ``group_weighting`` and
+        ``spatial_sigma_cells`` apply to "kmeans" only.
     """
 
     n_actions: int = 10
@@ -87,8 +99,11 @@ class ImputationConfig:
     random_state: int = 0
     base_rate_alpha: float = 1.0
     prior_clamp: tuple[float, float] = (0.12, 0.97)
+    sensor_model: str = "kmeans"
 
     def __post_init__(self) -> None:
+        if self.sensor_model not in SENSOR_MODELS:
+            raise ValueError(f"sensor_model must be one of {SENSOR_MODELS}, got {self.sensor_model!r}")
         if self.n_actions < 1:
             raise ValueError(f"n_actions must be at least 1, got {self.n_actions}")
         if not self.alpha > 0:
@@ -142,12 +157,15 @@ class PeopleAsSensors:
     Attributes
     ----------
     encoder_ : ActionletEncoder
-    sensor_model_ : EmpiricalCellModel
+        Only for ``sensor_model = "kmeans"``.
+    sensor_model_ : EmpiricalCellModel, GaussianActionletModel or MLPCellModel
     grid_shape_ : tuple of int
     hidden_rate_ : ndarray of shape (rows * cols,)
         Smoothed occupancy rate of each cell over the training frames in which it was hidden
         (the ``base_rate`` prior before clamping).
     """
+
+    sensor_model_: EmpiricalCellModel | GaussianActionletModel | MLPCellModel
 
     def __init__(self, config: ImputationConfig | None = None) -> None:
         self.config = config or ImputationConfig()
@@ -219,6 +237,28 @@ class PeopleAsSensors:
             bad = int((~np.isfinite(x).all(axis=1)).sum())
             raise ValueError(f"{bad} feature row(s) hold NaN or inf; leave them out with valid_step")
         cfg = self.config
+        self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
+        mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
+        counted = np.ones(occ.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+        if cell_states is not None:
+            states = np.asarray(cell_states)
+            if states.shape != occ.shape:
+                raise ValueError(f"cell_states must have shape {occ.shape}, got {states.shape}")
+            counted = counted & (states == CellState.UNKNOWN)
+        n_counted = counted.sum(axis=0).reshape(-1)
+        n_occupied = (occ & counted).sum(axis=0).reshape(-1)
+        alpha = cfg.base_rate_alpha
+        self.hidden_rate_ = (n_occupied + alpha) / (n_counted + 2.0 * alpha)
+        if cfg.sensor_model == "gmm":
+            self.sensor_model_ = GaussianActionletModel(cfg.n_actions, alpha=cfg.alpha, random_state=cfg.random_state)
+            self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), mask)
+            return self
+        if cfg.sensor_model == "mlp":
+            # Learn from the pairs the evidence is used on: hidden cells when the states are known.
+            pairs = counted.reshape(occ.shape[0], -1) if cell_states is not None else mask
+            self.sensor_model_ = MLPCellModel(self.grid_shape_, random_state=cfg.random_state)
+            self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), pairs)
+            return self
         if encoder is None and x.shape[0] < cfg.n_actions:
             raise TooFewMapsError(
                 f"k = {cfg.n_actions} actionlets need at least {cfg.n_actions} training maps with a full "
@@ -232,21 +272,9 @@ class PeopleAsSensors:
             raise ValueError(f"encoder has {encoder.n_actions} actionlets, config asks for {cfg.n_actions}")
         self.encoder_ = encoder
         actions = self.actions(x)
-        self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
-        mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
         self.sensor_model_ = EmpiricalCellModel(
             alpha=cfg.alpha, spatial_sigma_cells=cfg.spatial_sigma_cells, grid_shape=self.grid_shape_
         ).fit(occ.reshape(occ.shape[0], -1), actions, cfg.n_actions, valid=mask)
-        counted = np.ones(occ.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
-        if cell_states is not None:
-            states = np.asarray(cell_states)
-            if states.shape != occ.shape:
-                raise ValueError(f"cell_states must have shape {occ.shape}, got {states.shape}")
-            counted = counted & (states == CellState.UNKNOWN)
-        n_counted = counted.sum(axis=0).reshape(-1)
-        n_occupied = (occ & counted).sum(axis=0).reshape(-1)
-        alpha = cfg.base_rate_alpha
-        self.hidden_rate_ = (n_occupied + alpha) / (n_counted + 2.0 * alpha)
         return self
 
     def _check_fitted(self, method: str) -> None:
@@ -256,16 +284,26 @@ class PeopleAsSensors:
             )
 
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
-        """Actionlet of each feature vector, shape (N,).
+        """Actionlet of each feature vector, shape (N,) (hard k-means models only).
 
         Raises
         ------
         NotFittedError
             Before :meth:`fit`.
+        ValueError
+            For a sensor model without hard actionlets (``sensor_model`` "gmm" or "mlp").
         """
         if not hasattr(self, "encoder_"):
             self._check_fitted("actions")
+            raise ValueError(f"sensor_model {self.config.sensor_model!r} has no hard actionlets")
         return self.encoder_.predict(select_features(features, self.config.feature_set))
+
+    def log_likelihood_ratio(self, features: ArrayLike) -> NDArray[np.float64]:
+        """Driver evidence log p(b | m_i = 1) - log p(b | m_i = 0) per map and cell, shape (N, n_cells)."""
+        self._check_fitted("log_likelihood_ratio")
+        if isinstance(self.sensor_model_, EmpiricalCellModel):
+            return self.sensor_model_.log_likelihood_ratio(self.actions(features))
+        return self.sensor_model_.log_likelihood_ratio(select_features(features, self.config.feature_set))
 
     def prior_log_odds(self, cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
         """Log-odds before fusion: the standard grid, with hidden cells set by ``hidden_prior``.
@@ -309,7 +347,7 @@ class PeopleAsSensors:
         self._check_fitted("posterior")
         states = np.asarray(cell_states)
         n = states.shape[0]
-        llr = self.sensor_model_.log_likelihood_ratio(self.actions(features)).reshape(n, *self.grid_shape_)
+        llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
         if self.config.fuse_cells == "hidden":
             llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
         return probability_from_log_odds(fuse_log_likelihood_ratio(self.prior_log_odds(states, model), llr))
