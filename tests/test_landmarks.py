@@ -149,7 +149,8 @@ def test_masses_outside_the_grid_are_dropped() -> None:
 def test_masses_are_a_sub_probability(x: float, z: float, rel: float, iso: float) -> None:
     mean = np.array([[x, z]])
     w = gaussian_cell_masses(mean, position_covariance(mean, rel, iso), GRID)
-    assert (w >= 0).all() and w.sum() <= 1 + 1e-8  # erf differences round at ~1e-9
+    # 24-node Gauss-Legendre quadrature per row: sums may exceed 1 by quadrature error (seen: 1.9e-8)
+    assert (w >= 0).all() and w.sum() <= 1 + 1e-6
 
 
 def test_hard_masses() -> None:
