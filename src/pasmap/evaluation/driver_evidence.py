@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -175,6 +176,11 @@ class TrialEvidence:
     pedestrian_seen: NDArray[np.bool_]
     frame_score: dict[str, NDArray[np.float64]] = field(default_factory=dict)
     cell_histograms: dict[str, Any] = field(default_factory=dict)
+
+    @cached_property
+    def t_lidar(self) -> int | None:
+        """:func:`eligible_for_lead_time` of this trial (computed once: every method reuses it)."""
+        return eligible_for_lead_time(self.pedestrian_hidden, self.pedestrian_seen)
 
     @property
     def has_hidden_pedestrian(self) -> bool:
@@ -331,7 +337,7 @@ def calibrate_thresholds(
 
 
 def _trial_lead(trial: TrialEvidence, method: str, threshold: float) -> float | None:
-    t_lidar = eligible_for_lead_time(trial.pedestrian_hidden, trial.pedestrian_seen)
+    t_lidar = trial.t_lidar
     if t_lidar is None:
         return None
     return lead_time_s(trial.time_s, trial.frame_score[method], trial.pedestrian_hidden, t_lidar, threshold)
@@ -344,7 +350,7 @@ def lead_time_curve(
     th = np.asarray(thresholds, dtype=float)
     negatives = np.array([_max_score(t, method) for t in trials if not t.has_hidden_pedestrian])
     leads = np.zeros(th.size)
-    eligible = [t for t in trials if eligible_for_lead_time(t.pedestrian_hidden, t.pedestrian_seen) is not None]
+    eligible = [t for t in trials if t.t_lidar is not None]
     for i, value in enumerate(th):
         values = [_trial_lead(t, method, float(value)) or 0.0 for t in eligible]
         leads[i] = float(np.mean(values)) if values else np.nan
@@ -404,9 +410,7 @@ def driver_evidence_block(
     n = len(trials)
     weights = _bootstrap_weights(n, n_boot, seed)
     negative = np.array([not t.has_hidden_pedestrian for t in trials], dtype=bool)
-    eligible = np.array(
-        [eligible_for_lead_time(t.pedestrian_hidden, t.pedestrian_seen) is not None for t in trials], dtype=bool
-    )
+    eligible = np.array([t.t_lidar is not None for t in trials], dtype=bool)
     per_method: dict[str, dict[str, float]] = {}
     boot: dict[str, dict[str, NDArray[np.float64]]] = {}
     point: dict[str, dict[str, float]] = {}
