@@ -43,6 +43,9 @@ HIDDEN_PRIORS = ("unknown", "base_rate")
 #: Driver sensor models: the paper's hard k-means actionlets with a counted table, soft (Gaussian
 #: mixture) actionlets, and a learned per-cell classifier turned into a likelihood ratio.
 SENSOR_MODELS = ("kmeans", "gmm", "mlp")
+#: Maps fused per block by :meth:`PeopleAsSensors.posterior` (a multiple of the 256 rows that
+#: k-means labels per chunk, so hard actionlets do not depend on the blocks).
+_POSTERIOR_BLOCK_ROWS = 2048
 
 
 @dataclass(frozen=True)
@@ -239,14 +242,12 @@ class PeopleAsSensors:
         cfg = self.config
         self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
         mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
-        counted = np.ones(occ.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+        states = None
         if cell_states is not None:
             states = np.asarray(cell_states)
             if states.shape != occ.shape:
                 raise ValueError(f"cell_states must have shape {occ.shape}, got {states.shape}")
-            counted = counted & (states == CellState.UNKNOWN)
-        n_counted = counted.sum(axis=0).reshape(-1)
-        n_occupied = (occ & counted).sum(axis=0).reshape(-1)
+        n_counted, n_occupied = _hidden_counts(occ, None if valid is None else np.asarray(valid, dtype=bool), states)
         alpha = cfg.base_rate_alpha
         self.hidden_rate_ = (n_occupied + alpha) / (n_counted + 2.0 * alpha)
         if cfg.sensor_model == "gmm":
@@ -255,7 +256,8 @@ class PeopleAsSensors:
             return self
         if cfg.sensor_model == "mlp":
             # Learn from the pairs the evidence is used on: hidden cells when the states are known.
-            pairs = counted.reshape(occ.shape[0], -1) if cell_states is not None else mask
+            counted = np.ones(occ.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+            pairs = (counted & (states == CellState.UNKNOWN)).reshape(occ.shape[0], -1) if states is not None else mask
             self.sensor_model_ = MLPCellModel(self.grid_shape_, random_state=cfg.random_state)
             self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), pairs)
             return self
@@ -347,6 +349,23 @@ class PeopleAsSensors:
         self._check_fitted("posterior")
         states = np.asarray(cell_states)
         n = states.shape[0]
+        if n <= _POSTERIOR_BLOCK_ROWS:
+            return self._posterior_block(features, states, model)
+        # Many maps at once (a whole validation set): block by block into one output array, so
+        # that the float temporaries of the fusion never exceed one block.
+        x = np.asarray(features)
+        if x.shape[0] != n:
+            raise ValueError(f"features has {x.shape[0]} rows for {n} maps")
+        out = np.empty(states.shape, dtype=float)
+        for start in range(0, n, _POSTERIOR_BLOCK_ROWS):
+            rows = slice(start, start + _POSTERIOR_BLOCK_ROWS)
+            out[rows] = self._posterior_block(x[rows], states[rows], model)
+        return out
+
+    def _posterior_block(
+        self, features: ArrayLike, states: NDArray[Any], model: InverseSensorModel
+    ) -> NDArray[np.float64]:
+        n = states.shape[0]
         llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
         if self.config.fuse_cells == "hidden":
             llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
@@ -371,6 +390,26 @@ class PeopleAsSensors:
         for name, value in saved.attributes.items():
             setattr(model, name, value)
         return model
+
+
+def _hidden_counts(
+    occupied: NDArray[np.bool_], valid: NDArray[np.bool_] | None, states: NDArray[Any] | None
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Per cell: maps where it is counted (valid and, given ``states``, hidden), and occupied among them.
+
+    Summed block by block of maps (integer counts: exact whatever the blocks), so the boolean
+    temporaries never exceed one block.
+    """
+    n_counted = np.zeros(occupied.shape[1:], dtype=np.int64)
+    n_occupied = np.zeros(occupied.shape[1:], dtype=np.int64)
+    for start in range(0, occupied.shape[0], _POSTERIOR_BLOCK_ROWS):
+        rows = slice(start, start + _POSTERIOR_BLOCK_ROWS)
+        counted = np.ones(occupied[rows].shape, dtype=bool) if valid is None else valid[rows].copy()
+        if states is not None:
+            counted &= states[rows] == CellState.UNKNOWN
+        n_counted += counted.sum(axis=0)
+        n_occupied += (occupied[rows] & counted).sum(axis=0)
+    return n_counted.reshape(-1), n_occupied.reshape(-1)
 
 
 #: Decision thresholds searched by :func:`tune_by_grouped_cv` (above the standard grid's 0.1 for

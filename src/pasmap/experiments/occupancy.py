@@ -244,10 +244,33 @@ def _parallel_map(func: Any, items: list[Any], config: OccupancyExperimentConfig
 
 
 class _Training(NamedTuple):
+    """Training maps of every trial's scored steps, stacked once (the only copy kept).
+
+    Rows ``offsets[i]:offsets[i + 1]`` are trial ``i``'s steps with a full feature window, in
+    order; ``groups[i]`` is its subject. Per-trial views are slices, so tuning and the
+    leave-one-subject-out folds need no second copy of the maps.
+    """
+
     features: NDArray[np.float64]
     truth: NDArray[np.bool_]
     states: NDArray[np.int8]
     pedestrian_truth: NDArray[np.bool_]
+    offsets: NDArray[np.int64]
+    groups: tuple[str, ...]
+
+    def trial_rows(self, index: int, stride: int = 1) -> slice:
+        """Rows of trial ``index`` (every ``stride``-th scored step): a slice, so indexing gives views."""
+        return slice(int(self.offsets[index]), int(self.offsets[index + 1]), stride)
+
+    def subset(self, keep: NDArray[np.bool_]) -> _Training:
+        """The trials where ``keep`` is True (a copy of their rows)."""
+        rows = np.concatenate([np.arange(self.offsets[i], self.offsets[i + 1]) for i in np.flatnonzero(keep)])
+        sizes = np.diff(self.offsets)[keep]
+        return _Training(
+            self.features[rows], self.truth[rows], self.states[rows], self.pedestrian_truth[rows],
+            np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+            tuple(g for g, k in zip(self.groups, keep, strict=True) if k),
+        )  # fmt: skip
 
 
 def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> _Training:
@@ -258,7 +281,9 @@ def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> _Training:
         truth.append(f.truth[steps])
         states.append(f.cell_states[steps])
         peds.append(f.truth[steps] & ~f.vehicle_cells[steps])
-    return _Training(np.concatenate(feats), np.concatenate(truth), np.concatenate(states), np.concatenate(peds))
+    offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
+    return _Training(np.concatenate(feats), np.concatenate(truth), np.concatenate(states), np.concatenate(peds),
+                     offsets, tuple(f.group for f in frames))
 
 
 def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
@@ -285,7 +310,7 @@ def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
 
 def search_k(
     config: OccupancyExperimentConfig,
-    train: list[EpisodeFrames],
+    training: _Training,
     validation: list[EpisodeFrames],
     progress: bool,
 ) -> tuple[int, list[dict[str, float]]]:
@@ -293,8 +318,8 @@ def search_k(
 
     The calibrated variant's validation psi is recorded beside it (not used to choose).
     """
-    training = _stack_training(train)
-    val_features, val_truth, val_states, _ = _stack_training(validation, config.validation_stride)
+    val = _stack_training(validation, config.validation_stride)
+    val_features, val_truth, val_states = val.features, val.truth, val.states
     rows = []
     candidates = [k for k in config.k_candidates if k <= training.features.shape[0]]
     for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr):
@@ -313,20 +338,18 @@ def search_k(
 
 def _tune(
     config: OccupancyExperimentConfig,
-    train_frames: list[EpisodeFrames],
     models: dict[str, PeopleAsSensors],
     training: _Training,
     progress: bool,
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
-    stride = config.validation_stride
-    steps = [np.flatnonzero(f.valid_step)[::stride] for f in train_frames]
-    args = (
-        [f.features[s] for f, s in zip(train_frames, steps, strict=True)],
-        [f.truth[s] for f, s in zip(train_frames, steps, strict=True)],
-        [f.cell_states[s] for f, s in zip(train_frames, steps, strict=True)],
-        [np.ones(f.truth[s].shape, dtype=bool) for f, s in zip(train_frames, steps, strict=True)],
-        [f.group for f in train_frames],
+    rows = [training.trial_rows(i, config.validation_stride) for i in range(len(training.groups))]
+    args = (  # views into the stacked training maps (every validation_stride-th scored step)
+        [training.features[r] for r in rows],
+        [training.truth[r] for r in rows],
+        [training.states[r] for r in rows],
+        [np.broadcast_to(np.True_, training.truth[r].shape) for r in rows],
+        list(training.groups),
     )
     features, truth, states = training.features, training.truth, training.states
     thresholds: dict[str, float] = {}
@@ -348,7 +371,7 @@ def _tune(
 
 
 def _loso_models(
-    config: OccupancyExperimentConfig, k: int, train_frames: list[EpisodeFrames], models: dict[str, PeopleAsSensors],
+    config: OccupancyExperimentConfig, k: int, all_training: _Training, models: dict[str, PeopleAsSensors],
     progress: bool,
 ) -> dict[str, dict[str, PeopleAsSensors]]:
     """Per held-out subject: the LOSO variants fitted on the other subjects' training trials.
@@ -356,9 +379,10 @@ def _loso_models(
     Pooling strength is the one tuned on all training subjects (not re-tuned per fold).
     """
     out: dict[str, dict[str, PeopleAsSensors]] = {}
-    subjects = sorted({f.group for f in train_frames})
-    for subject in tqdm(subjects, desc="leave one subject out", disable=not progress, file=sys.stderr):
-        training = _stack_training([f for f in train_frames if f.group != subject])
+    groups = np.array(all_training.groups)
+    for subject in tqdm(sorted(set(all_training.groups)), desc="leave one subject out", disable=not progress,
+                        file=sys.stderr):
+        training = all_training.subset(groups != subject)
         encoders: dict[str, ActionletEncoder] = {}
         out[subject] = {
             name: _fit(config, k, training, VARIANTS[name], encoders, models[name].config.spatial_sigma_cells)
@@ -391,22 +415,23 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         _map_only, [episodes[i] for i in split["train"] + split["validation"]], config, "mapping train/val", None,
         progress,
     ))
-    train_frames = fit_frames[: len(split["train"])]
+    # The training maps are kept once, stacked; their per-trial frames are let go right away.
+    training = _stack_training(fit_frames[: len(split["train"])])
     val_frames = fit_frames[len(split["train"]) :]
+    del fit_frames
     t = lap("map_train_validation_s", t)
 
     if config.n_actions is None:
-        k, k_search = search_k(config, train_frames, val_frames, progress)
+        k, k_search = search_k(config, training, val_frames, progress)
     else:
         k, k_search = config.n_actions, []
     t = lap("k_search_s", t)
 
-    training = _stack_training(train_frames)
     encoders: dict[str, ActionletEncoder] = {}
     models = {name: _fit(config, k, training, variant, encoders) for name, variant in VARIANTS.items()}
     t = lap("fit_s", t)
-    thresholds, tuning = _tune(config, train_frames, models, training, progress)
-    loso_models = _loso_models(config, k, train_frames, models, progress)
+    thresholds, tuning = _tune(config, models, training, progress)
+    loso_models = _loso_models(config, k, training, models, progress)
     t = lap("tune_s", t)
 
     # Warning thresholds: on validation trials (neither fitted on nor tested on).
@@ -420,7 +445,8 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         fold_val = [evidence_of_frames(f, fold_models, mapping) for f in val_frames if f.group != subject]
         for name, value in calibrate_thresholds(fold_val, loso_methods, config.max_false_warning_share).items():
             loso_warning[name][subject] = value
-    del fit_frames, val_frames, val_evidence
+    n_training_maps = training.features.shape[0]
+    del training, val_frames, val_evidence
     t = lap("warning_thresholds_s", t)
 
     test_episodes = [episodes[i] for i in split["test"]]
@@ -433,7 +459,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         results.extend(chunk.trials)
     t = lap("map_and_score_test_s", t)
 
-    table = _table(config, k, k_search, split, results, sums, training.features.shape[0])
+    table = _table(config, k, k_search, split, results, sums, n_training_maps)
     table["tuning"] = tuning
     table["driver_evidence"] = driver_evidence_block(
         [r.evidence for r in results], methods, REFERENCE, warning, config.n_bootstrap, config.seed

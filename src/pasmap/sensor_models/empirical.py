@@ -85,15 +85,15 @@ class EmpiricalCellModel:
         onehot = np.zeros((act.size, n_actions))
         onehot[np.arange(act.size), act] = 1.0
         if valid is None:
-            occupied_counts = occ.T.astype(float) @ onehot
+            occupied_counts = _count_by_action(occ, onehot)
             free_counts = onehot.sum(axis=0)[None, :] - occupied_counts
             self.occupancy_rate_ = occ.mean(axis=0) if occ.shape[0] else np.zeros(occ.shape[1])
         else:
             mask = np.asarray(valid)
             if mask.dtype != np.bool_ or mask.shape != occ.shape:
                 raise ValueError(f"valid must be a boolean array of shape {occ.shape}, got {mask.dtype} {mask.shape}")
-            occupied_counts = (occ & mask).T.astype(float) @ onehot
-            free_counts = (~occ & mask).T.astype(float) @ onehot
+            occupied_counts = _count_by_action(occ, onehot, mask)
+            free_counts = _count_by_action(mask, onehot) - occupied_counts  # integers: exact
             n_valid = mask.sum(axis=0)
             self.occupancy_rate_ = np.where(n_valid > 0, (occ & mask).sum(axis=0) / np.maximum(n_valid, 1), 0.0)
         self.counts_ = np.stack([free_counts, occupied_counts])
@@ -157,3 +157,24 @@ class EmpiricalCellModel:
         if model.occupancy_rate_.shape != (model.n_cells_,):
             raise ValueError(f"sensor model state: occupancy rate of shape {model.occupancy_rate_.shape}")
         return model
+
+
+#: Maps counted per block in :func:`_count_by_action`: bounds the float copy of the maps.
+_COUNT_BLOCK_ROWS = 4096
+
+
+def _count_by_action(
+    cells: NDArray[np.bool_], onehot: NDArray[np.float64], mask: NDArray[np.bool_] | None = None
+) -> NDArray[np.float64]:
+    """Counts of True (and, with ``mask``, counted) cells per action, shape (n_cells, n_actions).
+
+    Summed block by block of maps: the counts are integers, so they are exact (and identical)
+    whatever the blocks, while the float copy of the maps never exceeds one block.
+    """
+    counts = np.zeros((cells.shape[1], onehot.shape[1]))
+    for start in range(0, cells.shape[0], _COUNT_BLOCK_ROWS):
+        block = cells[start : start + _COUNT_BLOCK_ROWS]
+        if mask is not None:
+            block = block & mask[start : start + _COUNT_BLOCK_ROWS]
+        counts += block.T.astype(float) @ onehot[start : start + _COUNT_BLOCK_ROWS]
+    return counts
