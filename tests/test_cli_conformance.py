@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
+import socket
 import subprocess
 import sys
 import tomllib
@@ -22,79 +24,151 @@ from hypothesis import strategies as st
 
 from pasmap import __version__
 from pasmap.cli import build_parser, main
+from pasmap.experiments.argtypes import MAX_SEED, MAX_TRIALS
 
 REPO = Path(__file__).resolve().parents[1]
 
 #: Command -> the argv that selects it, and the options it needs to get as far as validation.
 COMMANDS: dict[str, tuple[list[str], list[str]]] = {
-    "occupancy": (["reproduce", "occupancy"], []),
-    "landmarks": (["reproduce", "landmarks"], ["--jaad", "{data}"]),
-    "dut": (["reproduce", "dut"], ["--dut", "{data}"]),
-    "fetch": (["data", "fetch", "jaad"], []),
+    "reproduce occupancy": (["reproduce", "occupancy"], []),
+    "reproduce landmarks": (["reproduce", "landmarks"], ["--jaad", "{data}"]),
+    "reproduce dut": (["reproduce", "dut"], ["--dut", "{data}"]),
+    "reproduce online": (["reproduce", "online"], []),
+    "reproduce sensor-models": (["reproduce", "sensor-models"], []),
+    "data fetch": (["data", "fetch", "jaad"], []),
+    "fit occupancy": (["fit", "occupancy"], ["--out", "{new}"]),
+    "replay": (["replay"], ["--model", "{model}", "--out", "{new}"]),
 }
 
 #: Options whose bad values are not a value (flags) or cannot be bad (help).
 FLAGS = {"--help", "--quick", "--no-progress", "--quiet", "--no-cache"}
 
-#: Placeholders: {file} an existing file, {missing} a path that does not exist, {under_file} a
-#: path below a file, {unwritable} a folder that cannot be created.
-OUTPUT_BAD = ["{file}", "{under_file}", "{unwritable}"]
+#: Placeholders (see ``_fill``): {file} an existing file, {missing} a path that does not exist,
+#: {under_file} a path below a file, {unwritable} a folder that cannot be created, {new} a folder
+#: that does not exist yet, {model} a saved model (20 trials, seed 0), {broken_model} a folder
+#: with a damaged model.json, {root} the sandbox itself (a folder without a model),
+#: {closed_port} a local TCP port nothing listens on.
+OUTPUT_BAD = ["{file}", "{under_file}", "{unwritable}", ""]
 SEED_BAD = ["-1", "4294967296", "abc", "1.5"]
+TRIALS_BAD = ["-5", "0", "5", "10", "14401", "1000000000", "abc", "1.5", ""]  # 10: no test trials
+CARS_BAD = ["-1", "6", "1000", "x", ""]
+#: Replay options that choose a simulated trial cannot go with a DUT clip.
+WITH_DUT = ["--dut", "{data}", "--clip", "intersection_01"]
 
 #: (command, option, bad values); values may need other options (given as a list).
 BAD: list[tuple[str, str, list[str | list[str]]]] = [
-    ("occupancy", "--trials", ["-5", "0", "5", "10", "14401", "1000000000", "abc", "1.5", ""]),
-    ("occupancy", "--seed", SEED_BAD),
-    ("occupancy", "--k", ["0", "-3", "x", ["--quick", "--k", "100000"], ["--trials", "11", "--k", "2000"]]),
-    ("occupancy", "--workers", ["0", "-1", "100000", "two"]),
-    ("occupancy", "--out", OUTPUT_BAD),
-    ("landmarks", "--jaad", ["{missing}"]),
-    ("landmarks", "--test-jaad", ["{missing}"]),
-    ("landmarks", "--seed", SEED_BAD),
-    ("landmarks", "--n-splits", ["0", "-2", "many"]),  # no upper bound: the landmarks module allows any count
-    ("landmarks", "--train-fraction", ["0", "1", "-0.5", "1.5", "nan", "inf", "x"]),
-    ("landmarks", "--out", OUTPUT_BAD),
-    ("landmarks", "--cache-dir", OUTPUT_BAD),
-    ("landmarks", "--selection", ["best", ""]),
-    ("landmarks", "--samples", ["all", ""]),
-    ("dut", "--dut", ["{missing}"]),
-    ("dut", "--seed", SEED_BAD),
-    ("dut", "--clips", [["--clips", "intersection_01,intersection_01"]]),
-    ("dut", "--bootstrap", ["0", "-10", "9", "1000000000", "lots"]),
-    ("dut", "--placements", ["nowhere", ",", "behind_10m,behind_10m"]),
-    ("dut", "--out", OUTPUT_BAD),
-    ("fetch", "dataset", [["data", "fetch", "pets"]]),
-    ("fetch", "--timeout", ["0", "-1", "nan", "inf", "soon"]),
-    ("fetch", "--dest", OUTPUT_BAD),
+    ("reproduce occupancy", "--trials", ["-5", "0", "5", "10", "14401", "1000000000", "abc", "1.5", ""]),
+    ("reproduce occupancy", "--seed", SEED_BAD),
+    ("reproduce occupancy", "--k", ["0", "-3", "x", ["--quick", "--k", "100000"], ["--trials", "11", "--k", "2000"]]),
+    ("reproduce occupancy", "--workers", ["0", "-1", "100000", "two"]),
+    ("reproduce occupancy", "--out", OUTPUT_BAD),
+    ("reproduce landmarks", "--jaad", ["{missing}", ""]),
+    ("reproduce landmarks", "--test-jaad", ["{missing}", ""]),
+    ("reproduce landmarks", "--seed", SEED_BAD),
+    ("reproduce landmarks", "--n-splits", ["0", "-2", "many"]),  # no upper bound: the landmarks module allows any count
+    ("reproduce landmarks", "--train-fraction", ["0", "1", "-0.5", "1.5", "nan", "inf", "x"]),
+    ("reproduce landmarks", "--out", OUTPUT_BAD),
+    ("reproduce landmarks", "--cache-dir", OUTPUT_BAD),
+    ("reproduce landmarks", "--selection", ["best", ""]),
+    ("reproduce landmarks", "--samples", ["all", ""]),
+    ("reproduce dut", "--dut", ["{missing}", ""]),
+    ("reproduce dut", "--seed", SEED_BAD),
+    ("reproduce dut", "--clips", [["--clips", "intersection_01,intersection_01"]]),
+    ("reproduce dut", "--bootstrap", ["0", "-10", "9", "1000000000", "lots"]),
+    ("reproduce dut", "--placements", ["nowhere", ",", "behind_10m,behind_10m"]),
+    ("reproduce dut", "--out", OUTPUT_BAD),
+    ("reproduce online", "--trials", TRIALS_BAD),
+    ("reproduce online", "--seed", SEED_BAD),
+    ("reproduce online", "--k", ["0", "-3", "x", "100000", ["--trials", "11", "--k", "2000"]]),
+    ("reproduce online", "--lead-cars", CARS_BAD),
+    ("reproduce online", "--left-lane-cars", CARS_BAD),
+    ("reproduce online", "--out", OUTPUT_BAD),
+    ("reproduce sensor-models", "--trials", TRIALS_BAD),
+    ("reproduce sensor-models", "--seed", SEED_BAD),
+    ("reproduce sensor-models", "--out", OUTPUT_BAD),
+    ("reproduce sensor-models", "--scheduler", ["", "::::", "tcp://", "tcp://:8786", "http://host:8786", "127.0.0.1",
+                                                "127.0.0.1:99999", "127.0.0.1:port", "tcp://127.0.0.1:8786/x",
+                                                "tcp://127.0.0.1:{closed_port}"]),
+    ("reproduce sensor-models", "--workers", ["0", "-1", "100000", "two"]),
+    ("reproduce sensor-models", "--families", ["bogus", ["--families", "gmm"], ["--families", "kmeans", "kmeans", "distance_only"]]),
+    ("reproduce sensor-models", "--target", ["anything", ""]),
+    ("data fetch", "dataset", [["data", "fetch", "pets"]]),
+    ("data fetch", "--timeout", ["0", "-1", "nan", "inf", "soon"]),
+    ("data fetch", "--dest", OUTPUT_BAD),
+    ("fit occupancy", "--trials", TRIALS_BAD),
+    ("fit occupancy", "--seed", SEED_BAD),
+    ("fit occupancy", "--model", ["nope", "", "{model}"]),
+    ("fit occupancy", "--k", ["0", "-3", "x", "100000", ["--trials", "11", "--k", "2000"]]),
+    ("fit occupancy", "--out", OUTPUT_BAD),
+    ("replay", "--model", ["{missing}", "{file}", "{root}", "{broken_model}", ""]),
+    ("replay", "--seed", [*SEED_BAD, [*WITH_DUT, "--seed", "0"]]),
+    ("replay", "--trial", ["-1", "x", "20", "1000000000", ["--trials", "3", "--trial", "5"], [*WITH_DUT, "--trial", "0"]]),
+    ("replay", "--trials", ["0", "-1", "14401", "x", "", [*WITH_DUT, "--trials", "20"]]),
+    ("replay", "--lead-cars", [*CARS_BAD, [*WITH_DUT, "--lead-cars", "1"]]),
+    ("replay", "--left-lane-cars", [*CARS_BAD, [*WITH_DUT, "--left-lane-cars", "1"]]),
+    ("replay", "--dut", ["{missing}", "", ["--dut", "{data}"]]),
+    ("replay", "--clip", [["--clip", "intersection_01"], ["--dut", "{data}", "--clip", ""]]),
+    ("replay", "--vehicle", ["-1", "x", ["--vehicle", "0"], ["--dut", "{data}", "--clip", "intersection_01", "--vehicle", "-2"]]),
+    ("replay", "--out", OUTPUT_BAD),
 ]
 
 
+@pytest.fixture(scope="module")
+def saved_model(tmp_path_factory):
+    """A small fitted model saved as ``pasmap fit occupancy`` would (a 20-trial study, seed 0)."""
+    import numpy as np
+
+    from pasmap.imputation import ImputationConfig, PeopleAsSensors
+
+    rng = np.random.default_rng(0)
+    model = PeopleAsSensors(ImputationConfig(n_actions=2)).fit(rng.normal(size=(40, 4)), rng.random((40, 3, 3)) < 0.3)
+    return model.save(tmp_path_factory.mktemp("saved") / "model", extra={"study": {"n_trials": 20, "seed": 0}})
+
+
+def _closed_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])  # closed again when the block ends
+
+
 @pytest.fixture
-def sandbox(tmp_path, monkeypatch):
-    """A working folder with a data file and a file; the experiments' work fails the test."""
+def sandbox(tmp_path, monkeypatch, saved_model):
+    """A working folder with a data file, a file and a model; the commands' work fails the test."""
     from pasmap.datasets import fetch
-    from pasmap.experiments import dut, occupancy
+    from pasmap.experiments import dut, fit_occupancy, occupancy, online, replay, sensor_models
     from pasmap.experiments.landmarks import runner as landmarks
 
     def work_started(*_args, **_kwargs):
         raise AssertionError("validation did not stop the command before work started")
 
-    monkeypatch.setattr(occupancy, "run", work_started)
-    monkeypatch.setattr(occupancy, "simulate_study", work_started)
-    monkeypatch.setattr(landmarks, "load_jaad", work_started)
-    monkeypatch.setattr(landmarks, "run_landmarks", work_started)
-    monkeypatch.setattr(dut, "run", work_started)
-    monkeypatch.setattr(fetch, "fetch_jaad", work_started)
+    for module, names in [
+        (occupancy, ["run", "simulate_study"]),
+        (landmarks, ["load_jaad", "run_landmarks"]),
+        (dut, ["run"]),
+        (fetch, ["fetch_jaad"]),
+        (online, ["run", "simulate_study"]),
+        (sensor_models, ["run", "simulate_study", "run_tasks"]),
+        (fit_occupancy, ["fit_and_save", "simulate_study"]),
+        (replay, ["replay", "_dut_episode", "simulate_study"]),
+    ]:
+        for name in names:
+            monkeypatch.setattr(module, name, work_started)
     (tmp_path / "data.zip").write_bytes(b"not read before validation")
     (tmp_path / "a_file").write_text("x")
+    shutil.copytree(saved_model, tmp_path / "model")
+    (tmp_path / "broken_model").mkdir()
+    (tmp_path / "broken_model" / "model.json").write_text("{not json")
     monkeypatch.chdir(tmp_path)  # default --out folders would land here
     return tmp_path
 
 
 def _fill(text: str, root: Path) -> str:
-    """Replace a placeholder; any other text (drawn values too) is passed as it is."""
+    """Replace placeholders; any other text (drawn values too) is passed as it is."""
     places = {"{data}": root / "data.zip", "{file}": root / "a_file", "{missing}": root / "missing.zip",
-              "{under_file}": root / "a_file" / "out", "{unwritable}": "/sys/pasmap-out"}
+              "{under_file}": root / "a_file" / "out", "{unwritable}": "/sys/pasmap-out", "{new}": root / "new",
+              "{model}": root / "model", "{broken_model}": root / "broken_model", "{root}": root}
+    if "{closed_port}" in text:
+        text = text.replace("{closed_port}", str(_closed_port()))
     return str(places.get(text, text))
 
 
@@ -106,8 +180,9 @@ def _argv(command: str, option: str, value: str | list[str], root: Path) -> list
         extra = value
     else:
         extra = [option, value]
-    if option in required:
-        required = []
+    if option in required:  # the bad value replaces the option's required one
+        at = required.index(option)
+        required = required[:at] + required[at + 2 :]
     return [*prefix, *[_fill(v, root) for v in required], *[_fill(v, root) for v in extra]]
 
 
@@ -133,30 +208,45 @@ def test_bad_value_is_refused_cleanly(sandbox, capsys, command, option, value):
     before = _listing(sandbox)
     code, output = _run(argv, capsys)
     assert code == 2, (argv, output)
-    assert option in output, (argv, output)
+    errors = [line for line in output.splitlines() if "error:" in line]  # argparse adds its usage lines
+    assert len(errors) == 1 and option in errors[0], (argv, output)
     assert "Traceback" not in output, output
     assert _listing(sandbox) == before, f"{argv} wrote files"
 
 
+def _leaves(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()) -> dict[str, argparse.ArgumentParser]:
+    """Every runnable command of ``parser`` (nested subcommands too), by its words."""
+    subparsers = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subparsers:
+        return {" ".join(path): parser}
+    found: dict[str, argparse.ArgumentParser] = {}
+    for action in subparsers:
+        for word, sub in action.choices.items():
+            found.update(_leaves(sub, (*path, word)))
+    return found
+
+
+def test_every_command_is_in_the_table():
+    assert set(_leaves(build_parser())) == set(COMMANDS)
+
+
 def test_every_option_of_every_command_is_covered():
-    parser = build_parser()
     covered = {(command, option) for command, option, _ in BAD}
-    for command, (prefix, _) in COMMANDS.items():
-        sub = _subparser(parser, prefix)
+    for command, sub in _leaves(build_parser()).items():
         for action in sub._actions:
             names = action.option_strings or [action.dest]
             if any(name in FLAGS for name in names):
                 continue
             assert any((command, name) in covered for name in names), f"{command} {names} has no bad values"
+    commands = {command for command, _ in covered}
+    assert commands <= set(COMMANDS), commands - set(COMMANDS)
 
 
-def _subparser(parser: argparse.ArgumentParser, prefix: list[str]) -> argparse.ArgumentParser:
-    for word in prefix:
-        subparsers = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        if not subparsers:  # the rest of the prefix is a positional value ("jaad")
-            break
-        parser = subparsers[0].choices[word]
-    return parser
+def test_every_path_option_is_checked_before_work():
+    """A path option typed plain ``Path`` would escape the checks of :mod:`pasmap.cli`."""
+    for command, sub in _leaves(build_parser()).items():
+        for action in sub._actions:
+            assert action.type is not Path, f"{command} {action.option_strings}: plain Path"
 
 
 @pytest.mark.parametrize("command", list(COMMANDS))
@@ -227,18 +317,52 @@ def test_existing_out_folder_and_its_files_are_kept_on_error(sandbox, capsys, mo
     assert (sandbox / "mine" / "notes.txt").read_text() == "keep"
 
 
+def test_scheduler_gone_after_the_check_is_one_line(sandbox, capsys, monkeypatch):
+    """A scheduler that stops answering between the check and the sweep: exit 2, one line, no traceback."""
+    import dask
+    import distributed  # noqa: F401  (its config defaults, before dask.config.set changes one)
+
+    from pasmap.experiments import sensor_models, sweep
+
+    address = f"tcp://127.0.0.1:{_closed_port()}"
+    monkeypatch.setattr(sensor_models, "check_scheduler", lambda scheduler: None)
+    monkeypatch.setattr(sensor_models, "run", lambda config, out, progress=True: sweep.run_tasks(
+        abs, [1], None, scheduler=config.scheduler, progress=False))
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        code, output = _run(["reproduce", "sensor-models", "--quick", "--scheduler", address, "--no-progress"], capsys)
+    assert code == 2, output
+    assert output.strip().startswith(f"pasmap: error: --scheduler {address}: ") and "\n" not in output.strip()
+
+
 # --- drawn values -----------------------------------------------------------------------------
 
 #: (command, option, smallest valid, largest valid or None) of every integer option.
 INT_RANGES = [
-    ("occupancy", "--trials", 11, 14_400),
-    ("occupancy", "--seed", 0, 2**32 - 1),
-    ("occupancy", "--k", 1, None),
-    ("occupancy", "--workers", 1, os.cpu_count() or 1),
-    ("landmarks", "--seed", 0, 2**32 - 1),
-    ("landmarks", "--n-splits", 1, None),
-    ("dut", "--seed", 0, 2**32 - 1),
-    ("dut", "--bootstrap", 10, 100_000),
+    ("reproduce occupancy", "--trials", 11, MAX_TRIALS),
+    ("reproduce occupancy", "--seed", 0, MAX_SEED),
+    ("reproduce occupancy", "--k", 1, None),
+    ("reproduce occupancy", "--workers", 1, os.cpu_count() or 1),
+    ("reproduce landmarks", "--seed", 0, MAX_SEED),
+    ("reproduce landmarks", "--n-splits", 1, None),
+    ("reproduce dut", "--seed", 0, MAX_SEED),
+    ("reproduce dut", "--bootstrap", 10, 100_000),
+    ("reproduce online", "--trials", 11, MAX_TRIALS),
+    ("reproduce online", "--seed", 0, MAX_SEED),
+    ("reproduce online", "--k", 1, None),
+    ("reproduce online", "--lead-cars", 0, 5),
+    ("reproduce online", "--left-lane-cars", 0, 5),
+    ("reproduce sensor-models", "--trials", 11, MAX_TRIALS),
+    ("reproduce sensor-models", "--seed", 0, MAX_SEED),
+    ("reproduce sensor-models", "--workers", 1, os.cpu_count() or 1),
+    ("fit occupancy", "--trials", 11, MAX_TRIALS),
+    ("fit occupancy", "--seed", 0, MAX_SEED),
+    ("fit occupancy", "--k", 1, None),
+    ("replay", "--seed", 0, MAX_SEED),
+    ("replay", "--trial", 0, 19),  # the saved model's study has 20 trials
+    ("replay", "--trials", 1, MAX_TRIALS),
+    ("replay", "--lead-cars", 0, 5),
+    ("replay", "--left-lane-cars", 0, 5),
+    ("replay", "--vehicle", 0, None),
 ]
 
 

@@ -8,8 +8,10 @@ user errors into one-line messages:
 - integer options that the commands share (``--seed``, ``--n-splits``, ``--timeout``) are
   range-checked when parsed; a config error that starts with an option's name (``train_fraction
   must be ...``) is reported under the option (``--train-fraction: ...``);
-- paths are checked before any work starts: inputs (``--jaad``, ``--test-jaad``, ``--dut``) must
-  exist, output folders (``--out``, ``--cache-dir``, ``--dest``) must be folders, or creatable;
+- paths are checked before any work starts: inputs (``--jaad``, ``--test-jaad``, ``--dut``, and
+  any option typed :func:`~pasmap.experiments.argtypes.input_path`) must exist, input folders
+  (``input_dir``: ``replay --model``) must be folders, output folders (``--out``, ``--cache-dir``,
+  ``--dest``, ``output_dir``) must be folders, or creatable, and writable;
 - a :class:`~pasmap.errors.PasmapError` (or an ``OSError``) raised later ends in one line on
   stderr and exit status 2; output folders the command created and left empty are removed again,
   so a rejected command leaves nothing behind.
@@ -96,9 +98,9 @@ _CHECKED_TYPES: dict[str, Callable[[str], object]] = {
     "n_splits": argtypes.int_in_range(1, 1000),
     "timeout": argtypes.positive_float,
 }
-#: Options naming data that must exist (a file or a folder).
+#: Options declared ``type=Path`` that name data that must exist (a file or a folder).
 _INPUT_PATHS = ("jaad", "test_jaad", "dut")
-#: Options naming folders that a command writes into (created if missing).
+#: Options declared ``type=Path`` that name folders a command writes into (created if missing).
 _OUTPUT_DIRS = ("out", "cache_dir", "dest")
 
 
@@ -152,7 +154,12 @@ def _attach(parser: argparse.ArgumentParser, loader: Callable[[], object]) -> No
         for action in parser._actions
         if action.option_strings
     }
-    parser.set_defaults(_run=module.run_from_args, _options=options)  # type: ignore[attr-defined]
+    paths = {
+        action.dest: argtypes.PATH_TYPES[action.type]  # type: ignore[index]
+        for action in parser._actions
+        if action.type in argtypes.PATH_TYPES
+    }
+    parser.set_defaults(_run=module.run_from_args, _options=options, _paths=paths)  # type: ignore[attr-defined]
 
 
 def _harmonise(parser: argparse.ArgumentParser) -> None:
@@ -169,6 +176,10 @@ def _harmonise(parser: argparse.ArgumentParser) -> None:
     for action in parser._actions:
         if action.dest in _CHECKED_TYPES and action.type in (int, float):
             action.type = _CHECKED_TYPES[action.dest]
+        elif action.type is Path and action.dest in _INPUT_PATHS:
+            action.type = argtypes.input_path
+        elif action.type is Path and action.dest in _OUTPUT_DIRS:
+            action.type = argtypes.output_dir
 
 
 def _check_paths(args: argparse.Namespace) -> list[Path]:
@@ -181,12 +192,17 @@ def _check_paths(args: argparse.Namespace) -> list[Path]:
         a file or cannot be created.
     """
     options: dict[str, str] = getattr(args, "_options", {})
-    for dest in _INPUT_PATHS:
+    kinds: dict[str, str] = getattr(args, "_paths", {})
+    for dest, kind in kinds.items():
         path = getattr(args, dest, None)
-        if path is not None and not Path(path).exists():
+        if path is None or kind == "output":
+            continue
+        if not Path(path).exists():
             raise PasmapError(f"{options.get(dest, dest)} {path}: no such file or folder")
+        if kind == "input folder" and not Path(path).is_dir():
+            raise PasmapError(f"{options.get(dest, dest)} {path}: not a folder")
     missing: list[Path] = []
-    for dest in _OUTPUT_DIRS:
+    for dest in (dest for dest, kind in kinds.items() if kind == "output"):
         path = getattr(args, dest, None)
         if path is None:
             continue

@@ -2,6 +2,11 @@
 
 argparse turns the ``ArgumentTypeError`` raised here into ``pasmap ...: error: argument --name:
 <message>`` and exit status 2, before any work starts.
+
+The path types (:func:`input_path`, :func:`input_dir`, :func:`output_dir`) only refuse an empty
+path; they mark what an option names, and :mod:`pasmap.cli` checks those paths on the disk (an
+input exists, a folder is a folder, an output folder can be created and written) once every
+option is parsed and before the command runs.
 """
 
 from __future__ import annotations
@@ -9,19 +14,28 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 __all__ = [
     "MAX_SEED",
+    "MAX_TRIALS",
+    "PATH_TYPES",
+    "input_dir",
+    "input_path",
     "int_at_least",
     "int_in_range",
     "open_fraction",
+    "output_dir",
     "positive_float",
     "positive_int",
     "seed",
+    "trial_count",
 ]
 
 #: Largest seed every consumer accepts (scikit-learn's ``random_state`` needs < 2**32).
 MAX_SEED = 2**32 - 1
+#: Most simulated trials a command accepts (ten times the paper's 1,440; memory grows with it).
+MAX_TRIALS = 14_400
 
 
 def int_in_range(minimum: int, maximum: int | None = None, what: str = "an integer") -> Callable[[str], int]:
@@ -77,3 +91,30 @@ def open_fraction(text: str) -> float:
 positive_int = int_at_least(1)
 #: A seed in ``[0, 2**32 - 1]``.
 seed = int_in_range(0, MAX_SEED, "an integer seed")
+#: Simulated trials of a study that is split into train / validation / test: 10 to 14,400.
+trial_count = int_in_range(10, MAX_TRIALS)
+
+
+def _path(text: str) -> Path:
+    if not text:
+        raise argparse.ArgumentTypeError("expected a path, got ''")
+    return Path(text)
+
+
+def input_path(text: str) -> Path:
+    """A file or folder that must exist (checked before the command runs)."""
+    return _path(text)
+
+
+def input_dir(text: str) -> Path:
+    """A folder that must exist (checked before the command runs)."""
+    return _path(text)
+
+
+def output_dir(text: str) -> Path:
+    """A folder the command writes into: a folder, or creatable (checked before it runs)."""
+    return _path(text)
+
+
+#: The path types, by what :mod:`pasmap.cli` checks of them.
+PATH_TYPES: dict[Callable[[str], Path], str] = {input_path: "input", input_dir: "input folder", output_dir: "output"}

@@ -19,16 +19,18 @@ from tqdm import tqdm
 
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import calibrate_thresholds
-from pasmap.experiments.argtypes import positive_int, seed
-from pasmap.experiments.occupancy import VARIANTS, split_by_trial
+from pasmap.experiments.argtypes import MAX_TRIALS, output_dir, positive_int, seed, trial_count
+from pasmap.experiments.occupancy import VARIANTS, check_k, check_split, split_by_trial
 from pasmap.experiments.online import evaluate_trial, fit_model, study_config
 from pasmap.imputation import PeopleAsSensors
 from pasmap.online import MapperConfig
 from pasmap.pipeline import MappingConfig, map_episode
-from pasmap.sim import simulate_study
+from pasmap.sim import StudyConfig, simulate_study
 
 __all__ = ["add_arguments", "fit_and_save", "mapper_config_of", "run_from_args"]
 
+#: Shares of the simulated trials that fit the model and fix the warning thresholds.
+TRAIN_FRACTION, VALIDATION_FRACTION = 0.2, 0.1
 #: Short names accepted by ``--model`` (and every full variant name).
 MODEL_KINDS = {"paper": "people_as_sensors", "calibrated": "people_as_sensors_calibrated", **{k: k for k in VARIANTS}}
 
@@ -51,7 +53,7 @@ def mapper_config_of(extra: dict[str, Any], base: MapperConfig | None = None) ->
 
 def fit_and_save(
     n_trials: int, seed_value: int, kind: str, n_actions: int, out: Path, progress: bool = True,
-    train_fraction: float = 0.2, validation_fraction: float = 0.1,
+    train_fraction: float = TRAIN_FRACTION, validation_fraction: float = VALIDATION_FRACTION,
 ) -> tuple[PeopleAsSensors, dict[str, Any]]:
     """Simulate, fit, fix the warning thresholds on validation trials and save to ``out``."""
     if kind not in MODEL_KINDS:
@@ -82,17 +84,20 @@ def fit_and_save(
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap fit occupancy``."""
-    parser.add_argument("--trials", type=positive_int, default=200, help="simulated trials (20%% fit, 10%% fix thresholds)")
+    parser.add_argument("--trials", type=trial_count, default=200,
+                        help=f"simulated trials (20%% fit, 10%% fix thresholds; at most {MAX_TRIALS:,})")
     parser.add_argument("--seed", type=seed, default=0)
-    parser.add_argument("--model", default="calibrated", help=f"model kind: one of {sorted(MODEL_KINDS)}")
+    parser.add_argument("--model", choices=sorted(MODEL_KINDS), default="calibrated", metavar="KIND",
+                        help=f"model kind: one of {', '.join(sorted(MODEL_KINDS))}")
     parser.add_argument("--k", type=positive_int, default=10, help="actionlets")
-    parser.add_argument("--out", type=Path, required=True, help="model folder to write")
+    parser.add_argument("--out", type=output_dir, required=True, help="model folder to write")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
-    """Entry point of ``pasmap fit occupancy``."""
-    if args.trials < 10:
-        raise PasmapError(f"--trials must be at least 10, got {args.trials}")
-    _, extra = fit_and_save(args.trials, args.seed, args.model, args.k, args.out)
+    """Entry point of ``pasmap fit occupancy``: checks everything it can, then fits."""
+    # Test trials too: they are what ``pasmap replay`` shows by default.
+    sizes = check_split(args.trials, TRAIN_FRACTION, VALIDATION_FRACTION, args.seed)
+    check_k(args.k, sizes["train"], StudyConfig(n_trials=args.trials))
+    _, extra = fit_and_save(args.trials, args.seed, args.model, args.k, args.out, progress=not args.no_progress)
     print(f"wrote {args.out} (warning thresholds {extra['warning_threshold']})")
     return 0

@@ -26,7 +26,7 @@ from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import TrialScores, summarise_psi
 from pasmap.evaluation.driver_evidence import calibrate_thresholds, driver_evidence_block
-from pasmap.experiments.argtypes import int_in_range, positive_int, seed
+from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, positive_int, seed
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
 from pasmap.experiments.occupancy_scoring import (
@@ -41,7 +41,7 @@ from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
 from pasmap.trajectory import Episode
 
-__all__ = ["OccupancyExperimentConfig", "add_arguments", "run", "run_from_args"]
+__all__ = ["OccupancyExperimentConfig", "add_arguments", "check_k", "check_split", "run", "run_from_args"]
 
 #: Table I of the paper (image similarity, lower is better).
 PAPER_TABLE1 = {
@@ -659,10 +659,6 @@ def table1_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
-#: Largest --trials the command accepts (10x the paper's study; memory grows with the trials).
-MAX_TRIALS = 14_400
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap reproduce occupancy``."""
     parser.add_argument("--trials", type=int_in_range(1, MAX_TRIALS), default=None,
@@ -679,39 +675,60 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
-def _check_split(config: OccupancyExperimentConfig) -> dict[str, int]:
-    """Split sizes of ``config``'s trials, before simulating; raises if a split would be empty.
+def check_split(
+    n_trials: int, train_fraction: float, validation_fraction: float, seed_value: int = 0
+) -> dict[str, int]:
+    """Split sizes of ``n_trials`` simulated trials, before simulating; raises if a part would be empty.
 
     Trial ``i`` is driven by subject ``i % n_subjects`` (:class:`pasmap.sim.StudyConfig`), so the
     split's sizes are known from the trial count alone.
-    """
-    n_subjects = StudyConfig(n_trials=config.n_trials).n_subjects
 
-    def sizes(n_trials: int) -> dict[str, int]:
-        groups = [str(i % n_subjects) for i in range(n_trials)]
-        split = split_by_trial(groups, config.train_fraction, config.validation_fraction, config.seed)
+    Raises
+    ------
+    PasmapError
+        Starting with ``--trials``, with the least trial count that would do.
+    """
+    n_subjects = StudyConfig(n_trials=n_trials).n_subjects
+
+    def sizes(count: int) -> dict[str, int]:
+        groups = [str(i % n_subjects) for i in range(count)]
+        split = split_by_trial(groups, train_fraction, validation_fraction, seed_value)
         return {name: len(indices) for name, indices in split.items()}
 
-    found = sizes(config.n_trials)
+    found = sizes(n_trials)
     if min(found.values()) < 1:
-        least = next(n for n in range(config.n_trials, config.n_trials + 10 * n_subjects) if min(sizes(n).values()) > 0)
+        least = next(n for n in range(n_trials, n_trials + 10 * n_subjects) if min(sizes(n).values()) > 0)
         raise PasmapError(
-            f"--trials {config.n_trials}: too few trials for a train / validation / test split "
+            f"--trials {n_trials}: too few trials for a train / validation / test split "
             f"({found['train']} / {found['validation']} / {found['test']} trials over {n_subjects} subjects); "
             f"use at least {least}"
         )
     return found
 
 
-def _check_k(config: OccupancyExperimentConfig, n_train_trials: int) -> None:
-    """Refuse a fixed k that cannot fit: more actionlets than the training trials can have maps."""
-    study = StudyConfig(n_trials=config.n_trials)
+def check_k(n_actions: int | None, n_train_trials: int, study: StudyConfig | None = None) -> None:
+    """Refuse a fixed k that cannot fit: more actionlets than the training trials can have maps.
+
+    Raises
+    ------
+    PasmapError
+        Starting with ``--k``.
+    """
+    study = study or StudyConfig()
     most_maps = n_train_trials * (int(np.ceil(study.max_duration_s / study.dt_s)) + 1)
-    if config.n_actions is not None and config.n_actions > most_maps:
+    if n_actions is not None and n_actions > most_maps:
         raise PasmapError(
-            f"--k {config.n_actions}: more actionlets than training maps; the {n_train_trials} training "
+            f"--k {n_actions}: more actionlets than training maps; the {n_train_trials} training "
             f"trials have at most {most_maps:,} maps"
         )
+
+
+def _check_split(config: OccupancyExperimentConfig) -> dict[str, int]:
+    return check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
+
+
+def _check_k(config: OccupancyExperimentConfig, n_train_trials: int) -> None:
+    check_k(config.n_actions, n_train_trials, StudyConfig(n_trials=config.n_trials))
 
 
 def run_from_args(args: argparse.Namespace) -> int:

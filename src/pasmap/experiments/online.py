@@ -28,10 +28,10 @@ from pasmap.evaluation.driver_evidence import (
     calibrate_thresholds,
     driver_evidence_block,
 )
-from pasmap.experiments.argtypes import positive_int, seed
+from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, positive_int, seed, trial_count
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, write_json
-from pasmap.experiments.occupancy import VARIANTS, split_by_trial
+from pasmap.experiments.occupancy import VARIANTS, check_k, check_split, split_by_trial
 from pasmap.experiments.occupancy_scoring import evidence_of_frames
 from pasmap.geometry import world_from_body_points
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
@@ -64,6 +64,10 @@ METHODS: dict[str, dict[str, Any]] = {
     "filtered_all_drivers_dempster_shafer": {"mode": "filtered", "fusion": "dempster_shafer"},
 }
 REFERENCE = "one_shot_one_driver"
+#: Most extra cars of one kind (queued ahead, left lane) a scene takes (:class:`pasmap.sim.TrafficConfig`).
+MAX_CARS = 5
+#: argparse type of ``--lead-cars`` / ``--left-lane-cars``.
+cars = int_in_range(0, MAX_CARS)
 
 
 @dataclass(frozen=True)
@@ -106,8 +110,9 @@ class OnlineExperimentConfig:
             raise PasmapError(f"--trials must be at least 10, got {self.n_trials}")
         if not (0 < self.train_fraction < 1 and 0 < self.validation_fraction < 1 and self.train_fraction + self.validation_fraction < 1):
             raise PasmapError("train and validation fractions must lie in (0, 1) and leave test trials")
-        if not (0 <= self.lead_cars <= 5 and 0 <= self.left_lane_cars <= 5):
-            raise PasmapError("--lead-cars and --left-lane-cars must lie in [0, 5]")
+        for option, value in (("--lead-cars", self.lead_cars), ("--left-lane-cars", self.left_lane_cars)):
+            if not 0 <= value <= MAX_CARS:
+                raise PasmapError(f"{option} must lie in [0, {MAX_CARS}], got {value}")
         if self.variant not in VARIANTS:
             raise PasmapError(f"unknown variant {self.variant!r}; one of {sorted(VARIANTS)}")
 
@@ -132,7 +137,7 @@ def fit_model(frames: list[EpisodeFrames], variant: str, n_actions: int, seed_va
     x = np.concatenate([f.features[f.valid_step] for f in frames])
     y = np.concatenate([f.truth[f.valid_step] for f in frames])
     if x.shape[0] < n_actions:
-        raise PasmapError(f"only {x.shape[0]} training frames for k = {n_actions} actionlets; use more trials")
+        raise PasmapError(f"--k {n_actions}: only {x.shape[0]} training frames for {n_actions} actionlets; use more --trials")
     options = ImputationConfig(n_actions=n_actions, random_state=seed_value, **VARIANTS[variant])  # type: ignore[arg-type]
     return PeopleAsSensors(options).fit(x, y)
 
@@ -256,11 +261,14 @@ def run(config: OnlineExperimentConfig, out_dir: Path, progress: bool = True) ->
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap reproduce online``."""
-    parser.add_argument("--trials", type=positive_int, default=OnlineExperimentConfig.n_trials, help="simulated trials")
+    parser.add_argument("--trials", type=trial_count, default=OnlineExperimentConfig.n_trials,
+                        help=f"simulated trials (at most {MAX_TRIALS:,})")
     parser.add_argument("--seed", type=seed, default=0)
     parser.add_argument("--k", type=positive_int, default=OnlineExperimentConfig.n_actions, help="actionlets")
-    parser.add_argument("--lead-cars", type=int, default=OnlineExperimentConfig.lead_cars, help="cars queued ahead of the observed car")
-    parser.add_argument("--left-lane-cars", type=int, default=OnlineExperimentConfig.left_lane_cars, help="cars in the left lane")
+    parser.add_argument("--lead-cars", type=cars, default=OnlineExperimentConfig.lead_cars,
+                        help=f"cars queued ahead of the observed car (0 to {MAX_CARS})")
+    parser.add_argument("--left-lane-cars", type=cars, default=OnlineExperimentConfig.left_lane_cars,
+                        help=f"cars in the left lane (0 to {MAX_CARS})")
     parser.add_argument("--out", type=Path, default=Path("results/online"), help="output folder")
 
 
@@ -269,7 +277,9 @@ def run_from_args(args: argparse.Namespace) -> int:
     config = OnlineExperimentConfig(
         n_trials=args.trials, seed=args.seed, n_actions=args.k, lead_cars=args.lead_cars, left_lane_cars=args.left_lane_cars
     )
-    table = run(config, args.out)
+    sizes = check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
+    check_k(config.n_actions, sizes["train"], StudyConfig(n_trials=config.n_trials))
+    table = run(config, args.out, progress=not args.no_progress)
     block = table["driver_evidence"]
     for name, m in block["methods"].items():
         print(f"{name:40s} frame AP {m['frame_ap']:.3f}  lead mean {m['lead_time_s_mean']:.2f} s")

@@ -15,11 +15,25 @@ import numpy as np
 
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import driver_evidence_block, eligible_for_lead_time
-from pasmap.experiments.argtypes import int_at_least, positive_int, seed
+from pasmap.experiments.argtypes import (
+    MAX_TRIALS,
+    input_dir,
+    input_path,
+    int_at_least,
+    int_in_range,
+    output_dir,
+    seed,
+)
 from pasmap.experiments.fit_occupancy import mapper_config_of
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.occupancy_scoring import evidence_of_frames
-from pasmap.experiments.online import driver_frame_probability, study_config, with_world_cell_states
+from pasmap.experiments.online import (
+    MAX_CARS,
+    cars,
+    driver_frame_probability,
+    study_config,
+    with_world_cell_states,
+)
 from pasmap.export import Box, ReplayStep, write_replay_gif, write_replay_mcap
 from pasmap.imputation import PeopleAsSensors
 from pasmap.model_io import read_estimator
@@ -40,7 +54,8 @@ def _sim_episode(
     episodes = simulate_study(study_config(n, *cars)[0], seed=s)
     if trial is None:
         # The first test trial (never fitted on, never used for thresholds) with a pedestrian.
-        test = extra.get("split", {}).get("test", list(range(n))) if s == int(study.get("seed", -1)) else list(range(n))
+        same_study = s == int(study.get("seed", -1)) and n == int(study.get("n_trials", -1))
+        test = (extra.get("split", {}).get("test") if same_study else None) or list(range(n))
         trial = next((i for i in test if episodes[i].labels.get("pedestrian", "none") != "none"), test[0])
     if not 0 <= trial < n:
         raise PasmapError(f"--trial {trial} is outside the study's {n} trials")
@@ -133,26 +148,52 @@ def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap replay``."""
-    parser.add_argument("--model", type=Path, required=True, help="model folder (pasmap fit occupancy)")
+    parser.add_argument("--model", type=input_dir, required=True, help="model folder (pasmap fit occupancy)")
     parser.add_argument("--seed", type=seed, default=None, help="study seed (default: the model's)")
     parser.add_argument("--trial", type=int_at_least(0), default=None, help="trial index (default: first test trial with a pedestrian)")
-    parser.add_argument("--trials", type=positive_int, default=None, help="study size (default: the model's)")
-    parser.add_argument("--lead-cars", type=int_at_least(0), default=0, help="simulated cars queued ahead of the observed car")
-    parser.add_argument("--left-lane-cars", type=int_at_least(0), default=0, help="simulated cars in the left lane")
-    parser.add_argument("--dut", type=Path, default=None, help="DUT.zip: replay a real clip instead")
+    parser.add_argument("--trials", type=int_in_range(1, MAX_TRIALS), default=None,
+                        help=f"study size (default: the model's; at most {MAX_TRIALS:,})")
+    parser.add_argument("--lead-cars", type=cars, default=None, help=f"simulated cars queued ahead of the observed car (0 to {MAX_CARS})")
+    parser.add_argument("--left-lane-cars", type=cars, default=None, help=f"simulated cars in the left lane (0 to {MAX_CARS})")
+    parser.add_argument("--dut", type=input_path, default=None, help="DUT.zip: replay a real clip instead")
     parser.add_argument("--clip", default=None, help="DUT clip name (with --dut)")
-    parser.add_argument("--vehicle", type=int_at_least(0), default=0, help="which interaction of the clip (with --dut)")
-    parser.add_argument("--out", type=Path, required=True, help="output folder")
+    parser.add_argument("--vehicle", type=int_at_least(0), default=None, help="which interaction of the clip (with --dut; default 0)")
+    parser.add_argument("--out", type=output_dir, required=True, help="output folder")
+
+
+#: Options that choose or shape a simulated trial (not used with --dut), by dest.
+_SIM_OPTIONS = {"seed": "--seed", "trial": "--trial", "trials": "--trials", "lead_cars": "--lead-cars",
+                "left_lane_cars": "--left-lane-cars"}
+
+
+def _check(args: argparse.Namespace) -> None:
+    """Everything that can be checked before any work: the model, and options that go together."""
+    try:
+        extra = read_estimator(args.model, "PeopleAsSensors").extra
+    except PasmapError as error:
+        raise PasmapError(f"--model: {error}") from None
+    if args.dut is not None:
+        if not args.clip:
+            raise PasmapError("--dut needs --clip (a DUT clip name)")
+        given = [option for dest, option in _SIM_OPTIONS.items() if getattr(args, dest) is not None]
+        if given:
+            raise PasmapError(f"{given[0]} chooses a simulated trial; it cannot go with --dut")
+        return
+    for option, value in (("--clip", args.clip), ("--vehicle", args.vehicle)):
+        if value is not None:
+            raise PasmapError(f"{option} needs --dut (it picks from a DUT clip)")
+    n = args.trials or int(extra.get("study", {}).get("n_trials", 200))
+    if args.trial is not None and args.trial >= n:
+        raise PasmapError(f"--trial {args.trial} is outside the study's {n} trials (0 to {n - 1})")
 
 
 def run_from_args(args: argparse.Namespace) -> int:
-    """Entry point of ``pasmap replay``."""
+    """Entry point of ``pasmap replay``: checks everything it can, then replays."""
+    _check(args)
     episode = None
     if args.dut is not None:
-        if not args.clip:
-            raise PasmapError("--dut needs --clip")
-        episode = _dut_episode(args.dut, args.clip, args.vehicle)
+        episode = _dut_episode(args.dut, args.clip, args.vehicle or 0)
     summary = replay(args.model, args.out, episode, args.seed, args.trial, args.trials,
-                     cars=(args.lead_cars, args.left_lane_cars))
+                     cars=(args.lead_cars or 0, args.left_lane_cars or 0))
     print(f"{summary['episode_id']}: {summary['frames']} frames at {summary['frames_per_second']:.0f} frames/s; wrote {args.out}")
     return 0

@@ -26,6 +26,7 @@ test trials mapped and scored, once, with the driver-evidence measures of
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -48,10 +49,10 @@ from pasmap.evaluation.driver_evidence import (
     threshold_rule,
     trial_evidence,
 )
-from pasmap.experiments.argtypes import positive_int, seed
+from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, seed, trial_count
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
-from pasmap.experiments.occupancy import split_by_trial
-from pasmap.experiments.sweep import run_tasks
+from pasmap.experiments.occupancy import check_split, split_by_trial
+from pasmap.experiments.sweep import check_scheduler, run_tasks
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
@@ -179,8 +180,10 @@ class SensorModelsConfig:
             raise PasmapError("fit_stride, test_chunk and workers must be at least 1")
         if self.target not in TARGETS:
             raise PasmapError(f"target must be one of {TARGETS}, got {self.target!r}")
-        if REFERENCE not in self.families or not set(self.families) <= set(FAMILIES) or len(self.families) < 2:
+        if REFERENCE not in self.families or not set(self.families) <= set(FAMILIES) or len(set(self.families)) < 2:
             raise PasmapError(f"families must include {REFERENCE!r} and another of {FAMILIES}, got {self.families}")
+        if len(set(self.families)) != len(self.families):
+            raise PasmapError(f"families must not name a family twice, got {self.families}")
 
     def grid(self) -> list[ModelSpec]:
         """Every grid point searched on validation trials."""
@@ -534,15 +537,17 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``pasmap reproduce sensor-models``."""
-    parser.add_argument("--trials", type=positive_int, default=None,
-                        help="number of simulated trials (default 1440; 60 with --quick)")
+    parser.add_argument("--trials", type=trial_count, default=None,
+                        help=f"number of simulated trials (default 1440; 60 with --quick; at most {MAX_TRIALS:,})")
     parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     parser.add_argument("--out", type=Path, default=Path("results/sensor_models"),
                         help="output folder (default results/sensor_models)")
     parser.add_argument("--scheduler", default=None,
-                        help="address of a running Dask scheduler (default: a local cluster; "
+                        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
                              "'synchronous' runs without Dask)")
-    parser.add_argument("--workers", type=positive_int, default=2, help="local Dask worker processes (default 2)")
+    cpus = os.cpu_count() or 1
+    parser.add_argument("--workers", type=int_in_range(1, cpus), default=min(2, cpus),
+                        help=f"local Dask worker processes (default 2, at most {cpus}, the CPUs)")
     parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials, small grid)")
     parser.add_argument("--families", nargs="+", choices=FAMILIES, default=None,
                         help=f"families to compare (default all: {' '.join(FAMILIES)}; {REFERENCE} is required)")
@@ -559,7 +564,9 @@ def run_from_args(args: argparse.Namespace) -> int:
         overrides["n_trials"] = args.trials
     if args.families is not None:
         overrides["families"] = tuple(args.families)
-    config = replace(config, **overrides)
+    config = replace(config, **overrides)  # its __post_init__ checks the values
+    check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
+    check_scheduler(config.scheduler)
     table = run(config, args.out, progress=not args.no_progress)
     print(sensor_models_markdown(table))
     print(f"results written to {args.out}/")

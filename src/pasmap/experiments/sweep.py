@@ -12,6 +12,9 @@ order they finish in, so the outcome does not depend on the engine:
 * ``scheduler="tcp://host:8786"`` (any address): the same tasks on a running Dask cluster, whose
   workers must have pasmap installed.
 
+:func:`check_scheduler` checks an address before any work (its form, then that something listens
+there), so that a typo does not surface only after the simulation.
+
 Every task runs with BLAS and OpenMP limited to one thread (``threadpoolctl``), so that sums are
 taken in the same order on every engine and results are bit-identical to the serial run.
 """
@@ -19,17 +22,23 @@ taken in the same order on every engine and results are bit-identical to the ser
 from __future__ import annotations
 
 import logging
+import socket
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
+from urllib.parse import urlsplit
 
 from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
-__all__ = ["SYNCHRONOUS", "run_tasks"]
+from pasmap.errors import PasmapError
+
+__all__ = ["SYNCHRONOUS", "check_scheduler", "run_tasks"]
 
 #: ``scheduler`` value that runs the tasks in this process, one after the other.
 SYNCHRONOUS = "synchronous"
+#: Dask address schemes reached over TCP (``ucx`` is accepted but not probed).
+_TCP_SCHEMES = ("tcp", "tls", "ws", "wss")
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -38,6 +47,42 @@ R = TypeVar("R")
 def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any) -> R:
     with threadpool_limits(limits=1):
         return func(task, shared)
+
+
+def check_scheduler(scheduler: str | None, timeout_s: float = 5.0) -> None:
+    """Check a ``scheduler`` value before any work: None, ``"synchronous"`` or a reachable address.
+
+    An address is ``[scheme://]host:port`` (scheme ``tcp`` by default; ``tls``, ``ws``, ``wss``,
+    ``ucx``); for the TCP schemes a connection to ``host:port`` is opened and closed again (at
+    most ``timeout_s`` seconds), which finds a wrong host or port without starting Dask.
+
+    Raises
+    ------
+    PasmapError
+        Starting with ``--scheduler``: a malformed address, or nothing listening there.
+    """
+    if scheduler is None or scheduler == SYNCHRONOUS:
+        return
+    usage = f"expected {SYNCHRONOUS!r} or a Dask scheduler address such as tcp://127.0.0.1:8786"
+    scheme, sep, rest = scheduler.partition("://")
+    if not sep:
+        scheme, rest = "tcp", scheduler
+    if scheme not in (*_TCP_SCHEMES, "ucx"):
+        raise PasmapError(f"--scheduler {scheduler!r}: unknown scheme {scheme!r}; {usage}")
+    try:
+        parts = urlsplit(f"//{rest}")
+        host, port = parts.hostname, parts.port
+    except ValueError as error:  # a port that is not a number in [0, 65535]
+        raise PasmapError(f"--scheduler {scheduler!r}: {error}; {usage}") from None
+    if not host or port is None or port == 0 or parts.path or parts.query or parts.fragment or parts.username:
+        raise PasmapError(f"--scheduler {scheduler!r}: not a host:port address; {usage}")
+    if scheme == "ucx":
+        return
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as error:
+        reason = error.strerror or str(error) or type(error).__name__
+        raise PasmapError(f"--scheduler {scheduler}: cannot connect to {host}:{port} ({reason})") from None
 
 
 def run_tasks(
@@ -94,7 +139,10 @@ def run_tasks(
             client = Client(cluster)
         else:
             cluster = None
-            client = Client(scheduler)
+            try:
+                client = Client(scheduler)
+            except OSError as error:  # distributed's "Timed out trying to connect to ..."
+                raise PasmapError(f"--scheduler {scheduler}: {error}") from None
         try:
             shared_future = client.scatter(shared, broadcast=True, hash=False)
             futures = [client.submit(_single_threaded, func, task, shared_future, pure=False) for task in tasks]
