@@ -122,11 +122,13 @@ def _load_video(source: _Source, video_id: str) -> JaadVideo:
     road, (crossing, sign, stop, light) = read_traffic(
         source.read(tra), source.describe(tra), meta.n_frames
     )
-    keep = ~columns.outside  # CVAT marks boxes of objects that left the view as outside
+    track_labels = np.asarray(columns.track_labels, dtype=np.int8)
+    # CVAT marks boxes of objects that left the view as outside (JAAD 2.0 has none: no copies then)
+    keep = ~columns.outside if columns.outside.any() else slice(None)
     boxes = JaadBoxes(
         frame=columns.frame[keep],
         track=columns.track[keep],
-        label=np.asarray(columns.track_labels, dtype=np.int8)[columns.track[keep]],
+        label=track_labels[columns.track[keep]],
         occlusion=columns.occlusion[keep],
         occluded=columns.occluded[keep],
         ltrb_px=columns.ltrb_px[keep],
@@ -146,7 +148,7 @@ def _load_video(source: _Source, video_id: str) -> JaadVideo:
         stop_sign=stop,
         traffic_light=light,
         track_ids=tuple(columns.track_ids),
-        track_labels=np.asarray(columns.track_labels, dtype=np.int8),
+        track_labels=track_labels,
         boxes=boxes,
     )
 

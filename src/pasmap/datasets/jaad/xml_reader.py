@@ -5,9 +5,11 @@ entity is ever expanded (``resolve_entities=False, no_network=True, load_dtd=Fal
 huge_tree=False``), and any document type declaration is refused outright, so no entity can even be
 declared. ``huge_tree=False`` keeps libxml2's limits on depth and text size.
 
-Values are pulled out of the parsed tree in bulk (compiled XPath: every box attribute in one call) and checked
-as arrays. Only when a check fails does a per-element walk run, to name the element and the value at
-fault; every error is a :class:`~pasmap.errors.DataFormatError` whose message starts with the file.
+Values are pulled out of the parsed tree in bulk and checked as arrays: the boxes' attribute names
+and values through ``map`` over lxml's element methods (no Python frame per box), the occlusion tags
+and the frames' attributes through compiled XPath. Only when a check fails does a per-element walk
+run, to name the element and the value at fault; every error is a
+:class:`~pasmap.errors.DataFormatError` whose message starts with the file.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 from typing import NoReturn
 
 import numpy as np
@@ -67,9 +70,11 @@ def parse(data: bytes, where: str) -> _Element:
         On a document type declaration (in any encoding), or when the document is not well-formed
         (also: deeper than 256 levels, or a text node over 10 MB, libxml2's non-huge limits).
     """
-    doctype = _DOCTYPE.search(data)
-    if doctype is not None:  # before parsing: a hostile DTD never reaches the parser
-        _refuse_doctype(where, doctype.group(1).decode("ascii", errors="replace"))
+    at = data.find(b"<!DOCTYPE")  # a plain byte search; the pattern only names what it found
+    if at >= 0:  # before parsing: a hostile DTD never reaches the parser
+        doctype = _DOCTYPE.match(data, at)
+        name = doctype.group(1) if doctype is not None else b""
+        _refuse_doctype(where, name.decode("ascii", errors="replace"))
     try:
         root = etree.fromstring(data, _PARSER)
     except etree.XMLSyntaxError as error:
@@ -100,12 +105,9 @@ def _xpath(expression: str) -> etree.XPath:
 #: Box attributes, in the order of the value table's columns (alphabetical, as CVAT writes them).
 _FIELDS = ("frame", "keyframe", "occluded", "outside", "xbr", "xtl", "ybr", "ytl")
 _FIELD_VALUES = {name: _xpath(f"track/box/@{name}") for name in _FIELDS}
-#: Every box attribute value in document order (one traversal instead of one per name).
-_ALL_VALUES = _xpath("track/box/@*")
 _FIELD_LIST = list(_FIELDS)
 #: The first occlusion attribute of each box and its first text node: at most one string per box.
 _OCCLUSION_VALUES = _xpath('track/box/attribute[@name="occlusion"][1]/text()[1]')
-_COUNT_BOXES = _xpath("count(box)")
 
 
 @dataclass
@@ -174,22 +176,23 @@ def _parse_meta(root: _Element, where: str) -> AnnotationMeta:
     )
 
 
-def _tracks(root: _Element, where: str) -> tuple[list[str], list[int], list[int]]:
-    """Track ids (of each track's first box), label codes and box counts."""
+def _tracks(root: _Element, where: str) -> tuple[list[str], list[int], list[int], list[_Element]]:
+    """Track ids (of each track's first box), label codes, box counts and all boxes in order."""
     ids: list[str] = []
     labels: list[int] = []
     counts: list[int] = []
-    for t_index, track in enumerate(root.iterfind("track")):
+    boxes: list[_Element] = []
+    for t_index, track in enumerate(root.iterchildren("track")):
         label = track.get("label")
         if label is None or label not in LABEL_CODES:
             raise DataFormatError(
                 f"{where}: <track> #{t_index} has label {label!r}; expected one of "
                 f"{sorted(LABEL_CODES)}"
             )
-        first = track.find("box")
-        if first is None:
+        track_boxes = list(track.iterchildren("box"))
+        if not track_boxes:
             raise DataFormatError(f"{where}: <track label={label!r}> #{t_index} has no <box>")
-        id_node = first.find("attribute[@name='id']")
+        id_node = track_boxes[0].find("attribute[@name='id']")
         if id_node is None or not (id_node.text or "").strip():
             raise DataFormatError(
                 f"{where}: first <box> of <track label={label!r}> #{t_index} has no "
@@ -197,8 +200,9 @@ def _tracks(root: _Element, where: str) -> tuple[list[str], list[int], list[int]
             )
         ids.append(id_node.text.strip())
         labels.append(LABEL_CODES[label])
-        counts.append(int(_COUNT_BOXES(track)))
-    return ids, labels, counts
+        counts.append(len(track_boxes))
+        boxes += track_boxes
+    return ids, labels, counts, boxes
 
 
 def _diagnose_boxes(root: _Element, ids: list[str], where: str) -> NoReturn:
@@ -251,18 +255,15 @@ def _code_array(values: list[str], mapping: dict[str, int], *, strip: bool) -> N
     return np.fromiter(map(table.__getitem__, values), dtype=np.int8, count=len(values))
 
 
-def _box_values(root: _Element, n: int) -> NDArray[np.float64] | None:
+def _box_values(root: _Element, boxes: list[_Element]) -> NDArray[np.float64] | None:
     """The (n, 8) table of box attributes, or ``None`` when one is missing or not a number."""
+    n = len(boxes)
     if n == 0:
         return np.zeros((0, len(_FIELDS)))
-    # the attribute names of every box, in order: when all are _FIELDS, @* tiles the table
-    # (iterchildren walks track/box in C without building the XPath result list)
-    if all(
-        _FIELD_LIST == box.keys()
-        for track in root.iterchildren("track")
-        for box in track.iterchildren("box")
-    ):
-        values = _as_floats(_ALL_VALUES(root))
+    # When every box has exactly _FIELDS, in that order, the boxes' values in order tile the table.
+    # map() over the element methods keeps the per-box step in C (no Python frame per box).
+    if all(map(_FIELD_LIST.__eq__, map(_Element.keys, boxes))):
+        values = _as_floats(list(chain.from_iterable(map(_Element.values, boxes))))
         return None if values is None else values.reshape(n, len(_FIELDS))
     columns = []
     for name in _FIELDS:  # attributes in another order (or extra ones): one query per name
@@ -275,9 +276,9 @@ def _box_values(root: _Element, n: int) -> NDArray[np.float64] | None:
 
 
 def _boxes(root: _Element, where: str) -> BoxColumns:
-    ids, labels, counts = _tracks(root, where)
-    n = sum(counts)
-    values = _box_values(root, n)
+    ids, labels, counts, boxes = _tracks(root, where)
+    n = len(boxes)
+    values = _box_values(root, boxes)
     if values is None:
         _diagnose_boxes(root, ids, where)
     occlusion = _code_array(_OCCLUSION_VALUES(root), OCCLUSION_CODES, strip=True)
@@ -406,7 +407,7 @@ def _frame_columns(
     columns = [_FRAME_VALUES[name](root) for name in attributes]
     if int(_COUNT_FRAMES(root)) == n_frames and all(len(c) == n_frames for c in columns):
         ids = _FRAME_IDS(root)
-        if len(ids) == n_frames and ids == [str(i) for i in range(n_frames)]:
+        if len(ids) == n_frames and ids == list(map(str, range(n_frames))):
             return columns
     table = _frame_table(root, where, n_frames, attributes)
     return [[row[j] for row in table] for j in range(len(attributes))]
