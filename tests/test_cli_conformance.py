@@ -62,6 +62,7 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("dut", "--clips", [["--clips", "intersection_01,intersection_01"]]),
     ("dut", "--bootstrap", ["0", "-10", "9", "1000000000", "lots"]),
     ("dut", "--placements", ["nowhere", ",", "behind_10m,behind_10m"]),
+    ("dut", "--best-candidates", ["svm", ",", "kmeans,kmeans", ""]),
     ("dut", "--out", OUTPUT_BAD),
     ("fetch", "dataset", [["data", "fetch", "pets"]]),
     ("fetch", "--timeout", ["0", "-1", "nan", "inf", "soon"]),

@@ -64,6 +64,34 @@ def test_writes_files_with_schema(two_runs: tuple[Path, Path]) -> None:
     assert "Leave one clip out" in markdown and "adjacent_lane" in markdown
 
 
+def test_best_sensor_model_is_reported_like_every_method(two_runs: tuple[Path, Path]) -> None:
+    out, _ = two_runs
+    table = json.loads((out / "dut_table.json").read_text())
+    best = "best_sensor_model"
+    assert set(table["methods"][best]) == set(table["methods"]["people_as_sensors_calibrated"])
+    assert "best_sensor_model_distance_only" in table["ablations"]
+    evidence = table["driver_evidence"]
+    reference = evidence["reference"]
+    assert set(evidence["methods"][best]) == set(evidence["methods"][reference])
+    assert set(evidence["paired_vs_reference"][best]) == set(evidence["paired_vs_reference"]["people_as_sensors"])
+    clips = {f["held_out"] for f in table["folds"]}
+    assert set(evidence["warning_threshold_by_clip"][best]) == clips
+    block = table[best]
+    assert block["candidates"] == ["kmeans", "gmm", "mlp"]
+    assert sum(block["wins"].values()) == len(table["folds"]) and set(block["chosen_by_clip"]) == clips
+    assert all(f[best]["chosen"] == block["chosen_by_clip"][f["held_out"]] for f in table["folds"])
+    assert set(block["comparisons"]) == {"vs_reference", "speed_and_acceleration_add", "vs_base_rate"}
+    for comparison in block["comparisons"].values():
+        assert set(comparison) == {"against", "psi_avg", "auroc_hidden", "brier_hidden", "pedestrian_cell_ap",
+                                   "frame_ap", "lead_time_s_mean"}
+        _check_interval(comparison["auroc_hidden"]["ci95"], comparison["auroc_hidden"]["value"])
+        assert len(comparison["frame_ap"]) == 3
+    assert block["comparisons"]["vs_reference"]["against"] == reference
+    assert best not in table["session_split"]["methods"] and best not in table["placements"]["adjacent_lane"]["methods"]
+    assert best in json.loads((out / "config.json").read_text())["methods"]
+    assert "Best sensor model, chosen on training clips" in (out / "dut_table.md").read_text()
+
+
 def test_same_seed_gives_identical_files(two_runs: tuple[Path, Path]) -> None:
     first, second = two_runs
     for name in FILES:  # config.json names the data path, not --out, so it matches too

@@ -8,7 +8,7 @@ import numpy as np
 
 from pasmap.cli import build_parser
 from pasmap.experiments import sensor_models as sm
-from pasmap.imputation import ImputationConfig
+from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, InverseSensorModel
 
 KEYS = {"pedestrian_cell_auroc", "pedestrian_cell_ap", "frame_auroc", "frame_ap", "lead_time_s_mean",
@@ -60,7 +60,42 @@ def test_grouped_selection_prefers_the_model_that_reads_braking():
                                           hidden_prior="base_rate"),
         "gmm": ImputationConfig(n_actions=4, sensor_model="gmm", fuse_cells="hidden", hidden_prior="base_rate"),
     }
-    best, scores = sm.select_sensor_model_by_grouped_cv(
+    choice = sm.select_sensor_model_by_grouped_cv(
         feats, truth, states, valid, groups, candidates, InverseSensorModel(), n_folds=3
     )
-    assert best == "gmm" and scores["gmm"] < scores["distance_only"]
+    assert choice.best == "gmm" and choice.log_loss["gmm"] < choice.log_loss["distance_only"]
+    assert choice.n_folds == 3 and choice.threshold == 0.6 and not choice.psi_by_threshold
+
+    # A caller's fit sees only the inner training episodes; thresholds come from held-out psi.
+    seen = []
+
+    def fit(options, train):
+        seen.append(train)
+        x, y = np.concatenate([feats[i] for i in train]), np.concatenate([truth[i] for i in train])
+        return PeopleAsSensors(options).fit(x, y, np.concatenate([valid[i] for i in train]),
+                                               cell_states=np.concatenate([states[i] for i in train]))
+
+    again = sm.select_sensor_model_by_grouped_cv(
+        feats, truth, states, valid, groups, candidates, InverseSensorModel(), n_folds=3,
+        thresholds=(0.3, 0.5, 0.7), fit=fit,
+    )
+    assert again.log_loss == choice.log_loss  # the same fits as the default
+    assert again.threshold in (0.3, 0.5, 0.7) and set(again.psi_by_threshold) == {0.3, 0.5, 0.7}
+    assert sorted(set(seen)) == [(0, 1, 3, 4), (0, 2, 3, 5), (1, 2, 4, 5)]  # each inner fold leaves 2 clips out
+
+
+def test_grouped_selection_skips_a_candidate_that_cannot_be_fitted():
+    rng = np.random.default_rng(1)
+    feats = [rng.normal(size=(30, 3)) for _ in range(4)]
+    truth = [np.zeros((30, 2, 2), dtype=bool) for _ in range(4)]
+    for t in truth:
+        t[::3, 0, 0] = True
+    states = [np.full((30, 2, 2), CellState.UNKNOWN, dtype=np.int8) for _ in range(4)]
+    valid = [np.ones((30, 2, 2), dtype=bool) for _ in range(4)]
+    candidates = {  # k = 100 actionlets from 60 training maps: TooFewMapsError in every inner fold
+        "too_many_actionlets": ImputationConfig(n_actions=100, fuse_cells="hidden", hidden_prior="base_rate"),
+        "kmeans": ImputationConfig(n_actions=2, fuse_cells="hidden", hidden_prior="base_rate"),
+    }
+    choice = sm.select_sensor_model_by_grouped_cv(feats, truth, states, valid, ["a", "b", "c", "d"], candidates,
+                                                  InverseSensorModel(), n_folds=2)
+    assert choice.best == "kmeans" and choice.log_loss["too_many_actionlets"] == float("inf")

@@ -87,6 +87,9 @@ class ImputationConfig:
         classifier (:class:`pasmap.sensor_models.MLPCellModel`, trained on the (map, cell) pairs
         hidden from the ego when ``fit`` is given the cell states). ``group_weighting`` and
         ``spatial_sigma_cells`` apply to "kmeans" only.
+    mlp_max_pairs : int
+        Training (map, cell) pairs of the "mlp" sensor model after subsampling
+        (:class:`pasmap.sensor_models.MLPCellModel` ``max_pairs``; fit time grows with it).
     """
 
     n_actions: int = 10
@@ -100,6 +103,7 @@ class ImputationConfig:
     base_rate_alpha: float = 1.0
     prior_clamp: tuple[float, float] = (0.12, 0.97)
     sensor_model: str = "kmeans"
+    mlp_max_pairs: int = 200_000
 
     def __post_init__(self) -> None:
         if self.sensor_model not in SENSOR_MODELS:
@@ -118,6 +122,8 @@ class ImputationConfig:
             raise ValueError(f"spatial_sigma_cells must be >= 0, got {self.spatial_sigma_cells}")
         if not self.base_rate_alpha > 0:
             raise ValueError(f"base_rate_alpha must be positive, got {self.base_rate_alpha}")
+        if self.mlp_max_pairs < 2:
+            raise ValueError(f"mlp_max_pairs must be at least 2, got {self.mlp_max_pairs}")
         low, high = self.prior_clamp
         if not 0 < low < high < 1:
             raise ValueError(f"prior_clamp must satisfy 0 < low < high < 1, got {self.prior_clamp}")
@@ -256,7 +262,8 @@ class PeopleAsSensors:
         if cfg.sensor_model == "mlp":
             # Learn from the pairs the evidence is used on: hidden cells when the states are known.
             pairs = counted.reshape(occ.shape[0], -1) if cell_states is not None else mask
-            self.sensor_model_ = MLPCellModel(self.grid_shape_, random_state=cfg.random_state)
+            self.sensor_model_ = MLPCellModel(self.grid_shape_, max_pairs=cfg.mlp_max_pairs,
+                                              random_state=cfg.random_state)
             self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), pairs)
             return self
         if encoder is None and x.shape[0] < cfg.n_actions:

@@ -7,7 +7,10 @@ splits: the standard grid, the paper's people-as-sensors recipe, and the calibra
 data-dependent options (hidden-cell base rate, strength sharing, decision threshold) are learned
 on the training clips only. Two ablations: the paper's recipe fused into hidden cells only, and the
 calibrated prior without the driver (k = 1 actionlet), which separates what the driver adds from
-what the base rate adds. Protocol: ``docs/PROTOCOLS.md``.
+what the base rate adds. On the main placement, each leave-one-clip-out fold also chooses a sensor
+model (k-means, GMM or MLP) on its training clips only and scores it beside the paper's
+(:func:`_choose_best`; the report is in :mod:`pasmap.experiments.dut_best`). Protocol:
+``docs/PROTOCOLS.md``.
 """
 
 from __future__ import annotations
@@ -39,9 +42,18 @@ from pasmap.evaluation.driver_evidence import (
     trial_evidence,
 )
 from pasmap.experiments.argtypes import int_in_range, seed
+from pasmap.experiments.dut_best import (
+    BEST,
+    BEST_CANDIDATES,
+    BEST_DISTANCE_ONLY,
+    best_block,
+    best_candidates_from_arg,
+    best_markdown,
+)
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
+from pasmap.experiments.sensor_models import SensorModelChoice, select_sensor_model_by_grouped_cv
 from pasmap.geometry import world_from_body_points
 from pasmap.imputation import (
     DEFAULT_THRESHOLDS,
@@ -139,6 +151,13 @@ class DutExperimentConfig:
     max_false_warning_share : float
         Warning thresholds allow at most this share of (out-of-fold, training) interactions
         without a hidden pedestrian to warn.
+    best_candidates : tuple of str
+        Sensor models the best-model selection chooses from (keys of :data:`BEST_CANDIDATES`),
+        in each leave-one-clip-out fold of the main placement, on its training clips only;
+        empty: no selection.
+    mlp_max_pairs : int
+        Training (frame, cell) pairs of the MLP candidate (10,000: the lowest inner log-loss of
+        5k/10k/20k/40k on the training clips of two folds, and about 1 s per fit).
     """
 
     seed: int = 0
@@ -157,6 +176,8 @@ class DutExperimentConfig:
     tuning_stride: int = 3
     n_bootstrap: int = 2000
     max_false_warning_share: float = 0.1
+    best_candidates: tuple[str, ...] = ("kmeans", "gmm", "mlp")
+    mlp_max_pairs: int = 10_000
 
     def __post_init__(self) -> None:
         if not self.placements:
@@ -169,6 +190,12 @@ class DutExperimentConfig:
             raise PasmapError("inner_folds must be >= 2, n_bootstrap >= 10 and tuning_stride >= 1")
         if not self.sigma_candidates or not self.threshold_candidates:
             raise PasmapError("sigma and threshold candidates must not be empty")
+        unknown = sorted(set(self.best_candidates) - set(BEST_CANDIDATES))
+        if unknown or len(set(self.best_candidates)) != len(self.best_candidates):
+            raise PasmapError(f"best_candidates must be distinct names among {list(BEST_CANDIDATES)}, "
+                              f"got {self.best_candidates}")
+        if self.mlp_max_pairs < 2:
+            raise PasmapError(f"mlp_max_pairs must be at least 2, got {self.mlp_max_pairs}")
 
 
 @dataclass(frozen=True)
@@ -257,6 +284,7 @@ def evaluate_split(
     data: list[PreparedInteraction], split: str, config: DutExperimentConfig, cache: _FoldCache,
     progress: bool, desc: str, keep_posteriors: bool = False, feature_ablations: bool = False,
     evidence: list[TrialEvidence] | None = None, warning: dict[str, dict[str, float]] | None = None,
+    best_model: bool = False,
 ) -> tuple[dict[str, list[InteractionScores]], list[dict[str, Any]], dict[str, list[NDArray[np.float64]]]]:
     """Leave one group (clip or session) out: fit on the others, score the held-out interactions.
 
@@ -265,6 +293,10 @@ def evaluate_split(
     feature_ablations : bool
         Also score the calibrated method on the distance feature only and on the motion
         features only (:data:`FEATURE_ABLATIONS`).
+    best_model : bool
+        Also choose a sensor model among ``config.best_candidates`` in each fold, on its training
+        groups only, and score it (:data:`BEST`) and its distance-only version
+        (:data:`BEST_DISTANCE_ONLY`); see :func:`_choose_best`. Needs ``feature_ablations``.
     evidence, warning : list and dict, optional
         When given, filled with the driver-evidence record of every held-out interaction (in
         ``data`` order) and, per method, each held-out group's warning threshold, fixed on
@@ -289,7 +321,10 @@ def evaluate_split(
     tuned_variants = {name: replace(calibrated, **options) for name, options in CALIBRATED_VARIANTS.items()}
     if feature_ablations:
         tuned_variants.update({name: replace(calibrated, **o) for name, o in FEATURE_ABLATIONS.items()})
-    names = ["standard_grid", *fixed, *tuned_variants]
+    best_model = best_model and bool(config.best_candidates)
+    if best_model and not feature_ablations:
+        raise PasmapError("the best-model selection needs the feature ablations (its distance-only reference)")
+    names = ["standard_grid", *fixed, *tuned_variants, *((BEST, BEST_DISTANCE_ONLY) if best_model else ())]
     scores: dict[str, list[InteractionScores | None]] = {m: [None] * len(data) for m in names}
     posteriors: dict[str, list[Any]] = {m: [None] * len(data) for m in names} if keep_posteriors else {}
     folds = []
@@ -324,10 +359,15 @@ def evaluate_split(
                             tuned.threshold)
             fold[name] = {"sigma_cells": tuned.spatial_sigma_cells, "threshold": tuned.threshold,
                           "inner_folds": tuned.n_folds}
+        # This fold's fits on subsets of its training interactions: the selection's inner fits
+        # are the ones the warning thresholds need, so they are made once.
+        fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] = {}
+        if best_model:
+            fold[BEST] = _choose_best(data, train, groups, calibrated, models, config, fitted)
         folds.append(fold)
         if warning is not None:
             for name, value in _fold_warning(data, train, groups, {n: mo.config for n, (mo, _) in models.items()},
-                                             config).items():
+                                             config, fitted).items():
                 warning.setdefault(name, {})[held_out] = value
         for i in test:
             d = data[i]
@@ -346,6 +386,88 @@ def evaluate_split(
     return scores, folds, posteriors  # type: ignore[return-value]
 
 
+def _fit_on(
+    data: list[PreparedInteraction], indices: tuple[int, ...], options: ImputationConfig,
+    fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] | None = None,
+) -> PeopleAsSensors:
+    """The estimator of ``options`` fitted on the interactions ``indices`` (all their scored frames).
+
+    ``fitted`` caches fits by (options, indices); a fit is deterministic, so a cached one is the
+    very model a new fit would give.
+    """
+    key = (options, indices)
+    if fitted is not None and key in fitted:
+        return fitted[key]
+    model = PeopleAsSensors(options).fit(
+        np.concatenate([data[i].features for i in indices]), np.concatenate([data[i].truth for i in indices]),
+        np.concatenate([data[i].valid for i in indices]), cell_states=np.concatenate([data[i].cell_states for i in indices]),
+    )
+    if fitted is not None:
+        fitted[key] = model
+    return model
+
+
+def _choose_best(
+    data: list[PreparedInteraction], train: tuple[int, ...], groups: list[str], calibrated: ImputationConfig,
+    models: dict[str, tuple[PeopleAsSensors, float]], config: DutExperimentConfig,
+    fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors],
+) -> dict[str, Any]:
+    """Choose this fold's sensor model on its training interactions and add it to ``models``.
+
+    :func:`~pasmap.experiments.sensor_models.select_sensor_model_by_grouped_cv` sees only the
+    interactions ``train`` (the held-out group is never among them): inner folds by group, the
+    lowest held-out log-loss of hidden scored cells wins, and its threshold is the one with the
+    lowest held-out psi. The winner is fitted on all of ``train`` as :data:`BEST`. Its
+    distance-only version (:data:`BEST_DISTANCE_ONLY`) is the same family on the distance feature:
+    for ``kmeans`` that is the reference ``calibrated_distance_only`` itself (same options, same
+    threshold); otherwise its threshold comes from the same inner folds. The inner fits land in
+    ``fitted``, where :func:`_fold_warning` finds them. ``models`` must already hold
+    ``people_as_sensors_calibrated`` (whose strength sharing the ``kmeans`` candidate takes) and
+    the reference.
+
+    Returns
+    -------
+    dict
+        The fold's record: ``chosen``, ``log_loss`` per candidate, ``threshold``, ``inner_folds``,
+        ``distance_only_threshold``.
+    """
+    sigma = models["people_as_sensors_calibrated"][0].config.spatial_sigma_cells
+    candidates = {}
+    for name in config.best_candidates:
+        options = dict(BEST_CANDIDATES[name])
+        if name == "kmeans":  # as people_as_sensors_calibrated, so a k-means winner is that very model
+            options["spatial_sigma_cells"] = sigma
+        if options.get("sensor_model") == "mlp":
+            options["mlp_max_pairs"] = config.mlp_max_pairs
+        candidates[name] = replace(calibrated, **options)
+    lists = ([data[i].features for i in train], [data[i].truth for i in train],
+             [data[i].cell_states for i in train], [data[i].valid for i in train], [groups[i] for i in train])
+
+    def fit(options: ImputationConfig, inner: tuple[int, ...]) -> PeopleAsSensors:
+        return _fit_on(data, tuple(train[j] for j in inner), options, fitted)
+
+    def select(options: dict[str, ImputationConfig]) -> SensorModelChoice:
+        return select_sensor_model_by_grouped_cv(*lists, options, config.mapping.inverse_sensor_model,
+                                                 config.inner_folds, config.threshold_candidates, fit)
+
+    choice = select(candidates)
+    winner = candidates[choice.best]
+    models[BEST] = (_reuse(models, winner) or _fit_on(data, train, winner, fitted), choice.threshold)
+    if choice.best == "kmeans":
+        models[BEST_DISTANCE_ONLY] = models[EVIDENCE_REFERENCE]
+    else:
+        distance = replace(winner, feature_set="distance_only")
+        distance_threshold = select({choice.best: distance}).threshold
+        models[BEST_DISTANCE_ONLY] = (_fit_on(data, train, distance, fitted), distance_threshold)
+    return {"chosen": choice.best, "log_loss": choice.log_loss, "threshold": choice.threshold,
+            "inner_folds": choice.n_folds, "distance_only_threshold": models[BEST_DISTANCE_ONLY][1]}
+
+
+def _reuse(models: dict[str, tuple[PeopleAsSensors, float]], options: ImputationConfig) -> PeopleAsSensors | None:
+    """A model of this fold already fitted with ``options`` on all its training interactions."""
+    return next((model for model, _ in models.values() if model.config == options), None)
+
+
 def _evidence(d: PreparedInteraction, group: str, probabilities: dict[str, NDArray[np.float64]]) -> TrialEvidence:
     """Driver-evidence record of one interaction: pedestrian cells are hidden, scored, vehicle-free cells."""
     return trial_evidence(
@@ -357,12 +479,14 @@ def _evidence(d: PreparedInteraction, group: str, probabilities: dict[str, NDArr
 def _fold_warning(
     data: list[PreparedInteraction], train: tuple[int, ...], groups: list[str],
     options: dict[str, ImputationConfig], config: DutExperimentConfig,
+    fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] | None = None,
 ) -> dict[str, float]:
     """Warning thresholds of one outer fold from out-of-fold scores of its training interactions.
 
     The training groups are dealt into ``inner_folds`` folds (sorted, round robin, as in
     :func:`pasmap.imputation.tune_by_grouped_cv`); each is scored by models with the outer fold's
-    options fitted on the others. A model never scores interactions it was fitted on.
+    options fitted on the others. A model never scores interactions it was fitted on. Fits found
+    in ``fitted`` (the best-model selection's, on the same inner folds) are reused.
     """
     ism = config.mapping.inverse_sensor_model
     unique = sorted({groups[i] for i in train})
@@ -373,21 +497,15 @@ def _fold_warning(
     fold_of = {g: k % n_folds for k, g in enumerate(unique)}
     oof: list[TrialEvidence] = []
     for k in range(n_folds):
-        inner_train = [i for i in train if fold_of[groups[i]] != k]
+        inner_train = tuple(i for i in train if fold_of[groups[i]] != k)
         inner_test = [i for i in train if fold_of[groups[i]] == k]
-        x = np.concatenate([data[i].features for i in inner_train])
-        y = np.concatenate([data[i].truth for i in inner_train])
-        m = np.concatenate([data[i].valid for i in inner_train])
-        s = np.concatenate([data[i].cell_states for i in inner_train])
-        fitted = {}
-        for name, opts in options.items():
-            if x.shape[0] < opts.n_actions:
-                continue
-            fitted[name] = PeopleAsSensors(opts).fit(x, y, m, cell_states=s)
+        n_maps = sum(data[i].steps.size for i in inner_train)
+        inner_models = {name: _fit_on(data, inner_train, opts, fitted) for name, opts in options.items()
+                        if n_maps >= opts.n_actions}
         for i in inner_test:
             d = data[i]
             probs = {"standard_grid": ism.probabilities[d.cell_states.astype(np.int64)]}
-            probs.update({n: model.posterior(d.features, d.cell_states, ism) for n, model in fitted.items()})
+            probs.update({n: model.posterior(d.features, d.cell_states, ism) for n, model in inner_models.items()})
             for name in options:  # a model that could not be fitted warns never (score 0)
                 probs.setdefault(name, np.zeros_like(probs["standard_grid"]))
             oof.append(_evidence(d, groups[i], probs))
@@ -437,11 +555,13 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
         warning: dict[str, dict[str, float]] | None = {} if is_main else None
         scores, folds, posteriors = evaluate_split(data, "clip", config, cache, progress,
                                                    f"leave one clip out ({placement.name})", keep_posteriors=is_main,
-                                                   feature_ablations=is_main, evidence=evidence, warning=warning)
+                                                   feature_ablations=is_main, evidence=evidence, warning=warning,
+                                                   best_model=is_main)
         summary = bootstrap_summary(scores, config.n_bootstrap, config.seed, REFERENCES)
+        main_only = (*FEATURE_ABLATIONS, BEST, BEST_DISTANCE_ONLY)
         per_placement[placement.name] = {
             "behind_m": placement.behind_m, "left_m": placement.left_m,
-            "methods": {name: value for name, value in summary.items() if name not in FEATURE_ABLATIONS},
+            "methods": {name: value for name, value in summary.items() if name not in main_only},
             **_hidden_share(data),
         }
         if is_main:
@@ -456,9 +576,10 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
                 session_split["folds"] = session_folds
             else:
                 session_split["skipped"] = "fewer than two sessions among the chosen clips"
+            headline = [*METHODS[:3], *((BEST,) if BEST in summary else ())]
             table = {
-                "methods": {name: summary[name] for name in METHODS[:3]},
-                "ablations": {name: value for name, value in summary.items() if name not in METHODS[:3]},
+                "methods": {name: summary[name] for name in headline},
+                "ablations": {name: value for name, value in summary.items() if name not in headline},
                 "split": "leave_one_clip_out",
                 "folds": folds,
                 "session_split": session_split,
@@ -476,6 +597,9 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
                                                              config.n_bootstrap, config.seed)
             table["driver_evidence"]["warning_threshold_by_clip"] = warning
             table["driver_evidence"]["warning_threshold_rule"] = threshold_rule(evidence)
+            if BEST in scores:
+                table[BEST] = best_block(scores, folds, evidence, warning, config.best_candidates, EVIDENCE_REFERENCE,
+                                         "calibrated_prior_only", config.n_bootstrap, config.seed)
     table["placements"] = per_placement
     table["crosswalk_per_fold"] = crosswalk_per_fold
     table["seed"] = config.seed
@@ -556,6 +680,16 @@ def _config_dict(config: DutExperimentConfig) -> dict[str, Any]:
         **{name: {**CALIBRATED_OPTIONS, **options, "spatial_sigma_cells": "chosen on training clips",
                   "threshold": "chosen on training clips"} for name, options in FEATURE_ABLATIONS.items()},
     }
+    if config.best_candidates:
+        candidates = {name: {**BEST_CANDIDATES[name], **({"mlp_max_pairs": config.mlp_max_pairs}
+                                                          if name == "mlp" else {})}
+                      for name in config.best_candidates}
+        payload["methods"][BEST] = {**CALIBRATED_OPTIONS, "candidates": candidates,
+                                    "sensor_model": "chosen on training clips (held-out log-loss)",
+                                    "threshold": "chosen on training clips"}
+        payload["methods"][BEST_DISTANCE_ONLY] = {**CALIBRATED_OPTIONS, "feature_set": "distance_only",
+                                                  "sensor_model": f"as {BEST} in the same fold",
+                                                  "threshold": "chosen on training clips"}
     return payload
 
 
@@ -567,6 +701,8 @@ LABELS = {
     "calibrated_prior_only": "Calibrated prior, no driver (ablation)",
     "calibrated_distance_only": "Calibrated, distance feature only (ablation)",
     "calibrated_motion_only": "Calibrated, speed and acceleration only (ablation)",
+    BEST: "Best sensor model (chosen on training clips)",
+    BEST_DISTANCE_ONLY: "Best sensor model, distance feature only (ablation)",
 }
 
 
@@ -602,6 +738,8 @@ def dut_markdown(table: dict[str, Any]) -> str:
             "the out-of-fold frames without one warn, and the false-warning share of trials is undefined (n/a).",
         )
         text += "\n"
+    if BEST in table:
+        text += best_markdown(table[BEST]) + "\n"
     if "crosswalk_per_fold" in table:
         band = table["crosswalk_per_fold"]
         text += (f"Crossing band inferred without each clip, against the band from all clips: centre moves at most "
@@ -619,7 +757,7 @@ def dut_markdown(table: dict[str, Any]) -> str:
     for reference in REFERENCES:
         for name, m in methods.items():
             key = f"delta_vs_{reference}"
-            versus_prior = ("people_as_sensors_calibrated", *FEATURE_ABLATIONS)
+            versus_prior = ("people_as_sensors_calibrated", *FEATURE_ABLATIONS, BEST, BEST_DISTANCE_ONLY)
             if key not in m or (reference != "standard_grid" and name not in versus_prior):
                 continue
             d = m[key]
@@ -670,6 +808,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     names = ",".join(p.name for p in _default_placements())
     parser.add_argument("--placements", default=None,
                         help=f"comma-separated ego placements, the first is the main one (default: {names})")
+    parser.add_argument("--best-candidates", default=None,
+                        help=f"comma-separated sensor models the per-fold best-model selection chooses from, or "
+                             f"'none' to skip it (default: {','.join(BEST_CANDIDATES)}; the MLP makes most of its "
+                             f"run time)")
     parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
 
 
@@ -689,7 +831,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         placements = tuple(known[name] for name in wanted)
     if clips is not None and len(set(clips)) != len(clips):
         raise PasmapError(f"--clips: a clip is named twice in {args.clips!r}")
-    config = DutExperimentConfig(seed=args.seed, clips=clips, n_bootstrap=args.bootstrap, placements=placements)
+    config = DutExperimentConfig(seed=args.seed, clips=clips, n_bootstrap=args.bootstrap, placements=placements,
+                                 best_candidates=best_candidates_from_arg(args.best_candidates))
     try:
         table = run(config, args.dut, args.out, progress=not args.no_progress)
     except DataFormatError as error:

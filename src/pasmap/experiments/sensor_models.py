@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -62,12 +63,14 @@ from pasmap.trajectory import Episode
 __all__ = [
     "FAMILIES",
     "ModelSpec",
+    "SensorModelChoice",
     "SensorModelsConfig",
     "add_arguments",
     "estimator_config",
     "quick_config",
     "run",
     "run_from_args",
+    "select_sensor_model_by_grouped_cv",
 ]
 
 #: Families compared; ``distance_only`` is the reference, ``kmeans_paper`` the paper's recipe.
@@ -569,6 +572,37 @@ def run_from_args(args: argparse.Namespace) -> int:
 # --- choosing a sensor model on training clips (DUT) ----------------------------------------
 
 
+#: Fits one candidate on the training episodes with the given indices (into the lists passed to
+#: :func:`select_sensor_model_by_grouped_cv`); a caller may cache the fits.
+FitModel = Callable[[ImputationConfig, tuple[int, ...]], PeopleAsSensors]
+
+
+@dataclass(frozen=True)
+class SensorModelChoice:
+    """A sensor model chosen on training episodes by :func:`select_sensor_model_by_grouped_cv`.
+
+    Attributes
+    ----------
+    best : str
+        The candidate with the lowest held-out log-loss.
+    log_loss : dict of str to float
+        Held-out mean log-loss of hidden valid cells per candidate (infinite for a candidate that
+        could not be fitted on some inner fold, for example without occupied training cells).
+    threshold : float
+        Decision threshold of ``best`` with the lowest held-out mean psi (0.6 without thresholds).
+    psi_by_threshold : dict of float to float
+        Held-out mean psi of ``best`` per threshold.
+    n_folds : int
+        Inner folds used.
+    """
+
+    best: str
+    log_loss: dict[str, float]
+    threshold: float = 0.6
+    psi_by_threshold: dict[float, float] = field(default_factory=dict)
+    n_folds: int = 0
+
+
 def select_sensor_model_by_grouped_cv(
     features: list[NDArray[np.float64]],
     truth: list[NDArray[np.bool_]],
@@ -578,14 +612,18 @@ def select_sensor_model_by_grouped_cv(
     candidates: dict[str, ImputationConfig],
     inverse_sensor_model: Any,
     n_folds: int = 4,
-) -> tuple[str, dict[str, float]]:
+    thresholds: Sequence[float] = (),
+    fit: FitModel | None = None,
+) -> SensorModelChoice:
     """Choose a sensor model on training episodes only: held-out log-loss of hidden valid cells.
 
-    For real data (``pasmap reproduce dut`` fits per fold on training clips): groups (clips or
-    sessions) are dealt round-robin into ``n_folds`` inner folds, as
-    :func:`pasmap.imputation.tune_by_grouped_cv` does; each candidate is fitted on the other folds
-    and scored by the mean log-loss (a proper scoring rule: it rewards calibration as well as
-    ranking) of its posterior on the held-out hidden cells with ground truth.
+    For real data (``pasmap reproduce dut`` calls it in each leave-one-clip-out fold on that
+    fold's training clips): groups (clips or sessions) are sorted and dealt round-robin into
+    ``n_folds`` inner folds, as :func:`pasmap.imputation.tune_by_grouped_cv` does; each candidate
+    is fitted on the other folds and scored by the mean log-loss (a proper scoring rule: it
+    rewards calibration as well as ranking) of its posterior on the held-out hidden cells with
+    ground truth. The winner's decision threshold is then the one with the lowest held-out mean
+    psi (ties: nearest 0.6), from the same held-out posteriors.
 
     Parameters
     ----------
@@ -597,34 +635,76 @@ def select_sensor_model_by_grouped_cv(
         Named estimator options (for example ``{"kmeans": ..., "gmm": ..., "mlp": ...}``).
     inverse_sensor_model : InverseSensorModel
     n_folds : int
+    thresholds : sequence of float, optional
+        Decision thresholds for the winner's psi; none: ``threshold`` is 0.6.
+    fit : callable, optional
+        ``fit(options, train)`` returns the estimator fitted on the episodes ``train`` (sorted
+        indices into the lists above); by default it is fitted here. A caller passes its own to
+        share the fits (``pasmap reproduce dut`` reuses them for its warning thresholds).
 
     Returns
     -------
-    best : str
-        The candidate with the lowest held-out log-loss (ties: first in ``candidates``).
-    log_loss : dict of str to float
+    SensorModelChoice
+
+    Raises
+    ------
+    PasmapError
+        With fewer than two groups, or when no candidate could be fitted on every inner fold.
     """
     unique = sorted(set(groups))
     folds = min(n_folds, len(unique))
     if folds < 2:
         raise PasmapError("select_sensor_model_by_grouped_cv needs at least two groups")
+    fit_model = fit if fit is not None else _concatenating_fit(features, truth, cell_states, valid)
     fold_of = {g: i % folds for i, g in enumerate(unique)}
     fold = np.array([fold_of[g] for g in groups])
     loss = dict.fromkeys(candidates, 0.0)
+    held_out: dict[str, dict[int, NDArray[np.float64]]] = {name: {} for name in candidates}
     count = 0
     for k in range(folds):
-        train = np.flatnonzero(fold != k)
-        x = np.concatenate([features[i] for i in train])
-        y = np.concatenate([truth[i] for i in train])
-        m = np.concatenate([valid[i] for i in train])
-        s = np.concatenate([cell_states[i] for i in train])
-        fitted = {name: PeopleAsSensors(options).fit(x, y, m, cell_states=s) for name, options in candidates.items()}
-        for i in np.flatnonzero(fold == k):
+        train = tuple(int(i) for i in np.flatnonzero(fold != k))
+        fitted = {}
+        for name, options in candidates.items():
+            try:
+                fitted[name] = fit_model(options, train)
+            except (ValueError, PasmapError):  # e.g. no occupied training cell: not a candidate here
+                loss[name] = float("inf")
+        for i in np.flatnonzero(fold == k).tolist():
             hidden = (cell_states[i] == CellState.UNKNOWN) & valid[i]
             count += int(hidden.sum())
+            label = truth[i][hidden]
             for name, model in fitted.items():
-                p = np.clip(model.posterior(features[i], cell_states[i], inverse_sensor_model)[hidden], 1e-9, 1 - 1e-9)
-                label = truth[i][hidden]
+                post = model.posterior(features[i], cell_states[i], inverse_sensor_model)
+                p = np.clip(post[hidden], 1e-9, 1 - 1e-9)
                 loss[name] += float(-np.sum(np.where(label, np.log(p), np.log1p(-p))))
+                if thresholds:
+                    held_out[name][i] = post
     scores = {name: value / max(count, 1) for name, value in loss.items()}
-    return min(candidates, key=lambda name: scores[name]), scores
+    if all(np.isinf(v) for v in scores.values()):
+        raise PasmapError(f"no sensor model among {list(candidates)} could be fitted on every inner fold")
+    best = min(candidates, key=lambda name: scores[name])
+    if not thresholds:
+        return SensorModelChoice(best, scores, n_folds=folds)
+    n_frames = sum(post.shape[0] for post in held_out[best].values())
+    psi = {float(t): sum(float(image_similarity_batch(post >= t, truth[i], valid[i]).sum())
+                         for i, post in held_out[best].items()) / max(n_frames, 1) for t in thresholds}
+    threshold = min(psi, key=lambda t: (round(psi[t], 12), abs(t - 0.6)))
+    return SensorModelChoice(best, scores, threshold, psi, folds)
+
+
+def _concatenating_fit(
+    features: list[NDArray[np.float64]], truth: list[NDArray[np.bool_]], cell_states: list[NDArray[np.int8]],
+    valid: list[NDArray[np.bool_]],
+) -> FitModel:
+    """The default ``fit`` of :func:`select_sensor_model_by_grouped_cv`: stack the episodes and fit."""
+    stacked: dict[tuple[int, ...], tuple[NDArray[Any], ...]] = {}
+
+    def fit(options: ImputationConfig, train: tuple[int, ...]) -> PeopleAsSensors:
+        if train not in stacked:  # every candidate of an inner fold shares one stack
+            stacked.clear()
+            stacked[train] = tuple(np.concatenate([arrays[i] for i in train])
+                                   for arrays in (features, truth, valid, cell_states))
+        x, y, m, s = stacked[train]
+        return PeopleAsSensors(options).fit(x, y, m, cell_states=s)
+
+    return fit

@@ -1,0 +1,131 @@
+"""The best driver sensor model on DUT: its candidates, the results block and its markdown.
+
+``pasmap reproduce dut`` chooses a sensor model in every leave-one-clip-out fold on that fold's
+training clips (:func:`pasmap.experiments.dut.evaluate_split` with ``best_model``); this module
+holds what is reported about the choice, so that the runner keeps to fitting and scoring.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, cast
+
+from pasmap.errors import PasmapError
+from pasmap.evaluation.driver_evidence import TrialEvidence, driver_evidence_block
+from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary
+from pasmap.experiments.io import markdown_table
+
+__all__ = ["BEST", "BEST_CANDIDATES", "BEST_DISTANCE_ONLY", "best_block", "best_candidates_from_arg",
+           "best_markdown"]
+
+#: The best sensor model, chosen per leave-one-clip-out fold on its training clips (main placement).
+BEST = "best_sensor_model"
+#: The same family fitted on the distance feature only: do speed and acceleration add?
+BEST_DISTANCE_ONLY = "best_sensor_model_distance_only"
+#: Candidates of the selection: name -> options on top of the calibrated ones. ``kmeans`` takes the
+#: strength sharing its fold chose for ``people_as_sensors_calibrated``; ``mlp`` the run's
+#: ``mlp_max_pairs``.
+BEST_CANDIDATES: dict[str, dict[str, Any]] = {
+    "kmeans": {},  # the paper's hard actionlets, counted per cell
+    "gmm": {"sensor_model": "gmm"},  # soft actionlets: Gaussian-mixture responsibilities
+    "mlp": {"sensor_model": "mlp"},  # a learned per-cell classifier as a likelihood ratio
+}
+
+
+def best_block(
+    scores: Mapping[str, Sequence[InteractionScores]], folds: list[dict[str, Any]], evidence: Sequence[TrialEvidence],
+    warning: Mapping[str, Mapping[str, float]], candidates: Sequence[str], reference: str, base_rate: str,
+    n_bootstrap: int, seed: int,
+) -> dict[str, Any]:
+    """What the per-fold choice of sensor model picked, and how the result compares.
+
+    Parameters
+    ----------
+    scores : mapping of method -> sequence of InteractionScores
+        Held-out scores of every method (with :data:`BEST`, :data:`BEST_DISTANCE_ONLY`,
+        ``reference`` and ``base_rate``), in interaction order.
+    folds : list of dict
+        Per fold: ``held_out`` and the selection's record under :data:`BEST`.
+    evidence, warning
+        Driver-evidence records of the held-out interactions and each method's warning
+        thresholds by clip.
+    candidates : sequence of str
+    reference, base_rate : str
+        The distance-only reference and the base-rate (prior only) method.
+    n_bootstrap, seed : int
+        As every other table: the same resamples of interactions.
+
+    Returns
+    -------
+    dict
+        ``candidates``, ``criterion``, ``wins``, ``chosen_by_clip`` and ``comparisons``:
+        :data:`BEST` against the reference, against its own distance-only version (do speed and
+        acceleration add to the base rate and the car's position?) and against the base rate
+        alone, each with psi, AUROC and Brier of hidden cells (``{value, ci95}``) and the
+        driver-evidence differences (``[diff, lo, hi]``), best model minus the other.
+    """
+    chosen = {f["held_out"]: f[BEST]["chosen"] for f in folds}
+    comparisons = {}
+    for key, against in (("vs_reference", reference), ("speed_and_acceleration_add", BEST_DISTANCE_ONLY),
+                         ("vs_base_rate", base_rate)):
+        pair = {BEST: scores[BEST], against: scores[against]}
+        hidden = cast(dict[str, Any], bootstrap_summary(pair, n_bootstrap, seed, (against,))[BEST][
+            f"delta_vs_{against}"])
+        paired = cast(dict[str, Any], driver_evidence_block(
+            evidence, [against, BEST], against, {m: warning[m] for m in (against, BEST)}, n_bootstrap, seed)[
+            "paired_vs_reference"])
+        comparisons[key] = {"against": against, "psi_avg": hidden["avg"], "auroc_hidden": hidden["auroc_hidden"],
+                            "brier_hidden": hidden["brier_hidden"], **paired[BEST]}
+    return {
+        "candidates": list(candidates),
+        "criterion": "mean log-loss of hidden scored cells, inner folds grouped by clip on the fold's training clips",
+        "wins": {name: sum(c == name for c in chosen.values()) for name in candidates},
+        "chosen_by_clip": chosen,
+        "comparisons": comparisons,
+    }
+
+
+def best_markdown(block: dict[str, Any]) -> str:
+    """The best-model section: how often each candidate won a fold, and the paired comparisons."""
+    text = "## Best sensor model, chosen on training clips\n\n"
+    text += (f"In each leave-one-clip-out fold, a sensor model is chosen among {', '.join(block['candidates'])} by the "
+             f"{block['criterion']} (the held-out clip is never seen), then fitted on all the fold's training clips. "
+             "Its distance-only version is the same family on the distance feature (for k-means: the reference).\n\n")
+    text += markdown_table(["Sensor model", "folds won"], [[name, str(n)] for name, n in block["wins"].items()])
+
+    def delta(d: dict[str, Any], digits: int) -> str:
+        return f"{d['value']:+.{digits}f} [{d['ci95'][0]:+.{digits}f}, {d['ci95'][1]:+.{digits}f}]"
+
+    def paired(v: list[float | None], digits: int) -> str:
+        if v[0] is None or v[0] != v[0]:
+            return "n/a"
+        return f"{v[0]:+.{digits}f} [{v[1]:+.{digits}f}, {v[2]:+.{digits}f}]"
+
+    rows = []
+    for key, title in (("vs_reference", "minus the reference (distance only)"),
+                       ("speed_and_acceleration_add", "minus its distance-only version (do speed and acceleration add?)"),
+                       ("vs_base_rate", "minus the base rate (calibrated prior, no driver)")):
+        c = block["comparisons"][key]
+        rows.append([f"Best {title}", delta(c["auroc_hidden"], 3), delta(c["brier_hidden"], 3),
+                     paired(c["pedestrian_cell_ap"], 3), paired(c["frame_ap"], 3), paired(c["lead_time_s_mean"], 2),
+                     delta(c["psi_avg"], 2)])
+    text += "\nPaired differences, 95% bootstrap intervals over interactions (same resamples as every table):\n\n"
+    text += markdown_table(["Difference", "AUROC hidden", "Brier hidden", "ped.-cell AP", "frame AP", "mean lead [s]",
+                            "psi avg"], rows)
+    return text
+
+
+def best_candidates_from_arg(text: str | None) -> tuple[str, ...]:
+    """``--best-candidates``: names of :data:`BEST_CANDIDATES`, or "none"."""
+    if text is None:
+        return tuple(BEST_CANDIDATES)
+    if text.strip() == "none":
+        return ()
+    wanted = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in wanted if name not in BEST_CANDIDATES]
+    if unknown or not wanted:
+        raise PasmapError(f"--best-candidates: unknown sensor model(s) {', '.join(unknown) or '(none)'}; choose from "
+                          f"{', '.join(BEST_CANDIDATES)}, or 'none'")
+    if len(set(wanted)) != len(wanted):
+        raise PasmapError(f"--best-candidates: a sensor model is named twice in {text!r}")
+    return tuple(wanted)
