@@ -76,6 +76,7 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("reproduce dut", "--clips", [["--clips", "intersection_01,intersection_01"]]),
     ("reproduce dut", "--bootstrap", ["0", "-10", "9", "1000000000", "lots"]),
     ("reproduce dut", "--placements", ["nowhere", ",", "behind_10m,behind_10m"]),
+    ("reproduce dut", "--best-candidates", ["svm", ",", "kmeans,kmeans", ""]),
     ("reproduce dut", "--out", OUTPUT_BAD),
     ("reproduce online", "--trials", TRIALS_BAD),
     ("reproduce online", "--seed", SEED_BAD),
