@@ -50,7 +50,7 @@ def test_selection_never_sees_the_held_out_clip(prepared, monkeypatch):
     selections: list[tuple[set[str], set[int]]] = []
     fits: list[tuple[set[int], set[int]]] = []
     current: dict[str, set[int]] = {}
-    select, choose, fit_on = dut.select_sensor_model_by_grouped_cv, dut._choose_best, dut._fit_on
+    select, choose = dut.select_sensor_model_by_grouped_cv, dut._choose_best
 
     def spy_select(features, truth, cell_states, valid, groups, *args, **kwargs):
         selections.append((set(groups), {id(f) for f in features}))
@@ -63,14 +63,15 @@ def test_selection_never_sees_the_held_out_clip(prepared, monkeypatch):
         finally:
             current.clear()
 
-    def spy_fit_on(data_, indices, options, fitted=None):
-        if "train" in current:
-            fits.append((set(indices), current["train"]))
-        return fit_on(data_, indices, options, fitted)
+    class SpyFits(dut.StackedFits):
+        def __call__(self, options, indices):
+            if "train" in current:
+                fits.append((set(indices), current["train"]))
+            return super().__call__(options, indices)
 
     monkeypatch.setattr(dut, "select_sensor_model_by_grouped_cv", spy_select)
     monkeypatch.setattr(dut, "_choose_best", spy_choose)
-    monkeypatch.setattr(dut, "_fit_on", spy_fit_on)
+    monkeypatch.setattr(dut, "StackedFits", SpyFits)
     _, folds, _ = _evaluate(config, data)
     assert selections and fits
     missing = set()
@@ -94,11 +95,12 @@ def test_shared_inner_fits_give_the_same_warning_thresholds(prepared):
     train = tuple(i for i, g in enumerate(groups) if g != held_out)
     base = replace(config.imputation, random_state=config.seed)
     calibrated = replace(base, **dut.CALIBRATED_OPTIONS)
-    models = {name: (dut._fit_on(data, train, replace(calibrated, **options)), 0.5)
+    fresh = dut._stacked_fits(data)
+    models = {name: (fresh(replace(calibrated, **options), train), 0.5)
               for name, options in {"people_as_sensors_calibrated": {}, **dut.FEATURE_ABLATIONS}.items()}
-    fitted: dict[Any, Any] = {}
+    fitted = dut._stacked_fits(data)
     dut._choose_best(data, train, groups, calibrated, models, config, fitted)
-    assert fitted  # the selection's inner fits
+    assert len(fitted) > 0  # the selection's inner fits
     options = {name: model.config for name, (model, _) in models.items()}
     shared = dut._fold_warning(data, train, groups, options, config, fitted)
     assert shared == dut._fold_warning(data, train, groups, options, config)  # refitted from scratch

@@ -7,7 +7,7 @@ threshold 0.6) and expose the documented alternatives.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -33,6 +33,7 @@ __all__ = [
     "PeopleAsSensors",
     "TooFewMapsError",
     "TuningResult",
+    "lowest_psi_threshold",
     "select_features",
     "tune_by_grouped_cv",
 ]
@@ -533,5 +534,9 @@ def tune_by_grouped_cv(
     brier = {float(s): brier_sum[s] / max(brier_count, 1) for s in sigmas}
     best_sigma = min(sigmas, key=lambda s: (round(brier[float(s)], 12), s))
     psi_by_threshold = {float(t): psi_sum[best_sigma][t] / max(n_frames, 1) for t in thresholds}
-    best_threshold = min(thresholds, key=lambda t: (round(psi_by_threshold[float(t)], 12), abs(t - 0.6)))
-    return TuningResult(float(best_sigma), float(best_threshold), brier, psi_by_threshold, folds)
+    return TuningResult(float(best_sigma), lowest_psi_threshold(psi_by_threshold), brier, psi_by_threshold, folds)
+
+
+def lowest_psi_threshold(psi_by_threshold: Mapping[float, float]) -> float:
+    """The decision threshold with the lowest held-out mean psi; ties go to the one nearest 0.6."""
+    return float(min(psi_by_threshold, key=lambda t: (round(psi_by_threshold[t], 12), abs(t - 0.6))))

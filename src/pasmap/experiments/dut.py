@@ -53,7 +53,11 @@ from pasmap.experiments.dut_best import (
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
-from pasmap.experiments.sensor_models import SensorModelChoice, select_sensor_model_by_grouped_cv
+from pasmap.experiments.sensor_models import (
+    SensorModelChoice,
+    StackedFits,
+    select_sensor_model_by_grouped_cv,
+)
 from pasmap.geometry import world_from_body_points
 from pasmap.imputation import (
     DEFAULT_THRESHOLDS,
@@ -361,7 +365,7 @@ def evaluate_split(
                           "inner_folds": tuned.n_folds}
         # This fold's fits on subsets of its training interactions: the selection's inner fits
         # are the ones the warning thresholds need, so they are made once.
-        fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] = {}
+        fitted = _stacked_fits(data)
         if best_model:
             fold[BEST] = _choose_best(data, train, groups, calibrated, models, config, fitted)
         folds.append(fold)
@@ -386,31 +390,9 @@ def evaluate_split(
     return scores, folds, posteriors  # type: ignore[return-value]
 
 
-def _fit_on(
-    data: list[PreparedInteraction], indices: tuple[int, ...], options: ImputationConfig,
-    fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] | None = None,
-) -> PeopleAsSensors:
-    """The estimator of ``options`` fitted on the interactions ``indices`` (all their scored frames).
-
-    ``fitted`` caches fits by (options, indices); a fit is deterministic, so a cached one is the
-    very model a new fit would give.
-    """
-    key = (options, indices)
-    if fitted is not None and key in fitted:
-        return fitted[key]
-    model = PeopleAsSensors(options).fit(
-        np.concatenate([data[i].features for i in indices]), np.concatenate([data[i].truth for i in indices]),
-        np.concatenate([data[i].valid for i in indices]), cell_states=np.concatenate([data[i].cell_states for i in indices]),
-    )
-    if fitted is not None:
-        fitted[key] = model
-    return model
-
-
 def _choose_best(
     data: list[PreparedInteraction], train: tuple[int, ...], groups: list[str], calibrated: ImputationConfig,
-    models: dict[str, tuple[PeopleAsSensors, float]], config: DutExperimentConfig,
-    fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors],
+    models: dict[str, tuple[PeopleAsSensors, float]], config: DutExperimentConfig, fitted: StackedFits,
 ) -> dict[str, Any]:
     """Choose this fold's sensor model on its training interactions and add it to ``models``.
 
@@ -444,7 +426,7 @@ def _choose_best(
              [data[i].cell_states for i in train], [data[i].valid for i in train], [groups[i] for i in train])
 
     def fit(options: ImputationConfig, inner: tuple[int, ...]) -> PeopleAsSensors:
-        return _fit_on(data, tuple(train[j] for j in inner), options, fitted)
+        return fitted(options, tuple(train[j] for j in inner))
 
     def select(options: dict[str, ImputationConfig]) -> SensorModelChoice:
         return select_sensor_model_by_grouped_cv(*lists, options, config.mapping.inverse_sensor_model,
@@ -452,15 +434,21 @@ def _choose_best(
 
     choice = select(candidates)
     winner = candidates[choice.best]
-    models[BEST] = (_reuse(models, winner) or _fit_on(data, train, winner, fitted), choice.threshold)
+    models[BEST] = (_reuse(models, winner) or fitted(winner, train), choice.threshold)
     if choice.best == "kmeans":
         models[BEST_DISTANCE_ONLY] = models[EVIDENCE_REFERENCE]
     else:
         distance = replace(winner, feature_set="distance_only")
         distance_threshold = select({choice.best: distance}).threshold
-        models[BEST_DISTANCE_ONLY] = (_fit_on(data, train, distance, fitted), distance_threshold)
+        models[BEST_DISTANCE_ONLY] = (fitted(distance, train), distance_threshold)
     return {"chosen": choice.best, "log_loss": choice.log_loss, "threshold": choice.threshold,
             "inner_folds": choice.n_folds, "distance_only_threshold": models[BEST_DISTANCE_ONLY][1]}
+
+
+def _stacked_fits(data: list[PreparedInteraction]) -> StackedFits:
+    """Cached fits on subsets of ``data`` (indices into it)."""
+    return StackedFits([d.features for d in data], [d.truth for d in data], [d.cell_states for d in data],
+                       [d.valid for d in data])
 
 
 def _reuse(models: dict[str, tuple[PeopleAsSensors, float]], options: ImputationConfig) -> PeopleAsSensors | None:
@@ -479,7 +467,7 @@ def _evidence(d: PreparedInteraction, group: str, probabilities: dict[str, NDArr
 def _fold_warning(
     data: list[PreparedInteraction], train: tuple[int, ...], groups: list[str],
     options: dict[str, ImputationConfig], config: DutExperimentConfig,
-    fitted: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] | None = None,
+    fitted: StackedFits | None = None,
 ) -> dict[str, float]:
     """Warning thresholds of one outer fold from out-of-fold scores of its training interactions.
 
@@ -489,6 +477,8 @@ def _fold_warning(
     in ``fitted`` (the best-model selection's, on the same inner folds) are reused.
     """
     ism = config.mapping.inverse_sensor_model
+    if fitted is None:
+        fitted = _stacked_fits(data)
     unique = sorted({groups[i] for i in train})
     n_folds = min(config.inner_folds, len(unique))
     names = ["standard_grid", *options]
@@ -500,7 +490,7 @@ def _fold_warning(
         inner_train = tuple(i for i in train if fold_of[groups[i]] != k)
         inner_test = [i for i in train if fold_of[groups[i]] == k]
         n_maps = sum(data[i].steps.size for i in inner_train)
-        inner_models = {name: _fit_on(data, inner_train, opts, fitted) for name, opts in options.items()
+        inner_models = {name: fitted(opts, inner_train) for name, opts in options.items()
                         if n_maps >= opts.n_actions}
         for i in inner_test:
             d = data[i]

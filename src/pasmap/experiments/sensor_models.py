@@ -54,7 +54,7 @@ from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, seed, trial_co
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
 from pasmap.experiments.occupancy import check_split, split_by_trial
 from pasmap.experiments.sweep import check_scheduler, run_tasks
-from pasmap.imputation import ImputationConfig, PeopleAsSensors
+from pasmap.imputation import ImputationConfig, PeopleAsSensors, lowest_psi_threshold
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
@@ -65,6 +65,7 @@ __all__ = [
     "FAMILIES",
     "ModelSpec",
     "SensorModelChoice",
+    "StackedFits",
     "SensorModelsConfig",
     "add_arguments",
     "estimator_config",
@@ -662,7 +663,7 @@ def select_sensor_model_by_grouped_cv(
     folds = min(n_folds, len(unique))
     if folds < 2:
         raise PasmapError("select_sensor_model_by_grouped_cv needs at least two groups")
-    fit_model = fit if fit is not None else _concatenating_fit(features, truth, cell_states, valid)
+    fit_model = fit if fit is not None else StackedFits(features, truth, cell_states, valid)
     fold_of = {g: i % folds for i, g in enumerate(unique)}
     fold = np.array([fold_of[g] for g in groups])
     loss = dict.fromkeys(candidates, 0.0)
@@ -695,23 +696,36 @@ def select_sensor_model_by_grouped_cv(
     n_frames = sum(post.shape[0] for post in held_out[best].values())
     psi = {float(t): sum(float(image_similarity_batch(post >= t, truth[i], valid[i]).sum())
                          for i, post in held_out[best].items()) / max(n_frames, 1) for t in thresholds}
-    threshold = min(psi, key=lambda t: (round(psi[t], 12), abs(t - 0.6)))
-    return SensorModelChoice(best, scores, threshold, psi, folds)
+    return SensorModelChoice(best, scores, lowest_psi_threshold(psi), psi, folds)
 
 
-def _concatenating_fit(
-    features: list[NDArray[np.float64]], truth: list[NDArray[np.bool_]], cell_states: list[NDArray[np.int8]],
-    valid: list[NDArray[np.bool_]],
-) -> FitModel:
-    """The default ``fit`` of :func:`select_sensor_model_by_grouped_cv`: stack the episodes and fit."""
-    stacked: dict[tuple[int, ...], tuple[NDArray[Any], ...]] = {}
+class StackedFits:
+    """Estimators fitted on subsets of a list of episodes, stacked once per subset and cached.
 
-    def fit(options: ImputationConfig, train: tuple[int, ...]) -> PeopleAsSensors:
-        if train not in stacked:  # every candidate of an inner fold shares one stack
-            stacked.clear()
-            stacked[train] = tuple(np.concatenate([arrays[i] for i in train])
-                                   for arrays in (features, truth, valid, cell_states))
-        x, y, m, s = stacked[train]
-        return PeopleAsSensors(options).fit(x, y, m, cell_states=s)
+    ``fits(options, indices)`` is ``PeopleAsSensors(options).fit`` on the episodes ``indices``
+    (their arrays concatenated in that order). The last subset's stack is kept, so every option
+    fitted on one inner fold shares it, and each (options, indices) fit is made once: a fit is
+    deterministic, so a cached one is the very model a new fit would give. Usable as the ``fit``
+    of :func:`select_sensor_model_by_grouped_cv`.
+    """
 
-    return fit
+    def __init__(
+        self, features: Sequence[NDArray[np.float64]], truth: Sequence[NDArray[np.bool_]],
+        cell_states: Sequence[NDArray[np.int8]], valid: Sequence[NDArray[np.bool_]],
+    ) -> None:
+        self._arrays = (features, truth, valid, cell_states)
+        self._stack: tuple[tuple[int, ...], tuple[NDArray[Any], ...]] | None = None
+        self._models: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] = {}
+
+    def __call__(self, options: ImputationConfig, indices: tuple[int, ...]) -> PeopleAsSensors:
+        key = (options, indices)
+        if key not in self._models:
+            if self._stack is None or self._stack[0] != indices:
+                self._stack = (indices, tuple(np.concatenate([arrays[i] for i in indices]) for arrays in self._arrays))
+            x, y, m, s = self._stack[1]
+            self._models[key] = PeopleAsSensors(options).fit(x, y, m, cell_states=s)
+        return self._models[key]
+
+    def __len__(self) -> int:
+        """Fits made so far (each (options, indices) once)."""
+        return len(self._models)
