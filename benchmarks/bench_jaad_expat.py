@@ -25,23 +25,16 @@ candidate (candidates interleaved, one call of each per round) and ``ElementTree
 
 from __future__ import annotations
 
-import argparse
-import gc
-import time
 import xml.etree.ElementTree as ET
 import zipfile
 from collections.abc import Callable
 from itertools import chain
-from pathlib import Path
 from typing import NoReturn
 from xml.parsers import expat
 
 import numpy as np
+from bench_jaad_loader import arguments, best_of, members
 
-DEFAULT = (
-    Path(__file__).resolve().parents[1].parent / "shared" / "data" / "jaad" / "JAAD-trainval.zip"
-)
-SUBDIRS = ("annotations/", "annotations_vehicle/", "annotations_traffic/")
 FIELDS = ["frame", "keyframe", "occluded", "outside", "xbr", "xtl", "ybr", "ytl"]
 OCCLUSION = ["name", "occlusion"]
 CODES = {"none": 0, "part": 1, "full": 2}
@@ -160,37 +153,28 @@ def frames(data: bytes, *, end_events: bool) -> list[str]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--jaad", type=Path, default=DEFAULT, help="the JAAD annotation zip")
-    parser.add_argument("--repeat", type=int, default=3)
-    args = parser.parse_args()
-    if not args.jaad.is_file():
-        raise SystemExit(f"{args.jaad} not found (pass --jaad)")
+    args = arguments(__doc__)
     with zipfile.ZipFile(args.jaad) as archive:
-        names = sorted(
-            n
-            for n in archive.namelist()
-            if n.endswith(".xml") and any(f"/{s}" in n for s in SUBDIRS)
-        )
-        members = [(("/annotations/" in n), archive.read(n)) for n in names]
+        names = members(archive)
+        members_data = [(("/annotations/" in n), archive.read(n)) for n in names]
 
     def element_tree() -> None:
-        for _, data in members:
+        for _, data in members_data:
             ET.fromstring(data)
 
     def bare() -> None:
-        for _, data in members:
+        for _, data in members_data:
             _parser().Parse(data, True)
 
     def exact() -> None:
-        for is_annotation, data in members:
+        for is_annotation, data in members_data:
             if is_annotation:
                 annotation_exact(data)
             else:
                 frames(data, end_events=True)
 
     def no_end_events() -> None:
-        for is_annotation, data in members:
+        for is_annotation, data in members_data:
             if is_annotation:
                 annotation_no_end_events(data)
             else:
@@ -202,14 +186,7 @@ def main() -> None:
         "expat reader, exact": exact,
         "expat reader, no end events": no_end_events,
     }
-    cpu: dict[str, list[float]] = {name: [] for name in candidates}
-    for _ in range(args.repeat):
-        for name, fn in candidates.items():
-            gc.collect()
-            start = time.process_time()
-            fn()
-            cpu[name].append(time.process_time() - start)
-    best = {name: min(times) for name, times in cpu.items()}
+    best = {name: cpu for name, (_, cpu) in best_of(candidates, args.repeat).items()}
     base = best["ElementTree.fromstring"]
     print(f"{len(names)} XML files in memory, CPU time, best of {args.repeat}")
     for name, seconds in best.items():

@@ -33,7 +33,8 @@ DEFAULT = (
 SUBDIRS = ("annotations/", "annotations_vehicle/", "annotations_traffic/")
 
 
-def _members(archive: zipfile.ZipFile) -> list[str]:
+def members(archive: zipfile.ZipFile) -> list[str]:
+    """The annotation, vehicle and traffic XML files of the zip, sorted."""
     return sorted(
         n for n in archive.namelist() if n.endswith(".xml") and any(f"/{s}" in n for s in SUBDIRS)
     )
@@ -59,17 +60,23 @@ def best_of(
     return {name: (min(wall[name]), min(cpu[name])) for name in candidates}
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+def arguments(doc: str) -> argparse.Namespace:
+    """``--jaad`` (an existing zip) and ``--repeat`` of a JAAD benchmark described by ``doc``."""
+    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
     parser.add_argument("--jaad", type=Path, default=DEFAULT, help="the JAAD annotation zip")
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     if not args.jaad.is_file():
         raise SystemExit(f"{args.jaad} not found (pass --jaad)")
+    return args
+
+
+def main() -> None:
+    args = arguments(__doc__)
 
     with tempfile.TemporaryDirectory(prefix="pasmap-bench-") as tmp:
         with zipfile.ZipFile(args.jaad) as archive:
-            names = _members(archive)
+            names = members(archive)
             archive.extractall(
                 tmp, members=names + [n for n in archive.namelist() if "split_ids/" in n]
             )

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
+
+from pasmap.errors import PasmapError
 
 __all__ = [
     "MAX_SEED",
@@ -24,6 +26,7 @@ __all__ = [
     "input_path",
     "int_at_least",
     "int_in_range",
+    "name_list",
     "open_fraction",
     "output_dir",
     "positive_float",
@@ -118,3 +121,23 @@ def output_dir(text: str) -> Path:
 
 #: The path types, by what :mod:`pasmap.cli` checks of them.
 PATH_TYPES: dict[Callable[[str], Path], str] = {input_path: "input", input_dir: "input folder", output_dir: "output"}
+
+
+def name_list(text: str, option: str, known: Sequence[str], noun: str, *, or_else: str = "") -> tuple[str, ...]:
+    """The names of a comma-separated option value, each one of ``known``, none twice, in order.
+
+    Raises
+    ------
+    PasmapError
+        ``"<option>: unknown <noun>(s) ...; choose from ..."`` when a name is not known or none is
+        given (``or_else`` is appended to the choices, e.g. ``", or 'none'"``), and
+        ``"<option>: the same <noun> is named twice in ..."`` on a repeated name.
+    """
+    wanted = [name.strip() for name in text.split(",") if name.strip()]
+    unknown = [name for name in wanted if name not in known]
+    if unknown or not wanted:
+        raise PasmapError(f"{option}: unknown {noun}(s) {', '.join(unknown) or '(none)'}; choose from "
+                          f"{', '.join(known)}{or_else}")
+    if len(set(wanted)) != len(wanted):
+        raise PasmapError(f"{option}: the same {noun} is named twice in {text!r}")
+    return tuple(wanted)

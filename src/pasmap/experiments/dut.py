@@ -41,7 +41,7 @@ from pasmap.evaluation.driver_evidence import (
     threshold_rule,
     trial_evidence,
 )
-from pasmap.experiments.argtypes import int_in_range, seed
+from pasmap.experiments.argtypes import int_in_range, name_list, seed
 from pasmap.experiments.dut_best import (
     BEST,
     BEST_CANDIDATES,
@@ -811,13 +811,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     placements = _default_placements()
     if args.placements:
         known = {p.name: p for p in placements}
-        wanted = [name.strip() for name in args.placements.split(",") if name.strip()]
-        unknown = [name for name in wanted if name not in known]
-        if unknown or not wanted:
-            raise PasmapError(f"--placements: unknown ego placement(s) {', '.join(unknown) or '(none)'}; "
-                              f"choose from {', '.join(known)}")
-        if len(set(wanted)) != len(wanted):
-            raise PasmapError(f"--placements: a placement is named twice in {args.placements!r}")
+        wanted = name_list(args.placements, "--placements", tuple(known), "ego placement")
         placements = tuple(known[name] for name in wanted)
     if clips is not None and len(set(clips)) != len(clips):
         raise PasmapError(f"--clips: a clip is named twice in {args.clips!r}")

@@ -10,8 +10,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any, cast
 
-from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import TrialEvidence, driver_evidence_block
+from pasmap.experiments.argtypes import name_list
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary
 from pasmap.experiments.io import markdown_table
 
@@ -121,11 +121,4 @@ def best_candidates_from_arg(text: str | None) -> tuple[str, ...]:
         return tuple(BEST_CANDIDATES)
     if text.strip() == "none":
         return ()
-    wanted = [name.strip() for name in text.split(",") if name.strip()]
-    unknown = [name for name in wanted if name not in BEST_CANDIDATES]
-    if unknown or not wanted:
-        raise PasmapError(f"--best-candidates: unknown sensor model(s) {', '.join(unknown) or '(none)'}; choose from "
-                          f"{', '.join(BEST_CANDIDATES)}, or 'none'")
-    if len(set(wanted)) != len(wanted):
-        raise PasmapError(f"--best-candidates: a sensor model is named twice in {text!r}")
-    return tuple(wanted)
+    return name_list(text, "--best-candidates", tuple(BEST_CANDIDATES), "sensor model", or_else=", or 'none'")
