@@ -36,7 +36,7 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class CameraModel:
-    """Pinhole camera assumptions used to turn a box into a position (PROTOCOLS.md, Case 2).
+    """Pinhole camera assumptions used to turn a box into a position (docs/protocols.md, Case 2).
 
     Attributes
     ----------

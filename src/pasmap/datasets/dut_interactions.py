@@ -1,6 +1,6 @@
 """DUT clips -> observed-driver :class:`~pasmap.trajectory.Episode` records (Case 1 on real data).
 
-Protocol (``docs/PROTOCOLS.md``, "Case 1 on real data"): every moving vehicle that starts on the
+Protocol (``docs/protocols.md``, "Case 1 on real data"): every moving vehicle that starts on the
 approach side of the crossing band and crosses its centre line is an observed driver. Its episode
 runs from its first frame (the first ``history_s`` are feature history; t = 0 is the first frame
 with a full window) to T, the first frame where the car's centre passes the band's far edge, or its

@@ -10,7 +10,7 @@ calibrated prior without the driver (k = 1 actionlet), which separates what the 
 what the base rate adds. On the main placement, each leave-one-clip-out fold also chooses a sensor
 model (k-means, GMM or MLP) on its training clips only and scores it beside the paper's
 (:func:`_choose_best`; the report is in :mod:`pasmap.experiments.dut_best`). Protocol:
-``docs/PROTOCOLS.md``.
+``docs/protocols.md``.
 """
 
 from __future__ import annotations

@@ -104,7 +104,7 @@ class OccupancyExperimentConfig:
         Processes used to map trials (results do not depend on it).
     max_false_warning_share : float
         Warning thresholds allow at most this share of validation trials without a hidden
-        pedestrian to warn (issue 7: 10%).
+        pedestrian to warn (default 10%).
     n_bootstrap : int
         Resamples of test trials for the paired intervals.
     """

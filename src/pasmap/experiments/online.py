@@ -3,7 +3,7 @@
 Compares, on the same test trials, the one-shot single-driver mapper (the batch method frame by
 frame, the reference) with memory over time ("filtered"), with every tracked car as a sensor
 ("all drivers") and with the Dempster-Shafer rule instead of the log-odds sum, by the
-driver-evidence scores of issue 7 (:mod:`pasmap.evaluation.driver_evidence`): the world map of
+driver-evidence scores (:mod:`pasmap.evaluation.driver_evidence`): the world map of
 each method is read at the observed driver's grid cells (true pose), where the batch pipeline
 scores, so the pedestrian cells, truth and lidar sightings are exactly the batch ones.
 Warning thresholds are fixed on validation trials; intervals are paired bootstraps over test trials.

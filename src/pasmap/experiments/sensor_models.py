@@ -1,4 +1,4 @@
-"""Driver sensor models compared on the simulator (``pasmap reproduce sensor-models``, issue 8).
+"""Driver sensor models compared on the simulator (``pasmap reproduce sensor-models``).
 
 Which model of the observed driver extracts the most from its behaviour? Every candidate is the
 same :class:`~pasmap.imputation.PeopleAsSensors` estimator with the calibrated options (driver
@@ -496,7 +496,7 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
     """The comparison as Markdown: metrics per model, paired differences, the grid."""
     block = table["driver_evidence"]
     ref = block["reference"]
-    text = "# Driver sensor models: what the driver's behaviour adds (issue 8)\n\n"
+    text = "# Driver sensor models: what the driver's behaviour adds\n\n"
     text += (
         f"Seed {table['seed']}, {table['n_trials']} trials ({table['n_train_trials']} train, "
         f"{table['n_validation_trials']} validation, {table['n_test_trials']} test). Every choice (history, "

@@ -41,7 +41,7 @@ RESPONSES = ("yield", "slow", "speed_up", "ignore", "none")
 #: Okabe-Ito colour-blind-safe qualitative palette (blue, orange, bluish green, reddish purple,
 #: black, vermillion, sky blue): the first five, one per subject, are far apart in hue and lightness.
 _SUBJECT_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#000000", "#D55E00", "#56B4E9")
-#: The braking cue of issue 7: a trial "brakes hard" when its peak 0.5 s mean deceleration exceeds this.
+#: The braking cue: a trial "brakes hard" when its peak 0.5 s mean deceleration exceeds this.
 HARD_BRAKE_MPS2 = 1.0
 #: Brake onset: the first deceleration beyond this after the pedestrian became visible [m/s^2].
 BRAKE_ONSET_MPS2 = 0.8
@@ -252,7 +252,7 @@ def plot_speed_profiles(
 
 
 def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path) -> Path:
-    """Per-trial peak of the 0.5 s mean deceleration, trials with vs without a pedestrian (issue 7).
+    """Per-trial peak of the 0.5 s mean deceleration, trials with vs without a pedestrian.
 
     Left: empirical CDFs of the peak for the two groups, with the share above 1 m/s^2 in the
     legend. Right: histogram of the peak in trials without a pedestrian, stacked by what made the
@@ -338,7 +338,7 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path) -> Pat
 
 
 def plot_population_checks(episodes: Sequence[Episode], path: str | Path) -> Path:
-    """Simulated distributions beside the published ranges of ``HUMAN-FACTORS.md``.
+    """Simulated distributions beside the published ranges of ``docs/human_factors.md``.
 
     Panels: initial speed (instructed 4.5-6.7 m/s), peak deceleration of yielding trials
     (comfortable 3.4, firm 4-6, emergency 7-8 m/s^2), measured brake reaction time of yielding

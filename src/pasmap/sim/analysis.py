@@ -27,7 +27,7 @@ def peak_deceleration_mps2(time_s: ArrayLike, speed_mps: ArrayLike, window_s: fl
     speed_mps : array_like of shape (T,)
         Speed [m/s].
     window_s : float
-        Averaging window [s] (issue 7: 0.5 s).
+        Averaging window [s] (0.5 s by default).
 
     Returns
     -------

@@ -2,7 +2,7 @@
 
 Every field carries its unit in its name and is checked in ``__post_init__``. The ranges and their
 published sources are documented in ``docs/simulator.md`` (figures from
-``shared/docs/HUMAN-FACTORS.md``); the paper's own setup is Section III-A of Afolabi et al. (2018).
+``docs/human_factors.md``); the paper's own setup is Section III-A of Afolabi et al. (2018).
 """
 
 from __future__ import annotations
@@ -305,7 +305,7 @@ def default_subjects() -> tuple[SubjectParams, ...]:
 
 @dataclass(frozen=True)
 class TrafficConfig:
-    """Other human-driven cars in the scene (issue 9: several drivers react to one pedestrian).
+    """Other human-driven cars in the scene (several drivers react to one pedestrian).
 
     Off by default: the study then has one observed driver, as in the paper. Every extra car has its
     own driver (a subject drawn at random from the study's subjects, with its own trial draws), sees

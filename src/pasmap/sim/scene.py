@@ -3,7 +3,7 @@
 :class:`SceneConfig` is one street: lanes, kerb, crosswalk, bus-stop shelter, building facades (with
 gaps) and an optional parked car. :class:`SceneVariation` holds the ranges from which
 :func:`draw_scene` draws a new street for every trial, so that the static map around the driver has
-to be inferred rather than looked up from the distance to the crosswalk (issue 7). The ranges and
+to be inferred rather than looked up from the distance to the crosswalk. The ranges and
 their sources are in ``docs/simulator.md``.
 """
 

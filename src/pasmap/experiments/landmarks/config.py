@@ -1,6 +1,6 @@
 """Case 2 configuration and samples: what a run is, and which JAAD boxes give samples.
 
-Protocol (docs/PROTOCOLS.md, "Case 2"): a sample is an occluded ``ped``/``pedestrian`` box whose
+Protocol (docs/protocols.md, "Case 2"): a sample is an occluded ``ped``/``pedestrian`` box whose
 pinhole position estimate lies in the 15-cell grid (``samples="boxes"``: every such box;
 ``samples="nearest"``: per frame only the tallest pedestrian box, and only when it is occluded); its
 action is the camera car's action in that frame.
