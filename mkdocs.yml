@@ -3,8 +3,9 @@ site_description: People as sensors - imputing occluded map regions from the beh
 docs_dir: docs
 site_dir: site
 strict: true
+hooks:
+  - mkdocs_hooks.py
 validation:
-  omitted_files: warn
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn

@@ -120,3 +120,31 @@ def test_api_reference_covers_the_public_api():
     documented = set(re.findall(r"^::: pasmap\.[\w.]*?\.(\w+)$", page, flags=re.M))
     public = set(pasmap.__all__) - {"__version__"}
     assert public - documented == set(), "names re-exported by pasmap but not in docs/reference/api.md"
+
+
+def test_product_text_speaks_of_the_product():
+    # README, docs and the package (docstrings and program output) describe pasmap, not how it was built.
+    pattern = re.compile(r"issue [0-9]|\bI switched|development machine|not used in development", re.I)
+    files = [*_documents(), *sorted((REPO / "src").rglob("*.py"))]
+    found = [f"{path.relative_to(REPO)}:{n}: {line.strip()}"
+             for path in files
+             for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+             if pattern.search(line)]
+    assert not found, "history wording in product text:\n" + "\n".join(found)
+
+
+def test_product_text_does_not_point_outside_the_repository():
+    # Documents the product relies on live in docs/; no link leaves the repository.
+    named = re.compile(r"shared/docs|PROTOCOLS\.md|HUMAN-FACTORS\.md|STYLE\.md")
+    found = []
+    for path in [*_documents(), *sorted((REPO / "src").rglob("*.py"))]:
+        text = path.read_text(encoding="utf-8")
+        found += [f"{path.relative_to(REPO)}: {m.group(0)}" for m in named.finditer(text)]
+        if path.suffix == ".md":
+            for target in re.findall(r"\]\(([^)\s]+)\)", text):
+                if re.match(r"[a-z]+://|#|mailto:", target):
+                    continue
+                resolved = (path.parent / target.split("#", 1)[0]).resolve()
+                if not resolved.is_relative_to(REPO):
+                    found.append(f"{path.relative_to(REPO)}: link {target}")
+    assert not found, "references outside the repository:\n" + "\n".join(found)
