@@ -10,11 +10,10 @@ the names below that pull in scikit-learn or the simulator are imported on first
 from __future__ import annotations
 
 from importlib import import_module
-from typing import Any
 
 from pasmap.errors import DataFormatError, PasmapError
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: Public name -> module that defines it (imported lazily).
 _LAZY = {
@@ -54,7 +53,7 @@ __all__ = [
     "simulate_study",
 ]
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:  # object, not typing.Any: importing pasmap stays light
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'pasmap' has no attribute {name!r}")

@@ -9,11 +9,9 @@ Offline, the command fails within seconds and says what to download and where to
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import os
 import re
-import sys
 import tempfile
 import threading
 import urllib.request
@@ -24,10 +22,8 @@ from pasmap.errors import DataFormatError, PasmapError
 
 __all__ = [
     "JAAD_URL",
-    "add_arguments",
     "default_data_dir",
     "fetch_jaad",
-    "run_from_args",
     "verify_jaad_zip",
 ]
 
@@ -169,29 +165,4 @@ def fetch_jaad(
         tmp.unlink(missing_ok=True)
         raise
     (dest / (JAAD_FILE + ".sha256")).write_text(f"{info['sha256']}  {JAAD_FILE}\n")
-    print(f"saved {target} ({info['n_videos']} videos, sha256 {info['sha256']})", file=sys.stderr)
     return target
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap data fetch``."""
-    parser.add_argument("dataset", choices=["jaad"], help="dataset to download")
-    parser.add_argument(
-        "--dest",
-        type=Path,
-        default=None,
-        help="folder for the zip (default: $XDG_DATA_HOME/pasmap)",
-    )
-    parser.add_argument(
-        "--timeout", type=float, default=_TIMEOUT_S, help="network timeout in seconds (default 10)"
-    )
-
-
-def run_from_args(args: argparse.Namespace) -> int:
-    """Entry point of ``pasmap data fetch``."""
-    dest = args.dest if args.dest is not None else default_data_dir()
-    if args.dataset == "jaad":
-        path = fetch_jaad(dest, timeout_s=args.timeout)
-        print(path)
-        return 0
-    raise PasmapError(f"unknown dataset {args.dataset!r}")  # pragma: no cover - argparse refuses it

@@ -13,12 +13,17 @@ from __future__ import annotations
 
 import argparse
 import math
-from collections.abc import Callable, Sequence
-from pathlib import Path
 
 from pasmap.errors import PasmapError
 
+# Names for annotations only: ``pasmap --help`` must not pay for importing typing or pathlib.
+TYPE_CHECKING = False
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+    from pathlib import Path
+
 __all__ = [
+    "MAX_CARS",
     "MAX_SEED",
     "MAX_TRIALS",
     "PATH_TYPES",
@@ -37,6 +42,8 @@ __all__ = [
 
 #: Largest seed every consumer accepts (scikit-learn's ``random_state`` needs < 2**32).
 MAX_SEED = 2**32 - 1
+#: Most extra cars of one kind (queued ahead, left lane) a simulated scene takes (``--lead-cars``).
+MAX_CARS = 5
 #: Most simulated trials a command accepts (ten times the paper's 1,440; memory grows with it).
 MAX_TRIALS = 14_400
 
@@ -99,6 +106,8 @@ trial_count = int_in_range(10, MAX_TRIALS)
 
 
 def _path(text: str) -> Path:
+    from pathlib import Path
+
     if not text:
         raise argparse.ArgumentTypeError("expected a path, got ''")
     return Path(text)

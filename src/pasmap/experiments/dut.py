@@ -41,7 +41,7 @@ from pasmap.evaluation.driver_evidence import (
     threshold_rule,
     trial_evidence,
 )
-from pasmap.experiments.argtypes import int_in_range, name_list, seed
+from pasmap.experiments.argtypes import name_list
 from pasmap.experiments.dut_best import (
     BEST,
     BEST_CANDIDATES,
@@ -52,7 +52,7 @@ from pasmap.experiments.dut_best import (
 )
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
 from pasmap.experiments.evidence_report import driver_evidence_markdown
-from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
+from pasmap.experiments.io import ensure_out_dir, markdown_table, report_written, write_json
 from pasmap.experiments.sensor_models import (
     SensorModelChoice,
     StackedFits,
@@ -70,7 +70,7 @@ from pasmap.lidar import CellState
 from pasmap.pipeline import EpisodeFrames, GridSpec, MappingConfig, map_episode
 from pasmap.trajectory import Episode
 
-__all__ = ["DutExperimentConfig", "Placement", "PreparedInteraction", "add_arguments", "run", "run_from_args"]
+__all__ = ["DutExperimentConfig", "Placement", "PreparedInteraction", "run", "run_from_args"]
 
 METHODS = ("standard_grid", "people_as_sensors", "people_as_sensors_calibrated", "people_as_sensors_hidden_only",
            "calibrated_prior_only")
@@ -786,25 +786,6 @@ def dut_markdown(table: dict[str, Any]) -> str:
 MAX_BOOTSTRAP = 100_000
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap reproduce dut``."""
-    parser.add_argument("--dut", type=Path, required=True, help="DUT.zip or its extracted folder")
-    parser.add_argument("--out", type=Path, default=Path("results/dut"), help="output folder (default results/dut)")
-    parser.add_argument("--seed", type=seed, default=0, help="random seed for k-means and the bootstrap (default 0)")
-    parser.add_argument("--clips", default=None,
-                        help="comma-separated crosswalk clips to use (default: every intersection_* clip)")
-    parser.add_argument("--bootstrap", type=int_in_range(10, MAX_BOOTSTRAP), default=2000,
-                        help=f"bootstrap resamples (default 2000, at most {MAX_BOOTSTRAP:,})")
-    names = ",".join(p.name for p in _default_placements())
-    parser.add_argument("--placements", default=None,
-                        help=f"comma-separated ego placements, the first is the main one (default: {names})")
-    parser.add_argument("--best-candidates", default=None,
-                        help=f"comma-separated sensor models the per-fold best-model selection chooses from, or "
-                             f"'none' to skip it (default: {','.join(BEST_CANDIDATES)}; the MLP makes most of its "
-                             f"run time)")
-    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce dut``."""
     clips = tuple(c.strip() for c in args.clips.split(",") if c.strip()) if args.clips else None
@@ -824,6 +805,5 @@ def run_from_args(args: argparse.Namespace) -> int:
             raise DataFormatError(f"--clips {args.clips}: {error}") from None
         raise
     print(dut_markdown(table))
-    print(f"pasmap: results written to {Path(args.out).absolute()}/ (dut_table.json, dut_table.md, config.json, "
-          f"figures) in {table['_run_time_s']:.1f} s", file=sys.stderr)
+    report_written(args.out)
     return 0

@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import calibrate_thresholds
-from pasmap.experiments.argtypes import MAX_TRIALS, output_dir, positive_int, seed, trial_count
+from pasmap.experiments.io import report_written
 from pasmap.experiments.occupancy import VARIANTS, check_k, check_split, split_by_trial
 from pasmap.experiments.online import evaluate_trial, fit_model, study_config
 from pasmap.imputation import PeopleAsSensors
@@ -27,7 +27,7 @@ from pasmap.online import MapperConfig
 from pasmap.pipeline import MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
 
-__all__ = ["add_arguments", "fit_and_save", "mapper_config_of", "run_from_args"]
+__all__ = ["fit_and_save", "mapper_config_of", "run_from_args"]
 
 #: Shares of the simulated trials that fit the model and fix the warning thresholds.
 TRAIN_FRACTION, VALIDATION_FRACTION = 0.2, 0.1
@@ -82,22 +82,12 @@ def fit_and_save(
     return model, extra
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap fit occupancy``."""
-    parser.add_argument("--trials", type=trial_count, default=200,
-                        help=f"simulated trials (20%% fit, 10%% fix thresholds; at most {MAX_TRIALS:,})")
-    parser.add_argument("--seed", type=seed, default=0)
-    parser.add_argument("--model", choices=sorted(MODEL_KINDS), default="calibrated", metavar="KIND",
-                        help=f"model kind: one of {', '.join(sorted(MODEL_KINDS))}")
-    parser.add_argument("--k", type=positive_int, default=10, help="actionlets")
-    parser.add_argument("--out", type=output_dir, required=True, help="model folder to write")
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap fit occupancy``: checks everything it can, then fits."""
     # Test trials too: they are what ``pasmap replay`` shows by default.
     sizes = check_split(args.trials, TRAIN_FRACTION, VALIDATION_FRACTION, args.seed)
     check_k(args.k, sizes["train"], StudyConfig(n_trials=args.trials))
     _, extra = fit_and_save(args.trials, args.seed, args.model, args.k, args.out, progress=not args.no_progress)
-    print(f"wrote {args.out} (warning thresholds {extra['warning_threshold']})")
+    print(f"warning thresholds {extra['warning_threshold']}")
+    report_written(args.out)
     return 0

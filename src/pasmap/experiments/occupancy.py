@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
-import os
 import sys
 import time
 from collections.abc import Iterator
@@ -26,9 +25,8 @@ from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import TrialScores, summarise_psi
 from pasmap.evaluation.driver_evidence import calibrate_thresholds, driver_evidence_block
-from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, positive_int, seed
 from pasmap.experiments.evidence_report import driver_evidence_markdown
-from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
+from pasmap.experiments.io import ensure_out_dir, markdown_table, report_written, write_json
 from pasmap.experiments.occupancy_scoring import (
     HistogramSums,
     TrialResult,
@@ -41,7 +39,7 @@ from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
 from pasmap.trajectory import Episode
 
-__all__ = ["OccupancyExperimentConfig", "add_arguments", "check_k", "check_split", "run", "run_from_args"]
+__all__ = ["OccupancyExperimentConfig", "check_k", "check_split", "run", "run_from_args"]
 
 #: Table I of the paper (image similarity, lower is better).
 PAPER_TABLE1 = {
@@ -685,22 +683,6 @@ def table1_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap reproduce occupancy``."""
-    parser.add_argument("--trials", type=int_in_range(1, MAX_TRIALS), default=None,
-                        help="number of simulated trials (default 1440, the paper's; 60 with --quick; "
-                             f"at most {MAX_TRIALS:,})")
-    parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("results/occupancy"),
-                        help="output folder (default results/occupancy)")
-    parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials)")
-    parser.add_argument("--k", type=positive_int, default=None, help="fix the number of actionlets (skip the search)")
-    cpus = os.cpu_count() or 1
-    parser.add_argument("--workers", type=int_in_range(1, cpus), default=min(2, cpus),
-                        help=f"processes for mapping (results do not depend on it; at most {cpus}, the CPUs)")
-    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
-
-
 def check_split(
     n_trials: int, train_fraction: float, validation_fraction: float, seed_value: int = 0
 ) -> dict[str, int]:
@@ -775,6 +757,5 @@ def run_from_args(args: argparse.Namespace) -> int:
     if "k" in table:  # config.json with the k every model was fitted with
         write_json(Path(args.out) / "config.json", {"experiment": "occupancy", **_config_dict(config, table["k"])})
     print(table1_markdown(table))
-    print(f"pasmap: results written to {Path(args.out).absolute()}/ (table1.json, table1.md, config.json, "
-          "timings.json, figures)", file=sys.stderr)
+    report_written(args.out)
     return 0

@@ -28,9 +28,9 @@ from pasmap.evaluation.driver_evidence import (
     calibrate_thresholds,
     driver_evidence_block,
 )
-from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, positive_int, seed, trial_count
+from pasmap.experiments.argtypes import int_in_range
 from pasmap.experiments.evidence_report import driver_evidence_markdown
-from pasmap.experiments.io import ensure_out_dir, write_json
+from pasmap.experiments.io import ensure_out_dir, report_written, write_json
 from pasmap.experiments.occupancy import VARIANTS, check_k, check_split, split_by_trial
 from pasmap.experiments.occupancy_scoring import evidence_of_frames
 from pasmap.geometry import world_from_body_points
@@ -45,7 +45,6 @@ from pasmap.trajectory import Episode
 __all__ = [
     "METHODS",
     "OnlineExperimentConfig",
-    "add_arguments",
     "driver_frame_probability",
     "fit_model",
     "run",
@@ -259,19 +258,6 @@ def run(config: OnlineExperimentConfig, out_dir: Path, progress: bool = True) ->
     return table
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap reproduce online``."""
-    parser.add_argument("--trials", type=trial_count, default=OnlineExperimentConfig.n_trials,
-                        help=f"simulated trials (at most {MAX_TRIALS:,})")
-    parser.add_argument("--seed", type=seed, default=0)
-    parser.add_argument("--k", type=positive_int, default=OnlineExperimentConfig.n_actions, help="actionlets")
-    parser.add_argument("--lead-cars", type=cars, default=OnlineExperimentConfig.lead_cars,
-                        help=f"cars queued ahead of the observed car (0 to {MAX_CARS})")
-    parser.add_argument("--left-lane-cars", type=cars, default=OnlineExperimentConfig.left_lane_cars,
-                        help=f"cars in the left lane (0 to {MAX_CARS})")
-    parser.add_argument("--out", type=Path, default=Path("results/online"), help="output folder")
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce online``."""
     config = OnlineExperimentConfig(
@@ -283,5 +269,5 @@ def run_from_args(args: argparse.Namespace) -> int:
     block = table["driver_evidence"]
     for name, m in block["methods"].items():
         print(f"{name:40s} frame AP {m['frame_ap']:.3f}  lead mean {m['lead_time_s_mean']:.2f} s")
-    print(f"wrote {args.out / 'online.json'}")
+    report_written(args.out)
     return 0

@@ -15,21 +15,10 @@ import numpy as np
 
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import driver_evidence_block, eligible_for_lead_time
-from pasmap.experiments.argtypes import (
-    MAX_TRIALS,
-    input_dir,
-    input_path,
-    int_at_least,
-    int_in_range,
-    output_dir,
-    seed,
-)
 from pasmap.experiments.fit_occupancy import mapper_config_of
-from pasmap.experiments.io import ensure_out_dir, write_json
+from pasmap.experiments.io import ensure_out_dir, report_written, write_json
 from pasmap.experiments.occupancy_scoring import evidence_of_frames
 from pasmap.experiments.online import (
-    MAX_CARS,
-    cars,
     driver_frame_probability,
     study_config,
     with_world_cell_states,
@@ -42,7 +31,7 @@ from pasmap.pipeline import GridSpec, MappingConfig, map_episode
 from pasmap.sim import simulate_study
 from pasmap.trajectory import Episode
 
-__all__ = ["add_arguments", "replay", "run_from_args"]
+__all__ = ["replay", "run_from_args"]
 
 
 def _sim_episode(
@@ -146,21 +135,6 @@ def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_
     return summary
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap replay``."""
-    parser.add_argument("--model", type=input_dir, required=True, help="model folder (pasmap fit occupancy)")
-    parser.add_argument("--seed", type=seed, default=None, help="study seed (default: the model's)")
-    parser.add_argument("--trial", type=int_at_least(0), default=None, help="trial index (default: first test trial with a pedestrian)")
-    parser.add_argument("--trials", type=int_in_range(1, MAX_TRIALS), default=None,
-                        help=f"study size (default: the model's; at most {MAX_TRIALS:,})")
-    parser.add_argument("--lead-cars", type=cars, default=None, help=f"simulated cars queued ahead of the observed car (0 to {MAX_CARS})")
-    parser.add_argument("--left-lane-cars", type=cars, default=None, help=f"simulated cars in the left lane (0 to {MAX_CARS})")
-    parser.add_argument("--dut", type=input_path, default=None, help="DUT.zip: replay a real clip instead")
-    parser.add_argument("--clip", default=None, help="DUT clip name (with --dut)")
-    parser.add_argument("--vehicle", type=int_at_least(0), default=None, help="which interaction of the clip (with --dut; default 0)")
-    parser.add_argument("--out", type=output_dir, required=True, help="output folder")
-
-
 #: Options that choose or shape a simulated trial (not used with --dut), by dest.
 _SIM_OPTIONS = {"seed": "--seed", "trial": "--trial", "trials": "--trials", "lead_cars": "--lead-cars",
                 "left_lane_cars": "--left-lane-cars"}
@@ -195,5 +169,6 @@ def run_from_args(args: argparse.Namespace) -> int:
         episode = _dut_episode(args.dut, args.clip, args.vehicle or 0)
     summary = replay(args.model, args.out, episode, args.seed, args.trial, args.trials,
                      cars=(args.lead_cars or 0, args.left_lane_cars or 0))
-    print(f"{summary['episode_id']}: {summary['frames']} frames at {summary['frames_per_second']:.0f} frames/s; wrote {args.out}")
+    print(f"{summary['episode_id']}: {summary['frames']} frames at {summary['frames_per_second']:.0f} frames/s")
+    report_written(args.out)
     return 0

@@ -26,7 +26,6 @@ test trials mapped and scored, once, with the driver-evidence measures of
 from __future__ import annotations
 
 import argparse
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -50,8 +49,7 @@ from pasmap.evaluation.driver_evidence import (
     threshold_rule,
     trial_evidence,
 )
-from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, seed, trial_count
-from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
+from pasmap.experiments.io import ensure_out_dir, markdown_table, report_written, write_json
 from pasmap.experiments.occupancy import check_split, split_by_trial
 from pasmap.experiments.sweep import check_scheduler, run_tasks
 from pasmap.imputation import ImputationConfig, PeopleAsSensors, lowest_psi_threshold
@@ -67,7 +65,6 @@ __all__ = [
     "SensorModelChoice",
     "StackedFits",
     "SensorModelsConfig",
-    "add_arguments",
     "estimator_config",
     "quick_config",
     "run",
@@ -539,27 +536,6 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap reproduce sensor-models``."""
-    parser.add_argument("--trials", type=trial_count, default=None,
-                        help=f"number of simulated trials (default 1440; 60 with --quick; at most {MAX_TRIALS:,})")
-    parser.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
-    parser.add_argument("--out", type=Path, default=Path("results/sensor_models"),
-                        help="output folder (default results/sensor_models)")
-    parser.add_argument("--scheduler", default=None,
-                        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
-                             "'synchronous' runs without Dask)")
-    cpus = os.cpu_count() or 1
-    parser.add_argument("--workers", type=int_in_range(1, cpus), default=min(2, cpus),
-                        help=f"local Dask worker processes (default 2, at most {cpus}, the CPUs)")
-    parser.add_argument("--quick", action="store_true", help="a small run for smoke tests (60 trials, small grid)")
-    parser.add_argument("--families", nargs="+", choices=FAMILIES, default=None,
-                        help=f"families to compare (default all: {' '.join(FAMILIES)}; {REFERENCE} is required)")
-    parser.add_argument("--target", choices=TARGETS, default="pedestrians",
-                        help="what the models learn: the pedestrian layer (default) or occupancy by anything")
-    parser.add_argument("--no-progress", action="store_true", help="hide progress bars")
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce sensor-models``."""
     config = quick_config(args.seed) if args.quick else SensorModelsConfig(seed=args.seed)
@@ -573,7 +549,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     check_scheduler(config.scheduler)
     table = run(config, args.out, progress=not args.no_progress)
     print(sensor_models_markdown(table))
-    print(f"results written to {args.out}/")
+    report_written(args.out)
     return 0
 
 

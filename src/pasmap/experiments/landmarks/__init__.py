@@ -19,7 +19,7 @@ from pasmap.experiments.landmarks.config import (
     extract_samples,
 )
 from pasmap.experiments.landmarks.results import ACTIONS, CONTEXT_NAMES, PAPER_TABLE2
-from pasmap.experiments.landmarks.runner import add_arguments, main, run_from_args, run_landmarks
+from pasmap.experiments.landmarks.runner import run_from_args, run_landmarks
 
 __all__ = [
     "ACTIONS",
@@ -30,9 +30,7 @@ __all__ = [
     "SELECTION_CRITERIA",
     "LandmarkConfig",
     "LandmarkSamples",
-    "add_arguments",
     "extract_samples",
-    "main",
     "run_from_args",
     "run_landmarks",
 ]

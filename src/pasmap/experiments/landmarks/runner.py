@@ -11,18 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from pasmap.datasets.jaad import JaadDataset, load_jaad
 from pasmap.errors import PasmapError
-from pasmap.experiments import argtypes
-from pasmap.experiments.io import ensure_out_dir, write_json
+from pasmap.experiments.io import ensure_out_dir, report_written, write_json
 from pasmap.experiments.landmarks.config import (
-    SAMPLE_SELECTIONS,
-    SELECTION_CRITERIA,
     LandmarkConfig,
     LandmarkSamples,
     extract_samples,
@@ -30,7 +26,7 @@ from pasmap.experiments.landmarks.config import (
 from pasmap.experiments.landmarks.models import SplitResult, figure_data, run_split
 from pasmap.experiments.landmarks.report import config_record, markdown, table2
 
-__all__ = ["add_arguments", "main", "run_from_args", "run_landmarks"]
+__all__ = ["run_from_args", "run_landmarks"]
 
 
 def _video_split(
@@ -118,54 +114,6 @@ def _run_landmarks(
     return table
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``pasmap reproduce landmarks``."""
-    parser.add_argument("--jaad", required=True, type=Path, help="JAAD annotation zip or folder")
-    parser.add_argument(
-        "--test-jaad",
-        type=Path,
-        default=None,
-        help="a second JAAD zip/folder to test on (then --jaad is used whole for training)",
-    )
-    parser.add_argument(
-        "--seed", type=argtypes.seed, default=0, help="first split seed (default 0)"
-    )
-    parser.add_argument(
-        "--n-splits",
-        type=argtypes.positive_int,
-        default=5,
-        help="random video splits without --test-jaad (default 5)",
-    )
-    parser.add_argument(
-        "--train-fraction",
-        type=float,
-        default=0.2,
-        help="fraction of videos used for training without --test-jaad (default 0.2, the paper's)",
-    )
-    parser.add_argument("--out", type=Path, default=Path("results/landmarks"), help="output folder")
-    parser.add_argument(
-        "--cache-dir",
-        type=Path,
-        default=None,
-        help="cache for parsed annotations (default: $XDG_CACHE_HOME/pasmap)",
-    )
-    parser.add_argument(
-        "--selection",
-        choices=SELECTION_CRITERIA,
-        default="macro_log_gain",
-        help="CV criterion of the extended model (default: macro_log_gain)",
-    )
-    parser.add_argument(
-        "--samples",
-        choices=SAMPLE_SELECTIONS,
-        default="boxes",
-        help="one sample per occluded pedestrian box (boxes, default) or per frame for its "
-        "tallest pedestrian when occluded (nearest)",
-    )
-    parser.add_argument("--no-cache", action="store_true", help="do not read or write a cache")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce landmarks``."""
     config = LandmarkConfig(
@@ -180,11 +128,5 @@ def run_from_args(args: argparse.Namespace) -> int:
     test = load_jaad(args.test_jaad, **load) if args.test_jaad is not None else None
     table = run_landmarks(train, config, Path(args.out), test, progress=not args.quiet)
     print(markdown(table))
-    print(f"wrote {Path(args.out) / 'table2.json'}", file=sys.stderr)
+    report_written(args.out)
     return 0
-
-
-def main(argv: Sequence[str] | None = None) -> int:  # pragma: no cover - convenience
-    parser = argparse.ArgumentParser(prog="pasmap reproduce landmarks")
-    add_arguments(parser)
-    return run_from_args(parser.parse_args(argv))
