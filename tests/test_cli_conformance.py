@@ -279,16 +279,27 @@ def test_python_dash_m_pasmap():
 
 
 def test_commands_say_where_they_wrote(sandbox, capsys, monkeypatch):
+    """One line, ``pasmap: results written to ABS (entries)``, naming what this run wrote, not what was there."""
     from pasmap.experiments import dut, occupancy
 
-    monkeypatch.setattr(occupancy, "run", lambda *a, **k: {})
+    def writes(out: Path) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "table.json").write_text("{}")
+        (out / "figures").mkdir(exist_ok=True)
+
+    (sandbox / "here").mkdir()
+    (sandbox / "here" / "notes.txt").write_text("the user's, from last year")
+    os.utime(sandbox / "here" / "notes.txt", (1e9, 1e9))
+    monkeypatch.setattr(occupancy, "run", lambda config, out, progress=True: writes(Path(out)) or {})
     monkeypatch.setattr(occupancy, "table1_markdown", lambda table: "TABLE")
     assert main(["reproduce", "occupancy", "--quick", "--out", "there", "--no-progress"]) == 0
-    assert f"results written to {sandbox / 'there'}/" in capsys.readouterr().err
-    monkeypatch.setattr(dut, "run", lambda *a, **k: {"_run_time_s": 1.0})
+    captured = capsys.readouterr()
+    assert captured.err == f"pasmap: results written to {sandbox / 'there'} (figures/, table.json)\n"
+    assert captured.out == "TABLE\n"
+    monkeypatch.setattr(dut, "run", lambda config, data, out, progress=True: writes(Path(out)) or {"_run_time_s": 1.0})
     monkeypatch.setattr(dut, "dut_markdown", lambda table: "TABLE")
     assert main(["reproduce", "dut", "--dut", "data.zip", "--out", "here", "--no-progress"]) == 0
-    assert f"results written to {sandbox / 'here'}/" in capsys.readouterr().err
+    assert capsys.readouterr().err == f"pasmap: results written to {sandbox / 'here'} (figures/, table.json)\n"
 
 
 def test_error_found_late_is_one_line_and_leaves_nothing(sandbox, capsys, monkeypatch):

@@ -35,23 +35,46 @@ def test_files_and_schema(quick_run):
     assert table["seed"] == 0
     config = json.loads((quick_run / "config.json").read_text())
     assert config["n_trials"] == 60 and config["threshold"] == 0.6
-    md = (quick_run / "table1.md").read_text()
-    assert "| Standard grid, paper | 1.085 | 1.863 | 1.071 | 0.377 |" in md
+
+def _markdown_rows(text: str) -> dict[str, list[str]]:
+    """Rows of every Markdown table in ``text``, by their first cell."""
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and not set(cells[0]) <= {"-"}:
+            rows.setdefault(cells[0], cells[1:])
+    return rows
+
+
+def test_table1_markdown_shows_the_json_numbers(quick_run):
+    """Every pasmap row of Table I in table1.md is the run's own numbers (to the 3 decimals printed)."""
+    table = json.loads((quick_run / "table1.json").read_text())
+    rows = _markdown_rows((quick_run / "table1.md").read_text())
+    ours = {"Standard grid, pasmap": table["methods"]["standard_grid"],
+            "People as sensors (our work), pasmap": table["methods"]["people_as_sensors"],
+            **{f"{name} (variant), pasmap": values for name, values in table["variants"].items()}}
+    for label, values in ours.items():
+        printed = [float(x) for x in rows[label][:4]]
+        expected = [values[k] for k in ("avg", "t0", "t_half", "t_end")]
+        assert printed == pytest.approx(expected, abs=5e-4), label
 
 
 EVIDENCE_KEYS = {"pedestrian_cell_auroc", "pedestrian_cell_ap", "frame_auroc", "frame_ap", "lead_time_s_mean",
                  "lead_time_s_median", "warned_before_lidar_share", "false_warning_trial_share", "warning_threshold"}
 
 
-def test_people_as_sensors_beats_the_standard_grid_on_psi(quick_run):
-    """Table I in kind, even on the quick run: lower psi on average and at t = 0, T/2, T."""
+def test_people_as_sensors_beats_the_standard_grid_on_what_it_adds(quick_run):
+    """Table I in kind, on what the penalty cannot decide: psi on frames neither map pays the
+    empty-class penalty for, and the ranking of hidden cells (the standard grid's is chance)."""
     table = json.loads((quick_run / "table1.json").read_text())
-    standard = table["methods"]["standard_grid"]
-    calibrated = table["variants"]["people_as_sensors_calibrated"]
-    paper = table["methods"]["people_as_sensors"]
-    assert paper["avg"] < standard["avg"]
-    for key in KEYS:
-        assert calibrated[key] < standard[key], key
+    honest = table["psi_empty_penalty"]
+    standard = honest["standard_grid"]["avg_without_penalty_frames"]
+    for name in ("people_as_sensors", "people_as_sensors_calibrated"):
+        assert honest[name]["empty_penalty_frame_share"] == 0.0, name
+        assert honest[name]["avg_without_penalty_frames"] < standard, name
+    hidden = table["hidden_cells"]
+    assert hidden["standard_grid"]["auroc"] == pytest.approx(0.5)
+    assert hidden["people_as_sensors_calibrated"]["auroc"] > 0.6
 
 
 def test_driver_evidence_block_schema(quick_run):

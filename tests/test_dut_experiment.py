@@ -31,8 +31,9 @@ def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
 
 
 def _check_interval(ci: list[float], value: float) -> None:
-    assert len(ci) == 2 and ci[0] <= ci[1]
-    assert ci[0] - 1e-9 <= value <= ci[1] + 1e-9 or not np.isfinite(value)
+    """A 95% interval: two finite ends in order, around a finite estimate (JSON writes NaN as null)."""
+    assert len(ci) == 2 and all(isinstance(x, float) and np.isfinite(x) for x in (*ci, value)), (ci, value)
+    assert ci[0] <= ci[1] and ci[0] - 1e-9 <= value <= ci[1] + 1e-9, (ci, value)
 
 
 def test_writes_files_with_schema(two_runs: tuple[Path, Path]) -> None:

@@ -131,10 +131,11 @@ def test_others_present_masks_and_ego_overlap() -> None:
 
 
 @pytest.mark.realdata
-def test_shared_zip_interactions_match_protocol(dut_zip: Path) -> None:
-    clips = load_dut(dut_zip, scene="intersection")
+def test_shared_zip_interactions_match_protocol(dut_zip_version: Path) -> None:
+    """On the DUT version with sha256 ``conftest.DUT_ZIP_SHA256``, the default rules find 18 interactions."""
+    clips = load_dut(dut_zip_version, scene="intersection")
     episodes = interactions_from_dut(clips, infer_dut_crosswalk(clips).crosswalk)
-    assert len(episodes) == 18  # PROTOCOLS.md: about 18 interactions
+    assert len(episodes) == 18  # a fact of this data version and these rules (PROTOCOLS.md: about 18)
     assert 2800 < sum(e.n_steps for e in episodes) < 3800  # about 3,300 vehicle-frames
     assert {e.labels["session"] for e in episodes} >= {"intersection_parked", "intersection_01"}
     parked = [t for e in episodes for t in e.others if t.kind == AgentKind.VEHICLE and t.speed_mps.max() < 0.3]

@@ -149,14 +149,16 @@ def test_missing_crop_offset(fixture_copy: Path) -> None:
 
 
 @pytest.mark.realdata
-def test_shared_zip_matches_protocol_counts(dut_zip: Path) -> None:
-    clips = load_dut(dut_zip, scene="intersection")
+def test_shared_zip_matches_protocol_counts(dut_zip_version: Path) -> None:
+    """Facts of the DUT version with sha256 ``conftest.DUT_ZIP_SHA256`` (the fixture checks it)."""
+    clips = load_dut(dut_zip_version, scene="intersection")
     assert len(clips) == 17
     assert sum(len(c.vehicles) for c in clips) == 42
     assert sum(len(c.pedestrians) for c in clips) == 774
     assert sum(v.is_parked for c in clips for v in c.vehicles) == 18
-    total_s = sum((c.frame_range[1] - c.frame_range[0] + 1) / c.fps for c in clips)
-    assert total_s == pytest.approx(209.6, abs=1.5)
+    assert {c.fps for c in clips} == {23.98}
+    frames = sum(c.frame_range[1] - c.frame_range[0] + 1 for c in clips)
+    assert frames == 5025  # 209.55 s at 23.98 fps (PROTOCOLS.md rounds it to 209.6 s)
     # the parked cars line up across clips in the common frame (data README: about 0.5 m)
     parked = np.array([v.xy_m[0] for c in clips for v in c.vehicles if v.is_parked and v.xy_m[0, 1] > 14.0])
     assert np.ptp(parked, axis=0).max() < 1.5

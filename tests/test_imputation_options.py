@@ -78,9 +78,10 @@ def test_tuning_is_grouped_deterministic_and_falls_back() -> None:
     again = tune_by_grouped_cv(feats, truth, states, valid, ["a", "b", "c", "d"], config, model, n_folds=2,
                                encoder_cache=cache)
     assert first == again and first.n_folds == 2 and len(cache) == 2
-    assert first.spatial_sigma_cells in (0.0, 1.0, 2.0)
-    assert 0.15 <= first.threshold <= 0.85
-    assert set(first.psi_by_threshold) and set(first.brier_by_sigma) == {0.0, 1.0, 2.0}
+    # The choice is the argmin of what it reports (ties: the smaller sigma / the threshold nearest 0.6).
+    assert first.spatial_sigma_cells == min(first.brier_by_sigma, key=lambda k: (first.brier_by_sigma[k], k))
+    assert first.threshold == min(first.psi_by_threshold, key=lambda t: (first.psi_by_threshold[t], abs(t - 0.6)))
+    assert set(first.brier_by_sigma) == {0.0, 1.0, 2.0}
     fallback = tune_by_grouped_cv(feats, truth, states, valid, ["a"] * 4, config, model)
     assert fallback.n_folds == 0 and fallback.threshold == 0.6
 
@@ -124,3 +125,45 @@ def test_base_rate_counts_only_frames_where_the_cell_was_hidden():
         np.zeros((4, 21)), truth, cell_states=states
     )
     assert model.hidden_rate_[0] == pytest.approx((0 + 1) / (2 + 2))
+
+
+def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monkeypatch) -> None:
+    """Grouped CV: a held-out episode's group is absent from the fit that predicts it, every
+    episode is predicted once per sigma, and each fit uses every other fold's episodes.
+
+    Episodes of one group are interleaved (a, b, a, c, b, c), so folds by position or by episode
+    would put a group on both sides; the episode id rides in the last feature column.
+    """
+    from pasmap import imputation
+
+    groups = ["a", "b", "a", "c", "b", "c"]
+    episodes = [_data(seed, n=40) for seed in range(len(groups))]
+    feats = []
+    for i, (x, _, _) in enumerate(episodes):
+        x = x.copy()
+        x[:, -1] = i
+        feats.append(x)
+    truth = [e[1] for e in episodes]
+    states = [e[2] for e in episodes]
+    valid = [np.ones_like(t) for t in truth]
+    predicted: list[tuple[int, frozenset[int]]] = []
+
+    class Recording(PeopleAsSensors):
+        def fit(self, x, *args, **kwargs):
+            self.trained_on_ = frozenset(int(i) for i in np.unique(x[:, -1]))
+            return super().fit(x, *args, **kwargs)
+
+        def posterior(self, features, *args, **kwargs):
+            predicted.append((int(features[0, -1]), self.trained_on_))
+            return super().posterior(features, *args, **kwargs)
+
+    monkeypatch.setattr(imputation, "PeopleAsSensors", Recording)
+    sigmas = (0.0, 1.0)
+    config = ImputationConfig(n_actions=2, hidden_prior="base_rate", fuse_cells="hidden")
+    result = tune_by_grouped_cv(feats, truth, states, valid, groups, config, InverseSensorModel(), sigmas=sigmas,
+                                n_folds=3)
+    assert result.n_folds == 3
+    assert sorted(i for i, _ in predicted) == sorted(list(range(len(groups))) * len(sigmas))
+    for episode, trained_on in predicted:
+        assert groups[episode] not in {groups[j] for j in trained_on}, (episode, sorted(trained_on))
+        assert trained_on == {j for j in range(len(groups)) if groups[j] != groups[episode]}

@@ -117,8 +117,20 @@ def test_runner_writes_the_table_and_learns_the_signal(tmp_path: Path) -> None:
     assert on_disk["actions"]["moving_fast"]["improvement_ratio"] > 0.3
     assert on_disk["hard"]["actions"]["stopped"]["uniform_prior"] == pytest.approx(1 / 15)
     assert on_disk["overall"]["log_gain_nats"] > 0
-    md = (out / "table2.md").read_text()
-    assert "| Stopped | 0.064 | 0.257 | 3.040 |" in md
+    # table2.md shows this run's numbers, not only the paper's: each action row, to the digits printed.
+    rows = {}
+    for line in (out / "table2.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if line.startswith("|") and cells[0] in {a.replace("_", " ").capitalize() for a in ACTIONS}:
+            rows[cells[0]] = cells[1:]
+    assert len(rows) == len(ACTIONS)
+    for name in ACTIONS:
+        printed = rows[name.replace("_", " ").capitalize()]
+        ours, extended = on_disk["actions"][name], on_disk["extended"]["actions"][name]
+        expected = [ours["uniform_prior"], ours["people_as_sensors"], ours["improvement_ratio"],
+                    extended["people_as_sensors"], extended["improvement_ratio"]]
+        assert [float(x.replace("\u2212", "-")) for x in printed[3:8]] == pytest.approx(expected, abs=5e-4), name
+        assert int(printed[-1]) == ours["n_test_samples"], name
 
 
 def test_same_seed_same_files_and_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -263,8 +263,7 @@ def test_with_the_tracker_online_features_equal_the_batch_ones(study):
     """The adapter reports the Kalman estimate the batch pipeline computes (same noise draws)."""
     episodes, _, models, _ = study
     mapping = MappingConfig()  # the tracker on, as the batch pipeline runs by default
-    if getattr(mapping, "tracker", None) is None:
-        pytest.skip("no tracker in this pipeline")
+    assert mapping.tracker is not None, "the batch pipeline runs the Kalman tracker by default"
     batch = map_episode(episodes[5], mapping)
     mapper = OcclusionMapper(models["calibrated"], MapperConfig(mode="one_shot", max_drivers=1))
     compared = 0

@@ -10,7 +10,6 @@ import pytest
 from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, Lidar
-from pasmap.logodds import log_odds_from_probability
 from pasmap.online.frames import TrackedAgent
 from pasmap.online.fusion_rules import (
     dempster_combine,
@@ -148,6 +147,34 @@ def test_track_gap_restarts_the_window():
     assert len(buffer) == 1 and buffer.features(WindowSpec(), crosswalk) is None
 
 
-def test_clamp_bounds_are_octomaps():
-    lo, hi = log_odds_from_probability(0.12), log_odds_from_probability(0.97)
-    assert lo == pytest.approx(-1.9924, abs=1e-4) and hi == pytest.approx(3.4761, abs=1e-4)
+def test_the_filtered_mapper_clamps_hidden_cells_to_octomaps_bounds():
+    """Evidence that keeps pushing saturates hidden cells exactly at OctoMap's 0.12 and 0.97 in the
+    filtered map (without the clamp, 3 s of it would sum to about 25 times one frame's)."""
+    import math
+
+    from pasmap.imputation import ImputationConfig, PeopleAsSensors
+    from pasmap.online import MapperConfig, OcclusionMapper, SensorFrame
+    from pasmap.trajectory import Crosswalk
+
+    rng = np.random.default_rng(0)
+    # One actionlet: the evidence is each cell's base rate, from almost never to almost always occupied.
+    truth = rng.random((400, 20, 30)) < np.linspace(0.005, 0.995, 30)[None, None, :]
+    model = PeopleAsSensors(ImputationConfig(n_actions=1, hidden_prior="base_rate")).fit(
+        rng.normal(size=(400, 21)), truth)
+    lidar = Lidar()
+    crosswalk = Crosswalk((60.0, 0.0), math.pi / 2, 3.0)
+    car = TrackedAgent("car", AgentKind.VEHICLE, 10.0, 0.0, 0.0, speed_mps=0.0)
+    filtered = OcclusionMapper(model, MapperConfig(evidence_gain=1.0))
+    one_shot = OcclusionMapper(model, MapperConfig(mode="one_shot"))
+    for k in range(90):  # 3 s at 30 Hz; every range 1 m: all beyond is hidden
+        frame = SensorFrame(k / 30, 0.0, 0.0, 0.0, np.full(lidar.n_beams, 1.0), (car,), crosswalk)
+        f, s = filtered.update(frame), one_shot.update(frame)
+    assert s.drivers, "the driver's window never filled"
+    # Hidden cells with clear driver evidence (one frame's log-odds beyond +-0.2, l0 = 0).
+    pushed_up, pushed_down = s.hidden & (s.log_odds > 0.2), s.hidden & (s.log_odds < -0.2)
+    assert pushed_up.sum() > 20 and pushed_down.sum() > 20
+    assert s.probability[pushed_up].min() < 0.9  # one frame alone stays well inside the bounds
+    np.testing.assert_allclose(f.probability[pushed_up], 0.97, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(f.probability[pushed_down], 0.12, rtol=0, atol=1e-12)
+    seen = ~f.hidden
+    np.testing.assert_array_equal(f.probability[seen], f.standard[seen])  # the clamp is for hidden cells only
