@@ -103,9 +103,9 @@ def _stop_workers() -> None:
     The resource tracker is left alone: it ignores signals by design and exits, cleaning up, when
     this process has gone.
     """
-    import psutil
-
     import time
+
+    import psutil
 
     tracker = _resource_tracker_pid()
     me = psutil.Process()
