@@ -122,7 +122,7 @@ def test_runner_writes_the_table_and_learns_the_signal(tmp_path: Path) -> None:
     for line in (out / "table2.md").read_text().splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if line.startswith("|") and cells[0] in {a.replace("_", " ").capitalize() for a in ACTIONS}:
-            rows[cells[0]] = cells[1:]
+            rows.setdefault(cells[0], cells[1:])  # the first table: Table II
     assert len(rows) == len(ACTIONS)
     for name in ACTIONS:
         printed = rows[name.replace("_", " ").capitalize()]

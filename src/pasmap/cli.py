@@ -192,7 +192,7 @@ def _dut_command(reproduce: Subcommands) -> None:
                         help=f"comma-separated sensor models the per-fold choice of model picks from, or 'none' to "
                              f"skip it (default: {','.join(choices.DUT_BEST_CANDIDATES)}; the MLP takes most of "
                              f"the run time)")
-    _no_progress(parser, "loading, folds, bootstrap")
+    _no_progress(parser, "mapping the interactions, the leave-one-clip-out folds")
     _runs(parser, _runner("pasmap.experiments.dut"))
 
 
@@ -234,7 +234,7 @@ def _sensor_models_command(reproduce: Subcommands) -> None:
                              f"{choices.SENSOR_MODEL_REFERENCE} is required)")
     parser.add_argument("--target", choices=choices.SENSOR_MODEL_TARGETS, default="pedestrians",
                         help="what the models learn: the pedestrian layer, or occupancy by anything")
-    _no_progress(parser, "simulation, mapping, the task grid")
+    _no_progress(parser, "simulation, mapping, the sensor-model sweep, scoring")
     _runs(parser, _runner("pasmap.experiments.sensor_models"))
 
 
