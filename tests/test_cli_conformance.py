@@ -413,3 +413,21 @@ def test_drawn_non_integers_are_refused(sandbox, capsys, case, text):
     argv = _argv(command, option, text, sandbox)
     code, output = _run(argv, capsys)
     assert code == 2 and option in output and "Traceback" not in output, (argv, output)
+
+
+def test_a_progress_bar_is_closed_before_the_error_line(sandbox, capsys, monkeypatch):
+    """An error raised while a bar is drawn starts its own line (it is not glued onto the bar)."""
+    from tqdm import tqdm
+
+    from pasmap.errors import PasmapError
+    from pasmap.experiments import occupancy
+
+    def fails_during_a_bar(config, out_dir, progress=True):
+        bar = tqdm(total=10, desc="mapping", file=sys.stderr)
+        bar.update(3)
+        raise PasmapError("something found late")
+
+    monkeypatch.setattr(occupancy, "run", fails_during_a_bar)
+    code, output = _run(["reproduce", "occupancy", "--quick", "--out", "new"], capsys)
+    assert code == 2
+    assert "mapping:  30%" in output and output.endswith("]\npasmap: error: something found late\n"), output
