@@ -14,7 +14,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
+from pasmap.actionlets import acceleration_mps2  # noqa: E402
 from pasmap.evaluation import TrialScores, normalised_time_curve  # noqa: E402
+from pasmap.experiments.settled_steps import SettledRule, settled_steps  # noqa: E402
 from pasmap.geometry import world_from_body_points  # noqa: E402
 from pasmap.imputation import PeopleAsSensors  # noqa: E402
 from pasmap.lidar import CellState  # noqa: E402
@@ -22,7 +24,7 @@ from pasmap.pipeline import EpisodeFrames, map_episode  # noqa: E402
 from pasmap.sensor_models.empirical import EmpiricalCellModel  # noqa: E402
 from pasmap.trajectory import Episode  # noqa: E402
 
-__all__ = ["draw_map_panel", "pick_example", "write_figures"]
+__all__ = ["draw_map_panel", "example_step", "fig4_figure", "pick_example", "write_figures", "write_lead_time_figure"]
 
 COLOURS = {"ego": "tab:orange", "driver": "tab:blue", "pedestrian": "tab:red"}
 #: Okabe-Ito colours (readable with every common colour-vision deficiency) for Fig. 6's methods.
@@ -46,7 +48,8 @@ def write_figures(
 
     ``model`` is the paper's recipe; ``calibrated``, if given, adds a column to Fig. 5.
     """
-    _fig6(out / "fig6_similarity_over_time.png", results)
+    note = run_note(config, split)
+    _fig6(out / "fig6_similarity_over_time.png", results, note)
     test = [episodes[i] for i in split["test"]]
     examples = {}
     for title, responses, sign in (
@@ -56,8 +59,8 @@ def write_figures(
         picked = pick_example(test, responses, config.mapping, sign)
         if picked is not None:
             examples[title] = picked
-    _fig5(out / "fig5_examples.png", examples, model, config, calibrated)
-    _fig4(out / "fig4_driver_model.png", examples, model)
+    _fig5(out / "fig5_examples.png", examples, model, config, calibrated, note)
+    _fig4(out / "fig4_driver_model.png", examples, model, note)
     try:
         from pasmap.experiments import sim_figures
     except ImportError:  # pragma: no cover - the simulator figures are optional here
@@ -66,12 +69,41 @@ def write_figures(
     sim_figures.plot_peak_deceleration(episodes, out / "sim_peak_deceleration.png")
 
 
+def example_step(episode: Episode, frames: EpisodeFrames, accel_sign: float, window_s: float,
+                 rule: SettledRule | None = None) -> tuple[float, int] | None:
+    """The step of one trial that best shows the driver accelerating with sign ``accel_sign``.
+
+    Only steps with a full window, a pedestrian hidden from the ego, a settled tracked window
+    (:func:`pasmap.experiments.settled_steps.settled_steps`, checked against the true track) and a
+    tracked acceleration of the wanted sign qualify; among them the strongest *true* acceleration
+    wins (ties: the earliest). Returns ``(score, step)``, or None when no step qualifies.
+    """
+    pedestrian_cells = frames.truth & ~frames.vehicle_cells
+    hidden_ped = (pedestrian_cells & (frames.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2))
+    settled = settled_steps(frames.time_s, frames.speed_mps, frames.accel_mps2, episode.observed.speed_mps,
+                            window_s, rule)
+    true_accel = acceleration_mps2(frames.time_s, episode.observed.speed_mps)
+    ok = frames.valid_step & settled & (hidden_ped > 0) & (accel_sign * frames.features[:, -1] > 0)
+    score = np.where(ok, accel_sign * true_accel, -np.inf)
+    step = int(np.argmax(score))
+    return (float(score[step]), step) if np.isfinite(score[step]) else None
+
+
+def run_note(config: Any, split: dict[str, list[int]]) -> str:
+    """What a figure of this run shows: seed and trial counts (a caption line)."""
+    return (f"simulated study, seed {config.seed}: {config.n_trials} trials ({len(split['train'])} training, "
+            f"{len(split['validation'])} validation, {len(split['test'])} test); examples and curves from test trials")
+
+
 def pick_example(
-    episodes: list[Episode], responses: tuple[str, ...], mapping: Any, accel_sign: float, max_candidates: int = 40
+    episodes: list[Episode], responses: tuple[str, ...], mapping: Any, accel_sign: float, max_candidates: int = 40,
+    rule: SettledRule | None = None,
 ) -> tuple[Episode, EpisodeFrames, int] | None:
-    """A trial whose driver responded as in ``responses``, at the step where the pedestrian is
-    hidden from the ego and the driver's acceleration (sign ``accel_sign``) is strongest.
-    Deterministic (ties: the earliest)."""
+    """A trial whose driver responded as in ``responses``, at its :func:`example_step`.
+
+    The first response with a qualifying trial wins; among its trials (at most ``max_candidates``
+    tried) the strongest true acceleration. Deterministic (ties: the earliest).
+    """
     best: tuple[float, Episode, EpisodeFrames, int] | None = None
     tried = 0
     for wanted in responses:
@@ -80,12 +112,9 @@ def pick_example(
                 continue
             tried += 1
             frames = map_episode(episode, mapping)
-            pedestrian_cells = frames.truth & ~frames.vehicle_cells
-            hidden_ped = (pedestrian_cells & (frames.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2))
-            score = np.where(frames.valid_step & (hidden_ped > 0), accel_sign * frames.features[:, -1], -np.inf)
-            step = int(np.argmax(score))
-            if np.isfinite(score[step]) and (best is None or score[step] > best[0]):
-                best = (float(score[step]), episode, frames, step)
+            found = example_step(episode, frames, accel_sign, mapping.window.window_s, rule)
+            if found is not None and (best is None or found[0] > best[0]):
+                best = (found[0], episode, frames, found[1])
         if best is not None:
             break
     return None if best is None else best[1:]
@@ -132,39 +161,66 @@ def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, 
 
 
 def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
-          config: Any, calibrated: PeopleAsSensors | None = None) -> None:
+          config: Any, calibrated: PeopleAsSensors | None = None, note: str = "") -> None:
     ism = config.mapping.inverse_sensor_model
     n = max(len(examples), 1)
     n_cols = 3 if calibrated is None else 4
-    fig, axes = plt.subplots(n, n_cols, figsize=(5 * n_cols, 3.1 * n + 1.2), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(n, n_cols, figsize=(4.1 * n_cols + 1.0, 2.5 * n + 1.6), squeeze=False,
+                             layout="constrained")
     mesh = None
     for row, (title, (episode, frames, step)) in enumerate(examples.items()):
         standard = frames.standard_grid(ism)[step]
         posterior = model.posterior(frames.features[step : step + 1], frames.cell_states[step : step + 1], ism)[0]
-        speed = episode.observed.speed_mps[step]
-        accel = frames.features[step, -1]
-        label = f"{episode.episode_id}: {title}, v = {speed:.1f} m/s, a = {accel:+.1f} m/s$^2$"
-        draw_map_panel(axes[row, 0], episode, frames, step, standard, f"Standard grid\n{label}")
+        true_accel = acceleration_mps2(frames.time_s, episode.observed.speed_mps)[step]
+        label = (f"{episode.episode_id}, t = {frames.time_s[step]:.2f} s: {title}\n"
+                 f"tracked v = {frames.speed_mps[step]:.1f} m/s, a = {frames.features[step, -1]:+.1f} m/s$^2$ "
+                 f"(true {episode.observed.speed_mps[step]:.1f}, {true_accel:+.1f})")
+        draw_map_panel(axes[row, 0], episode, frames, step, standard, f"Standard grid (ego lidar)\n{label}")
         mesh = draw_map_panel(axes[row, 1], episode, frames, step, posterior, "People as sensors (paper recipe)")
         if calibrated is not None:
             tuned = calibrated.posterior(frames.features[step : step + 1], frames.cell_states[step : step + 1], ism)[0]
             draw_map_panel(axes[row, 2], episode, frames, step, tuned, "People as sensors, calibrated prior")
-        draw_map_panel(axes[row, n_cols - 1], episode, frames, step, frames.truth[step].astype(float),
-                       f"Ground truth\nt = {frames.time_s[step]:.2f} s")
+        draw_map_panel(axes[row, n_cols - 1], episode, frames, step, frames.truth[step].astype(float), "Ground truth")
     if not examples:
-        axes[0, 0].text(0.5, 0.5, "no suitable test trial", ha="center")
+        axes[0, 0].text(0.5, 0.5, "no settled test step with a hidden pedestrian", ha="center",
+                        transform=axes[0, 0].transAxes)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     unique = dict(zip(labels, handles, strict=True))
     fig.legend(unique.values(), unique.keys(), loc="outside lower center", ncol=5, fontsize=8)
     if mesh is not None:
-        fig.colorbar(mesh, ax=axes, shrink=0.8, label="p(occupied)")
-    fig.suptitle("Fig. 5: standard grid vs people as sensors (darker = more likely occupied)")
+        fig.colorbar(mesh, ax=axes, shrink=0.8, pad=0.01, label="p(occupied)")
+    caption = "\n".join(x for x in (note, SettledRule().describe()) if x)
+    fig.suptitle("Fig. 5: standard grid vs people as sensors (darker = more likely occupied)\n" + caption,
+                 fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors) -> None:
-    fig, (ax_grid, ax_bar) = plt.subplots(1, 2, figsize=(14, 5.6), gridspec_kw={"width_ratios": [1.1, 1]},
+def actionlet_tick_labels(centroids: np.ndarray, n_samples: int) -> list[str]:
+    """One label per actionlet centroid row: its rank, distance [m], speed [m/s], acceleration [m/s^2].
+
+    The rank (1, 2, ... in the given order) makes every label distinct even where two centroids
+    round to the same numbers. ``centroids`` rows are ``[distance, speeds..., accelerations...]``
+    with ``n_samples`` speeds; the speed shown is the latest sample, as is the acceleration.
+    """
+    rows = np.asarray(centroids, dtype=float)
+    k = rows.shape[0]
+    if k <= 8:
+        return [f"#{i + 1}\n{c[0]:.0f} m\n{c[n_samples]:.1f} m/s\n{c[-1]:+.1f} m/s²" for i, c in enumerate(rows)]
+    return [f"#{i + 1}: {c[0]:.0f} m, {c[n_samples]:.1f} m/s, {c[-1]:+.1f}" for i, c in enumerate(rows)]
+
+
+def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
+          note: str = "") -> None:
+    fig = fig4_figure(examples, model, note)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fig4_figure(examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
+                note: str = "") -> Any:
+    """Fig. 4 as a matplotlib Figure (the caller saves and closes it)."""
+    fig, (ax_grid, ax_bar) = plt.subplots(1, 2, figsize=(14, 6.2), gridspec_kw={"width_ratios": [1.1, 1]},
                                           layout="constrained")
     example = examples.get("driver slows down") or next(iter(examples.values()), None)
     table = model.sensor_model_
@@ -191,7 +247,7 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
                      matplotlib.patches.Patch(facecolor="black", label="occupied: pedestrian"),
                      matplotlib.patches.Patch(facecolor="none", edgecolor="tab:red", lw=2,
                                               label=f"cell {cell} (row, col), right panel")],
-            loc="upper right", fontsize=10, framealpha=0.95)
+            loc="upper center", bbox_to_anchor=(0.5, -0.14), ncols=2, fontsize=9, frameon=False)
         ax_grid.set_title(f"Ground-truth grid ahead of the observed driver (1 m cells)\nt = {frames.time_s[step]:.2f} s "
                           f"of {frames.episode_id}", fontsize=12)
         ax_grid.set_xlabel("ahead of the driver's centre, x [m]", fontsize=11)
@@ -203,26 +259,25 @@ def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
         xs = np.arange(k)
         ax_bar.bar(xs - 0.2, lik[1, order], 0.4, label="p(a | cell occupied)", color="tab:red")
         ax_bar.bar(xs + 0.2, lik[0, order], 0.4, label="p(a | cell free)", color="tab:gray")
+        labels = actionlet_tick_labels(centroids[order], n_samples)
         if k <= 8:
-            labels = [f"{centroids[i, 0]:.0f} m\n{centroids[i, n_samples]:.1f} m/s\n{centroids[i, -1]:+.1f} m/s²"
-                      for i in order]
             ax_bar.set_xticks(xs, labels, fontsize=10 if k <= 6 else 9)
-            ax_bar.set_xlabel("actionlet a (centroid: distance to the crosswalk, speed, acceleration)", fontsize=11)
-        else:  # too many for three lines each: the distance alone, every other one when crowded
-            step = 1 if k <= 16 else 2
-            ax_bar.set_xticks(xs[::step], [f"{centroids[i, 0]:.0f}" for i in order[::step]], fontsize=9)
-            ax_bar.set_xlabel("actionlet a, labelled by its centroid's distance to the crosswalk [m]", fontsize=11)
+        else:  # one rotated line each: every actionlet keeps its own, distinct label
+            ax_bar.set_xticks(xs, labels, fontsize=8 if k <= 20 else 7, rotation=90)
+        ax_bar.set_xlabel("actionlet a: #rank by distance, then its centroid's distance to the crosswalk [m],\n"
+                          "latest speed [m/s] and acceleration [m/s²]", fontsize=10)
+        ax_bar.set_xlim(-0.7, k - 0.3)
         ax_bar.tick_params(axis="y", labelsize=10)
         ax_bar.set_ylabel("probability", fontsize=11)
         ax_bar.set_title(f"Driver sensor model p(a | m) at cell {cell}\n{k} actionlets, sorted by distance to the "
                          "crosswalk", fontsize=12)
         ax_bar.legend(fontsize=10)
-    fig.suptitle("Fig. 4: an occupancy grid and the action distribution it gives", fontsize=13)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.suptitle("Fig. 4: an occupancy grid and the action distribution it gives" + (f"\n{note}" if note else ""),
+                 fontsize=12)
+    return fig
 
 
-def _fig6(path: Path, results: list[Any]) -> None:
+def _fig6(path: Path, results: list[Any], note: str = "") -> None:
     """psi over normalised time: all methods (left), and the people-as-sensors curves alone (right).
 
     The standard grid peaks an order of magnitude above the others, so on one linear axis the
@@ -246,7 +301,8 @@ def _fig6(path: Path, results: list[Any]) -> None:
     ax_all.set_title("All methods", fontsize=12)
     ax_pas.set_title("People as sensors only (own scale)", fontsize=12)
     ax_all.legend(fontsize=9, loc="upper left")
-    fig.suptitle(f"Fig. 6: psi over time, mean ± standard error over {len(results)} test trials", fontsize=13)
+    fig.suptitle(f"Fig. 6: psi over time, mean ± standard error over {len(results)} test trials"
+                 + (f"\n{note}" if note else ""), fontsize=12)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -264,19 +320,22 @@ EVIDENCE_LABELS = {
 }
 
 
-def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], warning: dict[str, float]) -> None:
-    """Mean warning lead time against the share of trials without a hidden pedestrian that warn.
+def _sqrt_axis(ax: Any) -> None:
+    """A square-root false-warning axis: the operating region (<= 0.2) takes almost half the width."""
+    ax.set_xscale("function", functions=(lambda x: np.sqrt(np.clip(x, 0.0, None)), lambda y: np.square(y)))
+    ticks = [0.0, 0.05, 0.1, 0.2, 0.4, 0.7, 1.0]
+    ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+    ax.set_xlim(0.0, 1.0)
 
-    One curve per method over thresholds (quantiles of its frame scores), with the point at the
-    warning threshold fixed on validation trials marked. Test trials.
-    """
+
+def lead_time_curves(trials: list[Any], methods: list[str], warning: dict[str, float]) -> dict[str, Any]:
+    """Per method: (false-warning shares, mean leads) over thresholds, sorted, and the point at the
+    validation threshold. Thresholds: the breakpoints of the false-warning share (just above each
+    maximum score of a trial without a hidden pedestrian) and quantiles of all frame scores."""
     from pasmap.evaluation.driver_evidence import lead_time_curve
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.8))
-    colours = plt.get_cmap("tab10")  # ten distinct colours; methods here are at most eight
-    for index, method in enumerate(methods):
-        # Thresholds at the breakpoints of the false-warning share (maxima of the trials without a
-        # pedestrian) and at quantiles of all frame scores.
+    curves = {}
+    for method in methods:
         scores = np.concatenate([t.frame_score[method] for t in trials])
         negative_max = np.array([t.frame_score[method].max() for t in trials if not t.has_hidden_pedestrian])
         grid = np.unique(np.concatenate([
@@ -287,18 +346,60 @@ def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], wa
         ]))
         lead, false = lead_time_curve(trials, method, grid)
         order = np.lexsort((lead, false))
-        style = "--" if method.endswith("distance_only") else "-"
-        ax.plot(false[order], lead[order], style, color=colours(index), label=EVIDENCE_LABELS.get(method, method),
-                lw=1.6, marker=".", ms=3, drawstyle="steps-post")
         at, at_false = lead_time_curve(trials, method, [warning[method]])
-        ax.plot(at_false, at, "o", color=colours(index), ms=6)
-    ax.axvline(0.1, color="0.5", lw=0.8, ls=":")
-    ax.set_xlabel("share of test trials without a hidden pedestrian that raise a warning")
-    ax.set_ylabel("mean warning lead before the ego's lidar [s]")
-    ax.set_title("Warning lead time vs false warnings (dots: threshold fixed on validation trials)", fontsize=10)
-    ax.set_xlim(-0.02, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+        curves[method] = (false[order], lead[order], float(at_false[0]), float(at[0]))
+    return curves
+
+
+def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], warning: dict[str, float],
+                           max_false_share: float = 0.1, note: str = "") -> None:
+    """Mean warning lead time against the share of trials without a hidden pedestrian that warn.
+
+    Small multiples: one panel per method (its curve over thresholds in colour, every other
+    method in light grey behind it, so no line hides another), the point at the warning threshold
+    fixed on validation trials marked, on a square-root false-warning axis so the operating
+    region (at most 0.2) is not squeezed. Test trials.
+    """
+    curves = lead_time_curves(trials, methods, warning)
+    n = len(methods)
+    n_cols = min(4, n)
+    n_rows = int(np.ceil(n / n_cols))
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.3 * n_cols + 0.6, 2.7 * n_rows + 1.3), sharex=True,
+                             sharey=True, squeeze=False, layout="constrained")
+    colours = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#882255"]
+    top = max([float(np.nanmax(c[1])) for c in curves.values() if np.isfinite(c[1]).any()] + [0.1])
+    for index, method in enumerate(methods):
+        ax = axes.flat[index]
+        for other, (false, lead, _, _) in curves.items():
+            if other != method:
+                ax.plot(false, lead, color="0.82", lw=0.9, drawstyle="steps-post", zorder=1)
+        false, lead, at_false, at = curves[method]
+        colour = colours[index % len(colours)]
+        ax.plot(false, lead, color=colour, lw=2.0, drawstyle="steps-post", zorder=3)
+        ax.plot([at_false], [at], "o", color=colour, mec="black", ms=7, zorder=4)
+        ax.annotate(f"{at:.2f} s at {at_false:.2f}", (at_false, at), textcoords="offset points", xytext=(6, 6),
+                    fontsize=8, zorder=5)
+        ax.axvline(max_false_share, color="0.4", lw=0.9, ls=":", zorder=2)
+        ax.set_title(EVIDENCE_LABELS.get(method, method), fontsize=9, color=colour)
+        ax.grid(alpha=0.3)
+        _sqrt_axis(ax)
+        ax.set_ylim(-0.03 * top, 1.08 * top)
+        ax.tick_params(labelsize=8)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel("false-warning share (sqrt scale)", fontsize=9)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("mean lead before the lidar [s]", fontsize=9)
+    n_negative = sum(not t.has_hidden_pedestrian for t in trials)
+    n_eligible = sum(t.t_lidar is not None for t in trials)
+    fig.suptitle(
+        "Warning lead time vs false warnings, one panel per method (grey: the other methods)\n"
+        f"x: share of the {n_negative} test trials without a hidden pedestrian that warn; y: mean lead over the "
+        f"{n_eligible} trials whose pedestrian is hidden, then seen by the lidar (0 when no warning before)\n"
+        f"dot: threshold fixed on validation trials (target: at most {max_false_share:g} false, dotted line)"
+        + (f"\n{note}" if note else ""),
+        fontsize=9,
+    )
+    fig.savefig(path, dpi=110)
     plt.close(fig)

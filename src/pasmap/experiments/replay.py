@@ -127,7 +127,7 @@ def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_
     t_lidar = eligible_for_lead_time(record.pedestrian_hidden, record.pedestrian_seen)
     steps = _steps(episode, frames, estimates)
     write_replay_mcap(out / "replay.mcap", steps)
-    write_replay_gif(out / "replay.gif", steps, max_frames=gif_frames)
+    write_replay_gif(out / "replay.gif", steps, max_frames=gif_frames, title=episode.episode_id)
     summary = {
         "episode_id": episode.episode_id,
         "labels": episode.labels,
