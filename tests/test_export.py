@@ -71,3 +71,34 @@ def test_gif_is_an_animation(tmp_path):
     path = write_replay_gif(tmp_path / "replay.gif", _steps(4), max_frames=4)
     with Image.open(path) as image:
         assert image.format == "GIF" and image.n_frames == 4
+
+
+def test_gif_view_follows_the_moving_boxes_not_the_statics():
+    from pasmap.export import replay_extent_m
+
+    steps = _steps(3)  # maps cover x -4..4, y -3..3; car at x 5-7, pedestrian at (8, 3), shelter at (10, 5)
+    x0, x1, y0, y1 = replay_extent_m(steps, pad_m=1.0)
+    # Clipped to the maps (the car and the pedestrian lie beyond their right edge).
+    assert (x0, x1, y0, y1) == (-1.0, 4.0, -1.0, 3.0)
+    x0, x1, y0, y1 = replay_extent_m(steps, pad_m=100.0)
+    assert (x0, x1, y0, y1) == (-4.0, 4.0, -3.0, 3.0)
+
+
+def test_gif_frame_is_filled_by_the_maps_not_by_margins(tmp_path):
+    from PIL import Image
+
+    geometry = GridGeometry((-20.0, -10.0), 1.0, (20, 40))
+    full = np.ones(geometry.shape)  # every cell certainly occupied: the maps are solid black
+    steps = [ReplayStep(k / 10, Box("ego", -15.0 + k, 0.0, 0.0, 4.5, 1.8, "ego"), geometry, full, full,
+                        (Box("car", 10.0, 0.0, 0.0, 4.5, 1.8, "vehicle"),)) for k in range(3)]
+    path = write_replay_gif(tmp_path / "r.gif", steps, max_frames=3, title="hand-made")
+    with Image.open(path) as image:
+        frame = np.asarray(image.convert("RGB"), dtype=float)
+    drawn = frame.min(axis=2) < 200  # anything but the white figure background
+    rows, cols = np.nonzero(drawn)
+    height, width = drawn.shape
+    # Title, maps, colour bar and legend reach within 10% of every edge (the old layout left
+    # 28-32% blank above and below), and the two maps alone cover over 40% of the frame.
+    assert rows.min() < 0.1 * height and rows.max() > 0.9 * height
+    assert cols.min() < 0.1 * width and cols.max() > 0.9 * width
+    assert (frame.mean(axis=2) < 40).mean() > 0.4

@@ -483,7 +483,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         out, config, models["people_as_sensors"], episodes, split, results, models["people_as_sensors_calibrated"]
     )
     occupancy_plots.write_lead_time_figure(out / "fig_lead_time.png", [r.evidence for r in results], methods,
-                                           warning)
+                                           warning, config.max_false_warning_share, occupancy_plots.run_note(config, split))
     lap("figures_s", t)
     timings["total_s"] = round(time.perf_counter() - started, 3)
     write_json(out / "table1.json", table)

@@ -24,7 +24,8 @@ from pasmap.pipeline import EpisodeFrames, map_episode  # noqa: E402
 from pasmap.sensor_models.empirical import EmpiricalCellModel  # noqa: E402
 from pasmap.trajectory import Episode  # noqa: E402
 
-__all__ = ["draw_map_panel", "example_step", "fig4_figure", "pick_example", "write_figures", "write_lead_time_figure"]
+__all__ = ["draw_map_panel", "example_step", "fig4_figure", "lead_time_figure", "pick_example", "write_figures",
+           "write_lead_time_figure"]
 
 COLOURS = {"ego": "tab:orange", "driver": "tab:blue", "pedestrian": "tab:red"}
 #: Okabe-Ito colours (readable with every common colour-vision deficiency) for Fig. 6's methods.
@@ -65,8 +66,9 @@ def write_figures(
         from pasmap.experiments import sim_figures
     except ImportError:  # pragma: no cover - the simulator figures are optional here
         return
-    sim_figures.plot_speed_profiles(episodes, out / "sim_speed_profiles.png")
-    sim_figures.plot_peak_deceleration(episodes, out / "sim_peak_deceleration.png")
+    study = f"simulated study, seed {config.seed}: {config.n_trials} trials (all of them)"
+    sim_figures.plot_speed_profiles(episodes, out / "sim_speed_profiles.png", note=study)
+    sim_figures.plot_peak_deceleration(episodes, out / "sim_peak_deceleration.png", note=study)
 
 
 def example_step(episode: Episode, frames: EpisodeFrames, accel_sign: float, window_s: float,
@@ -360,6 +362,14 @@ def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], wa
     fixed on validation trials marked, on a square-root false-warning axis so the operating
     region (at most 0.2) is not squeezed. Test trials.
     """
+    fig = lead_time_figure(trials, methods, warning, max_false_share, note)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def lead_time_figure(trials: list[Any], methods: list[str], warning: dict[str, float], max_false_share: float = 0.1,
+                     note: str = "") -> Any:
+    """The figure of :func:`write_lead_time_figure` (the caller saves and closes it)."""
     curves = lead_time_curves(trials, methods, warning)
     n = len(methods)
     n_cols = min(4, n)
@@ -401,5 +411,4 @@ def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], wa
         + (f"\n{note}" if note else ""),
         fontsize=9,
     )
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig

@@ -28,6 +28,7 @@ from pasmap.trajectory import Episode
 
 __all__ = [
     "brake_reaction_time_s",
+    "histogram_bins",
     "main",
     "plot_peak_deceleration",
     "plot_population_checks",
@@ -41,7 +42,7 @@ RESPONSES = ("yield", "slow", "speed_up", "ignore", "none")
 #: Okabe-Ito colour-blind-safe qualitative palette (blue, orange, bluish green, reddish purple,
 #: black, vermillion, sky blue): the first five, one per subject, are far apart in hue and lightness.
 _SUBJECT_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#000000", "#D55E00", "#56B4E9")
-#: The braking cue of issue 7: a trial "brakes hard" when its peak 0.5 s mean deceleration exceeds this.
+#: The braking cue: a trial "brakes hard" when its peak 0.5 s mean deceleration exceeds this.
 HARD_BRAKE_MPS2 = 1.0
 #: Brake onset: the first deceleration beyond this after the pedestrian became visible [m/s^2].
 BRAKE_ONSET_MPS2 = 0.8
@@ -175,7 +176,7 @@ def speed_drop_at_crosswalk_mps(ep: Episode) -> float:
 
 
 def plot_speed_profiles(
-    episodes: Sequence[Episode], path: str | Path, max_per_subject: int = 25
+    episodes: Sequence[Episode], path: str | Path, max_per_subject: int = 25, note: str = ""
 ) -> Path:
     """The observed car's speed against its distance to the crosswalk, per pedestrian behaviour.
 
@@ -242,7 +243,8 @@ def plot_speed_profiles(
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.suptitle(
         "Speed of the human-driven car by pedestrian behaviour\n(instructed 10-15 mph shaded blue; "
-        "crosswalk band grey: narrowest band dark, up to the widest light)",
+        "crosswalk band grey: narrowest band dark, up to the widest light)"
+        + (f"\n{note}; at most {max_per_subject} trials per subject and panel drawn" if note else ""),
         fontsize=10,
     )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
@@ -251,8 +253,15 @@ def plot_speed_profiles(
     return path
 
 
-def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path) -> Path:
-    """Per-trial peak of the 0.5 s mean deceleration, trials with vs without a pedestrian (issue 7).
+def histogram_bins(values: np.ndarray, n_bins: int = 30) -> np.ndarray:
+    """Bin edges from 0 to the largest of ``values`` (at least 1.2 x the hard-braking cue, so the
+    cue's line stays inside): a histogram's axis then ends where its own data ends."""
+    top = max(float(np.max(values)) if np.size(values) else 0.0, 1.2 * HARD_BRAKE_MPS2)
+    return np.linspace(0.0, top, n_bins + 1)
+
+
+def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: str = "") -> Path:
+    """Per-trial peak of the 0.5 s mean deceleration, trials with vs without a pedestrian.
 
     Left: empirical CDFs of the peak for the two groups, with the share above 1 m/s^2 in the
     legend. Right: histogram of the peak in trials without a pedestrian, stacked by what made the
@@ -313,7 +322,7 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path) -> Pat
         distracted = ep.labels.get("driver_distraction_s", "none") != "none"
         key = "both" if caution and distracted else "caution" if caution else "distraction" if distracted else "neither"
         groups[key].append(p)
-    bins = np.linspace(0.0, max(float(peaks.max()), 1.5) if peaks.size else 1.5, 31)
+    bins = histogram_bins(np.concatenate([np.asarray(v, dtype=float) for v in groups.values()]))
     ax.hist(
         [groups[k] for k in groups],
         bins=bins,
@@ -325,19 +334,22 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path) -> Pat
     ax.axvline(HARD_BRAKE_MPS2, color="0.4", ls="--", lw=1)
     ax.set(
         xlabel="peak 0.5 s mean deceleration [m/s$^2$]",
-        ylabel="trials",
+        ylabel="trials without a pedestrian",
         title="no pedestrian: what made the driver slow",
+        xlim=(0.0, bins[-1] + (bins[1] - bins[0])),
     )
     ax.legend(fontsize=8, title="driver", title_fontsize=8)
     for a in axes:
         a.grid(alpha=0.3)
+    fig.suptitle("Peak braking of the human-driven car, trials with and without a pedestrian"
+                 + (f"\n{note}" if note else ""), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
 
 
-def plot_population_checks(episodes: Sequence[Episode], path: str | Path) -> Path:
+def plot_population_checks(episodes: Sequence[Episode], path: str | Path, note: str = "") -> Path:
     """Simulated distributions beside the published ranges of ``HUMAN-FACTORS.md``.
 
     Panels: initial speed (instructed 4.5-6.7 m/s), peak deceleration of yielding trials
@@ -427,13 +439,17 @@ def plot_population_checks(episodes: Sequence[Episode], path: str | Path) -> Pat
         rates,
         color=[_SUBJECT_COLOURS[i % len(_SUBJECT_COLOURS)] for i in range(len(groups))],
     )
-    ax.axhspan(0.2, 0.7, color="tab:green", alpha=0.15, label="~20-70 % (Fitzpatrick 2006)")
+    ax.axhspan(0.2, 0.7, color="tab:green", alpha=0.15, label="~20-70 % (Fitzpatrick 2006)", zorder=0)
     ax.set_xticks(range(len(groups)), [g.replace("subject_", "s") for g in groups])
-    ax.set(title="yield rate when a pedestrian was seen", ylim=(0, 1))
+    ax.set(title="yield rate when a pedestrian was seen", ylim=(0, 1), xlabel="subject",
+           ylabel="share of trials that yield")
     ax.legend(fontsize=7)
+    for a in axes.ravel()[:5]:
+        a.set_ylabel("trials")
     for a in axes.ravel():
         a.grid(alpha=0.3)
-    fig.suptitle("Simulated population vs published human-factors ranges", fontsize=10)
+    fig.suptitle("Simulated population vs published human-factors ranges" + (f" ({note})" if note else ""),
+                 fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
@@ -455,9 +471,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     episodes = simulate_study(StudyConfig(n_trials=args.n_trials), seed=args.seed)
     elapsed = time.perf_counter() - t0
-    profiles = plot_speed_profiles(episodes, args.out / "sim_speed_profiles.png")
-    checks = plot_population_checks(episodes, args.out / "sim_population_checks.png")
-    peaks = plot_peak_deceleration(episodes, args.out / "sim_peak_deceleration.png")
+    note = f"simulated study, seed {args.seed}: {args.n_trials} trials"
+    profiles = plot_speed_profiles(episodes, args.out / "sim_speed_profiles.png", note=note)
+    checks = plot_population_checks(episodes, args.out / "sim_population_checks.png", note=note)
+    peaks = plot_peak_deceleration(episodes, args.out / "sim_peak_deceleration.png", note=note)
     summary = summarise_study(episodes)
     summary["simulate_study_s"] = elapsed
     text = json.dumps(summary, indent=2)
