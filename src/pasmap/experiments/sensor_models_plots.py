@@ -13,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 __all__ = ["write_figures"]
 
@@ -23,10 +24,19 @@ def write_figures(out: Path, table: dict[str, Any]) -> None:
     _reliability(out / "fig_sensor_models_reliability.png", table)
 
 
+def _run_note(table: dict[str, Any]) -> str:
+    """Seed and trial counts of the run, for a caption ("" when the table lacks them)."""
+    try:
+        return (f"simulated study, seed {table['seed']}: {table['n_trials']} trials ({table['n_train_trials']} "
+                f"training, {table['n_validation_trials']} validation, {table['n_test_trials']} test)")
+    except KeyError:
+        return ""
+
+
 def _differences(path: Path, table: dict[str, Any]) -> None:
     block = table["driver_evidence"]
     names = list(block["paired_vs_reference"])
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 0.45 * len(names) + 2.2), layout="constrained", sharey=True)
     for ax, key, label in zip(
         axes, ("frame_ap", "lead_time_s_mean", "pedestrian_cell_ap"),
         ("frame AP", "mean warning lead [s]", "pedestrian-cell AP"), strict=True,
@@ -38,26 +48,31 @@ def _differences(path: Path, table: dict[str, Any]) -> None:
         ax.barh(y, values[:, 0], xerr=np.nan_to_num(err), color=colours, capsize=3)
         ax.axvline(0.0, color="k", lw=0.8)
         ax.set_yticks(y, names)
-        ax.set_xlabel(f"{label} minus {block['reference']}")
-    axes[0].set_title("paired differences, 95% bootstrap over test trials", loc="left", fontsize=9)
-    fig.tight_layout()
+        ax.set_xlabel(f"{label}:\nmethod minus {block['reference']}", fontsize=9)
+        ax.grid(axis="x", alpha=0.3)
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    note = _run_note(table)
+    fig.suptitle(f"Sensor models on test trials: paired differences to {block['reference']}, 95% bootstrap "
+                 f"intervals (green: best on validation)" + (f"\n{note}" if note else ""), fontsize=9)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
 def _reliability(path: Path, table: dict[str, Any]) -> None:
-    fig, ax = plt.subplots(figsize=(4.6, 4.2))
+    fig, ax = plt.subplots(figsize=(5.6, 4.8))
     ax.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--")
     for name, rel in table["reliability_validation"].items():
         count, positive, prob_sum = (np.asarray(r, dtype=float) for r in rel)
         keep = count > 0
         ax.plot(prob_sum[keep] / count[keep], positive[keep] / count[keep], marker="o", ms=3, label=name)
-    ax.set_xlabel("predicted occupancy (pedestrian cells, validation)")
-    ax.set_ylabel("observed frequency")
+    ax.set_xlabel("predicted p(occupied), pedestrian cells (binned)")
+    ax.set_ylabel("observed share occupied")
     ax.set_xscale("symlog", linthresh=0.01)
     ax.set_yscale("symlog", linthresh=0.01)
-    ax.legend(fontsize=7)
-    ax.set_title("reliability on validation trials", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
+    note = _run_note(table)
+    ax.set_title("Reliability on validation trials (dashed: perfect calibration; symlog axes)"
+                 + (f"\n{note}" if note else ""), fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
