@@ -236,3 +236,23 @@ def test_peak_deceleration_histogram_axis_ends_with_its_data(tmp_path, monkeypat
     assert top <= histogram.get_xlim()[1] <= top * (1 + 2 / 30) + 1e-9
     monkeypatch.undo()
     plt.close(kept[-1])
+
+
+def test_dut_examples_skip_the_warm_up():
+    from types import SimpleNamespace
+
+    from pasmap.experiments.dut_plots import pick_examples
+
+    episode, frames, t = _warm_up_trial()
+    steps = np.flatnonzero(frames.valid_step)
+    truth = frames.truth[steps].copy()
+    truth[t[steps] < 1.5, 0, 1] = True  # two hidden pedestrian cells during the warm-up, one after
+    interaction = SimpleNamespace(
+        episode=SimpleNamespace(observed=episode.observed, labels={"clip": "c1"}), frames=frames, steps=steps,
+        truth=truth, valid=np.ones_like(truth), cell_states=frames.cell_states[steps],
+    )
+    (k, step), = pick_examples([interaction], n=1, window_s=WINDOW_S)
+    assert k == 0 and t[steps[step]] >= 2.0 - 1e-9
+    loose = SettledRule(accel_tolerance_mps2=1e9, speed_tolerance_mps=1e9, min_tracked_s=0.0)
+    (_, loose_step), = pick_examples([interaction], n=1, window_s=WINDOW_S, rule=loose)
+    assert t[steps[loose_step]] < 1.5

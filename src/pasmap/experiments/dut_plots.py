@@ -18,9 +18,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
+from pasmap.actionlets import acceleration_mps2  # noqa: E402
 from pasmap.datasets.crosswalk import CrosswalkEstimate  # noqa: E402
 from pasmap.datasets.dut import DutClip, DutSource  # noqa: E402
 from pasmap.errors import DataFormatError  # noqa: E402
+from pasmap.experiments.settled_steps import SettledRule, settled_steps  # noqa: E402
 from pasmap.geometry import world_from_body_points  # noqa: E402
 from pasmap.lidar import CellState  # noqa: E402
 
@@ -108,16 +110,24 @@ def _crossing(path: Path, dut_path: Path, clips: Sequence[DutClip], estimate: Cr
     plt.close(fig)
 
 
-def pick_examples(data: Sequence[Any], n: int = 2) -> list[tuple[int, int]]:
+def pick_examples(data: Sequence[Any], n: int = 2, window_s: float = 0.5,
+                  rule: SettledRule | None = None) -> list[tuple[int, int]]:
     """``(interaction, scored step)`` pairs with the most hidden pedestrian cells, from distinct clips.
 
+    Only settled steps qualify (:func:`pasmap.experiments.settled_steps.settled_steps`: the tracked
+    window of ``window_s`` agrees with the annotated track), so no example shows the tracker's
+    warm-up; interactions without such a step with a hidden pedestrian cell give none.
     Deterministic: ties go to the earlier interaction and step.
     """
     candidates = []
     for k, d in enumerate(data):
-        hidden = (d.truth & d.valid & (d.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2))
+        frames, episode = d.frames, d.episode
+        settled = settled_steps(frames.time_s, frames.speed_mps, frames.accel_mps2, episode.observed.speed_mps,
+                                window_s, rule)[d.steps]
+        hidden = np.where(settled, (d.truth & d.valid & (d.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2)), 0)
         step = int(np.argmax(hidden))
-        candidates.append((-int(hidden[step]), k, step, d.episode.labels["clip"]))
+        if hidden[step] > 0:
+            candidates.append((-int(hidden[step]), k, step, episode.labels["clip"]))
     picked, clips = [], set()
     for _, k, step, clip in sorted(candidates):
         if clip not in clips:
@@ -161,31 +171,35 @@ def _panel(ax: Any, d: Any, step: int, probability: np.ndarray, title: str) -> A
 
 
 def _fig5(path: Path, data: Sequence[Any], posteriors: dict[str, list[np.ndarray]], config: Any) -> None:
-    examples = pick_examples(data) if data and posteriors else []
+    examples = pick_examples(data, window_s=config.mapping.window.window_s) if data and posteriors else []
     n = max(len(examples), 1)
     columns = (("standard_grid", "Standard grid"), ("people_as_sensors", "People as sensors (paper)"),
                ("people_as_sensors_calibrated", "People as sensors, calibrated"), (None, "Ground truth"))
-    fig, axes = plt.subplots(n, 4, figsize=(15, 4.4 * n), squeeze=False)
+    fig, axes = plt.subplots(n, 4, figsize=(13, 4.1 * n + 1.0), squeeze=False, layout="constrained")
     mesh = None
     for row, (k, step) in enumerate(examples):
         d = data[k]
         t = int(d.steps[step])
-        v = d.episode.observed.speed_mps[t]
-        a = d.features[step, -1]
+        true_accel = acceleration_mps2(d.frames.time_s, d.episode.observed.speed_mps)[t]
         hidden = int((d.truth[step] & d.valid[step] & (d.cell_states[step] == CellState.UNKNOWN)).sum())
         head = f"{d.episode.episode_id}, {d.frames.time_s[t] - d.frames.time_s[d.steps[0]]:.1f} s after t = 0\n"
-        head += f"v = {v:.1f} m/s, a = {a:+.1f} m/s$^2$, {hidden} hidden pedestrian cells\ny [m]"
+        head += (f"tracked v = {d.frames.speed_mps[t]:.1f} m/s, a = {d.features[step, -1]:+.1f} m/s$^2$ "
+                 f"(annotated {d.episode.observed.speed_mps[t]:.1f}, {true_accel:+.1f})\n"
+                 f"{hidden} hidden pedestrian cells; y [m]")
         for col, (name, label) in enumerate(columns):
             prob = d.truth[step].astype(float) if name is None else posteriors[name][k][step]
             mesh = _panel(axes[row, col], d, step, prob, label if row == 0 else "")
         axes[row, 0].set_ylabel(head, fontsize=8)
     if not examples:
-        axes[0, 0].text(0.5, 0.5, "no interaction to show", ha="center")
+        axes[0, 0].text(0.5, 0.5, "no settled step with a hidden pedestrian", ha="center",
+                        transform=axes[0, 0].transAxes)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     unique = dict(zip(labels, handles, strict=True))
-    fig.legend(unique.values(), unique.keys(), loc="lower center", ncol=5, fontsize=8)
+    fig.legend(unique.values(), unique.keys(), loc="outside lower center", ncol=5, fontsize=8)
     if mesh is not None:
         fig.colorbar(mesh, ax=axes, shrink=0.6, label="p(occupied); blue = not scored (untracked or a vehicle)")
-    fig.suptitle("DUT, real drivers: standard grid vs people as sensors (held-out clip; darker = more likely occupied)")
+    fig.suptitle("DUT, real drivers: standard grid vs people as sensors (models from folds that hold the clip out; "
+                 f"darker = more likely occupied)\n{len(data)} observed drivers; {SettledRule().describe()}",
+                 fontsize=10)
     fig.savefig(path, **_PNG)
     plt.close(fig)

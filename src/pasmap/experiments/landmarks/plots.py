@@ -92,8 +92,8 @@ def draw_posterior(
     ax.set_xlim(x_edges[0] - 1, x_edges[-1] + 1)
     ax.set_ylim(-13, z_edges[-1] + 1)
     ax.set_aspect("equal")
-    ax.set_xlabel("X [m]")
-    ax.set_ylabel("Z [m]")
+    ax.set_xlabel("X, lateral [m]")
+    ax.set_ylabel("Z, ahead of the camera car [m]")
     ax.set_title(title, fontsize=9)
     return mesh
 
@@ -108,8 +108,10 @@ def _legend(fig: Figure, *, pedestrian: bool) -> None:
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
 
 
-def draw_all(data: FigureData, out_dir: Path) -> list[Path]:
+def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
     """Write ``fig8_landmark_posterior.png`` and ``landmark_posteriors_by_action.png``.
+
+    ``note`` (which data and split the models come from) is added under each title.
 
     Returns
     -------
@@ -129,7 +131,9 @@ def draw_all(data: FigureData, out_dir: Path) -> list[Path]:
     fig.colorbar(meshes[0], ax=list(np.atleast_1d(axes)), shrink=0.8, label="p(cell | stopped)")
     _legend(fig, pedestrian=data.example_xz_m is not None)
     fig.suptitle(
-        f"Posterior over the occluded cells, camera car stopped (Fig. 8; samples: {data.samples})"
+        f"Posterior over the occluded cells, camera car stopped (Fig. 8; samples: {data.samples}; "
+        "number in a cell: its probability)" + (f"\n{note}" if note else ""),
+        fontsize=10,
     )
     first = out_dir / "fig8_landmark_posterior.png"
     fig.savefig(first, dpi=120, metadata=_PNG)
@@ -151,7 +155,8 @@ def draw_all(data: FigureData, out_dir: Path) -> list[Path]:
     _legend(fig, pedestrian=False)
     fig.suptitle(
         "p(cell | action) with a uniform prior (extended model: no traffic context in view; "
-        f"samples: {data.samples})"
+        f"samples: {data.samples})" + (f"\n{note}" if note else ""),
+        fontsize=10,
     )
     second = out_dir / "landmark_posteriors_by_action.png"
     fig.savefig(second, dpi=100, metadata=_PNG)

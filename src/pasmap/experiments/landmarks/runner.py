@@ -114,7 +114,10 @@ def _run_landmarks(
     write_json(out_dir / "config.json", config_record(config, train_data, test_data))
     from pasmap.experiments.landmarks import plots
 
-    plots.draw_all(figure_data(results[0], config), out_dir)
+    n_train, n_test, n_train_videos, n_test_videos = counts[0]
+    note = (f"JAAD, split seed {runs[0][4]}: fitted on {n_train_videos} videos ({n_train:,} samples), "
+            f"test {n_test_videos} videos ({n_test:,} samples)" + (f"; first of {len(runs)} splits" if len(runs) > 1 else ""))
+    plots.draw_all(figure_data(results[0], config), out_dir, note=note)
     return table
 
 
