@@ -102,3 +102,8 @@ def test_gif_frame_is_filled_by_the_maps_not_by_margins(tmp_path):
     assert rows.min() < 0.1 * height and rows.max() > 0.9 * height
     assert cols.min() < 0.1 * width and cols.max() > 0.9 * width
     assert (frame.mean(axis=2) < 40).mean() > 0.4
+
+
+def test_gif_is_deterministic(tmp_path):
+    first = write_replay_gif(tmp_path / "a.gif", _steps(3), max_frames=3, title="t").read_bytes()
+    assert write_replay_gif(tmp_path / "b.gif", _steps(3), max_frames=3, title="t").read_bytes() == first

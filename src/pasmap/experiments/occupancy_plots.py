@@ -387,13 +387,13 @@ def lead_time_figure(trials: list[Any], methods: list[str], warning: dict[str, f
         colour = colours[index % len(colours)]
         ax.plot(false, lead, color=colour, lw=2.0, drawstyle="steps-post", zorder=3)
         ax.plot([at_false], [at], "o", color=colour, mec="black", ms=7, zorder=4)
-        ax.annotate(f"{at:.2f} s at {at_false:.2f}", (at_false, at), textcoords="offset points", xytext=(6, 6),
-                    fontsize=8, zorder=5)
+        ax.text(0.03, 0.96, f"at the validation threshold:\n{at:.2f} s lead, {at_false:.2f} false", transform=ax.transAxes,
+                ha="left", va="top", fontsize=8, zorder=5, bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
         ax.axvline(max_false_share, color="0.4", lw=0.9, ls=":", zorder=2)
         ax.set_title(EVIDENCE_LABELS.get(method, method), fontsize=9, color=colour)
         ax.grid(alpha=0.3)
         _sqrt_axis(ax)
-        ax.set_ylim(-0.03 * top, 1.08 * top)
+        ax.set_ylim(-0.03 * top, 1.3 * top)  # headroom: the text box never covers a curve
         ax.tick_params(labelsize=8)
     for ax in axes.flat[n:]:
         ax.set_visible(False)

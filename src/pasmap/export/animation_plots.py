@@ -100,7 +100,7 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
     panel_in = 4.2
     fig, axes = plt.subplots(1, 2, figsize=(2 * panel_in + 1.2, panel_in * aspect + 1.3), dpi=80,
                              layout="constrained", sharey=True)
-    images = []
+    images: list[Any] = []
     for ax, name in zip(axes, ("standard grid (ego lidar only)", "people as sensors (fused map)"), strict=True):
         x0, x1, y0, y1 = chosen[0].geometry.extent_m
         images.append(ax.imshow(chosen[0].standard if not images else chosen[0].fused, origin="lower",
@@ -114,7 +114,7 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
         ax.tick_params(labelsize=8)
     axes[0].set_ylabel("y [m]")
     fig.colorbar(images[1], ax=list(axes), shrink=0.85, pad=0.02, label="p(occupied)")
-    handles = [Line2D([], [], color=colour, lw=2, marker="o" if kind == "pedestrian_truth" else "s",
+    handles: list[Any] = [Line2D([], [], color=colour, lw=2, marker="o" if kind == "pedestrian_truth" else "s",
                       markerfacecolor="none", ls="none", ms=8, label=label)
                for kind, (label, colour) in OUTLINE_STYLES.items()]
     handles.append(Patch(facecolor=OUTSIDE_MAP, edgecolor="0.6", label="outside the map"))

@@ -128,6 +128,8 @@ def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
         )
         for ax, (title, posterior) in zip(np.atleast_1d(axes), panels, strict=True)
     ]
+    for ax in list(np.atleast_1d(axes))[1:]:
+        ax.set_ylabel("")  # one Z label per row
     fig.colorbar(meshes[0], ax=list(np.atleast_1d(axes)), shrink=0.8, label="p(cell | stopped)")
     _legend(fig, pedestrian=data.example_xz_m is not None)
     fig.suptitle(
@@ -151,6 +153,8 @@ def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
             draw_posterior(axes[0, col], linear, *edges, vmax=vmax, title=f"{label}: linear")
         )
         draw_posterior(axes[1, col], extended, *edges, vmax=vmax, title=f"{label}: extended")
+    for ax in axes[:, 1:].ravel():
+        ax.set_ylabel("")  # one Z label per row
     fig.colorbar(meshes[0], ax=axes.ravel().tolist(), shrink=0.6, label="p(cell | action)")
     _legend(fig, pedestrian=False)
     fig.suptitle(
