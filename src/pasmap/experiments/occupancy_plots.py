@@ -77,16 +77,19 @@ def example_step(episode: Episode, frames: EpisodeFrames, accel_sign: float, win
 
     Only steps with a full window, a pedestrian hidden from the ego, a settled tracked window
     (:func:`pasmap.experiments.settled_steps.settled_steps`, checked against the true track) and a
-    tracked acceleration of the wanted sign qualify; among them the strongest *true* acceleration
-    wins (ties: the earliest). Returns ``(score, step)``, or None when no step qualifies.
+    true and a tracked acceleration of the wanted sign qualify; among them the step where the weaker
+    of the two is strongest wins (ties: the earliest). Returns ``(score, step)``, or None when no
+    step qualifies.
     """
     pedestrian_cells = frames.truth & ~frames.vehicle_cells
     hidden_ped = (pedestrian_cells & (frames.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2))
     settled = settled_steps(frames.time_s, frames.speed_mps, frames.accel_mps2, episode.observed.speed_mps,
                             window_s, rule)
     true_accel = acceleration_mps2(frames.time_s, episode.observed.speed_mps)
-    ok = frames.valid_step & settled & (hidden_ped > 0) & (accel_sign * frames.features[:, -1] > 0)
-    score = np.where(ok, accel_sign * true_accel, -np.inf)
+    # Both the driver (true) and what the model reads (tracked) must show the action: the weaker counts.
+    strength = np.minimum(accel_sign * true_accel, accel_sign * frames.features[:, -1])
+    ok = frames.valid_step & settled & (hidden_ped > 0) & (strength > 0)
+    score = np.where(ok, strength, -np.inf)
     step = int(np.argmax(score))
     return (float(score[step]), step) if np.isfinite(score[step]) else None
 
@@ -104,7 +107,7 @@ def pick_example(
     """A trial whose driver responded as in ``responses``, at its :func:`example_step`.
 
     The first response with a qualifying trial wins; among its trials (at most ``max_candidates``
-    tried) the strongest true acceleration. Deterministic (ties: the earliest).
+    tried) the highest :func:`example_step` score. Deterministic (ties: the earliest).
     """
     best: tuple[float, Episode, EpisodeFrames, int] | None = None
     tried = 0
