@@ -65,6 +65,12 @@ def _online() -> object:
     return online
 
 
+def _driving() -> object:
+    from pasmap.experiments import driving
+
+    return driving
+
+
 def _fit_occupancy() -> object:
     from pasmap.experiments import fit_occupancy
 
@@ -89,6 +95,7 @@ _REPRODUCE: dict[str, tuple[Callable[[], object], str]] = {
     "dut": (_dut, "Case 1 on real drivers: the DUT crosswalk trajectories"),
     "online": (_online, "the online mapper: one shot vs memory, one vs several drivers, log-odds vs Dempster-Shafer"),
     "sensor-models": (_sensor_models, "driver sensor models compared: history, k-means/GMM actionlets, learned"),
+    "driving": (_driving, "a closed-loop ego plans its speed on the maps: safety and time per policy"),
 }
 
 #: Checked types for options that a module declares with a plain ``int``/``float`` (by dest).

@@ -7,10 +7,18 @@ loop kept as the reference for tests and benchmarks.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["cast_rays", "first_hit_distances", "ray_step_reference", "segments_from_rectangles"]
+__all__ = [
+    "cast_rays",
+    "first_hit_distances",
+    "ray_step_reference",
+    "segments_from_rectangles",
+    "sweep_segment_distances",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -115,6 +123,80 @@ def first_hit_distances(
         t_hit = np.where(c2[None, :] <= 0, 0.0, t_near)
         ok = (disc >= 0) & (t_hit >= 0)
         best = np.minimum(best, np.where(ok, t_hit, np.inf).min(axis=1))
+    return best
+
+
+@lru_cache(maxsize=8)
+def _sweep_directions(n_beams: int) -> tuple[FloatArray, FloatArray]:
+    angles = -np.pi + (2.0 * np.pi / n_beams) * np.arange(n_beams)
+    return np.cos(angles), np.sin(angles)
+
+
+def sweep_segment_distances(
+    origin_xy_m: NDArray[np.float64],
+    n_beams: int,
+    segments_xy_m: NDArray[np.float64],
+    front_faces_of_ccw_polygons: bool = True,
+) -> FloatArray:
+    """:func:`first_hit_distances` against segments for a full sweep, testing only nearby beams.
+
+    The beams are the lidar's: beam ``k`` at ``-pi + k 2 pi / n_beams``. Each segment is tested
+    only against the beams within its angular extent seen from the origin (one beam more on each
+    side), and, for edges of counter-clockwise polygons seen from outside, only when it faces
+    the origin (a ray leaving a convex polygon's outside meets a front face first). The
+    distances are those of :func:`first_hit_distances` (the same intersection formula, beam by
+    beam); the work scales with the angle the obstacles subtend, not beams x segments.
+
+    Parameters
+    ----------
+    origin_xy_m : ndarray of shape (2,)
+    n_beams : int
+    segments_xy_m : ndarray of shape (S, 2, 2)
+        Segments ``[start, end]`` [m].
+    front_faces_of_ccw_polygons : bool
+        Drop back faces (edges whose outward normal, for a counter-clockwise polygon, points away
+        from the origin). Only valid for such edges with the origin outside every polygon.
+
+    Returns
+    -------
+    ndarray of shape (n_beams,)
+        Distance to the first segment per beam, inf where none.
+    """
+    best = np.full(n_beams, np.inf)
+    seg = np.asarray(segments_xy_m, dtype=float).reshape(-1, 2, 2)
+    if not seg.shape[0]:
+        return best
+    ox, oy = float(origin_xy_m[0]), float(origin_xy_m[1])
+    qx = seg[:, 0, 0] - ox
+    qy = seg[:, 0, 1] - oy
+    sx = seg[:, 1, 0] - seg[:, 0, 0]
+    sy = seg[:, 1, 1] - seg[:, 0, 1]
+    if front_faces_of_ccw_polygons:
+        # Outward normal of a CCW edge is (sy, -sx); the origin is in front when -q . n > 0.
+        front = -(qx * sy - qy * sx) > 0
+        qx, qy, sx, sy = qx[front], qy[front], sx[front], sy[front]
+        if not qx.size:
+            return best
+    step = 2.0 * np.pi / n_beams
+    a0 = np.arctan2(qy, qx)
+    a1 = np.arctan2(qy + sy, qx + sx)
+    delta = np.mod(a1 - a0 + np.pi, 2.0 * np.pi) - np.pi
+    lo = np.minimum(a0, a0 + delta)
+    k_lo = np.floor((lo + np.pi) / step).astype(np.int64) - 1
+    counts = np.ceil(np.abs(delta) / step).astype(np.int64) + 3
+    total = int(counts.sum())
+    index = np.repeat(np.arange(qx.size), counts)
+    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    beam = np.mod(k_lo[index] + offsets, n_beams)
+    cos_a, sin_a = _sweep_directions(n_beams)
+    dx, dy = cos_a[beam], sin_a[beam]
+    sxi, syi, qxi, qyi = sx[index], sy[index], qx[index], qy[index]
+    denom = dx * syi - dy * sxi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (qxi * syi - qyi * sxi) / denom
+        u = (qxi * dy - qyi * dx) / denom
+    ok = (t >= 0) & (u >= 0) & (u <= 1)
+    np.minimum.at(best, beam[ok], t[ok])
     return best
 
 

@@ -1,0 +1,262 @@
+"""The speed planner: the stopping-distance rule over risk cells, else IDM.
+
+For a risk source at ``(u, l)`` in the ego's path frame (``u`` ahead of the front bumper, ``l``
+to the side), a pedestrian walking at up to ``v_p`` reaches the ego's path (its body, grown by
+the pedestrian's radius and a margin) within the time the ego needs to stop,
+``T = t_r + v / b``, at every path point within ``R = v_p T + r_source`` of the source: from
+``u - sqrt(R^2 - d^2)`` on, where ``d`` is the source's lateral distance outside that band. The
+first such point ahead, ``s*``, less a stop margin, is the distance the ego must be able to stop
+in: ``v^2 / (2 b) + v t_r <= s* - margin``. Since the reach grows with the speed, the speed limit
+is the highest speed at which the rule holds for every source (:func:`admissible_speed_mps`;
+with the reach frozen it is :func:`pasmap.planning.safe_speed_mps` of ``s* - margin``). The command is IDM's free-road acceleration
+towards the desired speed, or less: the speed is brought to the limit with a time constant short
+enough (a quarter of ``t_r`` at most) that the approach to a stop point cannot overshoot it,
+but never braking harder than a stop within the room left needs (``v^2 / (2 (s* - margin))``:
+a limit that drops, as a risk cell appears, uses up the reaction-time buffer instead of
+slamming the brakes), and never harder than ``max_brake_mps2``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pasmap.online import MapEstimate
+from pasmap.planning.config import PlannerConfig
+from pasmap.planning.kinematics import idm_free_acceleration_mps2, safe_speed_mps
+from pasmap.planning.risk import VehicleBox, risk_sources_from_estimate
+
+__all__ = ["SpeedPlan", "SpeedPlanner", "admissible_speed_mps", "first_conflict_distance_m"]
+
+#: Upper end of the speed search [m/s] (no street speed comes near it).
+_SPEED_CAP_MPS = 40.0
+_BISECTIONS = 40
+
+
+@dataclass(frozen=True)
+class SpeedPlan:
+    """One step's plan.
+
+    Attributes
+    ----------
+    accel_mps2 : float
+        Commanded acceleration [m/s^2].
+    conflict_distance_m : float
+        ``s*``: distance from the front bumper to the first path point a pedestrian could reach
+        before the ego stops (inf: none within the horizon) [m].
+    safe_speed_mps : float
+        The rule's speed limit (inf without a conflict) [m/s].
+    n_sources : int
+        Risk cells (or sources) considered.
+    """
+
+    accel_mps2: float
+    conflict_distance_m: float
+    safe_speed_mps: float
+    n_sources: int
+
+
+def first_conflict_distance_m(
+    sources_xy_m: NDArray[np.float64],
+    source_radius_m: float | NDArray[np.float64],
+    ego_pose: tuple[float, float, float],
+    speed_mps: float,
+    config: PlannerConfig,
+) -> float:
+    """``s*``: the first path point ahead of the front bumper that a pedestrian could reach [m].
+
+    Parameters
+    ----------
+    sources_xy_m : ndarray of shape (n, 2)
+        Where a pedestrian may stand [m] (risk-cell centres, or true pedestrians).
+    source_radius_m : float or ndarray of shape (n,)
+        How far from its centre a source reaches already [m]: half a cell for a risk cell (a
+        pedestrian's centre may lie anywhere in it), the position uncertainty of a detection,
+        0 for a true pedestrian.
+    ego_pose : (x_m, y_m, heading_rad)
+        Ego centre and heading; the path runs straight along the heading.
+    speed_mps : float
+    config : PlannerConfig
+
+    Returns
+    -------
+    float
+        Distance [m], 0 when a pedestrian could already reach the path at the bumper, inf when no
+        source reaches the path within ``config.horizon_m``. Sources the bumper has passed do not
+        count (see :func:`admissible_speed_mps`).
+    """
+    if sources_xy_m.shape[0] == 0:
+        return math.inf
+    u, d = _path_frame(sources_xy_m, ego_pose, config)
+    stop_time = config.reaction_time_s + max(speed_mps, 0.0) / config.comfort_decel_mps2
+    reach = config.pedestrian_speed_mps * stop_time + source_radius_m
+    reach = np.broadcast_to(reach, d.shape)
+    ok = (d < reach) & (u >= 0.0)
+    if not ok.any():
+        return math.inf
+    half_chord = np.sqrt(reach[ok] * reach[ok] - d[ok] * d[ok])
+    start, end = u[ok] - half_chord, u[ok] + half_chord
+    # Points behind the front bumper are passed already; a reach that covers the bumper is 0.
+    ahead = (end >= 0.0) & (start <= config.horizon_m)
+    if not ahead.any():
+        return math.inf
+    return float(max(start[ahead].min(), 0.0))
+
+
+def _path_frame(sources_xy_m: NDArray[np.float64], ego_pose: tuple[float, float, float],
+                config: PlannerConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Sources in the path frame: ``u`` ahead of the front bumper, ``d`` outside the body band [m]."""
+    x, y, heading = ego_pose
+    c, s = math.cos(heading), math.sin(heading)
+    fx, fy = x + c * config.ego_length_m / 2, y + s * config.ego_length_m / 2
+    dx = sources_xy_m[:, 0] - fx
+    dy = sources_xy_m[:, 1] - fy
+    band = config.ego_width_m / 2 + config.pedestrian_radius_m + config.lateral_margin_m
+    return c * dx + s * dy, np.maximum(np.abs(-s * dx + c * dy) - band, 0.0)
+
+
+def admissible_speed_mps(
+    sources_xy_m: NDArray[np.float64],
+    source_radius_m: float | NDArray[np.float64],
+    ego_pose: tuple[float, float, float],
+    config: PlannerConfig,
+) -> float:
+    """The rule's speed limit: the highest speed that keeps the stopping-distance rule for every source [m/s].
+
+    At speed ``v`` a source reaches the path within the stopping time when ``R(v) = v_p (t_r +
+    v / b) + r_source`` exceeds its distance to the path ahead; then the ego must stop, from
+    ``v``, before the first point reached, ``s*(v) = max(u - sqrt(R^2 - d^2), 0)``, less the
+    stop margin: ``v^2 / (2 b) + v t_r <= s*(v) - margin``. Below the reach speed a source does
+    not constrain; above it the condition gets harder as ``v`` grows, so the limit per source is
+    the larger of the two ends, found by bisection, and the limit is the smallest over sources
+    (inf without sources). Sources beyond the horizon, and sources the front bumper has passed
+    (braking cannot help against those), are ignored.
+    """
+    if sources_xy_m.shape[0] == 0:
+        return math.inf
+    u, d = _path_frame(sources_xy_m, ego_pose, config)
+    r_src = np.broadcast_to(np.asarray(source_radius_m, dtype=float), u.shape)
+    # A source the front bumper has passed is beside or behind the ego: braking cannot keep it
+    # from walking into the ego's side (it only keeps the ego there longer), so it is not one.
+    keep = (u >= 0.0) & (u - d <= config.horizon_m)
+    u, d, r_src = u[keep], d[keep], r_src[keep]
+    if not u.size:
+        return math.inf
+    b, tr, vp, margin = config.comfort_decel_mps2, config.reaction_time_s, config.pedestrian_speed_mps, config.stop_margin_m
+    rho = d
+    v_reach = b * ((rho - r_src) / vp - tr)  # below it the source cannot reach the path in time
+
+    def slack(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        reach = vp * (tr + v / b) + r_src
+        chord = np.sqrt(np.maximum(reach * reach - d * d, 0.0))
+        return np.maximum(u - chord, 0.0) - margin - (v * v / (2 * b) + v * tr)
+
+    lo = np.maximum(v_reach, 0.0)
+    ok_lo = slack(lo) >= 0.0
+    hi = np.full(u.shape, _SPEED_CAP_MPS)
+    a = lo.copy()
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (a + hi)
+        good = slack(mid) >= 0.0
+        a = np.where(good, mid, a)
+        hi = np.where(good, hi, mid)
+    limit = np.where(ok_lo, a, lo)
+    limit = np.where(v_reach >= _SPEED_CAP_MPS, _SPEED_CAP_MPS, limit)
+    return float(limit.min())
+
+
+class SpeedPlanner:
+    """The stopping-distance rule with risk threshold tau, else IDM (see the module docstring).
+
+    Parameters
+    ----------
+    config : PlannerConfig, optional
+    """
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config or PlannerConfig()
+
+    def corridor_xy_m(self, ego_pose: tuple[float, float, float], speed_mps: float) -> tuple[float, float, float, float]:
+        """World box (x_min, x_max, y_min, y_max) holding every source that could matter now [m].
+
+        Sources farther from the path than the reach, or beyond the horizon plus the reach,
+        cannot give a conflict point (see :func:`first_conflict_distance_m`).
+        """
+        cfg = self.config
+        reach = cfg.pedestrian_speed_mps * (cfg.reaction_time_s + max(speed_mps, 0.0) / cfg.comfort_decel_mps2) + 1.0
+        half = cfg.ego_width_m / 2 + cfg.pedestrian_radius_m + cfg.lateral_margin_m + reach
+        back, ahead = cfg.ego_length_m / 2 + reach, cfg.ego_length_m / 2 + cfg.horizon_m + reach
+        x, y, heading = ego_pose
+        c, s = math.cos(heading), math.sin(heading)
+        corners = [(x + c * u - s * v, y + s * u + c * v) for u in (-back, ahead) for v in (-half, half)]
+        xs, ys = [p[0] for p in corners], [p[1] for p in corners]
+        return min(xs), max(xs), min(ys), max(ys)
+
+    def command(self, limit_mps: float, conflict_distance_m: float, speed_mps: float,
+                desired_speed_mps: float) -> float:
+        """Acceleration [m/s^2] for a speed limit and the current ``s*``."""
+        cfg = self.config
+        free = idm_free_acceleration_mps2(speed_mps, desired_speed_mps, cfg.idm_max_accel_mps2, cfg.idm_exponent)
+        if math.isinf(limit_mps):
+            return max(free, -cfg.max_brake_mps2)
+        toward_limit = (limit_mps - speed_mps) / cfg.speed_time_constant_s
+        if toward_limit < 0.0 and speed_mps > 0.0:
+            # Above the limit: brake no harder than a stop within the room left needs (a limit
+            # that drops as a risk cell appears uses up the reaction-time buffer); no room left:
+            # brake hardest.
+            room = conflict_distance_m - cfg.stop_margin_m
+            needed = speed_mps * speed_mps / (2.0 * room) if room > 0.0 else math.inf
+            toward_limit = max(toward_limit, -needed)
+        return max(min(free, toward_limit), -cfg.max_brake_mps2)
+
+    def plan_sources(
+        self,
+        sources_xy_m: NDArray[np.float64],
+        source_radius_m: float | NDArray[np.float64],
+        ego_pose: tuple[float, float, float],
+        speed_mps: float,
+        desired_speed_mps: float,
+    ) -> SpeedPlan:
+        """Plan from explicit sources (risk-cell centres, or the oracle's true pedestrians)."""
+        s_star = first_conflict_distance_m(sources_xy_m, source_radius_m, ego_pose, speed_mps, self.config)
+        limit = admissible_speed_mps(sources_xy_m, source_radius_m, ego_pose, self.config)
+        accel = self.command(limit, s_star, speed_mps, desired_speed_mps)
+        return SpeedPlan(accel, s_star, limit, int(sources_xy_m.shape[0]))
+
+    def plan(
+        self,
+        estimate: MapEstimate,
+        speed_mps: float,
+        desired_speed_mps: float,
+        vehicles: Sequence[VehicleBox] = (),
+        pedestrians: Sequence[tuple[float, float]] = (),
+    ) -> SpeedPlan:
+        """Plan from a map estimate and the frame's detections.
+
+        The sources are the estimate's risk cells at ``config.risk_threshold`` under
+        ``config.hidden_rule`` and the pedestrians the ego sees.
+
+        Parameters
+        ----------
+        estimate : MapEstimate
+            The mapper's output; its ``ego_pose`` places the path.
+        speed_mps, desired_speed_mps : float
+            Ego speed and cruising speed [m/s].
+        vehicles : sequence of (x_m, y_m, heading_rad, length_m, width_m)
+            Tracked cars (their cells are not pedestrians).
+        pedestrians : sequence of (x_m, y_m)
+            Detected pedestrians' centres [m].
+        """
+        cfg = self.config
+        cells = risk_sources_from_estimate(estimate, cfg.hidden_rule, cfg.risk_threshold, vehicles, cfg.vehicle_margin_m,
+                                           self.corridor_xy_m(estimate.ego_pose, speed_mps))
+        radius: float | NDArray[np.float64] = estimate.geometry.resolution_m / 2
+        sources = cells
+        if len(pedestrians):
+            sources = np.concatenate([cells, np.asarray(pedestrians, dtype=float).reshape(-1, 2)])
+            radius = np.concatenate([np.full(cells.shape[0], radius), np.full(len(pedestrians), cfg.detection_margin_m)])
+        return self.plan_sources(sources, radius, estimate.ego_pose, speed_mps, desired_speed_mps)
