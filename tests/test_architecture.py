@@ -18,6 +18,7 @@ LAYERS = [
     {"fusion", "metrics", "evaluation", "pipeline", "model_io"},
     {"imputation"},
     {"online"},
+    {"planning"},
     {"export"},
     {"sim", "datasets"},
     {"experiments"},
@@ -71,6 +72,8 @@ def test_sim_and_datasets_are_independent():
         imports = _imports(path)
         if top == "sim":
             assert not any(m.startswith("pasmap.datasets") for m in imports), path
+            # The closed loop takes the ego's policy as its own protocol: no mapper, no planner.
+            assert not any(m.startswith(("pasmap.online", "pasmap.planning")) for m in imports), path
         if top == "datasets":
             assert not any(m.startswith("pasmap.sim") for m in imports), path
 

@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[list[str], list[str]]] = {
     "reproduce dut": (["reproduce", "dut"], ["--dut", "{data}"]),
     "reproduce online": (["reproduce", "online"], []),
     "reproduce sensor-models": (["reproduce", "sensor-models"], []),
+    "reproduce driving": (["reproduce", "driving"], []),
     "data fetch": (["data", "fetch", "jaad"], []),
     "fit occupancy": (["fit", "occupancy"], ["--out", "{new}"]),
     "replay": (["replay"], ["--model", "{model}", "--out", "{new}"]),
@@ -93,6 +94,12 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("reproduce sensor-models", "--workers", ["0", "-1", "100000", "two"]),
     ("reproduce sensor-models", "--families", ["bogus", ["--families", "gmm"], ["--families", "kmeans", "kmeans", "distance_only"]]),
     ("reproduce sensor-models", "--target", ["anything", ""]),
+    ("reproduce driving", "--trials", TRIALS_BAD),
+    ("reproduce driving", "--seed", SEED_BAD),
+    ("reproduce driving", "--out", OUTPUT_BAD),
+    ("reproduce driving", "--scheduler", ["", "::::", "tcp://", "http://host:8786", "127.0.0.1:port",
+                                          "tcp://127.0.0.1:{closed_port}"]),
+    ("reproduce driving", "--workers", ["0", "-1", "100000", "two"]),
     ("data fetch", "dataset", [["data", "fetch", "pets"]]),
     ("data fetch", "--timeout", ["0", "-1", "nan", "inf", "soon"]),
     ("data fetch", "--dest", OUTPUT_BAD),
@@ -111,6 +118,7 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("replay", "--clip", [["--clip", "intersection_01"], ["--dut", "{data}", "--clip", ""]]),
     ("replay", "--vehicle", ["-1", "x", ["--vehicle", "0"], ["--dut", "{data}", "--clip", "intersection_01", "--vehicle", "-2"]]),
     ("replay", "--out", OUTPUT_BAD),
+    ("replay", "--closed-loop", [["--closed-loop"], [*WITH_DUT, "--closed-loop"]]),
 ]
 
 
@@ -137,6 +145,8 @@ def sandbox(tmp_path, monkeypatch, saved_model):
     """A working folder with a data file, a file and a model; the commands' work fails the test."""
     from pasmap.datasets import fetch
     from pasmap.experiments import dut, fit_occupancy, occupancy, online, replay, sensor_models
+    from pasmap.experiments.driving import replay as driving_replay
+    from pasmap.experiments.driving import runner as driving
     from pasmap.experiments.landmarks import runner as landmarks
 
     def work_started(*_args, **_kwargs):
@@ -151,6 +161,8 @@ def sandbox(tmp_path, monkeypatch, saved_model):
         (sensor_models, ["run", "simulate_study", "run_tasks"]),
         (fit_occupancy, ["fit_and_save", "simulate_study"]),
         (replay, ["replay", "_dut_episode", "simulate_study"]),
+        (driving, ["run", "simulate_study", "run_tasks"]),
+        (driving_replay, ["replay_closed_loop", "simulate_closed_loop"]),
     ]:
         for name in names:
             monkeypatch.setattr(module, name, work_started)

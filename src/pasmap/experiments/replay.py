@@ -158,6 +158,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dut", type=input_path, default=None, help="DUT.zip: replay a real clip instead")
     parser.add_argument("--clip", default=None, help="DUT clip name (with --dut)")
     parser.add_argument("--vehicle", type=int_at_least(0), default=None, help="which interaction of the clip (with --dut; default 0)")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="drive a simulated trial with a policy saved by `pasmap reproduce driving` "
+                             "(--model results/driving/models/<policy>): MCAP, GIF and JSON of the closed loop")
     parser.add_argument("--out", type=output_dir, required=True, help="output folder")
 
 
@@ -172,6 +175,15 @@ def _check(args: argparse.Namespace) -> None:
         extra = read_estimator(args.model, "PeopleAsSensors").extra
     except PasmapError as error:
         raise PasmapError(f"--model: {error}") from None
+    if args.closed_loop:
+        if args.dut is not None:
+            raise PasmapError("--closed-loop drives a simulated trial; it cannot go with --dut")
+        for option, value in (("--lead-cars", args.lead_cars), ("--left-lane-cars", args.left_lane_cars)):
+            if value is not None:
+                raise PasmapError(f"{option} cannot go with --closed-loop (the driving study has no extra cars)")
+        from pasmap.experiments.driving.replay import closed_loop_extra
+
+        extra = closed_loop_extra(args.model)
     if args.dut is not None:
         if not args.clip:
             raise PasmapError("--dut needs --clip (a DUT clip name)")
@@ -190,6 +202,12 @@ def _check(args: argparse.Namespace) -> None:
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap replay``: checks everything it can, then replays."""
     _check(args)
+    if args.closed_loop:
+        from pasmap.experiments.driving.replay import replay_closed_loop
+
+        done = replay_closed_loop(args.model, args.out, args.seed, args.trial, args.trials)
+        print(f"{done['episode_id']} ({done['policy']}, tau {done['tau']:g}): {done['frames']} steps; wrote {args.out}")
+        return 0
     episode = None
     if args.dut is not None:
         episode = _dut_episode(args.dut, args.clip, args.vehicle or 0)

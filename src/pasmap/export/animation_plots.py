@@ -42,9 +42,14 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
                 if b.kind == "pedestrian_truth":
                     ax.add_patch(Circle((b.x_m, b.y_m), b.width_m / 2, fill=False, color="red", lw=1.5))
                 else:
-                    colour = {"ego": "deepskyblue", "vehicle": "orange", "static": "white"}.get(b.kind, "white")
-                    ax.add_patch(Polygon(corners(b), closed=True, fill=False, color=colour, lw=1.2))
+                    colour = {"ego": "deepskyblue", "vehicle": "orange", "static": "white", "stop_point": "magenta",
+                              "risk_cell": "gold"}.get(b.kind, "white")
+                    ax.add_patch(Polygon(corners(b), closed=True, fill=b.kind == "risk_cell", color=colour,
+                                         lw=1.2, alpha=0.5 if b.kind == "risk_cell" else 1.0))
             ax.set_title(f"{title}  t = {step.time_s:.1f} s", fontsize=9)
+            if step.texts:
+                ax.text(0.02, 0.02, "\n".join(step.texts), transform=ax.transAxes, fontsize=7, color="white",
+                        va="bottom", bbox={"facecolor": "black", "alpha": 0.5, "pad": 2})
             ax.set_xticks([])
             ax.set_yticks([])
         return []

@@ -5,7 +5,8 @@ Topics, one message per step each, logged at the step's time:
 * ``/map/standard`` and ``/map/fused`` -- ``foxglove.Grid`` (one float32 field ``occupancy``,
   rows along +y from the grid's lower-left corner, in the ``world`` frame);
 * ``/scene`` -- ``foxglove.SceneUpdate``: the ego, the tracked vehicles, the static obstacles
-  (cubes) and the ground-truth pedestrians (cylinders);
+  (cubes) and the ground-truth pedestrians (cylinders); closed-loop replays add the planned stop
+  point and the risk cells (cubes) and the step's texts (the ego's speed and plan) above the ego;
 * ``/tf`` -- ``foxglove.FrameTransform`` ``world -> ego``.
 """
 
@@ -34,8 +35,10 @@ _COLOURS = {
     "vehicle": (1.0, 0.6, 0.1, 0.9),
     "static": (0.5, 0.5, 0.5, 0.8),
     "pedestrian_truth": (1.0, 0.1, 0.1, 0.9),
+    "stop_point": (1.0, 0.0, 1.0, 0.9),
+    "risk_cell": (1.0, 0.85, 0.0, 0.35),
 }
-_HEIGHT_M = {"ego": 1.5, "vehicle": 1.5, "static": 2.5, "pedestrian_truth": 1.8}
+_HEIGHT_M = {"ego": 1.5, "vehicle": 1.5, "static": 2.5, "pedestrian_truth": 1.8, "stop_point": 0.2, "risk_cell": 0.1}
 
 
 def _log_time_ns(time_s: float, start_ns: int) -> int:
@@ -115,7 +118,17 @@ def write_replay_mcap(path: str | Path, steps: Sequence[ReplayStep], start_ns: i
                     data=np.ascontiguousarray(values, dtype=np.float32).tobytes(),
                 )
                 grid_channels[name].log(grid, log_time=ns)
-            scene.log(messages.SceneUpdate(entities=[entity(step.ego, ns)] + [entity(b, ns) for b in step.boxes]), log_time=ns)
+            entities = [entity(step.ego, ns)] + [entity(b, ns) for b in step.boxes]
+            if step.texts:
+                text = messages.TextPrimitive(
+                    pose=messages.Pose(position=messages.Vector3(x=step.ego.x_m, y=step.ego.y_m, z=3.0),
+                                       orientation=quaternion(0.0)),
+                    billboard=True, font_size=14.0, scale_invariant=True,
+                    color=messages.Color(r=1.0, g=1.0, b=1.0, a=1.0), text="\n".join(step.texts))
+                entities.append(messages.SceneEntity(timestamp=stamp(ns), frame_id="world", id="ego/plan",
+                                                     metadata=[messages.KeyValuePair(key="kind", value="plan")],
+                                                     texts=[text]))
+            scene.log(messages.SceneUpdate(entities=entities), log_time=ns)
             tf.log(
                 messages.FrameTransform(
                     timestamp=stamp(ns), parent_frame_id="world", child_frame_id="ego",

@@ -27,7 +27,7 @@ class Box:
     heading_rad: float
     length_m: float
     width_m: float
-    kind: str  # "ego", "vehicle", "pedestrian_truth", "static"
+    kind: str  # "ego", "vehicle", "pedestrian_truth", "static", "stop_point", "risk_cell"
 
     @classmethod
     def from_rectangle(cls, box_id: str, rect: Rectangle, kind: str = "static") -> Box:
@@ -50,7 +50,10 @@ class ReplayStep:
     fused : ndarray of shape geometry.shape
         Fused map (probability).
     boxes : tuple of Box
-        Tracked agents, ground-truth pedestrians, static obstacles.
+        Tracked agents, ground-truth pedestrians, static obstacles (closed-loop replays add the
+        planned stop point and the risk cells).
+    texts : tuple of str
+        Lines shown with the step (closed-loop replays: the ego's speed and plan).
     """
 
     time_s: float
@@ -59,3 +62,4 @@ class ReplayStep:
     standard: NDArray[np.float64]
     fused: NDArray[np.float64]
     boxes: tuple[Box, ...]
+    texts: tuple[str, ...] = ()

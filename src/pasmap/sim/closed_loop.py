@@ -21,6 +21,7 @@ of a seed meets the street, drivers and pedestrian of open-loop trial ``i``.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -169,6 +170,10 @@ class ClosedLoopConfig:
         Bound on the ego's commanded acceleration [m/s^2].
     max_brake_mps2 : float
         Bound on the ego's braking (dry-pavement emergency braking, about 7-8 m/s^2) [m/s^2].
+    actuation_delay_s : float
+        The ego's system latency: a command takes effect this much later [s] (0.5 s, the upper
+        end of the 0.2-0.5 s automated systems take from a perception change to braking,
+        HUMAN-FACTORS.md; the planner's reaction time assumes the same).
     lidar : Lidar
         The ego's lidar.
     tracker : TrackerConfig
@@ -177,6 +182,7 @@ class ClosedLoopConfig:
 
     max_accel_mps2: float = 2.5
     max_brake_mps2: float = 8.0
+    actuation_delay_s: float = 0.5
     lidar: Lidar = field(default_factory=Lidar)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
@@ -185,6 +191,8 @@ class ClosedLoopConfig:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"ClosedLoopConfig.{name} must be a positive number, got {value!r}")
+        if not (isinstance(self.actuation_delay_s, int | float) and 0.0 <= self.actuation_delay_s <= 2.0):
+            raise ValueError(f"ClosedLoopConfig.actuation_delay_s must lie in [0, 2] s, got {self.actuation_delay_s!r}")
         if self.max_brake_mps2 > 10.0:
             raise ValueError(f"ClosedLoopConfig.max_brake_mps2 must be <= 10 m/s^2, got {self.max_brake_mps2}")
 
@@ -421,6 +429,8 @@ def simulate_closed_loop(
     ego_a = 0.0
     n_max = config.n_max_steps
     policy.reset()
+    # Commands in flight: the one applied now was given actuation_delay_s ago (none before: coast).
+    pending: deque[float] = deque([0.0] * int(round(loop.actuation_delay_s / dt)))
     xs: list[float] = []
     vs: list[float] = []
     accels: list[float] = []
@@ -492,7 +502,8 @@ def simulate_closed_loop(
         command = float(policy.acceleration(sensors, truth))
         if not math.isfinite(command):
             raise ValueError(f"{episode_id}: the ego policy returned a non-finite acceleration {command!r}")
-        ego_a = min(max(command, -loop.max_brake_mps2), loop.max_accel_mps2)
+        pending.append(min(max(command, -loop.max_brake_mps2), loop.max_accel_mps2))
+        ego_a = pending.popleft()
         if ego_v <= 0.0 and ego_a < 0.0:
             ego_a = 0.0
         accels.append(ego_a)
