@@ -167,3 +167,29 @@ def test_wilson_interval_and_paired_difference():
     assert (lo, hi) == pytest.approx((0.2993, 0.7007), abs=1e-4)
     mean, lo, hi = paired_difference([1.0, 2.0, 3.0], [1.0, 2.0, 3.0], 100, 0)
     assert (mean, lo, hi) == (0.0, 0.0, 0.0)
+
+
+def test_hand_made_multiple_threat_trial(models):
+    """The reference street, a driver who always yields, a pedestrian who steps out in front of it,
+    the ego 10 m behind in the next lane, hidden from the pedestrian by the stopped car: the ego
+    that ignores occlusions meets the pedestrian in a near miss (TTC <= 1.5 s), the oracle does not.
+    """
+    import dataclasses
+
+    from pasmap.sim import PedestrianParams, default_subjects
+    from pasmap.sim.closed_loop import TrialSetup
+
+    subject = dataclasses.replace(default_subjects()[2], yield_probability=1.0, speed_up_probability=0.0,
+                                  caution_probability=0.0, distraction_probability=0.0)
+    study = StudyConfig(
+        n_trials=1, n_subjects=1, subjects=(subject,), scene_variation=None, max_duration_s=20.0,
+        pedestrian=PedestrianParams(hurried_fraction=0.0, walk_speed_range_mps=(1.4, 1.4), bold_gap_range_s=(2.0, 2.0)),
+        appearance_time_to_crosswalk_range_s=(4.0, 4.0), ego_gap_range_m=(10.0, 10.0))
+    setup = TrialSetup(0, subject, "cross", np.random.SeedSequence(0))
+    got = {}
+    for name in ("oracle", "ignore_occlusions"):
+        policy = make_policy(name, None, models, mapper_config_for(MappingConfig()), PlannerConfig())
+        got[name] = trial_metrics(simulate_closed_loop(study, setup, policy), 20.0)
+    assert not got["oracle"]["collision"] and not got["oracle"]["near_miss"]
+    assert got["ignore_occlusions"]["near_miss"]
+    assert got["ignore_occlusions"]["min_ttc_s"] < got["oracle"]["min_ttc_s"]

@@ -9,7 +9,11 @@ speed. Constants and their sources: :class:`PlannerConfig` and ``docs/driving.md
 """
 
 from pasmap.planning.config import HIDDEN_RULES, PlannerConfig
-from pasmap.planning.kinematics import idm_free_acceleration_mps2, safe_speed_mps, stopping_distance_m
+from pasmap.planning.kinematics import (
+    idm_free_acceleration_mps2,
+    safe_speed_mps,
+    stopping_distance_m,
+)
 from pasmap.planning.risk import risk_sources_from_estimate
 from pasmap.planning.speed_planner import SpeedPlan, SpeedPlanner, first_conflict_distance_m
 

@@ -27,14 +27,14 @@ from numpy.typing import NDArray
 
 from pasmap.online import MapEstimate
 from pasmap.planning.config import PlannerConfig
-from pasmap.planning.kinematics import idm_free_acceleration_mps2, safe_speed_mps
+from pasmap.planning.kinematics import idm_free_acceleration_mps2
 from pasmap.planning.risk import VehicleBox, risk_sources_from_estimate
 
 __all__ = ["SpeedPlan", "SpeedPlanner", "admissible_speed_mps", "first_conflict_distance_m"]
 
 #: Upper end of the speed search [m/s] (no street speed comes near it).
 _SPEED_CAP_MPS = 40.0
-_BISECTIONS = 40
+_BISECTIONS = 30
 
 
 @dataclass(frozen=True)
@@ -155,6 +155,17 @@ def admissible_speed_mps(
         chord = np.sqrt(np.maximum(reach * reach - d * d, 0.0))
         return np.maximum(u - chord, 0.0) - margin - (v * v / (2 * b) + v * tr)
 
+    # Bounds per source in closed form, so that only sources that can be the binding one are
+    # bisected: s* <= u gives an upper bound, s* >= u - R(v) (the chord at most R) a lower one,
+    # the root of u - m - v_p (t_r + v / b) - r = v^2 / (2 b) + v t_r.
+    room = np.maximum(u - margin, 0.0)
+    upper = np.maximum(v_reach, 2.0 * room / (tr + np.sqrt(tr * tr + 2.0 * room / b)))  # safe_speed_mps
+    qa, qb = 1.0 / (2.0 * b), tr + vp / b
+    qc = -(u - margin - vp * tr - r_src)
+    root = np.where(qc < 0, (-qb + np.sqrt(qb * qb - 4.0 * qa * np.minimum(qc, 0.0))) / (2.0 * qa), 0.0)
+    lower = np.maximum(v_reach, root)
+    binding = lower <= upper.min()
+    u, d, r_src, v_reach = u[binding], d[binding], r_src[binding], v_reach[binding]
     lo = np.maximum(v_reach, 0.0)
     ok_lo = slack(lo) >= 0.0
     hi = np.full(u.shape, _SPEED_CAP_MPS)

@@ -552,7 +552,7 @@ def simulate_closed_loop(
         episode_id=episode_id,
         group=f"subject_{subject.subject_id}",
         behaviour=behaviour,
-        time_s=np.arange(n) * dt,
+        time_s=np.asarray(np.arange(n) * dt, dtype=np.float64),
         ego_x_m=np.asarray(xs),
         ego_speed_mps=np.asarray(vs),
         ego_accel_mps2=np.asarray(accels),

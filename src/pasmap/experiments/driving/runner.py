@@ -22,9 +22,18 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from pasmap.errors import PasmapError
-from pasmap.evaluation.driver_evidence import average_precision_from_histograms, score_histograms, trial_evidence
+from pasmap.evaluation.driver_evidence import (
+    average_precision_from_histograms,
+    score_histograms,
+    trial_evidence,
+)
 from pasmap.experiments.driving.config import MAP_POLICIES, PHANTOM_TAU, REFERENCE, DrivingConfig
-from pasmap.experiments.driving.metrics import bootstrap_mean_interval, paired_difference, trial_metrics, wilson_interval
+from pasmap.experiments.driving.metrics import (
+    bootstrap_mean_interval,
+    paired_difference,
+    trial_metrics,
+    wilson_interval,
+)
 from pasmap.experiments.driving.policies import MapPolicy, OraclePolicy
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.occupancy import split_by_trial
@@ -36,7 +45,13 @@ from pasmap.online import MapperConfig
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.planning import PlannerConfig
 from pasmap.sim import StudyConfig, simulate_study
-from pasmap.sim.closed_loop import ClosedLoopConfig, EgoPolicy, TrialSetup, simulate_closed_loop, trial_setups
+from pasmap.sim.closed_loop import (
+    ClosedLoopConfig,
+    EgoPolicy,
+    TrialSetup,
+    simulate_closed_loop,
+    trial_setups,
+)
 from pasmap.trajectory import Episode
 
 __all__ = ["PAIRED", "make_policy", "policy_settings", "run", "study_of"]
@@ -239,7 +254,7 @@ def run(config: DrivingConfig, out_dir: Path, progress: bool = True) -> dict[str
     t = time.perf_counter()
     models = {"map_prior": _fit(_calibrated(config.seed, config.n_actions, "distance_only"), stacked),
               "people_as_sensors": _fit(_calibrated(config.seed, config.n_actions, "all"), stacked)}
-    candidates = []
+    candidates: list[dict[str, Any]] = []
     for family, k in config.best_candidates:
         spec = ModelSpec(family, mapping.window.window_s, k, config.seed)
         if family == "kmeans" and k == config.n_actions:
@@ -293,16 +308,16 @@ def build_table(config: DrivingConfig, rows: list[dict[str, Any]], split: dict[s
     taus: dict[str, float | None] = {"oracle": None, "ignore_occlusions": None, "phantom": PHANTOM_TAU}
     selection: dict[str, Any] = {}
     for policy in MAP_POLICIES:
-        tau, how, grid = choose_tau(rows, policy, config.taus, val, reference_nm)
-        taus[policy] = tau
-        selection[policy] = {"tau": tau, "rule": how, "validation_grid": grid}
+        chosen_tau, how, grid = choose_tau(rows, policy, config.taus, val, reference_nm)
+        taus[policy] = chosen_tau
+        selection[policy] = {"tau": chosen_tau, "rule": how, "validation_grid": grid}
     ref_test = _rows_of(rows, REFERENCE, None, test)
     policies: dict[str, Any] = {}
     test_rows: dict[str, list[dict[str, Any]]] = {}
-    for policy, tau in taus.items():
-        mine = _rows_of(rows, policy, tau, test)
+    for policy, policy_tau in taus.items():
+        mine = _rows_of(rows, policy, policy_tau, test)
         test_rows[policy] = mine
-        policies[policy] = {"tau": tau, **summarise(mine, ref_test, config.n_bootstrap, config.seed)}
+        policies[policy] = {"tau": policy_tau, **summarise(mine, ref_test, config.n_bootstrap, config.seed)}
     paired = {}
     for a, b in PAIRED:
         lost_a = [r["time_to_pass_s"] for r in test_rows[a]]
@@ -314,11 +329,11 @@ def build_table(config: DrivingConfig, rows: list[dict[str, Any]], split: dict[s
     for policy in ("oracle", "ignore_occlusions", "phantom", *MAP_POLICIES):
         grid_taus: list[float | None] = list(config.taus) if policy in MAP_POLICIES else [taus[policy]]
         curves[policy] = []
-        for tau in grid_taus:
-            mine = _rows_of(rows, policy, tau, test)
+        for grid_tau in grid_taus:
+            mine = _rows_of(rows, policy, grid_tau, test)
             s = summarise(mine, ref_test, config.n_bootstrap, config.seed)
-            curves[policy].append({"tau": tau, "near_miss_rate": s["near_miss_rate"], "collision_rate": s["collision_rate"],
-                                   "time_lost_s_mean": s["time_lost_s_mean"], "chosen": tau == taus[policy]})
+            curves[policy].append({"tau": grid_tau, "near_miss_rate": s["near_miss_rate"], "collision_rate": s["collision_rate"],
+                                   "time_lost_s_mean": s["time_lost_s_mean"], "chosen": grid_tau == taus[policy]})
     with_ped = [i for i, r in zip(test, ref_test, strict=True) if r["behaviour"] != "none"]
     sanity = {p: sum(r["collision"] for r in _rows_of(rows, p, taus[p], test)) for p in ("oracle", "ignore_occlusions", "phantom")}
     sanity_val = {p: sum(r["collision"] for r in _rows_of(rows, p, taus[p], val)) for p in ("oracle", "ignore_occlusions", "phantom")}
