@@ -56,11 +56,11 @@ class DrivingConfig:
         Closed-loop trials per task.
     """
 
-    n_trials: int = 300
+    n_trials: int = 150
     seed: int = 0
     train_fraction: float = 0.3
     validation_fraction: float = 0.3
-    taus: tuple[float, ...] = (0.13, 0.2, 0.3, 0.5)
+    taus: tuple[float, ...] = (0.13, 0.2, 0.3)
     n_actions: int = 10
     best_candidates: tuple[tuple[str, int], ...] = (("kmeans", 10), ("kmeans", 20), ("gmm", 10), ("gmm", 20), ("mlp", 0))
     max_duration_s: float = 20.0

@@ -25,7 +25,9 @@ def write_safety_efficiency(path: Path, table: dict[str, Any]) -> Path:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=120)
-    for policy, points in table["curves_test"].items():
+    curves = table["curves_test"]
+    for policy in [p for p in _STYLE if p in curves] + [p for p in curves if p not in _STYLE]:
+        points = curves[policy]
         colour, marker = _STYLE.get(policy, ("tab:orange", "o"))
         xs = [100.0 * p["near_miss_rate"] for p in points]
         ys = [p["time_lost_s_mean"] for p in points]
@@ -40,6 +42,8 @@ def write_safety_efficiency(path: Path, table: dict[str, Any]) -> Path:
             if p["collision_rate"] > 0:
                 ax.annotate(f"{100 * p['collision_rate']:.0f}% coll.", (x, y), textcoords="offset points",
                             xytext=(4, -10), fontsize=7, color="tab:red")
+    highest = max((100.0 * p["near_miss_rate"] for pts in table["curves_test"].values() for p in pts), default=0.0)
+    ax.set_xlim(-0.5, max(5.0, 1.15 * highest))
     ax.set_xlabel("near-miss rate on test trials [%]")
     ax.set_ylabel("mean time lost against the oracle [s]")
     ax.set_title(f"Safety against efficiency as tau varies (seed {table['seed']}, {table['n_test_trials']} test trials;\n"

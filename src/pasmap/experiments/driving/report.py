@@ -32,7 +32,9 @@ def _ci(value: float | None, ci: list[float | None], fmt: str = ".2f", pct: bool
 def results_table(table: dict[str, Any]) -> str:
     """Per policy at its validation-chosen tau: rates with Wilson intervals, time lost with a bootstrap interval."""
     rows = []
-    for name, m in table["policies"].items():
+    order = [p for p in _LABELS if p in table["policies"]] + [p for p in table["policies"] if p not in _LABELS]
+    for name in order:
+        m = table["policies"][name]
         label = _LABELS.get(name, name)
         if name == "best":
             label += f" ({table['best_model']['chosen']})"
