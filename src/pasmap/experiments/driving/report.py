@@ -31,11 +31,11 @@ def _ci(value: float | None, ci: list[float | None], fmt: str = ".2f", pct: bool
 
 def results_table(table: dict[str, Any]) -> str:
     """Per policy at its validation-chosen tau: rates with Wilson intervals, time lost with a bootstrap interval."""
-    rows = []
+    rows: list[list[str]] = []
     order = [p for p in _LABELS if p in table["policies"]] + [p for p in table["policies"] if p not in _LABELS]
     for name in order:
         m = table["policies"][name]
-        label = _LABELS.get(name, name)
+        label: str = _LABELS.get(name) or name
         if name == "best":
             label += f" ({table['best_model']['chosen']})"
         tau = "n/a" if m["tau"] is None else f"{m['tau']:g}"
