@@ -139,3 +139,7 @@ def test_names_offered_by_the_parser_are_the_experiments_own():
     assert argtypes.MAX_CARS == online.MAX_CARS
     config = online.OnlineExperimentConfig()
     assert choices.ONLINE_DEFAULTS == {name: getattr(config, name) for name in choices.ONLINE_DEFAULTS}
+    from pasmap.experiments.driving.config import DrivingConfig, quick_config
+
+    assert choices.DRIVING_DEFAULT_TRIALS == DrivingConfig().n_trials
+    assert choices.DRIVING_QUICK_TRIALS == quick_config().n_trials

@@ -238,6 +238,26 @@ def _sensor_models_command(reproduce: Subcommands) -> None:
     _runs(parser, _runner("pasmap.experiments.sensor_models"))
 
 
+def _driving_command(reproduce: Subcommands) -> None:
+    parser = _command(reproduce, "driving", "a closed-loop ego plans its speed on the maps: safety and time per policy",
+                      "A closed-loop ego drives through the crosswalk on the online mapper's maps: one speed "
+                      "planner fed by each policy's map (oracle, ignore occlusions, phantom, map prior, people as "
+                      "sensors, the best sensor model), risk threshold chosen on validation trials; collisions, "
+                      "near misses, time lost and comfort on test trials. Runs its trials on Dask.")
+    parser.add_argument("--trials", type=argtypes.trial_count, default=None,
+                        help=f"number of simulated trials (default: {choices.DRIVING_DEFAULT_TRIALS}; "
+                             f"{choices.DRIVING_QUICK_TRIALS} with --quick; at most {argtypes.MAX_TRIALS:,})")
+    _seed(parser, "the simulation, the trial split and the model fits")
+    _out(parser, "results/driving")
+    parser.add_argument("--scheduler", default=None,
+                        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
+                             "'synchronous' runs without Dask)")
+    _workers(parser, "local Dask worker processes")
+    parser.add_argument("--quick", action="store_true", help="a small run for a first look (fewer trials, two risk thresholds)")
+    _no_progress(parser, "simulation, model fits, closed-loop trials")
+    _runs(parser, _runner("pasmap.experiments.driving"))
+
+
 def _fit_occupancy_command(fit: Subcommands) -> None:
     parser = _command(fit, "occupancy", "people-as-sensors occupancy model on the simulator",
                       "Fit a people-as-sensors occupancy model on simulated trials and save it (JSON and npz) "
@@ -269,6 +289,9 @@ def _replay_command(commands: Subcommands) -> None:
     parser.add_argument("--clip", default=None, help="DUT clip name (with --dut)")
     parser.add_argument("--vehicle", type=argtypes.int_at_least(0), default=None,
                         help="which interaction of the clip (with --dut; default: 0)")
+    parser.add_argument("--closed-loop", action="store_true",
+                        help="drive a simulated trial with a policy saved by 'pasmap reproduce driving' "
+                             "(--model results/driving/models/<policy>): MCAP, GIF and JSON of the closed loop")
     _out(parser, None)
     _no_progress(parser, None)
     _runs(parser, _runner("pasmap.experiments.replay"))
@@ -313,6 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     _dut_command(studies)
     _online_command(studies)
     _sensor_models_command(studies)
+    _driving_command(studies)
 
     fit = commands.add_parser("fit", help="fit and save a model", description="Fit and save a model.",
                               formatter_class=_HelpFormatter)

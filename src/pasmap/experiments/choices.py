@@ -9,6 +9,8 @@ checks that every tuple here equals its experiment's own, so the two cannot drif
 from __future__ import annotations
 
 __all__ = [
+    "DRIVING_DEFAULT_TRIALS",
+    "DRIVING_QUICK_TRIALS",
     "DUT_BEST_CANDIDATES",
     "DUT_MAX_BOOTSTRAP",
     "DUT_PLACEMENTS",
@@ -59,3 +61,7 @@ FIT_MODEL_KINDS: tuple[str, ...] = (
 
 #: ``data fetch --timeout`` default [s] (``datasets.fetch._TIMEOUT_S``).
 FETCH_TIMEOUT_S = 10.0
+
+#: ``reproduce driving --trials`` defaults (``driving.config.DrivingConfig.n_trials`` and ``quick_config``).
+DRIVING_DEFAULT_TRIALS = 150
+DRIVING_QUICK_TRIALS = 40

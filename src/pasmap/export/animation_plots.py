@@ -27,7 +27,11 @@ OUTLINE_STYLES: dict[str, tuple[str, str]] = {
     "vehicle": ("tracked car (a driver the map reads)", "#0072B2"),
     "pedestrian_truth": ("pedestrian (ground truth)", "#E41A1C"),
     "static": ("static obstacle", "#009E73"),
+    "stop_point": ("planned stop point (closed loop)", "#CC79A7"),
+    "risk_cell": ("risk cell: hidden, p >= tau (closed loop)", "#F0E442"),
 }
+#: Kinds drawn only in closed-loop replays: in the legend only when some frame has one.
+_CLOSED_LOOP_KINDS = ("stop_point", "risk_cell")
 
 
 def replay_extent_m(steps: Sequence[ReplayStep], pad_m: float = 10.0) -> tuple[float, float, float, float]:
@@ -60,6 +64,8 @@ def _outline(b: Box) -> Any:
     from matplotlib.patches import Circle, Polygon
 
     colour = OUTLINE_STYLES.get(b.kind, OUTLINE_STYLES["static"])[1]
+    if b.kind == "risk_cell":
+        return Polygon(_corners(b), closed=True, fill=True, facecolor=colour, edgecolor=colour, lw=0.5, alpha=0.5)
     if b.kind == "pedestrian_truth":
         return Circle((b.x_m, b.y_m), max(b.width_m / 2, 0.7), fill=False, edgecolor=colour, lw=1.8)
     return Polygon(_corners(b), closed=True, fill=False, edgecolor=colour, lw=1.5)
@@ -116,7 +122,8 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
     fig.colorbar(images[1], ax=list(axes), shrink=0.85, pad=0.02, label="p(occupied)")
     handles: list[Any] = [Line2D([], [], color=colour, lw=2, marker="o" if kind == "pedestrian_truth" else "s",
                       markerfacecolor="none", ls="none", ms=8, label=label)
-               for kind, (label, colour) in OUTLINE_STYLES.items()]
+               for kind, (label, colour) in OUTLINE_STYLES.items()
+               if kind not in _CLOSED_LOOP_KINDS or any(b.kind == kind for step in chosen for b in step.boxes)]
     handles.append(Patch(facecolor=OUTSIDE_MAP, edgecolor="0.6", label="outside the map"))
     fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
     heading = fig.suptitle("", fontsize=10)
@@ -136,6 +143,9 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
         for ax in axes:
             for b in (*step.boxes, step.ego):
                 drawn.append(ax.add_patch(_outline(b)))
+        if step.texts:
+            drawn.append(axes[1].text(0.02, 0.02, "\n".join(step.texts), transform=axes[1].transAxes, fontsize=7,
+                                      color="white", va="bottom", bbox={"facecolor": "black", "alpha": 0.5, "pad": 2}))
         heading.set_text(f"{title + ':  ' if title else ''}t = {step.time_s:.1f} s   (darker = more likely occupied)")
         return []
 
