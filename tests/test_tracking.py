@@ -7,10 +7,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pasmap.pipeline import MappingConfig, map_episode
+from pasmap.pipeline import GridSpec, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
-from pasmap.tracking import TrackerConfig, estimate_track, measure_positions, track_rng
-from pasmap.trajectory import Episode, Track
+from pasmap.tracking import (
+    TrackerConfig,
+    estimate_track,
+    initial_covariance,
+    measure_positions,
+    settled_since,
+    track_rng,
+)
+from pasmap.trajectory import AgentKind, Crosswalk, Episode, Track
 
 
 def _straight(speed_mps=6.0, brake_at_s=3.0, decel_mps2=3.0, n=200, hz=30.0):
@@ -111,3 +118,68 @@ def test_pipeline_features_come_from_the_estimate_not_the_truth():
     assert np.mean(np.abs(tracked.features[steps, speeds] - true.features[steps, speeds])) < 0.5
     assert np.array_equal(tracked.truth, true.truth)
     assert tracked.speed_mps.shape == (episode.n_steps,)
+
+
+# --- a settled start ---------------------------------------------------------------------------
+
+
+def test_initial_covariance_is_the_covariance_of_two_point_differencing():
+    """Monte Carlo of the two-point start against the closed form of initial_covariance."""
+    rng = np.random.default_rng(5)
+    sigma, dt, accel_sigma, n = 0.2, 1 / 30, 3.0, 400_000
+    p, v = 10.0, 6.0
+    a = rng.normal(0.0, accel_sigma, n)
+    z0 = p - v * dt + 0.5 * a * dt * dt + rng.normal(0.0, sigma, n)
+    z1 = p + rng.normal(0.0, sigma, n)
+    errors = np.stack([z1 - p, (z1 - z0) / dt - v, -a])
+    expected = initial_covariance(sigma, dt, accel_sigma)
+    sd = np.sqrt(np.diag(expected))
+    sampling_sd = np.outer(sd, sd) * np.sqrt(2.0 / n)  # of a sample covariance, at most
+    assert np.all(np.abs(np.cov(errors) - expected) <= 4.0 * sampling_sd)
+
+
+def test_first_step_knows_no_velocity_and_the_deviation_falls():
+    t, v, xy = _straight(brake_at_s=1e9, n=60)
+    est = estimate_track(t, xy, TrackerConfig())
+    assert est.speed_mps[0] == 0.0 and est.speed_sigma_mps[0] == np.inf
+    # Two-point start: sqrt(2) sigma / dt = 8.49 m/s at 30 Hz with 0.2 m noise.
+    assert est.speed_sigma_mps[1] == pytest.approx(np.sqrt(2 * 0.2**2 * 30**2 + 9 / 4 / 900), rel=1e-9)
+    assert est.speed_sigma_mps[-1] < 0.6
+
+
+def test_settled_since_is_causal_and_restarts():
+    t = np.arange(6.0)
+    sigma = np.array([np.inf, 2.0, 0.5, 0.4, 0.9, 0.3])
+    np.testing.assert_array_equal(settled_since(t, sigma, 0.8), [np.inf, np.inf, 2.0, 2.0, np.inf, 5.0])
+
+
+def _constant_speed_episode(index: int, speed_mps: float = 6.3, n: int = 240) -> Episode:
+    t = np.arange(n) / 30.0
+    xy = np.column_stack([speed_mps * t, np.zeros(n)])
+
+    def track(agent_id: str, offset_m: float) -> Track:
+        return Track(agent_id, AgentKind.VEHICLE, xy + [offset_m, 0.0], np.zeros(n), np.full(n, speed_mps),
+                     np.ones(n, bool), 4.5, 1.8)
+
+    return Episode(f"steady_{index}", t, observed=track("driver", 0.0), ego=track("ego", -8.0), others=(),
+                   static_obstacles=(), crosswalk=Crosswalk((60.0, 0.0), np.pi / 2, 4.0), group="g")
+
+
+def test_no_valid_window_departs_from_a_constant_speed_by_more_than_three_sigma():
+    """Constant 6.3 m/s, 0.2 m noise: every valid step's window speeds within 3 sigma of the truth.
+
+    sigma is the speed deviation the tracker's measurement model gives at the settled bound.
+    Without the settling gate (valid once 0.5 s of history exist) the same trials do depart.
+    """
+    config = MappingConfig(grid=GridSpec(ahead_m=10.0, half_width_m=4.0))
+    bound = config.tracker.settled_speed_sigma_mps
+    ungated_worst = 0.0
+    for index in range(12):
+        frames = map_episode(_constant_speed_episode(index), config)
+        window_speeds = frames.features[:, 1 : 1 + config.window.n_samples]
+        errors = np.abs(window_speeds - 6.3).max(axis=1)
+        assert frames.valid_step.any()
+        assert errors[frames.valid_step].max() <= 3.0 * bound
+        full_window = frames.time_s >= frames.time_s[0] + config.window.window_s
+        ungated_worst = max(ungated_worst, float(errors[full_window].max()))
+    assert ungated_worst > 3.0 * bound

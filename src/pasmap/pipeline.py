@@ -21,7 +21,7 @@ from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
 from pasmap.raycast import cast_rays, segments_from_rectangles
-from pasmap.tracking import TrackerConfig, estimate_track, measure_positions, track_rng
+from pasmap.tracking import TrackerConfig, estimate_track, measure_positions, settled_since, track_rng
 from pasmap.trajectory import AgentKind, Episode
 
 __all__ = ["EpisodeFrames", "GridSpec", "MappingConfig", "driver_grid", "map_episode"]
@@ -63,8 +63,8 @@ class MappingConfig:
         Disc radius used for ground truth; None uses each pedestrian's own footprint.
     tracker : TrackerConfig or None
         How the ego perceives the observed car: features come from a Kalman estimate over noisy
-        positions. None reads the true track (the behaviour before the tracker existed; for
-        ablations only).
+        positions, and a step is valid only once the estimate has settled. None reads the true
+        track (the behaviour before the tracker existed; for ablations only).
     """
 
     grid: GridSpec = field(default_factory=GridSpec)
@@ -95,7 +95,9 @@ class EpisodeFrames:
     features : ndarray of shape (T, n_features)
         Observed-driver window features (from the tracker's estimate).
     valid_step : ndarray of shape (T,), bool
-        Steps with a full feature history.
+        Steps whose whole feature window lies in the settled part of the tracker's estimate
+        (speed deviation at most ``TrackerConfig.settled_speed_sigma_mps``, see
+        :func:`pasmap.tracking.settled_since`); without a tracker, steps with a full window.
     distance_m, speed_mps, accel_mps2 : ndarray of shape (T,)
         The tracker's causal estimate of the observed car's signed distance to the crosswalk
         [m], speed [m/s] and acceleration [m/s^2]: features of any other window length can be
@@ -255,12 +257,16 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     if config.tracker is None:
         xy, speed = driver.xy_m, driver.speed_mps
         accel = acceleration_mps2(episode.time_s, speed)
+        settled_s = np.full(n_steps, episode.time_s[0])
     else:
         measured = measure_positions(driver.xy_m, config.tracker, track_rng(config.tracker, episode.episode_id))
         estimate = estimate_track(episode.time_s, measured, config.tracker)
         xy, speed, accel = estimate.xy_m, estimate.speed_mps, estimate.accel_mps2
+        settled_s = settled_since(episode.time_s, estimate.speed_sigma_mps, config.tracker.settled_speed_sigma_mps)
     distance = episode.crosswalk.signed_distance_m(xy, driver.heading_rad)
     features, valid = window_features(episode.time_s, distance, speed, accel, config.window)
+    # A window is behaviour only if the whole of it lies in the settled part of the track.
+    valid &= episode.time_s >= settled_s + config.window.window_s - 1e-9
     return EpisodeFrames(
         episode_id=episode.episode_id,
         group=episode.group,

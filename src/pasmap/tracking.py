@@ -6,6 +6,12 @@ position measurements (true position plus Gaussian noise) and runs a constant-ac
 Kalman filter (filterpy) over them, forward in time only, so that an estimate at step t uses
 measurements up to t and nothing later.
 
+The filter starts as a tracker does: at the second measurement, with the position of that
+measurement, the velocity of two-point differencing and zero acceleration, under the covariance
+these estimates actually have (:func:`initial_covariance`). Until its speed standard deviation
+falls below ``TrackerConfig.settled_speed_sigma_mps`` the estimate is not read as behaviour
+(:func:`settled_since`): a warm-up transient is not a driver braking.
+
 The driver features of the people-as-sensors method are computed from this estimate; the true
 track stays with the episode for scoring.
 """
@@ -13,19 +19,29 @@ track stays with the episode for scoring.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
 from filterpy.kalman import KalmanFilter
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["TrackEstimate", "TrackerConfig", "estimate_track", "measure_positions", "track_rng"]
+__all__ = [
+    "ConstantAccelerationFilter",
+    "TrackEstimate",
+    "TrackerConfig",
+    "along_track",
+    "estimate_track",
+    "initial_covariance",
+    "measure_positions",
+    "settled_since",
+    "track_rng",
+]
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Measurement noise and motion model of the ego's tracker of another car.
+    """Measurement noise, motion model and settling bound of the ego's tracker of another car.
 
     Attributes
     ----------
@@ -36,25 +52,37 @@ class TrackerConfig:
     jerk_noise_mps3 : float
         Standard deviation of the white-noise jerk of the constant-acceleration model [m/s^3].
         Larger values follow braking onsets faster and pass more measurement noise through.
-    initial_speed_sigma_mps : float
-        Prior uncertainty of the first velocity estimate [m/s] (the first velocity is taken
-        from the first two measurements).
+    initial_accel_sigma_mps2 : float
+        Prior standard deviation of the acceleration when the filter starts [m/s^2] (nothing
+        measures it before the third measurement; 3 m/s^2 spans ordinary braking and
+        accelerating).
+    settled_speed_sigma_mps : float
+        A track is read as behaviour only once the filter's speed standard deviation (from its
+        covariance) is at most this [m/s]. The default 0.8 m/s is 1.5 times the steady-state
+        deviation with the defaults (0.52 m/s at 30 Hz, 0.2 m noise, 0.5 m/s^3 jerk); the
+        filter gets there 0.33 s after the first measurement at 30 Hz (0.38 s at DUT's
+        23.98 Hz), where the two-point start alone has 8.5 m/s.
     seed : int
         Seeds the measurement noise together with the episode id (see :func:`track_rng`).
     """
 
     position_noise_m: float = 0.2
     jerk_noise_mps3: float = 0.5
-    initial_speed_sigma_mps: float = 2.0
+    initial_accel_sigma_mps2: float = 3.0
+    settled_speed_sigma_mps: float = 0.8
     seed: int = 0
 
     def __post_init__(self) -> None:
         if not self.position_noise_m >= 0:
             raise ValueError(f"position_noise_m must be >= 0, got {self.position_noise_m}")
-        if not self.jerk_noise_mps3 > 0:
-            raise ValueError(f"jerk_noise_mps3 must be positive, got {self.jerk_noise_mps3}")
-        if not self.initial_speed_sigma_mps > 0:
-            raise ValueError(f"initial_speed_sigma_mps must be positive, got {self.initial_speed_sigma_mps}")
+        for name in ("jerk_noise_mps3", "initial_accel_sigma_mps2", "settled_speed_sigma_mps"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+    @property
+    def measurement_sigma_m(self) -> float:
+        """The filter's measurement standard deviation [m] (a perfect sensor still needs a proper R)."""
+        return max(self.position_noise_m, 1e-3)
 
 
 @dataclass(frozen=True)
@@ -64,19 +92,23 @@ class TrackEstimate:
     Attributes
     ----------
     xy_m : ndarray of shape (T, 2)
-        Filtered position [m].
-    velocity_xy_mps : ndarray of shape (T, 2)
-        Filtered velocity [m/s].
+        Filtered position [m] (step 0: the first measurement).
+    velocity_xy_mps : ndarray of shape (T,  2)
+        Filtered velocity [m/s] (step 0: 0, unknown before a second measurement).
     speed_mps : ndarray of shape (T,)
         Norm of the velocity [m/s].
     accel_mps2 : ndarray of shape (T,)
         Acceleration along the direction of travel [m/s^2] (negative when braking).
+    speed_sigma_mps : ndarray of shape (T,)
+        Standard deviation of the speed estimate [m/s] from the filter's covariance (the larger
+        of the two velocity axes' deviations; inf at step 0).
     """
 
     xy_m: NDArray[np.float64]
     velocity_xy_mps: NDArray[np.float64]
     speed_mps: NDArray[np.float64]
     accel_mps2: NDArray[np.float64]
+    speed_sigma_mps: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
 
 
 def track_rng(config: TrackerConfig, episode_id: str) -> np.random.Generator:
@@ -97,15 +129,119 @@ def _transition(dt_s: float) -> NDArray[np.float64]:
     return np.kron(np.eye(2), block)
 
 
+def initial_covariance(sigma_m: float, dt_s: float, accel_sigma_mps2: float) -> NDArray[np.float64]:
+    """Covariance of the two-point start, per axis (position, velocity, acceleration), shape (3, 3).
+
+    With measurements ``z0 = p - v dt + a dt^2 / 2 + n0`` and ``z1 = p + n1`` (noise of standard
+    deviation ``sigma_m``, acceleration of prior deviation ``accel_sigma_mps2``), the start
+    ``p = z1``, ``v = (z1 - z0) / dt``, ``a = 0`` has errors ``n1``,
+    ``(n1 - n0) / dt - a dt / 2`` and ``-a``, hence
+
+    ``[[s^2, s^2/dt, 0], [s^2/dt, 2 s^2/dt^2 + sa^2 dt^2/4, sa^2 dt/2], [0, sa^2 dt/2, sa^2]]``.
+    """
+    s2, a2 = sigma_m * sigma_m, accel_sigma_mps2 * accel_sigma_mps2
+    return np.array([
+        [s2, s2 / dt_s, 0.0],
+        [s2 / dt_s, 2.0 * s2 / (dt_s * dt_s) + a2 * dt_s * dt_s / 4.0, a2 * dt_s / 2.0],
+        [0.0, a2 * dt_s / 2.0, a2],
+    ])
+
+
+class ConstantAccelerationFilter:
+    """The tracker of one car, one measurement at a time (the batch and the online mapper share it).
+
+    State per axis: position, velocity, acceleration (x block then y block). The first
+    measurement only gives a position; the second starts the filter by two-point differencing
+    under :func:`initial_covariance`; every later one is a predict-update step of filterpy's
+    ``KalmanFilter``.
+
+    Parameters
+    ----------
+    config : TrackerConfig
+    """
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.config = config
+        self._cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the track (the next measurement is a first one)."""
+        self._kf: KalmanFilter | None = None
+        self._first: tuple[float, NDArray[np.float64]] | None = None
+
+    def copy(self) -> ConstantAccelerationFilter:
+        """An independent copy (for updates that must be undone)."""
+        other = ConstantAccelerationFilter(self.config)
+        other._cache = self._cache
+        if self._first is not None:
+            other._first = (self._first[0], self._first[1].copy())
+        if self._kf is not None:
+            other._kf = self._new_filter(self._kf.x.copy(), self._kf.P.copy())
+            other._last_time_s = self._last_time_s
+        return other
+
+    def _new_filter(self, x: NDArray[np.float64], p: NDArray[np.float64]) -> KalmanFilter:
+        sigma = self.config.measurement_sigma_m
+        kf = KalmanFilter(dim_x=6, dim_z=2)
+        kf.H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0]])
+        kf.R = np.eye(2) * sigma**2
+        kf.x, kf.P = x, p
+        return kf
+
+    def update(self, time_s: float, xy_m: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        """Take one measurement; return the state (6,) and the speed standard deviation [m/s].
+
+        Raises
+        ------
+        ValueError
+            If ``time_s`` does not increase or the measurement is not finite.
+        """
+        z = np.asarray(xy_m, dtype=float)
+        if not (np.isfinite(time_s) and np.all(np.isfinite(z))):
+            raise ValueError("time_s and measured_xy_m must be finite")
+        if self._first is None:
+            self._first = (float(time_s), z.copy())
+            return np.array([z[0], 0.0, 0.0, z[1], 0.0, 0.0]), float("inf")
+        kf = self._kf
+        last = self._first[0] if kf is None else self._last_time_s
+        dt = float(time_s) - last
+        if not dt > 0:
+            raise ValueError("time_s must be strictly increasing")
+        if kf is None:
+            z0 = self._first[1]
+            v0 = (z - z0) / dt
+            block = initial_covariance(self.config.measurement_sigma_m, dt, self.config.initial_accel_sigma_mps2)
+            kf = self._kf = self._new_filter(np.array([z[0], v0[0], 0.0, z[1], v0[1], 0.0]), np.kron(np.eye(2), block))
+        else:
+            key = round(dt, 9)
+            if key not in self._cache:
+                q = Q_discrete_white_noise(dim=3, dt=key, var=self.config.jerk_noise_mps3**2, block_size=2,
+                                           order_by_dim=True)
+                self._cache[key] = (_transition(key), q)
+            kf.F, kf.Q = self._cache[key]
+            kf.predict()
+            kf.update(z)
+        self._last_time_s = float(time_s)
+        return kf.x.copy(), float(np.sqrt(max(kf.P[1, 1], kf.P[4, 4])))
+
+
+def along_track(state: NDArray[np.float64]) -> tuple[float, float]:
+    """Speed [m/s] and acceleration along the direction of travel [m/s^2] of a state (6,)."""
+    vx, vy, ax, ay = float(state[1]), float(state[4]), float(state[2]), float(state[5])
+    speed = float(np.hypot(vx, vy))
+    scale = max(speed, 1e-6)
+    return speed, (ax * vx + ay * vy) / scale
+
+
 def estimate_track(
     time_s: ArrayLike, measured_xy_m: ArrayLike, config: TrackerConfig
 ) -> TrackEstimate:
     """Run the constant-acceleration Kalman filter forward over position measurements.
 
-    State per axis: position, velocity, acceleration (x block then y block). The filter starts
-    at the first measurement with the velocity of the first two measurements, zero acceleration,
-    and the uncertainties of the configuration. Every estimate uses measurements up to its own
-    step only.
+    See :class:`ConstantAccelerationFilter`: step 0 holds the first measurement with zero
+    velocity (unknown) and an infinite speed deviation; the filter starts at step 1. Every
+    estimate uses measurements up to its own step only.
 
     Parameters
     ----------
@@ -130,33 +266,39 @@ def estimate_track(
         raise ValueError(f"need time_s of shape (T,) with T >= 2 and measured_xy_m of shape (T, 2), got {t.shape}, {z.shape}")
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(z))):
         raise ValueError("time_s and measured_xy_m must be finite")
-    dt = np.diff(t)
-    if np.any(dt <= 0):
+    if np.any(np.diff(t) <= 0):
         raise ValueError("time_s must be strictly increasing")
-    sigma = max(config.position_noise_m, 1e-3)  # a perfect sensor still needs a proper R
-    kf = KalmanFilter(dim_x=6, dim_z=2)
-    kf.H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0]])
-    kf.R = np.eye(2) * sigma**2
-    v0 = (z[1] - z[0]) / dt[0]
-    kf.x = np.array([z[0, 0], v0[0], 0.0, z[0, 1], v0[1], 0.0])
-    p_block = np.diag([sigma**2, config.initial_speed_sigma_mps**2, 3.0**2])
-    kf.P = np.kron(np.eye(2), p_block)
-    cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    tracker = ConstantAccelerationFilter(config)
     states = np.empty((t.size, 6))
-    states[0] = kf.x
-    for step in range(1, t.size):
-        key = round(float(dt[step - 1]), 9)
-        if key not in cache:
-            q = Q_discrete_white_noise(dim=3, dt=key, var=config.jerk_noise_mps3**2, block_size=2, order_by_dim=True)
-            cache[key] = (_transition(key), q)
-        kf.F, kf.Q = cache[key]
-        kf.predict()
-        kf.update(z[step])
-        states[step] = kf.x
+    sigma = np.empty(t.size)
+    for step in range(t.size):
+        states[step], sigma[step] = tracker.update(float(t[step]), z[step])
     xy = states[:, [0, 3]]
     velocity = states[:, [1, 4]]
-    accel_xy = states[:, [2, 5]]
-    speed = np.hypot(velocity[:, 0], velocity[:, 1])
-    direction = velocity / np.maximum(speed, 1e-6)[:, None]
-    accel = np.sum(accel_xy * direction, axis=1)
-    return TrackEstimate(xy_m=xy, velocity_xy_mps=velocity, speed_mps=speed, accel_mps2=accel)
+    speed_accel = np.array([along_track(s) for s in states])
+    return TrackEstimate(xy_m=xy, velocity_xy_mps=velocity, speed_mps=speed_accel[:, 0],
+                         accel_mps2=speed_accel[:, 1], speed_sigma_mps=sigma)
+
+
+def settled_since(time_s: ArrayLike, speed_sigma_mps: ArrayLike, bound_mps: float) -> NDArray[np.float64]:
+    """Per step, when the current run of settled estimates began [s]; inf where not settled.
+
+    An estimate is settled when its speed deviation is at most ``bound_mps``. Causal: the value
+    at step t reads deviations up to t only, and a deviation that rises again (a re-acquired
+    track) restarts the run.
+
+    Returns
+    -------
+    ndarray of shape (T,)
+    """
+    t = np.asarray(time_s, dtype=float)
+    settled = np.asarray(speed_sigma_mps, dtype=float) <= bound_mps
+    out = np.full(t.shape, np.inf)
+    start = np.inf
+    for step in range(t.size):
+        if not settled[step]:
+            start = np.inf
+        elif start == np.inf:
+            start = float(t[step])
+        out[step] = start
+    return out
