@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pasmap"
 LAYERS = [
     {"errors", "logodds", "geometry"},
     {"grid", "raycast", "trajectory"},
-    {"lidar", "raster", "actionlets", "sensor_models", "landmarks", "tracking"},
+    {"lidar", "raster", "actionlets", "approach", "sensor_models", "landmarks", "tracking"},
     {"fusion", "metrics", "evaluation", "pipeline", "model_io"},
     {"imputation"},
     {"online"},

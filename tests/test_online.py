@@ -120,20 +120,91 @@ def test_several_drivers_add_their_evidence(study):
     assert len(e1.drivers) == 1 and len(e2.drivers) == 2
     # max_drivers=1 takes the nearest car to the ego: the observed one (the other is 6 m further).
     assert e1.drivers[0].track_id == episode.observed.agent_id
-    layers = [resample_into_world(d.evidence_log_odds, d.geometry, d.pose, e2.geometry) for d in e2.drivers]
-    both = layers[0][1] & layers[1][1] & e2.hidden
+    posts = [resample_into_world(d.prior_log_odds + d.evidence_log_odds, d.geometry, d.pose, e2.geometry) for d in e2.drivers]
+    priors = [resample_into_world(d.prior_log_odds, d.geometry, d.pose, e2.geometry)[0] for d in e2.drivers]
+    both = posts[0][1] & posts[1][1] & e2.hidden
     assert both.sum() > 20
-    np.testing.assert_allclose(e2.log_odds[both], (layers[0][0] + layers[1][0])[both], atol=1e-9)
+    # The calibrated model's base-rate prior enters once (the mean of the two drivers' priors of
+    # the cell), and each driver adds its evidence.
+    evidence = [p[0] - q for p, q in zip(posts, priors, strict=True)]
+    expected_sum = 0.5 * (priors[0] + priors[1]) + evidence[0] + evidence[1]
+    np.testing.assert_allclose(e2.log_odds[both], expected_sum[both], atol=1e-9)
+    # Twice the prior would be visibly different: the prior is far from 0.5 here.
+    assert np.abs(0.5 * (priors[0] + priors[1]))[both].mean() > 0.5
     ds = OcclusionMapper(models["calibrated"], MapperConfig(mode="one_shot", max_drivers=2, fusion="dempster_shafer"))
     for step, frame in enumerate(frames_from_episode(episode, config.lidar)):
         e3 = ds.update(frame)
         if step == 40:
             break
-    p1, p2 = (1 / (1 + np.exp(-layer[0][both])) for layer in layers)
     from pasmap.online.fusion_rules import dempster_shafer
 
-    expected = dempster_shafer(np.stack([p1, p2]))
+    expected = dempster_shafer(np.stack([p[0][both] for p in posts]), np.stack([q[both] for q in priors]))
     np.testing.assert_allclose(e3.probability[both], expected, atol=1e-9)
+
+
+def test_drivers_without_evidence_leave_the_map_prior(study):
+    """Two drivers whose evidence is 0: the fused hidden cells stay at the (calibrated) prior."""
+    episodes, _, models, config = study
+    episode = _second_car(episodes[5])
+    for fusion in ("log_odds_sum", "dempster_shafer"):
+        mapper = OcclusionMapper(models["calibrated"], MapperConfig(mode="one_shot", max_drivers=2, fusion=fusion))
+        mapper.model = _NoEvidence(models["calibrated"])
+        for step, frame in enumerate(frames_from_episode(episode, config.lidar)):
+            estimate = mapper.update(frame)
+            if step == 40:
+                break
+        assert len(estimate.drivers) == 2
+        layers = [resample_into_world(d.prior_log_odds, d.geometry, d.pose, estimate.geometry) for d in estimate.drivers]
+        both = layers[0][1] & layers[1][1] & estimate.hidden
+        assert both.sum() > 20
+        np.testing.assert_allclose(estimate.log_odds[both], (0.5 * (layers[0][0] + layers[1][0]))[both], atol=1e-9)
+
+
+class _NoEvidence:
+    """A fitted model whose drivers say nothing: the posterior is the prior."""
+
+    def __init__(self, model: PeopleAsSensors) -> None:
+        self._model = model
+        self.config = model.config
+
+    def prior_log_odds(self, cell_states, ism):
+        return self._model.prior_log_odds(cell_states, ism)
+
+    def posterior(self, features, cell_states, ism):
+        return 1.0 / (1.0 + np.exp(-self._model.prior_log_odds(cell_states, ism)))
+
+
+def test_positions_only_tracks_are_filtered_as_the_batch_pipeline_does(study):
+    """No speed reported: the mapper runs the tracker's filter; features equal the batch ones (tracker on)."""
+    from pasmap.approach import APPROACH_FEATURES
+    from pasmap.online.tracks import TrackBuffer
+
+    episodes, _, models, _ = study
+    episode = episodes[5]
+    mapping = MappingConfig()  # the tracker on
+    batch = map_episode(episode, mapping)
+    mapper = OcclusionMapper(models["paper"], MapperConfig(mode="one_shot", max_drivers=1, tracker=mapping.tracker))
+    buffer = TrackBuffer(128, mapping.tracker)
+    used = 0
+    for step, frame in enumerate(frames_from_episode(episode, mapping.lidar, mapping.tracker, positions_only=True)):
+        agent = next(a for a in frame.agents if a.track_id == episode.observed.agent_id)
+        assert agent.speed_mps is None
+        estimate = mapper.update(frame)
+        buffer.append(frame.time_s, agent, 0.25)
+        drivers = [d for d in estimate.drivers if d.track_id == episode.observed.agent_id]
+        assert bool(drivers) == bool(batch.valid_step[step])
+        with_summaries = buffer.features(mapping.window, episode.crosswalk, approach=True)
+        assert (with_summaries is not None) == bool(batch.valid_step[step])
+        if drivers:
+            np.testing.assert_allclose(drivers[0].features, batch.features[step], rtol=0, atol=1e-9)
+            expected = np.concatenate([batch.features[step], batch.approach_features[step]])
+            assert with_summaries is not None and with_summaries.shape == (21 + len(APPROACH_FEATURES),)
+            np.testing.assert_allclose(with_summaries, expected, rtol=0, atol=1e-9)
+            used += 1
+    # The settled start: the first valid step comes later than 0.5 s of history.
+    first = int(np.flatnonzero(batch.valid_step)[0])
+    assert batch.time_s[first] > batch.time_s[0] + mapping.window.window_s + 0.1
+    assert used > 50
 
 
 # --- memory over time, on a hand-made scene ---------------------------------------------------

@@ -16,6 +16,7 @@ from pasmap.online.fusion_rules import (
     dempster_combine,
     dempster_shafer,
     log_odds_sum,
+    masses_from_evidence,
     masses_from_probability,
     pignistic_probability,
 )
@@ -83,39 +84,67 @@ def test_resampling_outside_the_world_grid_is_empty():
 
 def test_log_odds_sum_order_independent_and_nan_neutral():
     rng = np.random.default_rng(0)
-    e = rng.normal(size=(4, 3, 3))
-    e[1, 0, 0] = np.nan
-    ref = log_odds_sum(e)
+    prior = rng.normal(-3.0, 0.5, size=(4, 3, 3))
+    post = prior + rng.normal(size=(4, 3, 3))
+    post[1, 0, 0] = np.nan
+    ref = log_odds_sum(post, prior)
     for perm in itertools.permutations(range(4)):
-        np.testing.assert_allclose(log_odds_sum(e[list(perm)]), ref, rtol=0, atol=1e-12)
-    assert ref[0, 0] == pytest.approx(e[0, 0, 0] + e[2, 0, 0] + e[3, 0, 0])
+        np.testing.assert_allclose(log_odds_sum(post[list(perm)], prior[list(perm)]), ref, rtol=0, atol=1e-12)
+    # Closed form: the covering drivers' mean prior once, plus each one's evidence.
+    covering = [0, 2, 3]
+    expected = prior[covering, 0, 0].mean() + sum(post[k, 0, 0] - prior[k, 0, 0] for k in covering)
+    assert ref[0, 0] == pytest.approx(expected, abs=1e-12)
+    assert np.isnan(log_odds_sum(np.full((2, 1), np.nan), np.full((2, 1), np.nan))).all()
+
+
+def test_log_odds_sum_counts_the_map_prior_once():
+    prior = np.full((2, 5), -4.6)  # a base rate of 1%, the same cells seen by two drivers
+    # Two drivers that add no evidence leave the prior unchanged (not 2 x the prior).
+    np.testing.assert_allclose(log_odds_sum(prior.copy(), prior), prior[0], atol=1e-12)
+    # One driver: the fused map is its posterior.
+    post = prior[:1] + 1.5
+    np.testing.assert_allclose(log_odds_sum(post, prior[:1]), post[0], atol=1e-12)
+    # Two with evidence +1.5 and -0.5: the prior once, both evidences.
+    both = np.stack([prior[0] + 1.5, prior[1] - 0.5])
+    np.testing.assert_allclose(log_odds_sum(both, prior), -4.6 + 1.0, atol=1e-12)
 
 
 def test_dempster_shafer_closed_forms():
-    # One driver: BetP = 0.95 p + 0.025.
-    p = np.array([[0.0, 0.3, 1.0]])
-    np.testing.assert_allclose(dempster_shafer(p), 0.95 * p[0] + 0.025)
-    # Masses as MAVOI assigns them.
+    # Masses as MAVOI assigns them to a posterior (kept for reference).
     np.testing.assert_allclose(masses_from_probability(np.array(0.8)), [0.76, 0.19, 0.05])
-    # Two drivers, by hand: m1 = (.76, .19, .05), m2 = (.57, .38, .05).
-    m1, m2 = np.array([0.76, 0.19, 0.05]), np.array([0.57, 0.38, 0.05])
-    k = 0.76 * 0.38 + 0.19 * 0.57
-    o = (0.76 * 0.57 + 0.76 * 0.05 + 0.05 * 0.57) / (1 - k)
-    u = 0.05 * 0.05 / (1 - k)
-    assert pignistic_probability(dempster_combine(m1, m2)) == pytest.approx(o + u / 2)
-    assert dempster_shafer(np.array([[0.8], [0.6]]))[0] == pytest.approx(o + u / 2)
-    # A driver that does not cover a cell (NaN) is the vacuous mass; no driver gives 0.5.
-    np.testing.assert_allclose(dempster_shafer(np.array([[0.8], [np.nan]])), dempster_shafer(np.array([[0.8]])))
-    assert dempster_shafer(np.full((1, 1), np.nan))[0] == pytest.approx(0.5)
+    # Evidence masses: simple support, vacuous without evidence.
+    np.testing.assert_allclose(masses_from_evidence(np.array(0.0)), [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(masses_from_evidence(np.array(2.0)), [0.95 * np.tanh(1.0), 0.0, 1 - 0.95 * np.tanh(1.0)])
+    np.testing.assert_allclose(masses_from_evidence(np.array(-2.0)), [0.0, 0.95 * np.tanh(1.0), 1 - 0.95 * np.tanh(1.0)])
+    # Drivers that add no evidence leave the prior unchanged.
+    p0 = 0.01
+    prior = np.full((2, 3), np.log(p0 / (1 - p0)))
+    np.testing.assert_allclose(dempster_shafer(prior.copy(), prior), p0, atol=1e-12)
+    # One driver with evidence e > 0 on a Bayesian prior p: BetP = p / (1 - (1 - p) s), s = 0.95 tanh(e / 2).
+    e = 2.0
+    s = 0.95 * np.tanh(e / 2)
+    got = dempster_shafer(prior[:1] + e, prior[:1])
+    np.testing.assert_allclose(got, p0 / (1 - (1 - p0) * s), atol=1e-12)
+    # Two drivers by hand: m1 = Bayesian prior, then (s, 0, 1 - s), then (0, s2, 1 - s2).
+    s2 = 0.95 * np.tanh(0.5 / 2)
+    m = dempster_combine(np.array([p0, 1 - p0, 0.0]), np.array([s, 0.0, 1 - s]))
+    m = dempster_combine(m, np.array([0.0, s2, 1 - s2]))
+    both = dempster_shafer(np.stack([prior[0] + e, prior[1] - 0.5]), prior)
+    np.testing.assert_allclose(both, pignistic_probability(m), atol=1e-12)
+    # A driver that does not cover a cell (NaN) adds nothing; no driver gives NaN.
+    with_gap = dempster_shafer(np.array([[prior[0, 0] + e], [np.nan]]), np.array([[prior[0, 0]], [np.nan]]))
+    np.testing.assert_allclose(with_gap, got[:1], atol=1e-12)
+    assert np.isnan(dempster_shafer(np.full((1, 1), np.nan), np.full((1, 1), np.nan))).all()
 
 
 def test_dempster_shafer_order_independent():
     rng = np.random.default_rng(1)
-    p = rng.random((4, 5, 5))
-    p[2, 1, 1] = np.nan
-    ref = dempster_shafer(p)
+    prior = rng.normal(-3.0, 0.5, size=(4, 5, 5))
+    post = prior + rng.normal(size=(4, 5, 5))
+    post[2, 1, 1] = np.nan
+    ref = dempster_shafer(post, prior)
     for perm in itertools.permutations(range(4)):
-        np.testing.assert_allclose(dempster_shafer(p[list(perm)]), ref, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(dempster_shafer(post[list(perm)], prior[list(perm)]), ref, rtol=0, atol=1e-12)
 
 
 def _agent(t, x, v=None, tid="car"):

@@ -104,6 +104,7 @@ def test_pipeline_features_are_causal_in_every_column():
     for n in (20, episode.n_steps // 2, episode.n_steps - 1):
         prefix = map_episode(_prefix(episode, n), config)
         assert prefix.features == pytest.approx(full.features[:n], abs=1e-12)
+        assert prefix.approach_features == pytest.approx(full.approach_features[:n], abs=1e-12)
         assert np.array_equal(prefix.valid_step, full.valid_step[:n])
 
 

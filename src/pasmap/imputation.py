@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
 
 from pasmap.actionlets import ActionletEncoder
+from pasmap.approach import APPROACH_FEATURE_SETS, APPROACH_FEATURES
 from pasmap.errors import PasmapError
 from pasmap.fusion import fuse_log_likelihood_ratio
 from pasmap.lidar import CellState, InverseSensorModel
@@ -39,7 +40,7 @@ __all__ = [
 ]
 
 FUSE_CELLS = ("all", "hidden")
-FEATURE_SETS = ("all", "distance_only", "motion_only")
+FEATURE_SETS = ("all", "distance_only", "motion_only", *APPROACH_FEATURE_SETS)
 HIDDEN_PRIORS = ("unknown", "base_rate")
 #: Driver sensor models: the paper's hard k-means actionlets with a counted table, soft (Gaussian
 #: mixture) actionlets, and a learned per-cell classifier turned into a likelihood ratio.
@@ -71,10 +72,14 @@ class ImputationConfig:
         Strength sharing between neighbouring cells in the sensor model (Gaussian pooling of the
         counts, in cells; 0 = independent cells, the paper). See
         :class:`pasmap.sensor_models.EmpiricalCellModel`; :func:`tune_by_grouped_cv` can choose it.
-    feature_set : {"all", "distance_only", "motion_only"}
+    feature_set : {"all", "distance_only", "motion_only", "approach", "approach_summary"}
         Which window features define the actionlets: all 21 (the paper), only the distance to the
         crosswalk (an ablation: where the car is, not how it moves), or only speeds and
-        accelerations.
+        accelerations. The approach sets also read the summaries of the approach so far
+        (:mod:`pasmap.approach`; their input rows are the window features followed by the
+        summaries, see :meth:`pasmap.pipeline.EpisodeFrames.model_features`): "approach" all 25
+        columns, "approach_summary" the distance, the newest speed and acceleration and the four
+        summaries.
     random_state : int
         Seed for k-means (and the other sensor models).
     base_rate_alpha : float
@@ -134,10 +139,21 @@ class ImputationConfig:
 
 
 def select_features(features: ArrayLike, feature_set: str) -> NDArray[np.float64]:
-    """Columns of window features (distance, n speeds, n accelerations) used by ``feature_set``."""
+    """Columns of window features (distance, n speeds, n accelerations) used by ``feature_set``.
+
+    For the approach sets the rows are the window features followed by the
+    ``len(APPROACH_FEATURES)`` summaries.
+    """
     x = np.asarray(features, dtype=float)
-    if feature_set == "all":
+    if feature_set in ("all", "approach"):
         return x
+    if feature_set == "approach_summary":
+        n_window = x.shape[1] - len(APPROACH_FEATURES)
+        if x.ndim != 2 or n_window < 3 or n_window % 2 != 1:
+            raise ValueError(f"feature_set 'approach_summary' needs window features followed by "
+                             f"{len(APPROACH_FEATURES)} approach summaries, got {x.shape[1]} columns")
+        n = (n_window - 1) // 2
+        return x[:, [0, n, 2 * n, *range(n_window, x.shape[1])]]
     if feature_set == "distance_only":
         return x[:, :1]
     if feature_set == "motion_only":

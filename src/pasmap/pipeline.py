@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
+from pasmap.approach import approach_features, model_inputs
 from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
@@ -111,6 +112,10 @@ class EpisodeFrames:
     pedestrian_hidden_each : ndarray of shape (T, D), bool
         Per pedestrian: it covers a cell hidden from the ego that no obstacle covers (a
         pedestrian cell) and no beam returns from it.
+    approach_features : ndarray of shape (T, 4)
+        Summaries of the approach since the tracker's estimate settled
+        (:func:`pasmap.approach.approach_features`: speed drop since the peak, 1 s and 2 s mean
+        accelerations, time since the peak); causal.
     driver_pose : ndarray of shape (T, 3)
         ``(x_m, y_m, heading_rad)`` of the grid frame (the observed driver) in the world.
     geometry : GridGeometry
@@ -134,6 +139,13 @@ class EpisodeFrames:
     pedestrian_seen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     pedestrian_seen_each: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     pedestrian_hidden_each: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    approach_features: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+
+    def model_features(self, feature_set: str) -> NDArray[np.float64]:
+        """What a model of ``feature_set`` reads at every step, shape (T, n): the window features,
+        with :attr:`approach_features` appended for the approach feature sets
+        (:data:`pasmap.approach.APPROACH_FEATURE_SETS`)."""
+        return model_inputs(self.features, self.approach_features, feature_set)
 
     @property
     def n_steps(self) -> int:
@@ -265,6 +277,7 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         settled_s = settled_since(episode.time_s, estimate.speed_sigma_mps, config.tracker.settled_speed_sigma_mps)
     distance = episode.crosswalk.signed_distance_m(xy, driver.heading_rad)
     features, valid = window_features(episode.time_s, distance, speed, accel, config.window)
+    approach = approach_features(episode.time_s, speed, settled_s)
     # A window is behaviour only if the whole of it lies in the settled part of the track.
     valid &= episode.time_s >= settled_s + config.window.window_s - 1e-9
     return EpisodeFrames(
@@ -276,6 +289,7 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         vehicle_cells=vehicle_cells,
         features=features,
         valid_step=valid,
+        approach_features=approach,
         driver_pose=poses,
         geometry=geometry,
         distance_m=np.asarray(distance, dtype=float),

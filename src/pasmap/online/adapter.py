@@ -5,8 +5,10 @@ pedestrians (ranges per beam, ``inf`` without a return), the ego pose, and the t
 of every other vehicle. With a :class:`pasmap.tracking.TrackerConfig` the reported positions,
 speeds and accelerations come from the constant-acceleration Kalman filter over noisy
 positions, drawn exactly as :func:`pasmap.pipeline.map_episode` draws them for the observed car
-(same generator), so online and batch see the same tracked inputs. Without one, the tracks are
-reported as recorded (speed given, acceleration left to the mapper). Pedestrians are not
+(same generator), so online and batch see the same tracked inputs, with the filter's speed
+deviation (the mapper uses a track once it has settled). With ``positions_only`` the tracker
+reports the noisy positions alone and the mapper runs the filter itself. Without a tracker,
+the tracks are reported as recorded (speed given, acceleration left to the mapper). Pedestrians are not
 reported as tracks: they are not sensors, and the lidar already sees the ones that are visible.
 """
 
@@ -27,21 +29,31 @@ from pasmap.trajectory import AgentKind, Episode, Track
 __all__ = ["frames_from_episode", "tracked_states"]
 
 
-def tracked_states(episode: Episode, track: Track, tracker: Any) -> tuple[NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None]:
-    """What the ego's tracker reports of ``track`` at every step: xy (T, 2), speed and acceleration (T,).
+_Reports = tuple[
+    NDArray[np.float64], NDArray[np.float64] | None, NDArray[np.float64] | None, NDArray[np.float64] | None
+]
+
+
+def tracked_states(episode: Episode, track: Track, tracker: Any, positions_only: bool = False) -> _Reports:
+    """What the ego's tracker reports of ``track`` at every step: xy (T, 2), speed, acceleration and speed deviation (T,).
 
     ``tracker`` is a :class:`pasmap.tracking.TrackerConfig` or None (the recorded track, speed
-    as recorded, acceleration None). Steps where the track is absent hold NaN.
+    as recorded, acceleration and deviation None). With ``positions_only`` the noisy
+    measurements alone (speed, acceleration and deviation None). Steps where the track is
+    absent hold NaN.
     """
     if tracker is None:
-        return track.xy_m.astype(float), track.speed_mps.astype(float), None
+        return track.xy_m.astype(float), track.speed_mps.astype(float), None, None
     from pasmap.tracking import estimate_track, measure_positions, track_rng
 
     key = episode.episode_id if track is episode.observed else f"{episode.episode_id}/{track.agent_id}"
     measured = measure_positions(track.xy_m, tracker, track_rng(tracker, key))
+    if positions_only:
+        return np.where(track.present[:, None], measured, np.nan), None, None, None
     xy = np.full((episode.n_steps, 2), np.nan)
     speed = np.full(episode.n_steps, np.nan)
     accel = np.full(episode.n_steps, np.nan)
+    sigma = np.full(episode.n_steps, np.nan)
     present = track.present
     edges = np.flatnonzero(np.diff(np.concatenate([[False], present, [False]]).astype(int)))
     for start, stop in zip(edges[::2], edges[1::2], strict=True):
@@ -49,10 +61,13 @@ def tracked_states(episode: Episode, track: Track, tracker: Any) -> tuple[NDArra
             continue  # a single sighting gives no motion estimate
         est = estimate_track(episode.time_s[start:stop], measured[start:stop], tracker)
         xy[start:stop], speed[start:stop], accel[start:stop] = est.xy_m, est.speed_mps, est.accel_mps2
-    return xy, speed, accel
+        sigma[start:stop] = est.speed_sigma_mps
+    return xy, speed, accel, sigma
 
 
-def frames_from_episode(episode: Episode, lidar: Lidar | None = None, tracker: Any = None) -> Iterator[SensorFrame]:
+def frames_from_episode(
+    episode: Episode, lidar: Lidar | None = None, tracker: Any = None, positions_only: bool = False
+) -> Iterator[SensorFrame]:
     """Render the :class:`SensorFrame` of every step of ``episode``.
 
     Parameters
@@ -63,6 +78,9 @@ def frames_from_episode(episode: Episode, lidar: Lidar | None = None, tracker: A
         The ego's lidar (default :class:`pasmap.lidar.Lidar`).
     tracker : pasmap.tracking.TrackerConfig, optional
         How the ego's tracker perceives the other vehicles (None: as recorded).
+    positions_only : bool
+        With a tracker: report the noisy positions without speed or acceleration (the mapper
+        filters them).
 
     Yields
     ------
@@ -74,7 +92,7 @@ def frames_from_episode(episode: Episode, lidar: Lidar | None = None, tracker: A
     ego = episode.ego
     vehicles = [episode.observed] + [t for t in episode.others if t.kind == AgentKind.VEHICLE]
     pedestrians = [t for t in episode.others if t.kind == AgentKind.PEDESTRIAN]
-    reports = [tracked_states(episode, v, tracker) for v in vehicles]
+    reports = [tracked_states(episode, v, tracker, positions_only) for v in vehicles]
     static_corners = np.array([r.corners_xy_m() for r in episode.static_obstacles]).reshape(-1, 4, 2)
     static_seg = segments_from_rectangles(static_corners)
     angles = lidar.angles_rad()
@@ -87,7 +105,7 @@ def frames_from_episode(episode: Episode, lidar: Lidar | None = None, tracker: A
         heading = float(ego.heading_rad[step])
         ranges, hit = cast_rays(ego.xy_m[step], heading + angles, lidar.max_range_m, seg, discs)
         agents = []
-        for vehicle, (xy, speed, accel) in zip(vehicles, reports, strict=True):
+        for vehicle, (xy, speed, accel, sigma) in zip(vehicles, reports, strict=True):
             if not vehicle.present[step] or not np.isfinite(xy[step]).all():
                 continue
             agents.append(
@@ -101,6 +119,7 @@ def frames_from_episode(episode: Episode, lidar: Lidar | None = None, tracker: A
                     width_m=float(vehicle.width_m),
                     speed_mps=None if speed is None else float(speed[step]),
                     accel_mps2=None if accel is None else float(accel[step]),
+                    speed_sigma_mps=None if sigma is None else float(sigma[step]),
                 )
             )
         yield SensorFrame(

@@ -9,6 +9,7 @@ from pasmap.actionlets import WindowSpec
 from pasmap.errors import PasmapError
 from pasmap.lidar import InverseSensorModel, Lidar
 from pasmap.pipeline import GridSpec
+from pasmap.tracking import TrackerConfig
 from pasmap.trajectory import Crosswalk
 
 __all__ = ["FUSION_RULES", "MODES", "MapperConfig"]
@@ -59,7 +60,8 @@ class MapperConfig:
     ds_ignorance : float
         Mass on the whole frame m(Omega) per driver in the Dempster-Shafer rule (MAVOI: 0.05).
     track_capacity : int
-        Samples kept per track (ring buffer).
+        Samples kept per track (ring buffer). A model of the approach summaries
+        (:mod:`pasmap.approach`) needs the last 2 s: 128 samples hold 4.2 s at 30 Hz.
     max_gap_s : float
         A track silent for longer restarts its history window rather than interpolating over
         the gap [s].
@@ -67,6 +69,10 @@ class MapperConfig:
         A track not reported for this long is forgotten [s].
     crosswalk : Crosswalk or None
         Map context used when a frame brings none.
+    tracker : TrackerConfig
+        The constant-acceleration filter run over the positions of tracks reported without a
+        speed (its ``position_noise_m`` is the noise assumed of those positions), and the bound
+        on the speed deviation below which a track is settled enough to be a sensor.
     """
 
     world_size_m: float = 80.0
@@ -86,6 +92,7 @@ class MapperConfig:
     max_gap_s: float = 0.25
     track_timeout_s: float = 2.0
     crosswalk: Crosswalk | None = None
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:

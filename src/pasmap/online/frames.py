@@ -42,10 +42,16 @@ class TrackedAgent:
     length_m, width_m : float
         Estimated footprint [m].
     speed_mps : float or None
-        The tracker's speed estimate [m/s]; None lets the mapper differentiate positions.
+        The tracker's speed estimate [m/s]; None lets the mapper run the constant-acceleration
+        filter of :mod:`pasmap.tracking` over the reported positions (as the batch pipeline
+        does).
     accel_mps2 : float or None
         The tracker's acceleration along the direction of travel [m/s^2]; None lets the mapper
-        differentiate speeds (backward differences, as the batch pipeline does).
+        differentiate speeds (backward differences) when a speed is given.
+    speed_sigma_mps : float or None
+        Standard deviation of the tracker's speed estimate [m/s]: the track is used as a sensor
+        only once it is at most ``TrackerConfig.settled_speed_sigma_mps`` for a whole window.
+        None with a speed means the speed is trusted as given.
     """
 
     track_id: str
@@ -57,6 +63,7 @@ class TrackedAgent:
     width_m: float = 1.8
     speed_mps: float | None = None
     accel_mps2: float | None = None
+    speed_sigma_mps: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kind", _agent_kind(self.kind))
@@ -143,6 +150,9 @@ def check_frame(frame: SensorFrame, n_beams: int, last_time_s: float | None) -> 
             value = getattr(agent, name)
             if value is not None and not _finite(value):
                 raise PasmapError(f"frame at {frame.time_s} s: track {agent.track_id} has {name} = {value!r}")
+        sigma = agent.speed_sigma_mps
+        if sigma is not None and not (isinstance(sigma, int | float) and sigma >= 0):  # inf: not settled
+            raise PasmapError(f"frame at {frame.time_s} s: track {agent.track_id} has speed_sigma_mps = {sigma!r}")
         if agent.track_id in seen:
             raise PasmapError(f"frame at {frame.time_s} s: track id {agent.track_id} appears twice")
         seen.add(agent.track_id)

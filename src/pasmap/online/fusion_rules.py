@@ -1,12 +1,21 @@
 """Pure rules that combine several observed drivers' evidence about the same cells.
 
-* :func:`log_odds_sum` -- independent evidence: posterior log-odds = prior + sum of each
-  driver's (posterior - prior) log-odds.
-* :func:`dempster_shafer` -- MAVOI's evidential rule (Itkina et al.): each driver's posterior
-  ``p`` becomes masses ``m(O) = (1 - u) p``, ``m(F) = (1 - u) (1 - p)``, ``m(Omega) = u``
-  (``u = 0.05``), the masses are combined with Dempster's rule and read out as the pignistic
-  probability ``BetP(O) = m(O) + m(Omega) / 2``. A driver that does not cover a cell gives the
-  vacuous mass ``m(Omega) = 1``, the rule's neutral element.
+Each driver d brings its posterior log-odds ``L_d`` and the prior ``l_d`` its model started from
+(its own map prior: the unknown 0.5 or the calibrated base rate of that cell in its frame). Its
+*evidence* is ``L_d - l_d``; the map prior enters once, as the mean of the covering drivers'
+priors ``l`` (one driver: its own prior, so the fused map is its posterior).
+
+* :func:`log_odds_sum` -- independent evidence: ``L = l + sum_d (L_d - l_d)``. Drivers that add
+  no evidence leave the prior unchanged.
+* :func:`dempster_shafer` -- the evidential rule of MAVOI (Itkina et al.), with the prior entered
+  once: the prior is the Bayesian mass ``(p, 1 - p, 0)`` of ``p = sigmoid(l)``; each driver's
+  evidence ``e`` is a simple support function ``m(O) = (1 - u) tanh(e / 2)`` for ``e > 0`` (or
+  ``m(F) = (1 - u) tanh(-e / 2)`` for ``e < 0``), ``m(Omega)`` the rest, ``u = 0.05`` (no evidence
+  is the vacuous mass, the rule's neutral element); the masses are combined with Dempster's rule
+  and read out as the pignistic probability ``BetP(O) = m(O) + m(Omega) / 2``.
+  :func:`masses_from_probability` is MAVOI's assignment of a posterior ``p``
+  (``m(O) = (1 - u) p``, ``m(F) = (1 - u) (1 - p)``, ``m(Omega) = u``), kept for reference: on
+  posteriors it would count the prior once per driver.
 
 Both are commutative and associative (the order of drivers does not matter; tested).
 """
@@ -16,13 +25,58 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["dempster_combine", "dempster_shafer", "log_odds_sum", "masses_from_probability", "pignistic_probability"]
+__all__ = [
+    "dempster_combine",
+    "dempster_shafer",
+    "log_odds_sum",
+    "map_prior_log_odds",
+    "masses_from_evidence",
+    "masses_from_probability",
+    "pignistic_probability",
+]
 
 
-def log_odds_sum(evidence_log_odds: ArrayLike) -> NDArray[np.float64]:
-    """Sum over drivers (axis 0) of log-odds evidence; NaN (not covered) counts as 0."""
+def _covered(posterior_log_odds: ArrayLike, prior_log_odds: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    post = np.asarray(posterior_log_odds, dtype=float)
+    prior = np.asarray(prior_log_odds, dtype=float)
+    if post.shape != prior.shape or post.ndim < 1:
+        raise ValueError(f"posterior and prior log-odds must have the same shape (n_drivers, ...), got {post.shape}, {prior.shape}")
+    return post, prior, ~(np.isnan(post) | np.isnan(prior))
+
+
+def map_prior_log_odds(prior_log_odds: ArrayLike) -> NDArray[np.float64]:
+    """The map prior of each cell: the mean over drivers (axis 0) of their priors; NaN where none covers."""
+    prior = np.asarray(prior_log_odds, dtype=float)
+    known = ~np.isnan(prior)
+    count = known.sum(axis=0)
+    total = np.where(known, prior, 0.0).sum(axis=0)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def log_odds_sum(posterior_log_odds: ArrayLike, prior_log_odds: ArrayLike) -> NDArray[np.float64]:
+    """``L = l + sum_d (L_d - l_d)`` over drivers (axis 0); NaN where no driver covers a cell.
+
+    Parameters
+    ----------
+    posterior_log_odds, prior_log_odds : array_like of shape (n_drivers, ...)
+        Each driver's posterior and the prior it started from; NaN where it does not cover a cell.
+
+    Returns
+    -------
+    ndarray of shape (...)
+    """
+    post, prior, known = _covered(posterior_log_odds, prior_log_odds)
+    evidence = np.where(known, post - np.where(known, prior, 0.0), 0.0).sum(axis=0)
+    return np.asarray(map_prior_log_odds(np.where(known, prior, np.nan)) + evidence, dtype=float)
+
+
+def masses_from_evidence(evidence_log_odds: ArrayLike, ignorance: float = 0.05) -> NDArray[np.float64]:
+    """Simple support masses (m(O), m(F), m(Omega)) of log-odds evidence; 0 or NaN gives the vacuous mass."""
     e = np.asarray(evidence_log_odds, dtype=float)
-    return np.asarray(np.nansum(e, axis=0), dtype=float)
+    support = (1.0 - ignorance) * np.tanh(np.abs(np.where(np.isnan(e), 0.0, e)) / 2.0)
+    occupied = np.where(e > 0, support, 0.0)
+    free = np.where(e < 0, support, 0.0)
+    return np.stack([occupied, free, 1.0 - occupied - free], axis=-1)
 
 
 def masses_from_probability(p: ArrayLike, ignorance: float = 0.05) -> NDArray[np.float64]:
@@ -50,24 +104,28 @@ def pignistic_probability(masses: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.asarray(masses[..., 0] + 0.5 * masses[..., 2], dtype=float)
 
 
-def dempster_shafer(probabilities: ArrayLike, ignorance: float = 0.05) -> NDArray[np.float64]:
-    """Pignistic occupancy probability after combining the drivers (axis 0) by Dempster's rule.
+def dempster_shafer(
+    posterior_log_odds: ArrayLike, prior_log_odds: ArrayLike, ignorance: float = 0.05
+) -> NDArray[np.float64]:
+    """Pignistic occupancy probability: the map prior once, each driver's evidence by Dempster's rule.
 
     Parameters
     ----------
-    probabilities : array_like of shape (n_drivers, ...)
-        Each driver's posterior occupancy probability; NaN where it says nothing.
+    posterior_log_odds, prior_log_odds : array_like of shape (n_drivers, ...)
+        Each driver's posterior and the prior it started from; NaN where it does not cover a cell.
     ignorance : float
-        m(Omega) of every driver (MAVOI: 0.05).
+        The least m(Omega) of a driver's evidence (MAVOI: 0.05).
 
     Returns
     -------
     ndarray of shape (...)
-        0.5 where no driver covers a cell.
+        NaN where no driver covers a cell.
     """
-    p = np.asarray(probabilities, dtype=float)
-    masses = masses_from_probability(p, ignorance)
-    combined = masses[0] if p.shape[0] else masses_from_probability(np.full(p.shape[1:], np.nan), ignorance)
-    for k in range(1, p.shape[0]):
-        combined = dempster_combine(combined, masses[k])
-    return pignistic_probability(combined)
+    post, prior, known = _covered(posterior_log_odds, prior_log_odds)
+    map_prior = map_prior_log_odds(np.where(known, prior, np.nan))
+    p = 1.0 / (1.0 + np.exp(-np.where(np.isnan(map_prior), 0.0, map_prior)))
+    combined = np.stack([p, 1.0 - p, np.zeros_like(p)], axis=-1)
+    for k in range(post.shape[0]):
+        evidence = np.where(known[k], post[k] - np.where(known[k], prior[k], 0.0), 0.0)
+        combined = dempster_combine(combined, masses_from_evidence(evidence, ignorance))
+    return np.where(np.isnan(map_prior), np.nan, pignistic_probability(combined))

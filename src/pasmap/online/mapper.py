@@ -7,12 +7,13 @@ once everything is computed, so a bad frame leaves the mapper exactly as it was.
 Per frame:
 
 1. the standard grid from the measured ranges (0.9 / 0.1 / 0.5 in log-odds) in the world grid;
-2. every tracked vehicle with a full feature window is an observed driver (nearest to the ego
-   first, at most ``max_drivers``): its posterior is computed in its own frame with the fitted
-   model exactly as the batch pipeline does, turned into evidence (posterior minus unknown
-   prior, in log-odds) and resampled into the world grid;
-3. the drivers' evidence is combined (log-odds sum or Dempster-Shafer) and changes only cells
-   the ego cannot see;
+2. every tracked vehicle whose estimate has settled over a full feature window is an observed
+   driver (nearest to the ego first, at most ``max_drivers``): its posterior is computed in its
+   own frame with the fitted model exactly as the batch pipeline does, and split into its prior
+   and its evidence (posterior minus that prior, in log-odds), both resampled into the world grid;
+3. the drivers are combined (:mod:`pasmap.online.fusion_rules`: log-odds sum or
+   Dempster-Shafer; the map prior enters once, each driver adds its evidence) and change only
+   cells the ego cannot see;
 4. "one_shot": the map is that frame's result; "filtered": each cell's log-odds decays towards
    the prior with time constant ``tau``, cells the lidar observes are reset to the measurement,
    driver evidence is added with gain ``1 - exp(-dt / tau)`` and hidden cells are clamped to
@@ -35,12 +36,9 @@ from pasmap.lidar import CellState
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.online.config import MapperConfig
 from pasmap.online.frames import SensorFrame, check_frame
-from pasmap.online.fusion_rules import (
-    dempster_combine,
-    masses_from_probability,
-    pignistic_probability,
-)
-from pasmap.online.resample import resample_block
+from pasmap.approach import APPROACH_FEATURE_SETS
+from pasmap.online.fusion_rules import dempster_shafer, log_odds_sum
+from pasmap.online.resample import resample_into_world
 from pasmap.online.standard import BeamEnds, beam_ends, cell_states_from_ranges
 from pasmap.online.tracks import TrackBuffers
 from pasmap.pipeline import driver_grid
@@ -61,9 +59,12 @@ class DriverEvidence:
     geometry : GridGeometry
         Its driver-frame grid.
     features : ndarray of shape (n_features,)
-        Window features from the track buffer.
+        Window features from the track buffer (with the approach summaries for a model that
+        reads them).
     evidence_log_odds : ndarray of shape geometry.shape
-        Posterior log-odds of a hidden cell minus the unknown prior.
+        Posterior log-odds of a hidden cell minus the driver's own prior.
+    prior_log_odds : ndarray of shape geometry.shape
+        That prior: the model's log-odds of a hidden cell before the driver's evidence.
     posterior : ndarray of shape geometry.shape or None
         In "one_shot" mode, the driver-frame posterior exactly as
         :meth:`pasmap.imputation.PeopleAsSensors.posterior` gives it for the ego's scan in this
@@ -76,6 +77,7 @@ class DriverEvidence:
     features: NDArray[np.float64]
     evidence_log_odds: NDArray[np.float64]
     posterior: NDArray[np.float64] | None
+    prior_log_odds: NDArray[np.float64] | None = None
 
 
 @dataclass(frozen=True)
@@ -170,6 +172,8 @@ class OcclusionMapper:
             getattr(model, "sensor_model_", None)
         ).__name__ == "EmpiricalCellModel"
         self._evidence_by_action: dict[int, NDArray[np.float64]] = {}
+        self._approach = model.config.feature_set in APPROACH_FEATURE_SETS
+        self._hidden_prior = _readonly(np.asarray(model.prior_log_odds(self._unknown, ism), dtype=float))
         self.reset()
 
     def reset(self) -> None:
@@ -178,7 +182,7 @@ class OcclusionMapper:
         self._time_s: float | None = None
         self._origin_ij: tuple[int, int] | None = None
         self._log_odds: NDArray[np.float64] | None = None
-        self._buffers = TrackBuffers(int(cfg.track_capacity), cfg.max_gap_s, cfg.track_timeout_s)
+        self._buffers = TrackBuffers(int(cfg.track_capacity), cfg.max_gap_s, cfg.track_timeout_s, cfg.tracker)
 
     @property
     def time_s(self) -> float | None:
@@ -252,7 +256,7 @@ class OcclusionMapper:
             for tid, buffer in self._buffers.tracks.items():
                 if buffer.kind != AgentKind.VEHICLE or buffer.last_time_s != frame.time_s:
                     continue
-                features = buffer.features(cfg.window, crosswalk)
+                features = buffer.features(cfg.window, crosswalk, self._approach)
                 if features is None:
                     continue
                 pose = buffer.pose()
@@ -262,27 +266,20 @@ class OcclusionMapper:
                 drivers.append(self._driver(sweep, tid, pose, features, length))
 
         evidence = np.zeros((n, n))
-        if cfg.fusion == "log_odds_sum":
+        if drivers:
+            posteriors, priors = [], []
             for d in drivers:
-                found = resample_block(d.evidence_log_odds, d.geometry, d.pose, geometry)
-                if found is not None:
-                    where, block, _ = found
-                    evidence[where] += block  # 0 outside the driver's grid
-        elif drivers:
-            # Dempster-Shafer: masses start vacuous (m(Omega) = 1) and each driver is combined
-            # into the block it covers; uncovered cells stay vacuous (BetP = 0.5).
-            masses = np.zeros((n, n, 3))
-            masses[..., 2] = 1.0
-            for d in drivers:
-                found = resample_block(d.evidence_log_odds, d.geometry, d.pose, geometry)
-                if found is None:
-                    continue
-                where, block, inside = found
-                p = np.where(inside, probability_from_log_odds(self._l0 + block), np.nan)
-                masses[where] = dempster_combine(masses[where], masses_from_probability(p, cfg.ds_ignorance))
-            evidence = log_odds_from_probability(pignistic_probability(masses)) - self._l0
-        # Evidence is exactly 0 where no driver covers a cell (sum of nothing; vacuous mass,
-        # BetP = 0.5), so it can be applied to every hidden cell without a coverage mask.
+                prior = d.prior_log_odds if d.prior_log_odds is not None else self._hidden_prior
+                priors.append(resample_into_world(prior, d.geometry, d.pose, geometry)[0])
+                posteriors.append(resample_into_world(prior + d.evidence_log_odds, d.geometry, d.pose, geometry)[0])
+            if cfg.fusion == "log_odds_sum":
+                fused = log_odds_sum(np.stack(posteriors), np.stack(priors))
+            else:
+                prob = dempster_shafer(np.stack(posteriors), np.stack(priors), cfg.ds_ignorance)
+                fused = np.where(np.isnan(prob), np.nan, log_odds_from_probability(np.nan_to_num(prob, nan=0.5)))
+            evidence = np.where(np.isnan(fused), 0.0, fused - self._l0)
+        # Evidence (fused log-odds relative to the unknown prior) is exactly 0 where no driver
+        # covers a cell, so it can be applied to every hidden cell without a coverage mask.
         if cfg.mode == "one_shot":
             log_odds = np.where(hidden, self._l0 + evidence, standard)
         else:
@@ -317,21 +314,21 @@ class OcclusionMapper:
             driver_states = cell_states_from_ranges(sweep, cfg.lidar, geometry, pose, centres[..., 0], centres[..., 1])
             both = model.posterior(np.stack([features, features]), np.stack([driver_states, self._unknown]), ism)
             posterior, hidden_posterior = both[0], both[1]
-            evidence = log_odds_from_probability(hidden_posterior) - self._l0
+            evidence = log_odds_from_probability(hidden_posterior) - self._hidden_prior
         else:
             posterior = None
             evidence = self._hidden_evidence(features)
-        return DriverEvidence(tid, pose, geometry, features, evidence, posterior)
+        return DriverEvidence(tid, pose, geometry, features, evidence, posterior, self._hidden_prior)
 
     def _hidden_evidence(self, features: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Posterior log-odds of a hidden cell minus the unknown prior, shape of the driver grid."""
+        """Posterior log-odds of a hidden cell minus the model's prior of it, shape of the driver grid."""
         model = self.model
         if not self._per_action:
             post = model.posterior(features[None], self._unknown[None], self._ism)[0]
-            return log_odds_from_probability(post) - self._l0
+            return log_odds_from_probability(post) - self._hidden_prior
         action = int(model.actions(features[None])[0])
         cached = self._evidence_by_action.get(action)
         if cached is None:
             post = model.posterior(features[None], self._unknown[None], self._ism)[0]
-            cached = self._evidence_by_action[action] = _readonly(log_odds_from_probability(post) - self._l0)
+            cached = self._evidence_by_action[action] = _readonly(log_odds_from_probability(post) - self._hidden_prior)
         return cached
