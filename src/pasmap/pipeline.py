@@ -22,7 +22,13 @@ from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
 from pasmap.raycast import cast_rays, segments_from_rectangles
-from pasmap.tracking import TrackerConfig, estimate_track, measure_positions, settled_since, track_rng
+from pasmap.tracking import (
+    TrackerConfig,
+    estimate_track,
+    measure_positions,
+    settled_since,
+    track_rng,
+)
 from pasmap.trajectory import AgentKind, Episode
 
 __all__ = ["EpisodeFrames", "GridSpec", "MappingConfig", "driver_grid", "map_episode"]

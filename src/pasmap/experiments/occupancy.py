@@ -23,9 +23,15 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from pasmap.actionlets import ActionletEncoder
+from pasmap.approach import APPROACH_FEATURE_SETS, model_inputs
 from pasmap.errors import PasmapError
 from pasmap.evaluation import TrialScores, summarise_psi
-from pasmap.evaluation.driver_evidence import calibrate_thresholds, driver_evidence_block
+from pasmap.evaluation.driver_evidence import (
+    average_precision_from_histograms,
+    calibrate_thresholds,
+    driver_evidence_block,
+    score_histograms,
+)
 from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, positive_int, seed
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
@@ -67,6 +73,15 @@ VARIANTS: dict[str, dict[str, str]] = {
     "pedestrian_layer_calibrated_distance_only": {
         "fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": "distance_only", "target": "pedestrians",
     },
+}
+
+#: The model of the approach so far (:mod:`pasmap.approach`): the pedestrian layer over the window
+#: features and the approach summaries. One candidate per feature set; the one with the best
+#: validation frame AP is scored as ``APPROACH_MODEL`` (the choice is recorded in the table).
+APPROACH_MODEL = "pedestrian_layer_approach"
+APPROACH_CANDIDATES: dict[str, dict[str, str]] = {
+    feature_set: {"fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": feature_set, "target": "pedestrians"}
+    for feature_set in APPROACH_FEATURE_SETS
 }
 
 #: Variants whose pooling strength and decision threshold are chosen by grouped cross-validation
@@ -257,6 +272,7 @@ class _Training(NamedTuple):
     pedestrian_truth: NDArray[np.bool_]
     offsets: NDArray[np.int64]
     groups: tuple[str, ...]
+    approach: NDArray[np.float64] | None = None  # approach summaries of the same rows
 
     def trial_rows(self, index: int, stride: int = 1) -> slice:
         """Rows of trial ``index`` (every ``stride``-th scored step): a slice, so indexing gives views."""
@@ -270,20 +286,22 @@ class _Training(NamedTuple):
             self.features[rows], self.truth[rows], self.states[rows], self.pedestrian_truth[rows],
             np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
             tuple(g for g, k in zip(self.groups, keep, strict=True) if k),
+            None if self.approach is None else self.approach[rows],
         )  # fmt: skip
 
 
 def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> _Training:
-    feats, truth, states, peds = [], [], [], []
+    feats, truth, states, peds, approach = [], [], [], [], []
     for f in frames:
         steps = np.flatnonzero(f.valid_step)[::stride]
         feats.append(f.features[steps])
+        approach.append(f.approach_features[steps])
         truth.append(f.truth[steps])
         states.append(f.cell_states[steps])
         peds.append(f.truth[steps] & ~f.vehicle_cells[steps])
     offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
     return _Training(np.concatenate(feats), np.concatenate(truth), np.concatenate(states), np.concatenate(peds),
-                     offsets, tuple(f.group for f in frames))
+                     offsets, tuple(f.group for f in frames), np.concatenate(approach))
 
 
 def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
@@ -296,9 +314,10 @@ def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
     """
     options_given = dict(variant or {})
     target = options_given.pop("target", "occupancy")
-    features, states = training.features, training.states
+    states = training.states
     truth = training.pedestrian_truth if target == "pedestrians" else training.truth
     options = replace(config.imputation, n_actions=k, random_state=config.seed, **options_given)
+    features = model_inputs(training.features, training.approach, options.feature_set)
     if spatial_sigma_cells is not None:
         options = replace(options, spatial_sigma_cells=spatial_sigma_cells)
     encoder = None if encoders is None else encoders.get(options.feature_set)
@@ -370,6 +389,23 @@ def _tune(
     return thresholds, report
 
 
+def _choose_approach_model(
+    config: OccupancyExperimentConfig, k: int, training: _Training, validation: list[EpisodeFrames]
+) -> tuple[PeopleAsSensors, dict[str, Any]]:
+    """Fit every approach candidate; keep the one with the best validation frame AP (ties: the first)."""
+    scores: dict[str, float] = {}
+    fitted: dict[str, PeopleAsSensors] = {}
+    mapping = config.mapping
+    for name, variant in APPROACH_CANDIDATES.items():
+        fitted[name] = _fit(config, k, training, variant)
+        trials = [evidence_of_frames(f, {"m": fitted[name]}, mapping) for f in validation]
+        hist = np.sum([score_histograms(t.frame_score["m"], t.frame_positive) for t in trials], axis=0)
+        scores[name] = float(average_precision_from_histograms(hist))
+    best = max(scores, key=lambda name: (round(scores[name], 12), -list(scores).index(name)))
+    return fitted[best], {"feature_set": best, "sensor_model": "kmeans", "k": int(k),
+                          "validation_frame_ap_by_feature_set": scores}
+
+
 def _loso_models(
     config: OccupancyExperimentConfig, k: int, all_training: _Training, models: dict[str, PeopleAsSensors],
     progress: bool,
@@ -429,13 +465,14 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
 
     encoders: dict[str, ActionletEncoder] = {}
     models = {name: _fit(config, k, training, variant, encoders) for name, variant in VARIANTS.items()}
+    models[APPROACH_MODEL], approach_choice = _choose_approach_model(config, k, training, val_frames)
     t = lap("fit_s", t)
     thresholds, tuning = _tune(config, models, training, progress)
     loso_models = _loso_models(config, k, training, models, progress)
     t = lap("tune_s", t)
 
     # Warning thresholds: on validation trials (neither fitted on nor tested on).
-    methods = ["standard_grid", *VARIANTS]
+    methods = ["standard_grid", *VARIANTS, APPROACH_MODEL]
     mapping = config.mapping
     val_evidence = [evidence_of_frames(f, models, mapping) for f in val_frames]
     warning = calibrate_thresholds(val_evidence, methods, config.max_false_warning_share)
@@ -461,6 +498,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
 
     table = _table(config, k, k_search, split, results, sums, n_training_maps)
     table["tuning"] = tuning
+    table["approach_model"] = approach_choice
     table["driver_evidence"] = driver_evidence_block(
         [r.evidence for r in results], methods, REFERENCE, warning, config.n_bootstrap, config.seed
     )
@@ -473,6 +511,13 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
                               ("driver_evidence_leave_one_subject_out",
                                [r.loso_evidence for r in results if r.loso_evidence is not None], loso_warning)):
         pair = ["pedestrian_layer_calibrated", PEDESTRIAN_REFERENCE]
+        if key == "driver_evidence":
+            pair.append(APPROACH_MODEL)
+            # The approach model against the best model of the window features (paired, same trials).
+            table[key]["paired_vs_pedestrian_layer"] = driver_evidence_block(
+                trials, [APPROACH_MODEL, "pedestrian_layer_calibrated"], "pedestrian_layer_calibrated",
+                {m: warn[m] for m in (APPROACH_MODEL, "pedestrian_layer_calibrated")}, config.n_bootstrap, config.seed,
+            )["paired_vs_reference"]
         table[key]["paired_vs_pedestrian_layer_reference"] = driver_evidence_block(
             trials, pair, PEDESTRIAN_REFERENCE, {m: warn[m] for m in pair}, config.n_bootstrap, config.seed
         )["paired_vs_reference"]

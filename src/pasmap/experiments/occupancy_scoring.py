@@ -95,7 +95,8 @@ def _probabilities(
     states = frames.cell_states[steps]
     out = {"standard_grid": frames.standard_grid(mapping.inverse_sensor_model)[steps]}
     for name, model in models.items():
-        out[name] = model.posterior(frames.features[steps], states, mapping.inverse_sensor_model)
+        features = frames.model_features(model.config.feature_set)[steps]
+        out[name] = model.posterior(features, states, mapping.inverse_sensor_model)
     return out
 
 

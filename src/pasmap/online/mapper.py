@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from pasmap.approach import APPROACH_FEATURE_SETS
 from pasmap.errors import PasmapError
 from pasmap.geometry import world_from_body_points
 from pasmap.grid import GridGeometry
@@ -36,7 +37,6 @@ from pasmap.lidar import CellState
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.online.config import MapperConfig
 from pasmap.online.frames import SensorFrame, check_frame
-from pasmap.approach import APPROACH_FEATURE_SETS
 from pasmap.online.fusion_rules import dempster_shafer, log_odds_sum
 from pasmap.online.resample import resample_into_world
 from pasmap.online.standard import BeamEnds, beam_ends, cell_states_from_ranges
