@@ -9,6 +9,9 @@ evidence fused into hidden cells, base-rate prior) and another sensor model:
 - ``kmeans`` -- the paper's hard actionlets over distance, speeds and accelerations;
 - ``gmm`` -- soft actionlets (Gaussian-mixture responsibilities);
 - ``mlp`` -- a learned per-cell classifier turned into a likelihood ratio;
+- ``approach`` / ``approach_mlp`` -- k-means actionlets / the learned classifier over the window
+  features followed by the summaries of the approach so far (:mod:`pasmap.approach`: speed drop
+  since the peak, 1 s and 2 s mean accelerations, time since the peak);
 - ``kmeans_paper`` -- the paper's recipe as Table I runs it (k = 10, 0.5 s, every cell fused,
   hidden cells at 0.5), reported unchanged, never selected.
 
@@ -38,6 +41,7 @@ from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
 from pasmap.actionlets import WindowSpec, window_features
+from pasmap.approach import model_inputs
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import (
     TrialEvidence,
@@ -76,7 +80,7 @@ __all__ = [
 ]
 
 #: Families compared; ``distance_only`` is the reference, ``kmeans_paper`` the paper's recipe.
-FAMILIES = ("distance_only", "kmeans", "gmm", "mlp")
+FAMILIES = ("distance_only", "kmeans", "gmm", "mlp", "approach", "approach_mlp")
 REFERENCE = "distance_only"
 PAPER = "kmeans_paper"
 #: What the models learn: the pedestrian layer or occupancy by anything.
@@ -113,6 +117,10 @@ def estimator_config(spec: ModelSpec) -> ImputationConfig:
         return ImputationConfig(n_actions=spec.k, sensor_model="gmm", **calibrated)  # type: ignore[arg-type]
     if spec.family == "mlp":
         return ImputationConfig(sensor_model="mlp", **calibrated)  # type: ignore[arg-type]
+    if spec.family == "approach":
+        return ImputationConfig(n_actions=spec.k, feature_set="approach", **calibrated)  # type: ignore[arg-type]
+    if spec.family == "approach_mlp":
+        return ImputationConfig(sensor_model="mlp", feature_set="approach", **calibrated)  # type: ignore[arg-type]
     raise PasmapError(f"unknown sensor-model family {spec.family!r}")
 
 
@@ -199,6 +207,8 @@ class SensorModelsConfig:
                 specs += [ModelSpec("kmeans", h, k, seed_) for k in self.kmeans_k]
                 specs += [ModelSpec("gmm", h, k, seed_) for k in self.gmm_k]
                 specs.append(ModelSpec("mlp", h, 0, seed_))
+                specs += [ModelSpec("approach", h, k, seed_) for k in self.kmeans_k]
+                specs.append(ModelSpec("approach_mlp", h, 0, seed_))
         return [s for s in specs if s.family in self.families]
 
 
@@ -227,6 +237,7 @@ class _TrialData:
     covered: NDArray[np.bool_]
     pedestrian_hidden_each: NDArray[np.bool_]  # (n, D)
     pedestrian_seen_each: NDArray[np.bool_]
+    approach: NDArray[np.float64] | None = None  # (T, 4): approach summaries (pasmap.approach)
 
 
 def _trial_data(frames: EpisodeFrames, stride: int = 1) -> _TrialData:
@@ -235,14 +246,15 @@ def _trial_data(frames: EpisodeFrames, stride: int = 1) -> _TrialData:
         frames.episode_id, frames.group, frames.time_s,
         np.stack([frames.distance_m, frames.speed_mps, frames.accel_mps2]), steps,
         frames.truth[steps], frames.cell_states[steps], frames.vehicle_cells[steps],
-        frames.pedestrian_hidden_each[steps], frames.pedestrian_seen_each[steps],
+        frames.pedestrian_hidden_each[steps], frames.pedestrian_seen_each[steps], frames.approach_features,
     )
 
 
-def _features(trial: _TrialData, history_s: float, n_samples: int) -> NDArray[np.float64]:
+def _features(trial: _TrialData, history_s: float, n_samples: int, feature_set: str = "all") -> NDArray[np.float64]:
     d, v, a = trial.signals
     features, _ = window_features(trial.time_s, d, v, a, WindowSpec(history_s, n_samples))
-    return features[trial.steps]
+    approach = None if trial.approach is None else trial.approach[trial.steps]
+    return model_inputs(features[trial.steps], approach, feature_set)
 
 
 @dataclass(frozen=True)
@@ -302,7 +314,8 @@ def fit_spec(
     spec: ModelSpec, train: list[_TrialData], n_window_samples: int, target: str = "occupancy"
 ) -> PeopleAsSensors:
     """Fit one grid point on training trials (``target``: see :class:`SensorModelsConfig`)."""
-    x = np.concatenate([_features(t, spec.history_s, n_window_samples) for t in train])
+    feature_set = estimator_config(spec).feature_set
+    x = np.concatenate([_features(t, spec.history_s, n_window_samples, feature_set) for t in train])
     if target == "pedestrians" and spec.family != PAPER:
         y = np.concatenate([t.truth & ~t.covered for t in train])
     else:
@@ -319,7 +332,8 @@ def _validate(spec: ModelSpec, shared: _Shared) -> ValidationResult:
     trials, psi, reliability, n_frames = [], [], np.zeros((3, N_RELIABILITY_BINS)), 0
     start = time.perf_counter()
     for trial in shared.validation:
-        prob = model.posterior(_features(trial, spec.history_s, shared.n_window_samples), trial.cell_states, isd)
+        features = _features(trial, spec.history_s, shared.n_window_samples, model.config.feature_set)
+        prob = model.posterior(features, trial.cell_states, isd)
         trials.append(_evidence(trial, {"m": prob}))
         cells = pedestrian_cells(trial.cell_states == CellState.UNKNOWN, trial.covered)
         reliability += _reliability(prob[cells], trial.truth[cells])
@@ -351,8 +365,8 @@ def _score_chunk(
     for episode in episodes:
         trial = _trial_data(map_episode(episode, shared.mapping))
         probs = {
-            name: model.posterior(_features(trial, shared.histories_s[name], shared.n_window_samples),
-                                  trial.cell_states, isd)
+            name: model.posterior(_features(trial, shared.histories_s[name], shared.n_window_samples,
+                                            model.config.feature_set), trial.cell_states, isd)
             for name, model in shared.models.items()
         }
         psi = {name: image_similarity_batch(p >= shared.threshold, trial.truth) for name, p in probs.items()}
