@@ -47,18 +47,21 @@ HISTORY_S = max(MEAN_ACCEL_SPANS_S)
 APPROACH_FEATURE_SETS = ("approach", "approach_summary")
 
 
-def model_inputs(window_features: ArrayLike, approach: ArrayLike, feature_set: str) -> NDArray[np.float64]:
+def model_inputs(window_features: ArrayLike, approach: ArrayLike | None, feature_set: str) -> NDArray[np.float64]:
     """The rows a model of ``feature_set`` reads: the window features, with the summaries appended if it needs them.
 
     Parameters
     ----------
     window_features : array_like of shape (N, 1 + 2 n_samples)
-    approach : array_like of shape (N, len(APPROACH_FEATURES))
+    approach : array_like of shape (N, len(APPROACH_FEATURES)), or None
+        Needed only for the approach feature sets.
     feature_set : str
     """
     window = np.asarray(window_features, dtype=float)
     if feature_set not in APPROACH_FEATURE_SETS:
         return window
+    if approach is None:
+        raise ValueError(f"feature_set {feature_set!r} reads the approach summaries, none were given")
     summaries = np.asarray(approach, dtype=float)
     if summaries.shape != (window.shape[0], len(APPROACH_FEATURES)):
         raise ValueError(f"approach summaries must have shape ({window.shape[0]}, {len(APPROACH_FEATURES)}), got {summaries.shape}")

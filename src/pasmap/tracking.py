@@ -169,6 +169,7 @@ class ConstantAccelerationFilter:
         """Forget the track (the next measurement is a first one)."""
         self._kf: KalmanFilter | None = None
         self._first: tuple[float, NDArray[np.float64]] | None = None
+        self._last_time_s = float("-inf")
 
     def copy(self) -> ConstantAccelerationFilter:
         """An independent copy (for updates that must be undone)."""
@@ -212,7 +213,8 @@ class ConstantAccelerationFilter:
             z0 = self._first[1]
             v0 = (z - z0) / dt
             block = initial_covariance(self.config.measurement_sigma_m, dt, self.config.initial_accel_sigma_mps2)
-            kf = self._kf = self._new_filter(np.array([z[0], v0[0], 0.0, z[1], v0[1], 0.0]), np.kron(np.eye(2), block))
+            p0 = np.asarray(np.kron(np.eye(2), block), dtype=np.float64)
+            kf = self._kf = self._new_filter(np.array([z[0], v0[0], 0.0, z[1], v0[1], 0.0]), p0)
         else:
             key = round(dt, 9)
             if key not in self._cache:
