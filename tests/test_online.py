@@ -207,6 +207,30 @@ def test_positions_only_tracks_are_filtered_as_the_batch_pipeline_does(study):
     assert used > 50
 
 
+def test_a_model_of_the_approach_runs_online_on_the_buffer_history(study):
+    episodes, _, _, _ = study
+    mapping = MappingConfig()
+    frames = [map_episode(e, mapping) for e in episodes[:3]]
+    x = np.concatenate([f.model_features("approach")[f.valid_step] for f in frames])
+    y = np.concatenate([f.truth[f.valid_step] for f in frames])
+    options = ImputationConfig(n_actions=4, fuse_cells="hidden", hidden_prior="base_rate", feature_set="approach")
+    model = PeopleAsSensors(options).fit(x, y)
+    episode = episodes[5]
+    batch = map_episode(episode, mapping)
+    mapper = OcclusionMapper(model, MapperConfig(mode="one_shot", max_drivers=1, tracker=mapping.tracker))
+    checked = 0
+    for step, frame in enumerate(frames_from_episode(episode, mapping.lidar, mapping.tracker, positions_only=True)):
+        drivers = mapper.update(frame).drivers
+        if drivers and step % 10 == 0:
+            np.testing.assert_allclose(drivers[0].features, batch.model_features("approach")[step], rtol=0, atol=1e-9)
+            hidden = np.full((1, *batch.geometry.shape), CellState.UNKNOWN, dtype=np.int8)
+            expected = model.posterior(batch.model_features("approach")[step : step + 1], hidden, mapping.inverse_sensor_model)
+            lo = log_odds_from_probability(expected[0])
+            np.testing.assert_allclose(drivers[0].prior_log_odds + drivers[0].evidence_log_odds, lo, atol=1e-9)
+            checked += 1
+    assert checked > 5
+
+
 # --- memory over time, on a hand-made scene ---------------------------------------------------
 
 
