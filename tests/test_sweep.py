@@ -68,6 +68,6 @@ def test_history_changes_the_features_but_not_the_scored_steps(shared):
 def test_grid_covers_model_history_k_and_seed():
     config = sm.SensorModelsConfig(histories_s=(0.5, 1.0), kmeans_k=(2, 5), gmm_k=(3,), model_seeds=(0, 1))
     grid = config.grid()
-    assert {s.family for s in grid} == {"distance_only", "kmeans", "gmm", "mlp"}
-    assert len(grid) == 2 * (2 + 2 * (2 + 1 + 1))
+    assert {s.family for s in grid} == {"distance_only", "kmeans", "gmm", "mlp", "approach", "approach_mlp"}
+    assert len(grid) == 2 * (2 + 2 * (2 + 1 + 1 + 2 + 1))
     assert len({s.name for s in grid}) == len(grid)
