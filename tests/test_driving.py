@@ -64,6 +64,7 @@ def test_online_tracker_equals_the_batch_filter():
     np.testing.assert_allclose(got[:, 1], batch.xy_m[1:, 1], atol=1e-9)
     np.testing.assert_allclose(got[:, 2], batch.speed_mps[1:], atol=1e-9)
     np.testing.assert_allclose(got[:, 3], batch.accel_mps2[1:], atol=1e-9)
+    np.testing.assert_allclose(got[:, 4], batch.speed_sigma_mps[1:], atol=1e-9)
 
 
 def test_culled_sweep_equals_the_brute_force_ray_cast():

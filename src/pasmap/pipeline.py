@@ -16,12 +16,19 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
+from pasmap.approach import approach_features, model_inputs
 from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
 from pasmap.raycast import cast_rays, segments_from_rectangles
-from pasmap.tracking import TrackerConfig, estimate_track, measure_positions, track_rng
+from pasmap.tracking import (
+    TrackerConfig,
+    estimate_track,
+    measure_positions,
+    settled_since,
+    track_rng,
+)
 from pasmap.trajectory import AgentKind, Episode
 
 __all__ = ["EpisodeFrames", "GridSpec", "MappingConfig", "driver_grid", "map_episode"]
@@ -63,8 +70,8 @@ class MappingConfig:
         Disc radius used for ground truth; None uses each pedestrian's own footprint.
     tracker : TrackerConfig or None
         How the ego perceives the observed car: features come from a Kalman estimate over noisy
-        positions. None reads the true track (the behaviour before the tracker existed; for
-        ablations only).
+        positions, and a step is valid only once the estimate has settled. None reads the true
+        track (the behaviour before the tracker existed; for ablations only).
     """
 
     grid: GridSpec = field(default_factory=GridSpec)
@@ -95,7 +102,9 @@ class EpisodeFrames:
     features : ndarray of shape (T, n_features)
         Observed-driver window features (from the tracker's estimate).
     valid_step : ndarray of shape (T,), bool
-        Steps with a full feature history.
+        Steps whose whole feature window lies in the settled part of the tracker's estimate
+        (speed deviation at most ``TrackerConfig.settled_speed_sigma_mps``, see
+        :func:`pasmap.tracking.settled_since`); without a tracker, steps with a full window.
     distance_m, speed_mps, accel_mps2 : ndarray of shape (T,)
         The tracker's causal estimate of the observed car's signed distance to the crosswalk
         [m], speed [m/s] and acceleration [m/s^2]: features of any other window length can be
@@ -109,6 +118,10 @@ class EpisodeFrames:
     pedestrian_hidden_each : ndarray of shape (T, D), bool
         Per pedestrian: it covers a cell hidden from the ego that no obstacle covers (a
         pedestrian cell) and no beam returns from it.
+    approach_features : ndarray of shape (T, 4)
+        Summaries of the approach since the tracker's estimate settled
+        (:func:`pasmap.approach.approach_features`: speed drop since the peak, 1 s and 2 s mean
+        accelerations, time since the peak); causal.
     driver_pose : ndarray of shape (T, 3)
         ``(x_m, y_m, heading_rad)`` of the grid frame (the observed driver) in the world.
     geometry : GridGeometry
@@ -132,6 +145,13 @@ class EpisodeFrames:
     pedestrian_seen: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
     pedestrian_seen_each: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
     pedestrian_hidden_each: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 0), dtype=bool))
+    approach_features: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)))
+
+    def model_features(self, feature_set: str) -> NDArray[np.float64]:
+        """What a model of ``feature_set`` reads at every step, shape (T, n): the window features,
+        with :attr:`approach_features` appended for the approach feature sets
+        (:data:`pasmap.approach.APPROACH_FEATURE_SETS`)."""
+        return model_inputs(self.features, self.approach_features, feature_set)
 
     @property
     def n_steps(self) -> int:
@@ -255,12 +275,17 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     if config.tracker is None:
         xy, speed = driver.xy_m, driver.speed_mps
         accel = acceleration_mps2(episode.time_s, speed)
+        settled_s = np.full(n_steps, episode.time_s[0])
     else:
         measured = measure_positions(driver.xy_m, config.tracker, track_rng(config.tracker, episode.episode_id))
         estimate = estimate_track(episode.time_s, measured, config.tracker)
         xy, speed, accel = estimate.xy_m, estimate.speed_mps, estimate.accel_mps2
+        settled_s = settled_since(episode.time_s, estimate.speed_sigma_mps, config.tracker.settled_speed_sigma_mps)
     distance = episode.crosswalk.signed_distance_m(xy, driver.heading_rad)
     features, valid = window_features(episode.time_s, distance, speed, accel, config.window)
+    approach = approach_features(episode.time_s, speed, settled_s)
+    # A window is behaviour only if the whole of it lies in the settled part of the track.
+    valid &= episode.time_s >= settled_s + config.window.window_s - 1e-9
     return EpisodeFrames(
         episode_id=episode.episode_id,
         group=episode.group,
@@ -270,6 +295,7 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         vehicle_cells=vehicle_cells,
         features=features,
         valid_step=valid,
+        approach_features=approach,
         driver_pose=poses,
         geometry=geometry,
         distance_m=np.asarray(distance, dtype=float),

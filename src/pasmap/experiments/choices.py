@@ -25,7 +25,7 @@ __all__ = [
 ]
 
 #: ``reproduce sensor-models --families``: the families compared (``pasmap.experiments.sensor_models.FAMILIES``).
-SENSOR_MODEL_FAMILIES: tuple[str, ...] = ("distance_only", "kmeans", "gmm", "mlp")
+SENSOR_MODEL_FAMILIES: tuple[str, ...] = ("distance_only", "kmeans", "gmm", "mlp", "approach", "approach_mlp")
 #: The family every comparison needs (``sensor_models.REFERENCE``).
 SENSOR_MODEL_REFERENCE = "distance_only"
 #: ``reproduce sensor-models --target`` (``sensor_models.TARGETS``).

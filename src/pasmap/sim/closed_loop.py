@@ -37,7 +37,7 @@ from pasmap.sim.pedestrian import PedestrianAgent, draw_pedestrian_plan
 from pasmap.sim.scene import SceneConfig, draw_scene
 from pasmap.sim.simulate import _Car, _extra_cars, _hidden_start, assign_behaviours
 from pasmap.sim.world import disc_visible_scalar
-from pasmap.tracking import TrackerConfig, track_rng
+from pasmap.tracking import TrackerConfig, initial_covariance, track_rng
 from pasmap.trajectory import Crosswalk
 
 __all__ = [
@@ -67,6 +67,9 @@ class TrackedVehicle:
         Footprint [m].
     speed_mps, accel_mps2 : float
         Filtered speed [m/s] and acceleration along the direction of travel [m/s^2].
+    speed_sigma_mps : float
+        Standard deviation of the speed estimate [m/s] (the online mapper reads a car as a
+        sensor only once it has settled).
     """
 
     track_id: str
@@ -77,6 +80,7 @@ class TrackedVehicle:
     width_m: float
     speed_mps: float
     accel_mps2: float
+    speed_sigma_mps: float = math.inf
 
 
 @dataclass(frozen=True)
@@ -284,7 +288,7 @@ class _OnlineTrack:
     def __init__(self, config: TrackerConfig, key: str) -> None:
         self.config = config
         self.rng = track_rng(config, key)
-        self.r2 = max(config.position_noise_m, 1e-3) ** 2
+        self.r2 = config.measurement_sigma_m**2
         self.axes: list[tuple[list[float], list[list[float]]]] = []
         self.last_z = (0.0, 0.0)
         self.last_t = 0.0
@@ -320,8 +324,8 @@ class _OnlineTrack:
         pn = [[full[i][j] - kk[i] * col[j] - col[i] * kk[j] + s * kk[i] * kk[j] for j in range(3)] for i in range(3)]
         return xs, pn
 
-    def measure(self, t: float, x: float, y: float) -> tuple[float, float, float, float] | None:
-        """Take the step's measurement; the estimate (x, y, speed, accel along travel) or None."""
+    def measure(self, t: float, x: float, y: float) -> tuple[float, float, float, float, float] | None:
+        """Take the step's measurement; the estimate (x, y, speed, accel along travel, speed sigma) or None."""
         noise = self.rng.normal(0.0, 1.0, size=2) * self.config.position_noise_m
         z = (x + float(noise[0]), y + float(noise[1]))
         self.n += 1
@@ -329,19 +333,22 @@ class _OnlineTrack:
             self.last_z, self.last_t = z, t
             return None
         if not self.axes:
+            # Two-point start under the covariance it really has (tracking.initial_covariance).
             dt0 = t - self.last_t
-            p0 = [[self.r2, 0.0, 0.0], [0.0, self.config.initial_speed_sigma_mps**2, 0.0], [0.0, 0.0, 9.0]]
-            self.axes = [([self.last_z[i], (z[i] - self.last_z[i]) / dt0, 0.0], [row[:] for row in p0]) for i in range(2)]
-        dt = round(float(t - self.last_t), 9)
-        q = self._q.get(dt)
-        if q is None:
-            q = self._q[dt] = Q_discrete_white_noise(dim=3, dt=dt, var=self.config.jerk_noise_mps3**2).tolist()
-        self.axes = [self._predict_update(xa, pa, dt, q, z[i]) for i, (xa, pa) in enumerate(self.axes)]
+            p0 = initial_covariance(self.config.measurement_sigma_m, dt0, self.config.initial_accel_sigma_mps2).tolist()
+            self.axes = [([z[i], (z[i] - self.last_z[i]) / dt0, 0.0], [row[:] for row in p0]) for i in range(2)]
+        else:
+            dt = round(float(t - self.last_t), 9)
+            q = self._q.get(dt)
+            if q is None:
+                q = self._q[dt] = Q_discrete_white_noise(dim=3, dt=dt, var=self.config.jerk_noise_mps3**2).tolist()
+            self.axes = [self._predict_update(xa, pa, dt, q, z[i]) for i, (xa, pa) in enumerate(self.axes)]
         self.last_z, self.last_t = z, t
         (px, vx, ax), (py, vy, ay) = self.axes[0][0], self.axes[1][0]
         speed = math.hypot(vx, vy)
         d = max(speed, 1e-6)
-        return px, py, speed, (ax * vx + ay * vy) / d
+        sigma = math.sqrt(max(self.axes[0][1][1][1], self.axes[1][1][1][1]))
+        return px, py, speed, (ax * vx + ay * vy) / d, sigma
 
 
 _NO_SEGMENTS = np.zeros((0, 2, 2))
@@ -493,7 +500,7 @@ def simulate_closed_loop(
             est = trackers[car.track_id].measure(t, car.x, car.y)
             if est is not None:
                 tracked.append(TrackedVehicle(car.track_id, est[0], est[1], 0.0, scene.vehicle_length_m,
-                                              scene.vehicle_width_m, est[2], est[3]))
+                                              scene.vehicle_width_m, est[2], est[3], est[4]))
         sensors = EgoSensors(t, ego_x, ego_y, 0.0, ego_v, ego_speed0, ranges, tuple(tracked), pedestrians, crosswalk)
         truth = GroundTruth(
             (ped.x, ped.y) if ped_on and ped is not None else None, r,

@@ -29,10 +29,10 @@ __all__ = ["MapPolicy", "OraclePolicy", "frame_from_sensors"]
 
 
 def frame_from_sensors(sensors: EgoSensors) -> SensorFrame:
-    """The mapper's frame for one step of the ego's sensors (tracked cars with speed and acceleration)."""
+    """The mapper's frame for one step of the ego's sensors (tracked cars with speed, acceleration and its deviation)."""
     agents = tuple(
         TrackedAgent(v.track_id, AgentKind.VEHICLE, v.x_m, v.y_m, v.heading_rad, v.length_m, v.width_m,
-                     v.speed_mps, v.accel_mps2)
+                     v.speed_mps, v.accel_mps2, v.speed_sigma_mps)
         for v in sensors.vehicles
     )
     return SensorFrame(sensors.time_s, sensors.x_m, sensors.y_m, sensors.heading_rad, sensors.ranges_m, agents,
