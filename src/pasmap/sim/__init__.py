@@ -15,6 +15,7 @@ from pasmap.sim.config import (
     TrafficConfig,
     default_subjects,
 )
+from pasmap.sim.reaction import reaction_onset_step, reaction_onset_steps
 from pasmap.sim.scene import draw_scene, scene_from_episode
 from pasmap.sim.simulate import simulate_study, simulate_trial
 
@@ -28,6 +29,8 @@ __all__ = [
     "default_subjects",
     "draw_scene",
     "peak_deceleration_mps2",
+    "reaction_onset_step",
+    "reaction_onset_steps",
     "scene_from_episode",
     "simulate_study",
     "simulate_trial",
