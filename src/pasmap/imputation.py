@@ -7,6 +7,7 @@ threshold 0.6) and expose the documented alternatives.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -34,8 +35,11 @@ __all__ = [
     "TooFewMapsError",
     "TuningResult",
     "lowest_psi_threshold",
+    "PRIOR_CLAMP_CANDIDATES",
+    "hidden_log_loss_by_clamp",
     "select_features",
     "tune_by_grouped_cv",
+    "tune_prior_clamp",
 ]
 
 FUSE_CELLS = ("all", "hidden")
@@ -420,6 +424,73 @@ def _hidden_counts(
     return n_counted.reshape(-1), n_occupied.reshape(-1)
 
 
+#: Lower bounds of the ``base_rate`` prior searched by :func:`tune_prior_clamp` (from OctoMap's
+#: 0.12, a bound on repeated sensor updates, down to 1e-4, below a pedestrian cell's base rate).
+PRIOR_CLAMP_CANDIDATES = (1e-4, 3e-4, 1e-3, 3e-3, 0.01, 0.03, 0.12)
+
+
+def hidden_log_loss_by_clamp(
+    estimator: PeopleAsSensors,
+    features: Sequence[NDArray[np.float64]],
+    truth: Sequence[NDArray[np.bool_]],
+    cell_states: Sequence[NDArray[Any]],
+    valid: Sequence[NDArray[np.bool_]] | None,
+    model: InverseSensorModel,
+    candidates: Sequence[float] = PRIOR_CLAMP_CANDIDATES,
+) -> tuple[dict[float, float], int]:
+    """Summed log-loss [nats] of hidden (valid) cells for each lower prior bound, and the cell count.
+
+    The clamp only moves the prior of hidden cells, so the fitted ``estimator`` is not refitted:
+    its posterior log-odds on a hidden cell are ``logit(clip(rate, low, high)) + llr``.
+    """
+    if estimator.config.hidden_prior != "base_rate":
+        raise ValueError("the prior clamp applies to hidden_prior = 'base_rate' only")
+    high = estimator.config.prior_clamp[1]
+    sums = dict.fromkeys((float(c) for c in candidates), 0.0)
+    count = 0
+    for index, x in enumerate(features):
+        states = np.asarray(cell_states[index])
+        hidden = states == CellState.UNKNOWN
+        if valid is not None:
+            hidden &= np.asarray(valid[index], dtype=bool)
+        if not hidden.any():
+            continue
+        n = states.shape[0]
+        llr = estimator.log_likelihood_ratio(x).reshape(n, *estimator.grid_shape_)[hidden]
+        rate = np.broadcast_to(estimator.hidden_rate_.reshape(estimator.grid_shape_), states.shape)[hidden]
+        y = np.asarray(truth[index], dtype=bool)[hidden]
+        for low in sums:
+            if not 0 < low < high:
+                raise ValueError(f"prior clamp candidate {low} must lie in (0, {high})")
+            logit = log_odds_from_probability(np.clip(rate, low, high)) + llr
+            # -log p(y) = log(1 + exp(-logit)) for y = 1, log(1 + exp(logit)) for y = 0
+            sums[low] += float(np.logaddexp(0.0, np.where(y, -logit, logit)).sum())
+        count += int(hidden.sum())
+    return sums, count
+
+
+def tune_prior_clamp(
+    estimator: PeopleAsSensors,
+    features: Sequence[NDArray[np.float64]],
+    truth: Sequence[NDArray[np.bool_]],
+    cell_states: Sequence[NDArray[Any]],
+    valid: Sequence[NDArray[np.bool_]] | None,
+    model: InverseSensorModel,
+    candidates: Sequence[float] = PRIOR_CLAMP_CANDIDATES,
+) -> tuple[float, dict[float, float]]:
+    """The lower prior bound with the lowest mean log-loss of held-out hidden cells.
+
+    ``features`` ... are episodes the estimator was **not** fitted on (validation trials). Ties go
+    to the larger bound. Returns the bound and the mean log-loss of each candidate (NaN without
+    any hidden cell: the estimator's own bound is then kept).
+    """
+    sums, count = hidden_log_loss_by_clamp(estimator, features, truth, cell_states, valid, model, candidates)
+    if count == 0:
+        return float(estimator.config.prior_clamp[0]), dict.fromkeys(sums, float("nan"))
+    mean = {low: total / count for low, total in sums.items()}
+    return float(min(mean, key=lambda low: (round(mean[low], 12), -low))), mean
+
+
 #: Decision thresholds searched by :func:`tune_by_grouped_cv` (above the standard grid's 0.1 for
 #: seen-free cells and below its 0.9 for hits, so only imputed cells can change class).
 DEFAULT_THRESHOLDS = tuple(round(0.15 + 0.05 * i, 2) for i in range(15))
@@ -439,6 +510,11 @@ class TuningResult:
     psi_by_threshold : dict of float to float
     n_folds : int
         Inner folds used (0 when there were too few groups and the defaults were kept).
+    prior_clamp_low : float or None
+        Chosen lower bound of the base-rate prior (lowest held-out log-loss of hidden cells at
+        the chosen sigma); None when no candidates were searched.
+    log_loss_by_clamp : dict of float to float
+        Held-out mean log-loss of hidden cells per candidate bound, at the chosen sigma.
     """
 
     spatial_sigma_cells: float
@@ -446,6 +522,17 @@ class TuningResult:
     brier_by_sigma: dict[float, float] = field(default_factory=dict)
     psi_by_threshold: dict[float, float] = field(default_factory=dict)
     n_folds: int = 0
+    prior_clamp_low: float | None = None
+    log_loss_by_clamp: dict[float, float] = field(default_factory=dict)
+
+
+def _with_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsSensors:
+    """The fitted ``estimator`` predicting with lower prior bound ``low`` (itself when None)."""
+    if low is None:
+        return estimator
+    other = copy.copy(estimator)
+    other.config = replace(estimator.config, prior_clamp=(float(low), estimator.config.prior_clamp[1]))
+    return other
 
 
 def tune_by_grouped_cv(
@@ -460,14 +547,18 @@ def tune_by_grouped_cv(
     thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
     n_folds: int = 4,
     encoder_cache: dict[tuple[int, ...], ActionletEncoder] | None = None,
+    prior_clamps: Sequence[float] = (),
 ) -> TuningResult:
-    """Choose ``spatial_sigma_cells`` and the decision threshold on training episodes only.
+    """Choose ``spatial_sigma_cells``, the prior clamp and the decision threshold on training episodes only.
 
     Inner cross-validation grouped by ``groups`` (clip, session or subject; never by frame):
     groups are sorted and dealt round-robin into ``n_folds`` folds; each fold is predicted by an
-    estimator fitted on the others. The sigma with the lowest held-out Brier score of hidden
-    valid cells is kept, then the threshold with the lowest held-out psi (mean over frames, valid
-    cells only) of that sigma's maps. Ties go to the smaller sigma and the threshold nearest 0.6.
+    estimator fitted on the others. With ``prior_clamps`` (and ``hidden_prior = "base_rate"``),
+    each sigma first takes the lower prior bound with the lowest held-out log-loss of hidden valid
+    cells (ties to the larger bound). The sigma with the lowest held-out Brier score of hidden
+    valid cells (at its bound) is kept, then the threshold with the lowest held-out psi (mean over
+    frames, valid cells only) of that sigma's maps. Ties go to the smaller sigma and the threshold
+    nearest 0.6.
 
     Parameters
     ----------
@@ -488,6 +579,8 @@ def tune_by_grouped_cv(
     encoder_cache : dict, optional
         Fitted encoders keyed by the sorted tuple of training-episode indices; reused across
         calls that pass the *same* feature sequence (for example several ego placements).
+    prior_clamps : sequence of float
+        Candidate lower bounds of the base-rate prior; empty: ``config``'s bound is kept.
 
     Returns
     -------
@@ -498,14 +591,14 @@ def tune_by_grouped_cv(
     folds = min(n_folds, len(unique))
     if folds < 2:
         return TuningResult(config.spatial_sigma_cells, 0.6)
+    clamps = tuple(float(c) for c in prior_clamps) if config.hidden_prior == "base_rate" else ()
     fold_of_group = {g: i % folds for i, g in enumerate(unique)}
     fold = np.array([fold_of_group[g] for g in groups])
-    brier_sum = dict.fromkeys(sigmas, 0.0)
+    options = clamps or (None,)
+    brier_sum = {s: dict.fromkeys(options, 0.0) for s in sigmas}
+    loss_sum = {s: dict.fromkeys(clamps, 0.0) for s in sigmas}
     brier_count = 0
-    # psi sums per (sigma, threshold) over held-out frames, accumulated fold by fold: no held-out
-    # posterior is kept, so memory does not grow with the number of training episodes.
-    psi_sum = {s: dict.fromkeys(thresholds, 0.0) for s in sigmas}
-    n_frames = 0
+    fitted: dict[tuple[int, float], PeopleAsSensors] = {}  # (fold, sigma) -> estimator (small tables)
     for k in range(folds):
         train = tuple(int(i) for i in np.flatnonzero(fold != k))
         test = np.flatnonzero(fold == k)
@@ -522,19 +615,44 @@ def tune_by_grouped_cv(
                 encoder_cache[train] = encoder
         for sigma in sigmas:
             estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(x, y, m, encoder, cell_states=s)
+            fitted[(k, sigma)] = estimator
             for i in test.tolist():
-                post = estimator.posterior(features[i], cell_states[i], model)
                 hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]
-                brier_sum[sigma] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
-                for threshold in thresholds:
-                    psi_sum[sigma][threshold] += float(image_similarity_batch(post >= threshold, truth[i], valid[i]).sum())
+                for low in options:
+                    post = _with_clamp(estimator, low).posterior(features[i], cell_states[i], model)
+                    brier_sum[sigma][low] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
+                if clamps:
+                    sums, _ = hidden_log_loss_by_clamp(estimator, [features[i]], [truth[i]], [cell_states[i]],
+                                                       [valid[i]], model, clamps)
+                    for low, value in sums.items():
+                        loss_sum[sigma][low] += value
                 if sigma == sigmas[0]:
                     brier_count += int(hidden.sum())
-                    n_frames += int(post.shape[0])
-    brier = {float(s): brier_sum[s] / max(brier_count, 1) for s in sigmas}
+    count = max(brier_count, 1)
+    chosen_low: dict[float, float | None] = {}
+    for sigma in sigmas:
+        if clamps:
+            loss = {low: loss_sum[sigma][low] / count for low in clamps}
+            chosen_low[sigma] = min(loss, key=lambda low: (round(loss[low], 12), -low))
+        else:
+            chosen_low[sigma] = None
+    brier = {float(s): brier_sum[s][chosen_low[s]] / count for s in sigmas}
     best_sigma = min(sigmas, key=lambda s: (round(brier[float(s)], 12), s))
-    psi_by_threshold = {float(t): psi_sum[best_sigma][t] / max(n_frames, 1) for t in thresholds}
-    return TuningResult(float(best_sigma), lowest_psi_threshold(psi_by_threshold), brier, psi_by_threshold, folds)
+    best_low = chosen_low[best_sigma]
+    # psi per threshold of the chosen (sigma, bound), from the same held-out fits.
+    psi_sum = dict.fromkeys(thresholds, 0.0)
+    n_frames = 0
+    for k in range(folds):
+        estimator = _with_clamp(fitted[(k, best_sigma)], best_low)
+        for i in np.flatnonzero(fold == k).tolist():
+            post = estimator.posterior(features[i], cell_states[i], model)
+            for threshold in thresholds:
+                psi_sum[threshold] += float(image_similarity_batch(post >= threshold, truth[i], valid[i]).sum())
+            n_frames += int(post.shape[0])
+    psi_by_threshold = {float(t): psi_sum[t] / max(n_frames, 1) for t in thresholds}
+    log_loss = {low: loss_sum[best_sigma][low] / count for low in clamps}
+    return TuningResult(float(best_sigma), lowest_psi_threshold(psi_by_threshold), brier, psi_by_threshold, folds,
+                        best_low, log_loss)
 
 
 def lowest_psi_threshold(psi_by_threshold: Mapping[float, float]) -> float:

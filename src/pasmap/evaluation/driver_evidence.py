@@ -38,6 +38,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
+from pasmap.evaluation.warning_rules import CEILING_THRESHOLD, CEILINGS, ORACLE
+from pasmap.evaluation.warning_thresholds import (
+    DEFAULT_CONFIDENCE,
+    ThresholdChoice,
+    clopper_pearson_interval,
+    threshold_with_upper_bound,
+)
+
 __all__ = [
     "LOGIT_BINS",
     "LOGIT_RANGE",
@@ -45,7 +53,10 @@ __all__ = [
     "auroc_from_histograms",
     "average_precision_from_histograms",
     "bin_scores",
+    "calibrate_threshold_choices",
     "calibrate_thresholds",
+    "calibration_negatives",
+    "choice_record",
     "compact_histogram",
     "dense_histogram",
     "driver_evidence_block",
@@ -183,6 +194,12 @@ class TrialEvidence:
         return eligible_for_lead_time(self.pedestrian_hidden, self.pedestrian_seen)
 
     @property
+    def seen_before_hidden(self) -> bool:
+        """The lidar saw the followed pedestrian before it was first hidden (its lead is to a re-sighting)."""
+        hidden = np.flatnonzero(self.pedestrian_hidden)
+        return bool(hidden.size and self.pedestrian_seen[: hidden[0]].any())
+
+    @property
     def has_hidden_pedestrian(self) -> bool:
         """Some scored frame is positive (the trial is not one "without a pedestrian")."""
         return bool(self.frame_positive.any())
@@ -198,6 +215,7 @@ def trial_evidence(
     pedestrian_hidden_each: ArrayLike,
     pedestrian_seen_each: ArrayLike,
     probabilities: Mapping[str, NDArray[np.float64]],
+    extra_scores: Mapping[str, ArrayLike] | None = None,
 ) -> TrialEvidence:
     """The driver-evidence record of one trial from its scored frames.
 
@@ -212,6 +230,10 @@ def trial_evidence(
         Per pedestrian: it occupies a pedestrian cell unseen; a lidar beam returns from it.
     probabilities : mapping of str to ndarray of shape (T, rows, cols)
         Each method's occupancy probabilities.
+    extra_scores : mapping of str to array_like of shape (T,), optional
+        Frame scores of warnings that have no map (rules and ceilings,
+        :mod:`pasmap.evaluation.warning_rules`); set to 0 in frames without a pedestrian cell, as a
+        map's frame score is. They have no pedestrian-cell histograms.
 
     Notes
     -----
@@ -235,6 +257,13 @@ def trial_evidence(
         candidates = [(f, j) for j, f in enumerate(first) if f is not None]
         chosen = min(candidates)[1] if candidates else None
     n = y.shape[0]
+    has_cells = cells.any(axis=(1, 2))
+    extra = {}
+    for name, values in (extra_scores or {}).items():
+        score = np.asarray(values, dtype=float)
+        if score.shape != (n,):
+            raise ValueError(f"extra score {name!r} has shape {score.shape}, expected ({n},)")
+        extra[name] = np.where(has_cells, score, 0.0)
     ped_hidden = hidden_each[:, chosen] if chosen is not None else np.zeros(n, dtype=bool)
     ped_seen = seen_each[:, chosen] if chosen is not None else np.zeros(n, dtype=bool)
     return TrialEvidence(
@@ -244,7 +273,7 @@ def trial_evidence(
         frame_positive=positive,
         pedestrian_hidden=ped_hidden.copy(),
         pedestrian_seen=ped_seen.copy(),
-        frame_score={name: frame_scores(p, cells) for name, p in probabilities.items()},
+        frame_score={**{name: frame_scores(p, cells) for name, p in probabilities.items()}, **extra},
         cell_histograms={name: compact_histogram(score_histograms(p[cells], y[cells]))
                          for name, p in probabilities.items()},
     )
@@ -315,25 +344,47 @@ def threshold_rule(trials: Sequence[TrialEvidence]) -> str:
     return "trials" if any(not t.has_hidden_pedestrian for t in trials) else "frames"
 
 
-def calibrate_thresholds(
-    trials: Sequence[TrialEvidence], methods: Sequence[str], max_false_share: float = 0.1
-) -> dict[str, float]:
-    """Warning threshold of each method from calibration (validation or out-of-fold) trials.
+def calibration_negatives(trials: Sequence[TrialEvidence], method: str) -> NDArray[np.float64]:
+    """The calibration negatives' scores of ``method`` under :func:`threshold_rule`.
 
-    The lowest threshold at which at most ``max_false_share`` of the trials without a hidden
-    pedestrian warn at any step. Where every calibration trial has a hidden pedestrian at some
-    step (real interactions: DUT), the same rule is applied to frames instead: at most that share
-    of the frames without one warn (:func:`threshold_rule` says which was used).
+    Each trial without a hidden pedestrian gives its largest frame score; where every trial has
+    one, each frame without a hidden pedestrian gives its score.
     """
-    negatives = [t for t in trials if not t.has_hidden_pedestrian]
-    if negatives:
-        return {m: warning_threshold([_max_score(t, m) for t in negatives], max_false_share) for m in methods}
-    return {
-        m: warning_threshold(
-            np.concatenate([t.frame_score[m][~t.frame_positive] for t in trials]) if trials else [], max_false_share
-        )
-        for m in methods
-    }
+    if threshold_rule(trials) == "trials":
+        return np.array([_max_score(t, method) for t in trials if not t.has_hidden_pedestrian], dtype=float)
+    return np.concatenate([t.frame_score[method][~t.frame_positive] for t in trials]) if trials else np.zeros(0)
+
+
+def calibrate_threshold_choices(
+    trials: Sequence[TrialEvidence], methods: Sequence[str], max_false_share: float = 0.1,
+    confidence: float = DEFAULT_CONFIDENCE,
+) -> dict[str, ThresholdChoice]:
+    """Per method, :func:`~pasmap.evaluation.warning_thresholds.threshold_with_upper_bound` on
+    :func:`calibration_negatives` (the upper confidence bound of the share, not its estimate)."""
+    return {m: threshold_with_upper_bound(calibration_negatives(trials, m), max_false_share, confidence)
+            for m in methods}
+
+
+def calibrate_thresholds(
+    trials: Sequence[TrialEvidence], methods: Sequence[str], max_false_share: float = 0.1,
+    confidence: float = DEFAULT_CONFIDENCE,
+) -> dict[str, float]:
+    """Warning threshold of each method from calibration (out-of-fold or validation) trials.
+
+    The lowest threshold at which the one-sided ``confidence`` Clopper-Pearson upper bound of the
+    share of trials without a hidden pedestrian that warn at any step is at most
+    ``max_false_share``. Where every calibration trial has a hidden pedestrian at some step (real
+    interactions: DUT), the same rule is applied to frames instead (:func:`threshold_rule` says
+    which was used). See :func:`calibrate_threshold_choices` for the counts behind each.
+    """
+    return {m: c.threshold for m, c in calibrate_threshold_choices(trials, methods, max_false_share,
+                                                                   confidence).items()}
+
+
+def choice_record(choice: ThresholdChoice) -> dict[str, float | int | bool]:
+    """What a :class:`ThresholdChoice` promises, as JSON numbers."""
+    return {"threshold": choice.threshold, "n_negatives": choice.n_negatives, "n_warned": choice.n_warned,
+            "upper_bound": choice.upper_bound, "bound_met": choice.bound_met}
 
 
 def _trial_lead(trial: TrialEvidence, method: str, threshold: float) -> float | None:
@@ -371,6 +422,13 @@ def _interval(estimate: float, samples: NDArray[np.float64]) -> list[float]:
     return [float(estimate), float(lo), float(hi)]
 
 
+def _cell_histograms(trials: Sequence[TrialEvidence], method: str) -> NDArray[np.float64] | None:
+    """Per-trial pedestrian-cell histograms of ``method``, shape (n, 2 * LOGIT_BINS); None without."""
+    if not trials or any(method not in t.cell_histograms for t in trials):
+        return None
+    return np.stack([dense_histogram(t.cell_histograms[method]) for t in trials]).reshape(len(trials), -1)
+
+
 def driver_evidence_block(
     trials: Sequence[TrialEvidence],
     methods: Sequence[str],
@@ -378,6 +436,7 @@ def driver_evidence_block(
     thresholds: Mapping[str, float | Mapping[str, float]],
     n_boot: int = 1000,
     seed: int = 0,
+    max_false_share: float = 0.1,
 ) -> dict[str, object]:
     """The ``driver_evidence`` block of a results table, from test trials.
 
@@ -386,7 +445,10 @@ def driver_evidence_block(
     trials : sequence of TrialEvidence
         Test trials, each with scores of every method.
     methods : sequence of str
-        Methods to report (the reference among them).
+        Methods to report (the reference among them); rules and ceilings
+        (:mod:`pasmap.evaluation.warning_rules`) too. A method without pedestrian-cell histograms
+        has NaN cell scores; a ceiling (``always_warn``, ``driver_reaction_oracle``) needs no
+        threshold (its 0/1 score warns at 0.5).
     reference : str
         The method every other one is compared with (the distance-only calibrated model).
     thresholds : mapping of str to float, or to a mapping of group to float
@@ -397,13 +459,18 @@ def driver_evidence_block(
         Bootstrap resamples of test trials.
     seed : int
         Seeds the resampling (the same resampled trials for every method).
+    max_false_share : float
+        The false-warning target the thresholds were fixed for (reported beside the test share).
 
     Returns
     -------
     dict
         ``{"reference", "methods": {m: {...}}, "paired_vs_reference": {m: {...}}, "n_test_trials",
         "n_trials_with_hidden_pedestrian", "n_trials_without", "n_lead_time_trials",
-        "n_bootstrap"}``.
+        "n_lead_time_trials_seen_before_hidden", "false_warning_rule", "false_warning_target",
+        "n_bootstrap"}``. The false-warning share counts trials without a hidden pedestrian that
+        warn (rule "trials") or, where every test trial has one, frames without one that warn
+        (rule "frames"); with a 95% Clopper-Pearson interval.
     """
     if reference not in methods:
         raise ValueError(f"reference {reference!r} is not among the methods {list(methods)}")
@@ -411,51 +478,76 @@ def driver_evidence_block(
     weights = _bootstrap_weights(n, n_boot, seed)
     negative = np.array([not t.has_hidden_pedestrian for t in trials], dtype=bool)
     eligible = np.array([t.t_lidar is not None for t in trials], dtype=bool)
-    per_method: dict[str, dict[str, float]] = {}
+    seen_first = np.array([t.seen_before_hidden for t in trials], dtype=bool) & eligible
+    rule = "trials" if negative.any() or not n else "frames"
+    per_method: dict[str, dict[str, Any]] = {}
     boot: dict[str, dict[str, NDArray[np.float64]]] = {}
     point: dict[str, dict[str, float]] = {}
     for method in methods:
-        given = thresholds[method]
+        given = CEILING_THRESHOLD if method in CEILINGS and method not in thresholds else thresholds[method]
         per_group = dict(given) if isinstance(given, Mapping) else None
         threshold = float(np.mean(list(per_group.values()))) if per_group else float(given)  # type: ignore[arg-type]
 
         def threshold_of(trial: TrialEvidence, per_group=per_group, threshold=threshold) -> float:
             return float(per_group[trial.group]) if per_group else threshold
 
-        cells = (np.stack([dense_histogram(t.cell_histograms[method]) for t in trials]).reshape(n, -1) if n
-                 else np.zeros((0, 2 * LOGIT_BINS)))
+        cells = _cell_histograms(trials, method)
         frames = np.stack(
             [score_histograms(t.frame_score[method], t.frame_positive) for t in trials]
         ).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
-        cell_total = cells.sum(axis=0).reshape(2, LOGIT_BINS)
         frame_total = frames.sum(axis=0).reshape(2, LOGIT_BINS)
         leads = np.array([(_trial_lead(t, method, threshold_of(t)) or 0.0) if e else 0.0
                           for t, e in zip(trials, eligible, strict=True)], dtype=float)
         warned_before = (leads > 0) & eligible
-        false_warning = np.array([_max_score(t, method) >= threshold_of(t) for t in trials], dtype=bool) & negative
+        if rule == "trials":
+            flagged = np.array([_max_score(t, method) >= threshold_of(t) for t in trials], dtype=bool) & negative
+            n_false, n_neg = int(flagged.sum()), int(negative.sum())
+        else:
+            n_false = sum(int(np.count_nonzero(t.frame_score[method][~t.frame_positive] >= threshold_of(t)))
+                          for t in trials)
+            n_neg = sum(int(np.count_nonzero(~t.frame_positive)) for t in trials)
         eligible_leads = leads[eligible]
+        direct = leads[eligible & ~seen_first]
+        if cells is None:
+            cell_ap = cell_auroc = float("nan")
+        else:
+            cell_total = cells.sum(axis=0).reshape(2, LOGIT_BINS)
+            cell_ap = float(average_precision_from_histograms(cell_total))
+            cell_auroc = float(auroc_from_histograms(cell_total))
         point[method] = {
-            "pedestrian_cell_ap": float(average_precision_from_histograms(cell_total)),
+            "pedestrian_cell_ap": cell_ap,
             "frame_ap": float(average_precision_from_histograms(frame_total)),
             "lead_time_s_mean": float(eligible_leads.mean()) if eligible_leads.size else float("nan"),
         }
+        share = n_false / n_neg if n_neg else float("nan")
         per_method[method] = {
-            "pedestrian_cell_auroc": float(auroc_from_histograms(cell_total)),
-            "pedestrian_cell_ap": point[method]["pedestrian_cell_ap"],
+            "pedestrian_cell_auroc": cell_auroc,
+            "pedestrian_cell_ap": cell_ap,
             "frame_auroc": float(auroc_from_histograms(frame_total)),
             "frame_ap": point[method]["frame_ap"],
             "lead_time_s_mean": point[method]["lead_time_s_mean"],
             "lead_time_s_median": float(np.median(eligible_leads)) if eligible_leads.size else float("nan"),
+            "lead_time_s_mean_not_seen_before_hidden": float(direct.mean()) if direct.size else float("nan"),
             "warned_before_lidar_share": float(warned_before[eligible].mean()) if eligible.any() else float("nan"),
-            "false_warning_trial_share": float(false_warning[negative].mean()) if negative.any() else float("nan"),
+            "false_warning_trial_share": float(share) if rule == "trials" else float("nan"),
+            "false_warning_share": float(share),
+            "false_warning_share_ci95": list(clopper_pearson_interval(n_false, n_neg)),
+            "n_false_warnings": n_false,
             "warning_threshold": threshold,
         }
         with np.errstate(invalid="ignore", divide="ignore"):
             boot[method] = {
-                "pedestrian_cell_ap": average_precision_from_histograms((weights @ cells).reshape(-1, 2, LOGIT_BINS)),
+                "pedestrian_cell_ap": (average_precision_from_histograms((weights @ cells).reshape(-1, 2, LOGIT_BINS))
+                                       if cells is not None else np.full(n_boot, np.nan)),
                 "frame_ap": average_precision_from_histograms((weights @ frames).reshape(-1, 2, LOGIT_BINS)),
                 "lead_time_s_mean": (weights @ (leads * eligible)) / (weights @ eligible.astype(float)),
             }
+    oracle = per_method.get(ORACLE, {}).get("lead_time_s_mean")
+    for method in methods:
+        lead = per_method[method]["lead_time_s_mean"]
+        per_method[method]["lead_share_of_oracle"] = (
+            float(lead / oracle) if oracle is not None and oracle > 0 and np.isfinite(lead) else float("nan")
+        )
     paired: dict[str, dict[str, list[float]]] = {}
     for method in methods:
         if method == reference:
@@ -472,5 +564,10 @@ def driver_evidence_block(
         "n_trials_with_hidden_pedestrian": int((~negative).sum()),
         "n_trials_without": int(negative.sum()),
         "n_lead_time_trials": int(eligible.sum()),
+        "n_lead_time_trials_seen_before_hidden": int(seen_first.sum()),
+        "false_warning_rule": rule,
+        "false_warning_target": float(max_false_share),
+        "n_false_warning_negatives": (int(negative.sum()) if rule == "trials"
+                                      else sum(int(np.count_nonzero(~t.frame_positive)) for t in trials)),
         "n_bootstrap": int(n_boot),
     }
