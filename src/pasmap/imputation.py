@@ -40,6 +40,7 @@ __all__ = [
     "select_features",
     "tune_by_grouped_cv",
     "tune_prior_clamp",
+    "with_prior_clamp",
 ]
 
 FUSE_CELLS = ("all", "hidden")
@@ -526,7 +527,7 @@ class TuningResult:
     log_loss_by_clamp: dict[float, float] = field(default_factory=dict)
 
 
-def _with_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsSensors:
+def with_prior_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsSensors:
     """The fitted ``estimator`` predicting with lower prior bound ``low`` (itself when None)."""
     if low is None:
         return estimator
@@ -619,7 +620,7 @@ def tune_by_grouped_cv(
             for i in test.tolist():
                 hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]
                 for low in options:
-                    post = _with_clamp(estimator, low).posterior(features[i], cell_states[i], model)
+                    post = with_prior_clamp(estimator, low).posterior(features[i], cell_states[i], model)
                     brier_sum[sigma][low] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
                 if clamps:
                     sums, _ = hidden_log_loss_by_clamp(estimator, [features[i]], [truth[i]], [cell_states[i]],
@@ -643,7 +644,7 @@ def tune_by_grouped_cv(
     psi_sum = dict.fromkeys(thresholds, 0.0)
     n_frames = 0
     for k in range(folds):
-        estimator = _with_clamp(fitted[(k, best_sigma)], best_low)
+        estimator = with_prior_clamp(fitted[(k, best_sigma)], best_low)
         for i in np.flatnonzero(fold == k).tolist():
             post = estimator.posterior(features[i], cell_states[i], model)
             for threshold in thresholds:

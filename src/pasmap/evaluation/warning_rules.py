@@ -28,6 +28,7 @@ __all__ = [
     "ORACLE",
     "RULES",
     "always_warn_scores",
+    "extra_frame_scores",
     "mean_deceleration_mps2",
     "onset_scores",
     "rule_frame_scores",
@@ -97,4 +98,22 @@ def onset_scores(n_steps: int, onset_step: int | None) -> NDArray[np.float64]:
     out = np.zeros(int(n_steps))
     if onset_step is not None:
         out[max(int(onset_step), 0) :] = 1.0
+    return out
+
+
+def extra_frame_scores(
+    time_s: ArrayLike, speed_mps: ArrayLike, accel_mps2: ArrayLike, valid_step: ArrayLike,
+    steps: ArrayLike, oracle: bool = False, onset_step: int | None = None,
+) -> dict[str, NDArray[np.float64]]:
+    """Rules and ceilings of one trial at its scored ``steps`` (indices into the trial's steps).
+
+    ``always_warn`` and both rules; with ``oracle``, also ``driver_reaction_oracle`` from
+    ``onset_step`` (an index into the trial's steps; None: the driver never reacts).
+    """
+    index = np.asarray(steps, dtype=np.int64)
+    n_all = np.asarray(time_s).shape[0]
+    out = {name: score[index] for name, score in rule_frame_scores(time_s, speed_mps, accel_mps2, valid_step).items()}
+    out[ALWAYS_WARN] = always_warn_scores(index.size)
+    if oracle:
+        out[ORACLE] = onset_scores(n_all, onset_step)[index]
     return out

@@ -25,20 +25,36 @@ from tqdm import tqdm
 from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import TrialScores, summarise_psi
-from pasmap.evaluation.driver_evidence import calibrate_thresholds, driver_evidence_block
+from pasmap.evaluation.driver_evidence import (
+    TrialEvidence,
+    calibrate_threshold_choices,
+    choice_record,
+    driver_evidence_block,
+    trial_evidence,
+)
+from pasmap.evaluation.warning_rules import CEILINGS, RULES, rule_frame_scores
 from pasmap.experiments.argtypes import MAX_TRIALS, int_in_range, positive_int, seed
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, write_json
 from pasmap.experiments.occupancy_scoring import (
     HistogramSums,
     TrialResult,
-    evidence_of_frames,
     score_frames,
 )
-from pasmap.imputation import ImputationConfig, PeopleAsSensors, TooFewMapsError, tune_by_grouped_cv
+from pasmap.imputation import (
+    PRIOR_CLAMP_CANDIDATES,
+    ImputationConfig,
+    PeopleAsSensors,
+    TooFewMapsError,
+    select_features,
+    tune_by_grouped_cv,
+    tune_prior_clamp,
+    with_prior_clamp,
+)
+from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
-from pasmap.sim import StudyConfig, simulate_study
+from pasmap.sim import StudyConfig, reaction_onset_steps, simulate_study
 from pasmap.trajectory import Episode
 
 __all__ = ["OccupancyExperimentConfig", "add_arguments", "check_k", "check_split", "run", "run_from_args"]
@@ -103,8 +119,21 @@ class OccupancyExperimentConfig:
     workers : int
         Processes used to map trials (results do not depend on it).
     max_false_warning_share : float
-        Warning thresholds allow at most this share of validation trials without a hidden
-        pedestrian to warn (issue 7: 10%).
+        Target false-warning share: a warning threshold is the lowest whose one-sided
+        Clopper-Pearson upper bound (``warning_confidence``) of the share of calibration trials
+        without a hidden pedestrian that warn is at most this.
+    warning_confidence : float
+        Confidence of that bound.
+    threshold_folds : int
+        Folds (by trial, within each subject) of the training and validation trials whose
+        out-of-fold scores fix the warning thresholds; each fold's models are refitted on the
+        others.
+    threshold_fit_stride : int
+        Those refits cluster every n-th scored step (speed; neighbouring steps are
+        near-duplicates) and count every step.
+    prior_clamp_candidates : tuple of float
+        Lower bounds of the base-rate prior searched on validation trials (held-out log-loss of
+        hidden cells) for every variant with ``hidden_prior = "base_rate"``.
     n_bootstrap : int
         Resamples of test trials for the paired intervals.
     """
@@ -121,6 +150,10 @@ class OccupancyExperimentConfig:
     validation_stride: int = 3
     workers: int = 2
     max_false_warning_share: float = 0.1
+    warning_confidence: float = 0.95
+    threshold_folds: int = 5
+    threshold_fit_stride: int = 3
+    prior_clamp_candidates: tuple[float, ...] = PRIOR_CLAMP_CANDIDATES
     n_bootstrap: int = 1000
 
     def __post_init__(self) -> None:
@@ -136,8 +169,14 @@ class OccupancyExperimentConfig:
             raise PasmapError("k_candidates must be positive integers")
         if not 0 <= self.threshold <= 1:
             raise PasmapError(f"threshold must lie in [0, 1], got {self.threshold}")
-        if self.workers < 1 or self.validation_stride < 1:
-            raise PasmapError("workers and validation_stride must be at least 1")
+        if self.workers < 1 or self.validation_stride < 1 or self.threshold_fit_stride < 1:
+            raise PasmapError("workers, validation_stride and threshold_fit_stride must be at least 1")
+        if self.threshold_folds < 2:
+            raise PasmapError(f"threshold_folds must be at least 2, got {self.threshold_folds}")
+        if not 0 < self.max_false_warning_share < 1 or not 0 < self.warning_confidence < 1:
+            raise PasmapError("max_false_warning_share and warning_confidence must lie in (0, 1)")
+        if not self.prior_clamp_candidates or not all(0 < c < 0.97 for c in self.prior_clamp_candidates):
+            raise PasmapError("prior_clamp_candidates must be bounds in (0, 0.97)")
 
 
 def quick_config(seed: int = 0) -> OccupancyExperimentConfig:
@@ -199,17 +238,17 @@ class _ChunkResult:
     sums: HistogramSums
 
 
-def _score_chunk(episodes: list[Episode]) -> _ChunkResult:
-    """Map and score a chunk of test trials; histograms come back summed over the chunk."""
+def _score_chunk(items: list[tuple[Episode, int | None]]) -> _ChunkResult:
+    """Map and score a chunk of test trials (with their reaction onsets); histograms come back summed."""
     mapping: MappingConfig = _WORKER_STATE["mapping"]
     sums = HistogramSums()
     trials = []
-    for episode in episodes:
+    for episode, onset in items:
         frames = map_episode(episode, mapping)
         trials.append(score_frames(
             frames, episode.labels.get("pedestrian", "unknown"), _WORKER_STATE["models"], mapping,
             _WORKER_STATE["threshold"], _WORKER_STATE["thresholds"],
-            _WORKER_STATE["loso_models"].get(episode.group), sums,
+            _WORKER_STATE["loso_models"].get(episode.group), sums, oracle=True, onset_step=onset,
         ))  # fmt: skip
     return _ChunkResult(trials, sums)
 
@@ -243,12 +282,23 @@ def _parallel_map(func: Any, items: list[Any], config: OccupancyExperimentConfig
 # --- the experiment ---------------------------------------------------------------------------
 
 
+class _TrialExtra(NamedTuple):
+    """Per-trial, per-scored-step records the driver-evidence scores need (small)."""
+
+    episode_id: str
+    time_s: NDArray[np.float64]
+    hidden_each: NDArray[np.bool_]
+    seen_each: NDArray[np.bool_]
+    rules: dict[str, NDArray[np.float64]]
+
+
 class _Training(NamedTuple):
-    """Training maps of every trial's scored steps, stacked once (the only copy kept).
+    """Maps of every trial's scored steps, stacked once.
 
     Rows ``offsets[i]:offsets[i + 1]`` are trial ``i``'s steps with a full feature window, in
     order; ``groups[i]`` is its subject. Per-trial views are slices, so tuning and the
-    leave-one-subject-out folds need no second copy of the maps.
+    leave-one-subject-out folds need no second copy of the maps. ``covered`` (static obstacles
+    and vehicles) and ``extras`` let a trial be scored for driver evidence.
     """
 
     features: NDArray[np.float64]
@@ -257,33 +307,45 @@ class _Training(NamedTuple):
     pedestrian_truth: NDArray[np.bool_]
     offsets: NDArray[np.int64]
     groups: tuple[str, ...]
+    covered: NDArray[np.bool_]
+    extras: tuple[_TrialExtra, ...]
 
     def trial_rows(self, index: int, stride: int = 1) -> slice:
         """Rows of trial ``index`` (every ``stride``-th scored step): a slice, so indexing gives views."""
         return slice(int(self.offsets[index]), int(self.offsets[index + 1]), stride)
 
-    def subset(self, keep: NDArray[np.bool_]) -> _Training:
-        """The trials where ``keep`` is True (a copy of their rows)."""
-        rows = np.concatenate([np.arange(self.offsets[i], self.offsets[i + 1]) for i in np.flatnonzero(keep)])
-        sizes = np.diff(self.offsets)[keep]
+    def subset(self, keep: NDArray[np.bool_], stride: int = 1) -> _Training:
+        """The trials where ``keep`` is True, every ``stride``-th of their rows (a copy)."""
+        parts = [np.arange(self.offsets[i], self.offsets[i + 1])[::stride] for i in np.flatnonzero(keep)]
+        rows = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        sizes = [p.size for p in parts]
         return _Training(
             self.features[rows], self.truth[rows], self.states[rows], self.pedestrian_truth[rows],
             np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-            tuple(g for g, k in zip(self.groups, keep, strict=True) if k),
+            tuple(g for g, k in zip(self.groups, keep, strict=True) if k), self.covered[rows],
+            tuple(e for e, k in zip(self.extras, keep, strict=True) if k) if stride == 1 else (),
         )  # fmt: skip
+
+    def everything(self) -> NDArray[np.bool_]:
+        """A mask keeping every trial."""
+        return np.ones(len(self.groups), dtype=bool)
 
 
 def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> _Training:
-    feats, truth, states, peds = [], [], [], []
+    feats, truth, states, peds, covered, extras = [], [], [], [], [], []
     for f in frames:
         steps = np.flatnonzero(f.valid_step)[::stride]
         feats.append(f.features[steps])
         truth.append(f.truth[steps])
         states.append(f.cell_states[steps])
         peds.append(f.truth[steps] & ~f.vehicle_cells[steps])
+        covered.append(f.vehicle_cells[steps])
+        rules = rule_frame_scores(f.time_s, f.speed_mps, f.accel_mps2, f.valid_step)
+        extras.append(_TrialExtra(f.episode_id, f.time_s[steps], f.pedestrian_hidden_each[steps],
+                                  f.pedestrian_seen_each[steps], {n: r[steps] for n, r in rules.items()}))
     offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
     return _Training(np.concatenate(feats), np.concatenate(truth), np.concatenate(states), np.concatenate(peds),
-                     offsets, tuple(f.group for f in frames))
+                     offsets, tuple(f.group for f in frames), np.concatenate(covered), tuple(extras))
 
 
 def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
@@ -311,14 +373,15 @@ def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
 def search_k(
     config: OccupancyExperimentConfig,
     training: _Training,
-    validation: list[EpisodeFrames],
+    validation: _Training,
     progress: bool,
+    record_calibrated: bool = True,
 ) -> tuple[int, list[dict[str, float]]]:
     """Grid search of k: mean validation psi of the paper's recipe for each candidate.
 
     The calibrated variant's validation psi is recorded beside it (not used to choose).
     """
-    val = _stack_training(validation, config.validation_stride)
+    val = validation.subset(validation.everything(), config.validation_stride)
     val_features, val_truth, val_states = val.features, val.truth, val.states
     rows = []
     candidates = [k for k in config.k_candidates if k <= training.features.shape[0]]
@@ -328,6 +391,9 @@ def search_k(
         prob = model.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         psi = image_similarity_batch(prob >= config.threshold, val_truth)
         row = {"k": int(k), "validation_psi": float(psi.mean())}
+        if not record_calibrated:
+            rows.append(row)
+            continue
         calibrated = _fit(config, k, training, VARIANTS["people_as_sensors_calibrated"], encoders)
         prob = calibrated.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
@@ -354,7 +420,8 @@ def _tune(
     features, truth, states = training.features, training.truth, training.states
     thresholds: dict[str, float] = {}
     report: dict[str, Any] = {}
-    for name in tqdm(TUNED_VARIANTS, desc="tuning", disable=not progress, file=sys.stderr):
+    for name in tqdm([n for n in TUNED_VARIANTS if n in models], desc="tuning", disable=not progress,
+                     file=sys.stderr):
         options = models[name].config
         tuned = tune_by_grouped_cv(*args, options, config.mapping.inverse_sensor_model, n_folds=5)
         chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
@@ -370,28 +437,175 @@ def _tune(
     return thresholds, report
 
 
-def _loso_models(
-    config: OccupancyExperimentConfig, k: int, all_training: _Training, models: dict[str, PeopleAsSensors],
-    progress: bool,
-) -> dict[str, dict[str, PeopleAsSensors]]:
-    """Per held-out subject: the LOSO variants fitted on the other subjects' training trials.
+def _target_of(name: str) -> str:
+    return str(VARIANTS[name].get("target", "occupancy"))
 
-    Pooling strength is the one tuned on all training subjects (not re-tuned per fold).
+
+def _tune_clamps(
+    config: OccupancyExperimentConfig, models: dict[str, PeopleAsSensors], validation: _Training
+) -> dict[str, Any]:
+    """Choose the base-rate prior's lower bound of every calibrated variant on validation trials.
+
+    Held-out log-loss of the validation trials' hidden cells (every ``validation_stride``-th
+    scored step; the pedestrian layer against its own truth). The models are not refitted: the
+    bound only moves their prior. Returns the record written to ``table1.json``.
+    """
+    rows = [validation.trial_rows(i, config.validation_stride) for i in range(len(validation.groups))]
+    report: dict[str, Any] = {}
+    for name, model in models.items():
+        if model.config.hidden_prior != "base_rate":
+            continue
+        truth = validation.pedestrian_truth if _target_of(name) == "pedestrians" else validation.truth
+        low, loss = tune_prior_clamp(model, [validation.features[r] for r in rows], [truth[r] for r in rows],
+                                     [validation.states[r] for r in rows], None, config.mapping.inverse_sensor_model,
+                                     config.prior_clamp_candidates)
+        models[name] = with_prior_clamp(model, low)
+        report[name] = {"prior_clamp": list(models[name].config.prior_clamp),
+                        "validation_log_loss_by_low": {repr(c): v for c, v in loss.items()}}
+    return report
+
+
+class _Chosen(NamedTuple):
+    k: int
+    k_search: list[dict[str, float]]
+    models: dict[str, PeopleAsSensors]
+    psi_thresholds: dict[str, float]
+    tuning: dict[str, Any]
+    clamps: dict[str, Any]
+
+
+def _choose_and_fit(
+    config: OccupancyExperimentConfig, training: _Training, validation: _Training, variants: tuple[str, ...],
+    progress: bool, record_calibrated: bool = True,
+) -> _Chosen:
+    """k on validation trials, the variants fitted on training trials, pooling by CV, clamps on validation."""
+    if config.n_actions is None:
+        k, k_search = search_k(config, training, validation, progress, record_calibrated)
+    else:
+        k, k_search = config.n_actions, []
+    encoders: dict[str, ActionletEncoder] = {}
+    models = {name: _fit(config, k, training, VARIANTS[name], encoders) for name in variants}
+    thresholds, tuning = _tune(config, models, training, progress)
+    clamps = _tune_clamps(config, models, validation)
+    return _Chosen(k, k_search, models, thresholds, tuning, clamps)
+
+
+def _loso_models(
+    config: OccupancyExperimentConfig, training: _Training, validation: _Training, progress: bool,
+) -> tuple[dict[str, dict[str, PeopleAsSensors]], dict[str, Any]]:
+    """Per held-out subject: k, pooling and prior clamp chosen without it, and the LOSO variants fitted.
+
+    Each fold repeats the whole choice on the other subjects' trials only: k on their validation
+    trials, pooling by CV over their training subjects, the clamp on their validation trials.
     """
     out: dict[str, dict[str, PeopleAsSensors]] = {}
-    groups = np.array(all_training.groups)
-    for subject in tqdm(sorted(set(all_training.groups)), desc="leave one subject out", disable=not progress,
+    report: dict[str, Any] = {}
+    train_groups, val_groups = np.array(training.groups), np.array(validation.groups)
+    for subject in tqdm(sorted(set(training.groups)), desc="leave one subject out", disable=not progress,
                         file=sys.stderr):
-        training = all_training.subset(groups != subject)
-        encoders: dict[str, ActionletEncoder] = {}
-        out[subject] = {
-            name: _fit(config, k, training, VARIANTS[name], encoders, models[name].config.spatial_sigma_cells)
-            for name in LOSO_VARIANTS
+        chosen = _choose_and_fit(config, training.subset(train_groups != subject),
+                                 validation.subset(val_groups != subject), LOSO_VARIANTS, False,
+                                 record_calibrated=False)
+        out[subject] = chosen.models
+        report[subject] = {
+            "k": chosen.k,
+            "spatial_sigma_cells": {n: m.config.spatial_sigma_cells for n, m in chosen.models.items()},
+            "prior_clamp": {n: list(m.config.prior_clamp) for n, m in chosen.models.items()
+                            if m.config.hidden_prior == "base_rate"},
         }
+    return out, report
+
+
+def _refit(models: dict[str, PeopleAsSensors], data: _Training, stride: int,
+           encoders: dict[tuple[Any, ...], ActionletEncoder] | None = None) -> dict[str, PeopleAsSensors]:
+    """The same options as ``models`` fitted on ``data``.
+
+    k-means runs on every ``stride``-th row (shared by feature set: the costly part); the sensor
+    model and the base rate are counted on every row, so that their counts, and with them the
+    evidence's strength after smoothing, match a model fitted on as many maps. ``encoders``
+    (keyed by what k-means depends on) may be shared by calls on the same ``data``.
+    """
+    encoders = {} if encoders is None else encoders
+    thinned = data.features[::stride]
+    out = {}
+    for name, model in models.items():
+        options = model.config
+        truth = data.pedestrian_truth if _target_of(name) == "pedestrians" else data.truth
+        key = (options.feature_set, options.n_actions, options.group_weighting, options.random_state)
+        if key not in encoders:
+            encoders[key] = ActionletEncoder(options.n_actions, options.group_weighting,
+                                             random_state=options.random_state).fit(
+                select_features(thinned, options.feature_set))
+        out[name] = PeopleAsSensors(options).fit(data.features, truth, encoder=encoders[key], cell_states=data.states)
     return out
 
 
-def _chunks(items: list[Episode], size: int) -> list[list[Episode]]:
+def _pool_evidence(
+    pool: _Training, index: int, models: dict[str, PeopleAsSensors], mapping: MappingConfig
+) -> TrialEvidence:
+    """Driver-evidence record of pool trial ``index`` under ``models`` (with the rules)."""
+    rows = pool.trial_rows(index)
+    extra = pool.extras[index]
+    states = pool.states[rows]
+    ism = mapping.inverse_sensor_model
+    probabilities = {"standard_grid": ism.probabilities[states.astype(np.int64)]}
+    for name, model in models.items():
+        probabilities[name] = model.posterior(pool.features[rows], states, ism)
+    return trial_evidence(extra.episode_id, pool.groups[index], extra.time_s, pool.truth[rows],
+                          states == CellState.UNKNOWN, pool.covered[rows], extra.hidden_each, extra.seen_each,
+                          probabilities, extra.rules)
+
+
+def trial_folds(groups: tuple[str, ...], n_folds: int, seed_value: int) -> NDArray[np.int64]:
+    """Fold of each trial: each subject's trials shuffled and dealt round robin (folds by trial within subject)."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed_value, 2031]))
+    fold = np.zeros(len(groups), dtype=np.int64)
+    for group in sorted(set(groups)):
+        members = np.array([i for i, g in enumerate(groups) if g == group])
+        fold[members[rng.permutation(members.size)]] = np.arange(members.size) % n_folds
+    return fold
+
+
+def _out_of_fold_evidence(
+    config: OccupancyExperimentConfig, pool: _Training, models: dict[str, PeopleAsSensors], progress: bool,
+) -> list[TrialEvidence]:
+    """Every pool trial scored by models with ``models``' options fitted on the other folds."""
+    fold = trial_folds(pool.groups, config.threshold_folds, config.seed)
+    out: list[TrialEvidence | None] = [None] * len(pool.groups)
+    for f in tqdm(range(config.threshold_folds), desc="out-of-fold scores", disable=not progress, file=sys.stderr):
+        fold_models = _refit(models, pool.subset(fold != f), config.threshold_fit_stride)
+        for i in np.flatnonzero(fold == f).tolist():
+            out[i] = _pool_evidence(pool, i, fold_models, config.mapping)
+    return [e for e in out if e is not None]
+
+
+def _loso_out_of_fold_evidence(
+    config: OccupancyExperimentConfig, pool: _Training, loso_models: dict[str, dict[str, PeopleAsSensors]],
+    progress: bool,
+) -> dict[str, list[TrialEvidence]]:
+    """Per held-out subject s: each other subject j's pool trials, scored by models with s's options
+    fitted on the pool trials of the remaining subjects (neither s nor j): new drivers both ways."""
+    groups = np.array(pool.groups)
+    cache: dict[tuple[Any, ...], PeopleAsSensors] = {}
+    encoders: dict[tuple[Any, ...], dict[tuple[Any, ...], ActionletEncoder]] = {}
+    out: dict[str, list[TrialEvidence]] = {}
+    for subject in tqdm(sorted(loso_models), desc="leave one subject out, out-of-fold", disable=not progress,
+                        file=sys.stderr):
+        records: list[TrialEvidence] = []
+        for other in sorted(set(pool.groups) - {subject}):
+            pair = tuple(sorted((subject, other)))
+            missing = {n: m for n, m in loso_models[subject].items() if (pair, n, m.config) not in cache}
+            if missing:
+                fitted = _refit(missing, pool.subset((groups != subject) & (groups != other)),
+                                config.threshold_fit_stride, encoders.setdefault(pair, {}))
+                cache.update({(pair, n, m.config): fitted[n] for n, m in missing.items()})
+            fold_models = {n: cache[(pair, n, m.config)] for n, m in loso_models[subject].items()}
+            records += [_pool_evidence(pool, i, fold_models, config.mapping) for i in np.flatnonzero(groups == other)]
+        out[subject] = records
+    return out
+
+
+def _chunks(items: list[Any], size: int) -> list[list[Any]]:
     return [items[i : i + size] for i in range(0, len(items), size)]
 
 
@@ -407,7 +621,8 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         return now
 
     t = time.perf_counter()
-    episodes = simulate_study(StudyConfig(n_trials=config.n_trials), seed=config.seed, progress=progress)
+    study = StudyConfig(n_trials=config.n_trials)
+    episodes = simulate_study(study, seed=config.seed, progress=progress)
     t = lap("simulate_s", t)
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
 
@@ -415,42 +630,45 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         _map_only, [episodes[i] for i in split["train"] + split["validation"]], config, "mapping train/val", None,
         progress,
     ))
-    # The training maps are kept once, stacked; their per-trial frames are let go right away.
-    training = _stack_training(fit_frames[: len(split["train"])])
-    val_frames = fit_frames[len(split["train"]) :]
+    # The training and validation maps are kept once, stacked; their per-trial frames are let go.
+    pool = _stack_training(fit_frames)
     del fit_frames
+    is_train = np.arange(len(pool.groups)) < len(split["train"])
+    training, validation = pool.subset(is_train), pool.subset(~is_train)
     t = lap("map_train_validation_s", t)
 
-    if config.n_actions is None:
-        k, k_search = search_k(config, training, val_frames, progress)
-    else:
-        k, k_search = config.n_actions, []
-    t = lap("k_search_s", t)
+    chosen = _choose_and_fit(config, training, validation, tuple(VARIANTS), progress)
+    k, k_search, models, thresholds = chosen.k, chosen.k_search, chosen.models, chosen.psi_thresholds
+    t = lap("fit_and_tune_s", t)
+    loso_models, loso_tuning = _loso_models(config, training, validation, progress)
+    t = lap("loso_fit_and_tune_s", t)
 
-    encoders: dict[str, ActionletEncoder] = {}
-    models = {name: _fit(config, k, training, variant, encoders) for name, variant in VARIANTS.items()}
-    t = lap("fit_s", t)
-    thresholds, tuning = _tune(config, models, training, progress)
-    loso_models = _loso_models(config, k, training, models, progress)
-    t = lap("tune_s", t)
-
-    # Warning thresholds: on validation trials (neither fitted on nor tested on).
+    # Warning thresholds: out-of-fold scores of the training and validation trials (never a test
+    # trial, never a trial the scoring model was fitted on), Clopper-Pearson bound within target.
     methods = ["standard_grid", *VARIANTS]
-    mapping = config.mapping
-    val_evidence = [evidence_of_frames(f, models, mapping) for f in val_frames]
-    warning = calibrate_thresholds(val_evidence, methods, config.max_false_warning_share)
-    loso_methods = ["standard_grid", *LOSO_VARIANTS]
-    loso_warning: dict[str, dict[str, float]] = {m: {} for m in loso_methods}
-    for subject, fold_models in loso_models.items():
-        fold_val = [evidence_of_frames(f, fold_models, mapping) for f in val_frames if f.group != subject]
-        for name, value in calibrate_thresholds(fold_val, loso_methods, config.max_false_warning_share).items():
-            loso_warning[name][subject] = value
-    n_training_maps = training.features.shape[0]
-    del training, val_frames, val_evidence
+    calibrated_methods = [*methods, *RULES]
+    oof = _out_of_fold_evidence(config, pool, models, progress)
+    choices = calibrate_threshold_choices(oof, calibrated_methods, config.max_false_warning_share,
+                                          config.warning_confidence)
+    warning: dict[str, Any] = {m: c.threshold for m, c in choices.items()}
+    del oof
     t = lap("warning_thresholds_s", t)
+    loso_methods = ["standard_grid", *LOSO_VARIANTS]
+    loso_warning: dict[str, dict[str, float]] = {m: {} for m in [*loso_methods, *RULES]}
+    loso_choices: dict[str, dict[str, Any]] = {}
+    for subject, records in _loso_out_of_fold_evidence(config, pool, loso_models, progress).items():
+        fold_choices = calibrate_threshold_choices(records, [*loso_methods, *RULES], config.max_false_warning_share,
+                                                   config.warning_confidence)
+        loso_choices[subject] = {m: choice_record(c) for m, c in fold_choices.items()}
+        for name, c in fold_choices.items():
+            loso_warning[name][subject] = c.threshold
+    n_training_maps = training.features.shape[0]
+    del training, validation, pool
+    t = lap("loso_warning_thresholds_s", t)
 
     test_episodes = [episodes[i] for i in split["test"]]
-    chunks = _chunks(test_episodes, 8)
+    onsets = reaction_onset_steps(study, config.seed, test_episodes, split["test"])
+    chunks = _chunks(list(zip(test_episodes, onsets, strict=True)), 8)
     sums = HistogramSums()
     results: list[TrialResult] = []
     for chunk in _parallel_map(_score_chunk, chunks, config, "mapping test", models, progress, thresholds,
@@ -460,21 +678,39 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     t = lap("map_and_score_test_s", t)
 
     table = _table(config, k, k_search, split, results, sums, n_training_maps)
-    table["tuning"] = tuning
+    table["tuning"] = chosen.tuning
+    table["prior_clamp"] = chosen.clamps
+    table["leave_one_subject_out_tuning"] = loso_tuning
+    target = config.max_false_warning_share
+    reported = [*methods, *RULES, *CEILINGS]
     table["driver_evidence"] = driver_evidence_block(
-        [r.evidence for r in results], methods, REFERENCE, warning, config.n_bootstrap, config.seed
+        [r.evidence for r in results], reported, REFERENCE, warning, config.n_bootstrap, config.seed, target
     )
+    table["driver_evidence"]["warning_threshold_calibration"] = {
+        "rule": "lowest threshold whose one-sided Clopper-Pearson upper bound of the calibration false-warning "
+                "share is within the target",
+        "calibration_trials": "out-of-fold: training and validation trials",
+        "n_folds": config.threshold_folds, "fit_stride": config.threshold_fit_stride,
+        "confidence": config.warning_confidence, "target": target,
+        "methods": {m: choice_record(c) for m, c in choices.items()},
+    }
+    loso_reported = [*loso_methods, *RULES, *CEILINGS]
+    loso_trials = [r.loso_evidence for r in results if r.loso_evidence is not None]
     table["driver_evidence_leave_one_subject_out"] = driver_evidence_block(
-        [r.loso_evidence for r in results if r.loso_evidence is not None], loso_methods, REFERENCE, loso_warning,
-        config.n_bootstrap, config.seed,
+        loso_trials, loso_reported, REFERENCE, loso_warning, config.n_bootstrap, config.seed, target,
     )
     table["driver_evidence_leave_one_subject_out"]["warning_threshold_by_subject"] = loso_warning
+    table["driver_evidence_leave_one_subject_out"]["warning_threshold_calibration"] = {
+        "calibration_trials": "each other subject's training and validation trials, scored by models fitted "
+                              "without that subject and without the held-out one",
+        "fit_stride": config.threshold_fit_stride, "confidence": config.warning_confidence, "target": target,
+        "by_subject": loso_choices,
+    }
     for key, trials, warn in (("driver_evidence", [r.evidence for r in results], warning),
-                              ("driver_evidence_leave_one_subject_out",
-                               [r.loso_evidence for r in results if r.loso_evidence is not None], loso_warning)):
+                              ("driver_evidence_leave_one_subject_out", loso_trials, loso_warning)):
         pair = ["pedestrian_layer_calibrated", PEDESTRIAN_REFERENCE]
         table[key]["paired_vs_pedestrian_layer_reference"] = driver_evidence_block(
-            trials, pair, PEDESTRIAN_REFERENCE, {m: warn[m] for m in pair}, config.n_bootstrap, config.seed
+            trials, pair, PEDESTRIAN_REFERENCE, {m: warn[m] for m in pair}, config.n_bootstrap, config.seed, target
         )["paired_vs_reference"]
     t = lap("driver_evidence_s", t)
     from pasmap.experiments import occupancy_plots

@@ -21,12 +21,13 @@ from pasmap.evaluation.driver_evidence import (
     frame_scores,
     trial_evidence,
 )
+from pasmap.evaluation.warning_rules import extra_frame_scores
 from pasmap.imputation import PeopleAsSensors
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig
 
-__all__ = ["HistogramSums", "TrialResult", "evidence_of_frames", "score_frames"]
+__all__ = ["HistogramSums", "TrialResult", "evidence_of_frames", "rule_scores_of_frames", "score_frames"]
 
 #: Histogram kinds summed over trials: all hidden cells, hidden cells off the static map, frames.
 HISTOGRAM_KINDS = ("hidden", "pedestrian", "detection")
@@ -99,13 +100,27 @@ def _probabilities(
     return out
 
 
+def rule_scores_of_frames(
+    frames: EpisodeFrames, oracle: bool = False, onset_step: int | None = None
+) -> dict[str, NDArray[np.float64]]:
+    """Rules and ceilings of a mapped trial at its scored steps (:func:`extra_frame_scores`)."""
+    return extra_frame_scores(frames.time_s, frames.speed_mps, frames.accel_mps2, frames.valid_step,
+                              np.flatnonzero(frames.valid_step), oracle, onset_step)
+
+
 def evidence_of_frames(
     frames: EpisodeFrames,
     models: Mapping[str, PeopleAsSensors],
     mapping: MappingConfig,
     probabilities: dict[str, NDArray[np.float64]] | None = None,
+    oracle: bool = False,
+    onset_step: int | None = None,
 ) -> TrialEvidence:
-    """The driver-evidence record of one mapped trial under ``models`` (and the standard grid)."""
+    """The driver-evidence record of one mapped trial under ``models`` (and the standard grid).
+
+    With the rules and ceilings of :mod:`pasmap.evaluation.warning_rules` (the reaction oracle
+    with ``oracle``, from ``onset_step``).
+    """
     steps = np.flatnonzero(frames.valid_step)
     if probabilities is None:
         probabilities = _probabilities(frames, steps, models, mapping)
@@ -113,7 +128,7 @@ def evidence_of_frames(
         frames.episode_id, frames.group, frames.time_s[steps], frames.truth[steps],
         frames.cell_states[steps] == CellState.UNKNOWN, frames.vehicle_cells[steps],
         frames.pedestrian_hidden_each[steps], frames.pedestrian_seen_each[steps],
-        probabilities,
+        probabilities, rule_scores_of_frames(frames, oracle, onset_step),
     )
 
 
@@ -126,10 +141,13 @@ def score_frames(
     thresholds: Mapping[str, float] | None = None,
     loso_models: Mapping[str, PeopleAsSensors] | None = None,
     sums: HistogramSums | None = None,
+    oracle: bool = False,
+    onset_step: int | None = None,
 ) -> TrialResult:
     """psi, empty-penalty frames and driver evidence of one trial; cell histograms go into ``sums``.
 
-    ``thresholds`` gives a model its own decision threshold for psi (default ``threshold``).
+    ``thresholds`` gives a model its own decision threshold for psi (default ``threshold``);
+    ``oracle`` and ``onset_step`` add the driver-reaction oracle to the evidence.
     """
     thresholds = thresholds or {}
     steps = np.flatnonzero(frames.valid_step)
@@ -155,10 +173,10 @@ def score_frames(
         for key, value in (("n_hidden", hidden.sum()), ("n_hidden_occupied", (hidden & truth).sum()),
                            ("n_hidden_dynamic", dynamic.sum()), ("n_maps", steps.size)):
             sums.counts[key] = sums.counts.get(key, 0) + int(value)
-    evidence = evidence_of_frames(frames, models, mapping, probabilities)
+    evidence = evidence_of_frames(frames, models, mapping, probabilities, oracle, onset_step)
     loso = None
     if loso_models is not None:
-        loso = evidence_of_frames(frames, loso_models, mapping)
+        loso = evidence_of_frames(frames, loso_models, mapping, oracle=oracle, onset_step=onset_step)
     span = max(int(steps[-1] - steps[0]), 1)
     return TrialResult(
         episode_id=frames.episode_id,
