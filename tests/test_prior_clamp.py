@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pasmap.imputation import ImputationConfig, PeopleAsSensors, tune_by_grouped_cv, tune_prior_clamp
+from pasmap.imputation import (
+    ImputationConfig,
+    PeopleAsSensors,
+    tune_by_grouped_cv,
+    tune_prior_clamp,
+)
 from pasmap.lidar import CellState, InverseSensorModel
 
 

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pasmap.sim import StudyConfig, reaction_onset_step, reaction_onset_steps, simulate_study, simulate_trial
+from pasmap.sim import (
+    StudyConfig,
+    reaction_onset_step,
+    reaction_onset_steps,
+    simulate_study,
+    simulate_trial,
+)
 from pasmap.sim.reaction import trial_generator
 
 

@@ -422,7 +422,7 @@ def _interval(estimate: float, samples: NDArray[np.float64]) -> list[float]:
     return [float(estimate), float(lo), float(hi)]
 
 
-def _cell_histograms(trials: Sequence[TrialEvidence], method: str) -> NDArray[np.float64] | None:
+def _cell_histograms(trials: Sequence[TrialEvidence], method: str) -> NDArray[np.int64] | None:
     """Per-trial pedestrian-cell histograms of ``method``, shape (n, 2 * LOGIT_BINS); None without."""
     if not trials or any(method not in t.cell_histograms for t in trials):
         return None

@@ -41,6 +41,7 @@ from pasmap.evaluation.driver_evidence import (
     threshold_rule,
     trial_evidence,
 )
+from pasmap.evaluation.warning_rules import RULES, extra_frame_scores
 from pasmap.experiments.argtypes import int_in_range, name_list, seed
 from pasmap.experiments.dut_best import (
     BEST,
@@ -61,6 +62,7 @@ from pasmap.experiments.sensor_models import (
 from pasmap.geometry import world_from_body_points
 from pasmap.imputation import (
     DEFAULT_THRESHOLDS,
+    PRIOR_CLAMP_CANDIDATES,
     ImputationConfig,
     PeopleAsSensors,
     select_features,
@@ -153,8 +155,15 @@ class DutExperimentConfig:
     n_bootstrap : int
         Bootstrap resamples of interactions for the 95% intervals.
     max_false_warning_share : float
-        Warning thresholds allow at most this share of (out-of-fold, training) interactions
-        without a hidden pedestrian to warn.
+        Target false-warning share: each warning threshold is the lowest whose one-sided
+        Clopper-Pearson upper bound (``warning_confidence``) of the share of out-of-fold training
+        frames without a hidden pedestrian that warn is at most this (every interaction has a
+        hidden pedestrian at some frame, so frames, not interactions, are the negatives).
+    warning_confidence : float
+        Confidence of that bound.
+    prior_clamp_candidates : tuple of float
+        Lower bounds of the base-rate prior the calibrated methods choose from (lowest held-out
+        log-loss of hidden cells in the inner folds of each fold's training clips).
     best_candidates : tuple of str
         Sensor models the best-model selection chooses from (keys of :data:`BEST_CANDIDATES`),
         in each leave-one-clip-out fold of the main placement, on its training clips only;
@@ -180,6 +189,8 @@ class DutExperimentConfig:
     tuning_stride: int = 3
     n_bootstrap: int = 2000
     max_false_warning_share: float = 0.1
+    warning_confidence: float = 0.95
+    prior_clamp_candidates: tuple[float, ...] = PRIOR_CLAMP_CANDIDATES
     best_candidates: tuple[str, ...] = ("kmeans", "gmm", "mlp")
     mlp_max_pairs: int = 10_000
 
@@ -357,12 +368,15 @@ def evaluate_split(
             sigmas = config.sigma_candidates if options.n_actions > 1 else (0.0,)  # k = 1: no evidence to pool
             inner = cache.inner.setdefault((options.n_actions, options.feature_set, train, _fingerprint(x)), {})
             tuned = tune_by_grouped_cv(*train_args, options, ism, sigmas, config.threshold_candidates,
-                                       config.inner_folds, inner)
+                                       config.inner_folds, inner, config.prior_clamp_candidates)
             chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
+            if tuned.prior_clamp_low is not None:
+                chosen = replace(chosen, prior_clamp=(tuned.prior_clamp_low, options.prior_clamp[1]))
             models[name] = (PeopleAsSensors(chosen).fit(x, y, m, cache.encoder(chosen, x, train), cell_states=s),
                             tuned.threshold)
             fold[name] = {"sigma_cells": tuned.spatial_sigma_cells, "threshold": tuned.threshold,
-                          "inner_folds": tuned.n_folds}
+                          "inner_folds": tuned.n_folds, "prior_clamp": list(chosen.prior_clamp),
+                          "log_loss_by_clamp": {repr(c): v for c, v in tuned.log_loss_by_clamp.items()}}
         # This fold's fits on subsets of its training interactions: the selection's inner fits
         # are the ones the warning thresholds need, so they are made once.
         fitted = _stacked_fits(data)
@@ -414,9 +428,11 @@ def _choose_best(
         ``distance_only_threshold``.
     """
     sigma = models["people_as_sensors_calibrated"][0].config.spatial_sigma_cells
+    clamp = models["people_as_sensors_calibrated"][0].config.prior_clamp  # chosen on the same clips
     candidates = {}
     for name in config.best_candidates:
         options = dict(BEST_CANDIDATES[name])
+        options["prior_clamp"] = clamp
         if name == "kmeans":  # as people_as_sensors_calibrated, so a k-means winner is that very model
             options["spatial_sigma_cells"] = sigma
         if options.get("sensor_model") == "mlp":
@@ -457,10 +473,16 @@ def _reuse(models: dict[str, tuple[PeopleAsSensors, float]], options: Imputation
 
 
 def _evidence(d: PreparedInteraction, group: str, probabilities: dict[str, NDArray[np.float64]]) -> TrialEvidence:
-    """Driver-evidence record of one interaction: pedestrian cells are hidden, scored, vehicle-free cells."""
+    """Driver-evidence record of one interaction: pedestrian cells are hidden, scored, vehicle-free cells.
+
+    With the rules and ``always_warn`` (:mod:`pasmap.evaluation.warning_rules`; no reaction
+    oracle on real drivers).
+    """
+    f = d.frames
     return trial_evidence(
-        d.episode.episode_id, group, d.frames.time_s[d.steps], d.truth, d.cell_states == CellState.UNKNOWN,
-        ~d.valid, d.frames.pedestrian_hidden_each[d.steps], d.frames.pedestrian_seen_each[d.steps], probabilities,
+        d.episode.episode_id, group, f.time_s[d.steps], d.truth, d.cell_states == CellState.UNKNOWN,
+        ~d.valid, f.pedestrian_hidden_each[d.steps], f.pedestrian_seen_each[d.steps], probabilities,
+        extra_frame_scores(f.time_s, f.speed_mps, f.accel_mps2, f.valid_step, d.steps),
     )
 
 
@@ -481,7 +503,7 @@ def _fold_warning(
         fitted = _stacked_fits(data)
     unique = sorted({groups[i] for i in train})
     n_folds = min(config.inner_folds, len(unique))
-    names = ["standard_grid", *options]
+    names = ["standard_grid", *options, *RULES]
     if n_folds < 2:
         return dict.fromkeys(names, 0.0)
     fold_of = {g: k % n_folds for k, g in enumerate(unique)}
@@ -499,7 +521,7 @@ def _fold_warning(
             for name in options:  # a model that could not be fitted warns never (score 0)
                 probs.setdefault(name, np.zeros_like(probs["standard_grid"]))
             oof.append(_evidence(d, groups[i], probs))
-    return calibrate_thresholds(oof, names, config.max_false_warning_share)
+    return calibrate_thresholds(oof, names, config.max_false_warning_share, config.warning_confidence)
 
 
 def _hidden_share(data: list[PreparedInteraction]) -> dict[str, float]:
@@ -584,7 +606,9 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
             assert evidence is not None and warning is not None
             names = list(evidence[0].frame_score) if evidence else []
             table["driver_evidence"] = driver_evidence_block(evidence, names, EVIDENCE_REFERENCE, warning,
-                                                             config.n_bootstrap, config.seed)
+                                                             config.n_bootstrap, config.seed,
+                                                             config.max_false_warning_share)
+            table["driver_evidence"]["warning_confidence"] = config.warning_confidence
             table["driver_evidence"]["warning_threshold_by_clip"] = warning
             table["driver_evidence"]["warning_threshold_rule"] = threshold_rule(evidence)
             if BEST in scores:
@@ -663,6 +687,7 @@ def _config_dict(config: DutExperimentConfig) -> dict[str, Any]:
         "standard_grid": {"threshold": config.paper_threshold},
         "people_as_sensors": {**PAPER_OPTIONS, "threshold": config.paper_threshold},
         "people_as_sensors_calibrated": {**CALIBRATED_OPTIONS, "spatial_sigma_cells": "chosen on training clips",
+                                         "prior_clamp": "lower bound chosen on training clips",
                                          "threshold": "chosen on training clips"},
         "people_as_sensors_hidden_only": {"fuse_cells": "hidden", "hidden_prior": "unknown",
                                           "threshold": config.paper_threshold},
@@ -724,8 +749,10 @@ def dut_markdown(table: dict[str, Any]) -> str:
         text += driver_evidence_markdown(
             table["driver_evidence"], "Driver evidence, leave one clip out",
             "Trials are interactions. Warning thresholds come from out-of-fold scores of each fold's training "
-            "clips; every interaction has a hidden pedestrian at some frame, so the thresholds let at most 10% of "
-            "the out-of-fold frames without one warn, and the false-warning share of trials is undefined (n/a).",
+            "clips; every interaction has a hidden pedestrian at some frame, so the negatives are frames: each "
+            "threshold is the lowest whose one-sided 95% Clopper-Pearson upper bound of the share of out-of-fold "
+            "frames without a hidden pedestrian that warn is within the target, and the false-warning share "
+            "reported is that of the test frames without one.",
         )
         text += "\n"
     if BEST in table:

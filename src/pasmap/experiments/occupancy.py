@@ -600,7 +600,7 @@ def _loso_out_of_fold_evidence(
                                 config.threshold_fit_stride, encoders.setdefault(pair, {}))
                 cache.update({(pair, n, m.config): fitted[n] for n, m in missing.items()})
             fold_models = {n: cache[(pair, n, m.config)] for n, m in loso_models[subject].items()}
-            records += [_pool_evidence(pool, i, fold_models, config.mapping) for i in np.flatnonzero(groups == other)]
+            records += [_pool_evidence(pool, int(i), fold_models, config.mapping) for i in np.flatnonzero(groups == other)]
         out[subject] = records
     return out
 

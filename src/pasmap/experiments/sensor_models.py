@@ -229,6 +229,10 @@ class _TrialData:
     pedestrian_seen_each: NDArray[np.bool_]
 
 
+#: Target false-warning share of the warning thresholds (their 95% upper bound on validation trials).
+WARNING_TARGET = 0.1
+
+
 def _trial_data(frames: EpisodeFrames, stride: int = 1) -> _TrialData:
     steps = np.flatnonzero(frames.valid_step)[::stride]
     return _TrialData(
@@ -431,7 +435,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
         for i, t0 in enumerate(paper_val.trials)
     ]
     methods = [REFERENCE, *[f for f in FAMILIES if f != REFERENCE and f in chosen], PAPER]
-    thresholds = calibrate_thresholds(val_trials, methods)
+    thresholds = calibrate_thresholds(val_trials, methods, WARNING_TARGET)  # Clopper-Pearson bound within target
     rule = threshold_rule(val_trials)
 
     t = time.perf_counter()
@@ -452,7 +456,8 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
                                        desc="mapping and scoring test", **engine) for r in chunk]  # type: ignore[arg-type]
     timings["test_s"] = time.perf_counter() - t
     test_trials = [e for e, _ in scored]
-    block = driver_evidence_block(test_trials, methods, REFERENCE, thresholds, config.n_bootstrap, config.seed)
+    block = driver_evidence_block(test_trials, methods, REFERENCE, thresholds, config.n_bootstrap, config.seed,
+                                  WARNING_TARGET)
     n_fit = sum(t.steps.size for t in shared.train)
     for name in methods:
         row = next((r for r in grid_table if (r["family"], r["history_s"], r["k"]) ==
