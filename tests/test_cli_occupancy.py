@@ -40,7 +40,12 @@ def test_files_and_schema(quick_run):
 
 
 EVIDENCE_KEYS = {"pedestrian_cell_auroc", "pedestrian_cell_ap", "frame_auroc", "frame_ap", "lead_time_s_mean",
-                 "lead_time_s_median", "warned_before_lidar_share", "false_warning_trial_share", "warning_threshold"}
+                 "lead_time_s_median", "lead_time_s_mean_not_seen_before_hidden", "lead_share_of_oracle",
+                 "warned_before_lidar_share", "false_warning_trial_share", "false_warning_share",
+                 "warning_threshold"}
+#: Per-method keys that are not plain floats.
+EVIDENCE_EXTRA = {"false_warning_share_ci95", "n_false_warnings"}
+RULES_AND_CEILINGS = {"rule_speed_drop", "rule_mean_decel_1s", "always_warn", "driver_reaction_oracle"}
 
 
 def test_people_as_sensors_beats_the_standard_grid_on_psi(quick_run):
@@ -60,9 +65,13 @@ def test_driver_evidence_block_schema(quick_run):
         block = table[block_name]
         assert block["reference"] == "people_as_sensors_calibrated_distance_only"
         assert block["reference"] in block["methods"]
+        assert RULES_AND_CEILINGS <= set(block["methods"])
+        assert block["false_warning_target"] == 0.1 and block["false_warning_rule"] == "trials"
         for values in block["methods"].values():
-            assert set(values) == EVIDENCE_KEYS
-            assert all(isinstance(v, float) for v in values.values())
+            assert set(values) == EVIDENCE_KEYS | EVIDENCE_EXTRA
+            assert all(isinstance(values[k], float) for k in EVIDENCE_KEYS)
+            low, high = values["false_warning_share_ci95"]
+            assert low <= values["false_warning_share"] <= high
         for name, paired in block["paired_vs_reference"].items():
             assert name != block["reference"]
             assert set(paired) == {"pedestrian_cell_ap", "frame_ap", "lead_time_s_mean"}
@@ -74,6 +83,30 @@ def test_driver_evidence_block_schema(quick_run):
     assert (quick_run / "fig_lead_time.png").stat().st_size > 0
     honest = table["psi_empty_penalty"]["standard_grid"]
     assert honest["avg_without_penalty_frames"] <= honest["avg"]
+
+
+def test_ceilings_bound_every_method(quick_run):
+    """always_warn >= driver_reaction_oracle >= the mean lead of every method whose warning budget held.
+
+    always_warn warns at the first hidden step, the earliest any warning can: it bounds every
+    method. The oracle bounds what reading the driver can tell; a method that warns in most trials
+    without a pedestrian (its test false-warning interval above the target) is not reading the
+    driver, and its lead is bounded by always_warn only.
+    """
+    table = json.loads((quick_run / "table1.json").read_text())
+    for block_name in ("driver_evidence", "driver_evidence_leave_one_subject_out"):
+        methods = table[block_name]["methods"]
+        always, oracle = methods["always_warn"]["lead_time_s_mean"], methods["driver_reaction_oracle"]["lead_time_s_mean"]
+        assert always >= oracle > 0
+        assert methods["driver_reaction_oracle"]["false_warning_share"] == 0.0
+        assert methods["driver_reaction_oracle"]["lead_share_of_oracle"] == 1.0
+        held = 0
+        for name, values in methods.items():
+            assert values["lead_time_s_mean"] <= always + 1e-12, name
+            if values["false_warning_share_ci95"][0] <= table[block_name]["false_warning_target"]:
+                held += 1
+                assert values["lead_time_s_mean"] <= oracle + 1e-12, name
+        assert held >= 5
 
 
 def test_same_seed_same_numbers(quick_run, tmp_path):

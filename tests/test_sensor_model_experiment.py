@@ -13,7 +13,7 @@ from pasmap.lidar import CellState, InverseSensorModel
 
 KEYS = {"pedestrian_cell_auroc", "pedestrian_cell_ap", "frame_auroc", "frame_ap", "lead_time_s_mean",
         "lead_time_s_median", "warned_before_lidar_share", "false_warning_trial_share", "warning_threshold",
-        "psi_avg", "fit_s_per_frame", "predict_s_per_frame"}
+        "false_warning_share", "false_warning_share_ci95", "lead_share_of_oracle", "psi_avg", "fit_s_per_frame", "predict_s_per_frame"}
 
 
 def test_tiny_run_writes_the_driver_evidence_block(tmp_path):
