@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
-from pasmap.evaluation.warning_rules import CEILING_THRESHOLD, CEILINGS, ORACLE
+from pasmap.evaluation.warning_rules import CEILING_THRESHOLD, CEILINGS, ORACLE, RULES
 from pasmap.evaluation.warning_thresholds import (
     DEFAULT_CONFIDENCE,
     ThresholdChoice,
@@ -556,10 +556,20 @@ def driver_evidence_block(
             key: _interval(point[method][key] - point[reference][key], boot[method][key] - boot[reference][key])
             for key in ("pedestrian_cell_ap", "frame_ap", "lead_time_s_mean")
         }
+    rules = [m for m in RULES if m in per_method]
+    against_rule: dict[str, Any] = {}
+    if rules:
+        # The stronger rule on these very trials: the harder comparison for every method.
+        best_rule = max(rules, key=lambda m: (np.nan_to_num(per_method[m]["lead_time_s_mean"], nan=-1.0), m))
+        against_rule = {"rule": best_rule, "methods": {
+            m: {key: _interval(point[m][key] - point[best_rule][key], boot[m][key] - boot[best_rule][key])
+                for key in ("frame_ap", "lead_time_s_mean")}
+            for m in methods if m != best_rule and m not in RULES and m not in CEILINGS}}
     return {
         "reference": reference,
         "methods": per_method,
         "paired_vs_reference": paired,
+        "paired_vs_best_rule": against_rule,
         "n_test_trials": n,
         "n_trials_with_hidden_pedestrian": int((~negative).sum()),
         "n_trials_without": int(negative.sum()),

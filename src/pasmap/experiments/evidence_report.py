@@ -86,6 +86,15 @@ def driver_evidence_markdown(
     ]
     text += f"\n### Paired differences to the reference ({block['reference']}), 95% bootstrap intervals over test trials\n\n"
     text += markdown_table(["Method", "ped.-cell AP", "frame AP", "mean lead [s]"], paired)
+    versus_rule = block.get("paired_vs_best_rule")
+    if versus_rule:
+        text += (f"\nAgainst the stronger rule on these trials ({versus_rule['rule']}, by mean lead), same "
+                 "intervals:\n\n")
+        text += markdown_table(
+            ["Method", "frame AP", "mean lead [s]"],
+            [[name, _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
+             for name, d in versus_rule["methods"].items()],
+        )
     extra = block.get("paired_vs_pedestrian_layer_reference")
     if extra:
         text += "\nThe pedestrian layer against its own distance-only reference (same intervals):\n\n"
