@@ -15,8 +15,10 @@ the observed driver adds beyond the static map:
   at ``t_warn``, the first step at which the frame score reaches the warning threshold while the
   pedestrian is hidden; lead = ``t_lidar - t_warn`` [s], 0 when no warning comes before the lidar.
 - **Warning threshold**: fixed on trials the model was not fitted on and that are not test trials
-  (validation trials), as the lowest value at which at most 10% of the trials without a hidden
-  pedestrian raise a warning at any step.
+  (out-of-fold or validation trials), as the lowest value whose one-sided Clopper-Pearson upper
+  bound of the share of trials without a hidden pedestrian that warn at any step is within the
+  target (:mod:`pasmap.evaluation.warning_thresholds`). Rules and ceilings without a map
+  (:mod:`pasmap.evaluation.warning_rules`) are scored the same way.
 - **Paired differences** (method minus reference) with percentile bootstrap intervals over test
   trials, the same resampled trials for both methods.
 

@@ -2,7 +2,8 @@
 
 Trials are split by trial within each subject (as ``reproduce occupancy`` does); the model is
 fitted on the training trials; the online mapper's warning threshold (and the standard grid's)
-is fixed on the validation trials (at most 10% of those without a hidden pedestrian warn) and
+is fixed on the validation trials (the lowest threshold whose 95% Clopper-Pearson upper bound of the
+share of those without a hidden pedestrian that warn is within 10%) and
 saved with the model, with the study, the split and the mapping configuration, so that
 ``pasmap replay`` can report lead times on trials the model never saw.
 """
