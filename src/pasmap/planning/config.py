@@ -20,13 +20,13 @@ class PlannerConfig:
     ----------
     comfort_decel_mps2 : float
         Deceleration the stop must be possible with [m/s^2]: 3.4 m/s^2, AASHTO's design value
-        for comfortable braking (HUMAN-FACTORS.md: planning uses 2-3.4 m/s^2).
+        for comfortable braking (docs/human_factors.md: planning uses 2-3.4 m/s^2).
     reaction_time_s : float
         System latency between a perception change and braking [s]: 0.5 s, the upper end of the
-        0.2-0.5 s planners commonly assume for an automated ego (HUMAN-FACTORS.md).
+        0.2-0.5 s planners commonly assume for an automated ego (docs/human_factors.md).
     max_brake_mps2 : float
         Strongest braking the planner commands [m/s^2]: 8 m/s^2, dry-pavement emergency braking
-        (HUMAN-FACTORS.md: 6-8 m/s^2).
+        (docs/human_factors.md: 6-8 m/s^2).
     pedestrian_speed_mps : float
         How fast a pedestrian in a risk cell may walk towards the path [m/s]: 2 m/s, jogging
         (walking 1.2-1.4 m/s, a hurried crossing 2-3 m/s).
@@ -52,7 +52,7 @@ class PlannerConfig:
     ego_length_m, ego_width_m : float
         The ego's footprint [m] (the simulator's 4.5 m x 1.8 m car).
     idm_max_accel_mps2 : float
-        IDM maximum acceleration [m/s^2] (HUMAN-FACTORS.md: 1-2.5 m/s^2 after yielding).
+        IDM maximum acceleration [m/s^2] (docs/human_factors.md: 1-2.5 m/s^2 after yielding).
     idm_exponent : float
         IDM acceleration exponent (Treiber, Hennecke, Helbing 2000: 4).
     speed_time_constant_s : float

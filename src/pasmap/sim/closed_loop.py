@@ -177,7 +177,7 @@ class ClosedLoopConfig:
     actuation_delay_s : float
         The ego's system latency: a command takes effect this much later [s] (0.5 s, the upper
         end of the 0.2-0.5 s automated systems take from a perception change to braking,
-        HUMAN-FACTORS.md; the planner's reaction time assumes the same).
+        docs/human_factors.md; the planner's reaction time assumes the same).
     lidar : Lidar
         The ego's lidar.
     tracker : TrackerConfig
