@@ -129,7 +129,8 @@ def test_base_rate_counts_only_frames_where_the_cell_was_hidden():
 
 def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monkeypatch) -> None:
     """Grouped CV: a held-out episode's group is absent from the fit that predicts it, every
-    episode is predicted once per sigma, and each fit uses every other fold's episodes.
+    episode is predicted once per sigma (choosing sigma) and once more by the chosen sigma's fit
+    (choosing the threshold), and each fit uses every other fold's episodes.
 
     Episodes of one group are interleaved (a, b, a, c, b, c), so folds by position or by episode
     would put a group on both sides; the episode id rides in the last feature column.
@@ -163,7 +164,7 @@ def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monke
     result = tune_by_grouped_cv(feats, truth, states, valid, groups, config, InverseSensorModel(), sigmas=sigmas,
                                 n_folds=3)
     assert result.n_folds == 3
-    assert sorted(i for i, _ in predicted) == sorted(list(range(len(groups))) * len(sigmas))
+    assert sorted(i for i, _ in predicted) == sorted(list(range(len(groups))) * (len(sigmas) + 1))
     for episode, trained_on in predicted:
         assert groups[episode] not in {groups[j] for j in trained_on}, (episode, sorted(trained_on))
         assert trained_on == {j for j in range(len(groups)) if groups[j] != groups[episode]}
