@@ -362,7 +362,7 @@ def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], wa
 
     Small multiples: one panel per method (its curve over thresholds in colour, every other
     method in light grey behind it, so no line hides another), the point at the warning threshold
-    fixed on validation trials marked, on a square-root false-warning axis so the operating
+    fixed before the test trials marked, on a square-root false-warning axis so the operating
     region (at most 0.2) is not squeezed. Test trials.
     """
     fig = lead_time_figure(trials, methods, warning, max_false_share, note)
@@ -390,7 +390,7 @@ def lead_time_figure(trials: list[Any], methods: list[str], warning: dict[str, f
         colour = colours[index % len(colours)]
         ax.plot(false, lead, color=colour, lw=2.0, drawstyle="steps-post", zorder=3)
         ax.plot([at_false], [at], "o", color=colour, mec="black", ms=7, zorder=4)
-        ax.text(0.03, 0.96, f"at the validation threshold:\n{at:.2f} s lead, {at_false:.2f} false", transform=ax.transAxes,
+        ax.text(0.03, 0.96, f"at the warning threshold:\n{at:.2f} s lead, {at_false:.2f} false", transform=ax.transAxes,
                 ha="left", va="top", fontsize=8, zorder=5, bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
         ax.axvline(max_false_share, color="0.4", lw=0.9, ls=":", zorder=2)
         ax.set_title(EVIDENCE_LABELS.get(method, method), fontsize=9, color=colour)
@@ -410,7 +410,7 @@ def lead_time_figure(trials: list[Any], methods: list[str], warning: dict[str, f
         "Warning lead time vs false warnings, one panel per method (grey: the other methods)\n"
         f"x: share of the {n_negative} test trials without a hidden pedestrian that warn; y: mean lead over the "
         f"{n_eligible} trials whose pedestrian is hidden, then seen by the lidar (0 when no warning before)\n"
-        f"dot: threshold fixed on validation trials (target: at most {max_false_share:g} false, dotted line)"
+        f"dot: warning threshold fixed on out-of-fold training and validation scores (target: at most {max_false_share:g} false, dotted line)"
         + (f"\n{note}" if note else ""),
         fontsize=9,
     )
