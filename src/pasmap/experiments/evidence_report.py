@@ -103,12 +103,4 @@ def driver_evidence_markdown(
             [[name, _interval(d["pedestrian_cell_ap"]), _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
              for name, d in extra.items()],
         )
-    versus = block.get("paired_vs_pedestrian_layer")
-    if versus:
-        text += "\nThe model of the approach against the pedestrian layer of the window features (same intervals):\n\n"
-        text += markdown_table(
-            ["Method", "ped.-cell AP", "frame AP", "mean lead [s]"],
-            [[name, _interval(d["pedestrian_cell_ap"]), _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
-             for name, d in versus.items()],
-        )
     return text
