@@ -45,8 +45,10 @@ def wall_s(argv: list[str], expect: int) -> float:
     done = subprocess.run(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, check=False)
     elapsed = time.perf_counter() - start
     if done.returncode != expect:
-        raise SystemExit(f"{' '.join(argv)}: exit status {done.returncode}, expected {expect}: "
-                         f"{done.stderr.decode(errors='replace').strip()}")
+        raise SystemExit(
+            f"{' '.join(argv)}: exit status {done.returncode}, expected {expect}: "
+            f"{done.stderr.decode(errors='replace').strip()}"
+        )
     return elapsed
 
 

@@ -72,8 +72,10 @@ def main() -> None:
     print(f"trial {trial.episode_id} ({trial.behaviour}): {steps} closed-loop steps, best of {args.repeats}")
     for clock in ("wall", "cpu"):
         loop_rate, map_rate = steps / best[f"loop_{clock}"], steps / best[f"map_{clock}"]
-        print(f"{clock:4s}: closed loop {loop_rate:7.0f} steps/s (goal >= 1,000) | mapper alone {map_rate:7.0f} "
-              f"frames/s | closed loop / mapper alone time {map_rate / loop_rate:.2f}x")
+        print(
+            f"{clock:4s}: closed loop {loop_rate:7.0f} steps/s (goal >= 1,000) | mapper alone {map_rate:7.0f} "
+            f"frames/s | closed loop / mapper alone time {map_rate / loop_rate:.2f}x"
+        )
 
 
 if __name__ == "__main__":

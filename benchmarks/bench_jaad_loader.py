@@ -27,22 +27,16 @@ from pathlib import Path
 
 from pasmap.datasets import load_jaad
 
-DEFAULT = (
-    Path(__file__).resolve().parents[1].parent / "shared" / "data" / "jaad" / "JAAD-trainval.zip"
-)
+DEFAULT = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "jaad" / "JAAD-trainval.zip"
 SUBDIRS = ("annotations/", "annotations_vehicle/", "annotations_traffic/")
 
 
 def members(archive: zipfile.ZipFile) -> list[str]:
     """The annotation, vehicle and traffic XML files of the zip, sorted."""
-    return sorted(
-        n for n in archive.namelist() if n.endswith(".xml") and any(f"/{s}" in n for s in SUBDIRS)
-    )
+    return sorted(n for n in archive.namelist() if n.endswith(".xml") and any(f"/{s}" in n for s in SUBDIRS))
 
 
-def best_of(
-    candidates: dict[str, Callable[[], object]], repeat: int
-) -> dict[str, tuple[float, float]]:
+def best_of(candidates: dict[str, Callable[[], object]], repeat: int) -> dict[str, tuple[float, float]]:
     """Best wall-clock and best CPU time [s] of each candidate over ``repeat`` rounds.
 
     The candidates run interleaved (one call of each per round), so that a change in the machine's
@@ -77,9 +71,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="pasmap-bench-") as tmp:
         with zipfile.ZipFile(args.jaad) as archive:
             names = members(archive)
-            archive.extractall(
-                tmp, members=names + [n for n in archive.namelist() if "split_ids/" in n]
-            )
+            archive.extractall(tmp, members=names + [n for n in archive.namelist() if "split_ids/" in n])
         folder = Path(tmp)
         files = [folder / n for n in names]
         n_videos = sum("/annotations/" in n for n in names)
@@ -102,9 +94,7 @@ def main() -> None:
                 "ElementTree.parse, zip": et_zip,
                 "load_jaad, folder": lambda: load_jaad(folder),
                 "load_jaad, zip": lambda: load_jaad(args.jaad),
-                "load_jaad, zip, warm npz cache": lambda: load_jaad(
-                    args.jaad, cache=True, cache_dir=cache
-                ),
+                "load_jaad, zip, warm npz cache": lambda: load_jaad(args.jaad, cache=True, cache_dir=cache),
             },
             args.repeat,
         )

@@ -78,8 +78,10 @@ def bench_metric() -> float:
     transform = _best_of(lambda: _image_similarity_batch_transform(a, b, None), 3) / n
     np.testing.assert_array_equal(_image_similarity_batch_transform(a, b, None), image_similarity_batch(a, b))
     ratio = ref / batch
-    print(f"metric: batch {batch * 1e6:.1f} us/pair, scipy per pair {ref * 1e6:.1f} us/pair -> {ratio:.1f}x (goal >= 10x); "
-          f"bit-packed vs full distance transform batch ({transform * 1e6:.1f} us/pair): {transform / batch:.1f}x")
+    print(
+        f"metric: batch {batch * 1e6:.1f} us/pair, scipy per pair {ref * 1e6:.1f} us/pair -> {ratio:.1f}x (goal >= 10x); "
+        f"bit-packed vs full distance transform batch ({transform * 1e6:.1f} us/pair): {transform / batch:.1f}x"
+    )
     return ratio
 
 
@@ -114,21 +116,30 @@ def bench_frame() -> tuple[float, float]:
     def update():
         states = scan_cell_states(ego.xy_m[step], geometry, pose, segs, discs, lidar)
         dist = episode.crosswalk.signed_distance_m(driver.xy_m[step], driver.heading_rad[step])
-        feats, _ = window_features(t_hist, np.full(t_hist.size, dist), v_hist, acceleration_mps2(t_hist, v_hist),
-                                   window)
+        feats, _ = window_features(
+            t_hist, np.full(t_hist.size, dist), v_hist, acceleration_mps2(t_hist, v_hist), window
+        )
         return model.posterior(feats[-1:], states[None], ism)
 
     def reference():
-        ranges, hit = ray_step_reference(ego.xy_m[step], lidar.angles_rad(), lidar.max_range_m,
-                                         np.array(rects), discs, step_m=geometry.resolution_m / 4)
+        ranges, hit = ray_step_reference(
+            ego.xy_m[step],
+            lidar.angles_rad(),
+            lidar.max_range_m,
+            np.array(rects),
+            discs,
+            step_m=geometry.resolution_m / 4,
+        )
         states = _reference_states(ego.xy_m[step], ranges, hit, lidar, geometry, pose)
         return model.posterior(frames.features[step : step + 1], states[None], ism)
 
     fast = _best_of(update, 200)
     slow = _best_of(reference, 2)
     ratio = slow / fast
-    print(f"frame: vectorised update {fast * 1e6:.0f} us ({1 / fast:.0f} frames/s, goal >= 2000), "
-          f"per-beam stepping loop {slow * 1e3:.0f} ms -> {ratio:.0f}x (goal >= 30x)")
+    print(
+        f"frame: vectorised update {fast * 1e6:.0f} us ({1 / fast:.0f} frames/s, goal >= 2000), "
+        f"per-beam stepping loop {slow * 1e3:.0f} ms -> {ratio:.0f}x (goal >= 30x)"
+    )
     return ratio, 1 / fast
 
 
@@ -154,8 +165,11 @@ def _reference_states(origin, ranges, hit, lidar, geometry: GridGeometry, pose) 
 def bench_full() -> float:
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "pasmap", "reproduce", "occupancy", "--out", out, "--no-progress"],
-                       check=True, stdout=subprocess.DEVNULL)
+        subprocess.run(
+            [sys.executable, "-m", "pasmap", "reproduce", "occupancy", "--out", out, "--no-progress"],
+            check=True,
+            stdout=subprocess.DEVNULL,
+        )
         wall = time.perf_counter() - start
     print(f"full reproduce occupancy (1,440 trials): {wall:.0f} s = {wall / 300:.2f} of the 5-minute budget")
     return wall

@@ -81,12 +81,18 @@ def main() -> None:
         for name, config, frames in rows:
             results[name] = _rate(model, config, frames, args.repeats)
             wall, cpu, drivers = results[name]
-            print(f"{name:40s} {wall:7.0f} frames/s wall  {cpu:7.0f} frames/s CPU  ({drivers} drivers, {len(frames)} frames)")
-    for fused, alone in (("1 driver, filtered, log-odds sum", "standard grid alone"),
-                         ("5 drivers, filtered, log-odds sum", "5 drivers, standard grid alone"),
-                         ("5 drivers, filtered, Dempster-Shafer", "5 drivers, standard grid alone")):
-        print(f"cost ratio {fused} / standard grid alone: {results[alone][0] / results[fused][0]:.2f}x wall, "
-              f"{results[alone][1] / results[fused][1]:.2f}x CPU")
+            print(
+                f"{name:40s} {wall:7.0f} frames/s wall  {cpu:7.0f} frames/s CPU  ({drivers} drivers, {len(frames)} frames)"
+            )
+    for fused, alone in (
+        ("1 driver, filtered, log-odds sum", "standard grid alone"),
+        ("5 drivers, filtered, log-odds sum", "5 drivers, standard grid alone"),
+        ("5 drivers, filtered, Dempster-Shafer", "5 drivers, standard grid alone"),
+    ):
+        print(
+            f"cost ratio {fused} / standard grid alone: {results[alone][0] / results[fused][0]:.2f}x wall, "
+            f"{results[alone][1] / results[fused][1]:.2f}x CPU"
+        )
 
 
 if __name__ == "__main__":

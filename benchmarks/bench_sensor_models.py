@@ -39,9 +39,11 @@ def main() -> None:
 
     def stack(fs, stride):
         steps = [np.flatnonzero(f.valid_step)[::stride] for f in fs]
-        return (np.concatenate([f.features[s] for f, s in zip(fs, steps, strict=True)]),
-                np.concatenate([f.truth[s] for f, s in zip(fs, steps, strict=True)]),
-                np.concatenate([f.cell_states[s] for f, s in zip(fs, steps, strict=True)]))
+        return (
+            np.concatenate([f.features[s] for f, s in zip(fs, steps, strict=True)]),
+            np.concatenate([f.truth[s] for f, s in zip(fs, steps, strict=True)]),
+            np.concatenate([f.cell_states[s] for f, s in zip(fs, steps, strict=True)]),
+        )
 
     x, y, states = stack(frames[:n_train], 3)
     tx, _, tstates = stack(frames[n_train:], 1)
@@ -63,11 +65,15 @@ def main() -> None:
             rows.append((name, fit_s, batch_s, single_s))
     ref = rows[0]
     print(f"{x.shape[0]} training frames, {tx.shape[0]} predicted frames, one thread")
-    print(f"{'model':14s} {'fit [s]':>9s} {'x k-means':>9s} {'batch [ms/frame]':>17s} {'x':>6s} "
-          f"{'single [ms/frame]':>18s} {'x':>6s}")
+    print(
+        f"{'model':14s} {'fit [s]':>9s} {'x k-means':>9s} {'batch [ms/frame]':>17s} {'x':>6s} "
+        f"{'single [ms/frame]':>18s} {'x':>6s}"
+    )
     for name, fit_s, batch_s, single_s in rows:
-        print(f"{name:14s} {fit_s:9.2f} {fit_s / ref[1]:9.1f} {batch_s * 1e3:17.3f} {batch_s / ref[2]:6.1f} "
-              f"{single_s * 1e3:18.3f} {single_s / ref[3]:6.1f}")
+        print(
+            f"{name:14s} {fit_s:9.2f} {fit_s / ref[1]:9.1f} {batch_s * 1e3:17.3f} {batch_s / ref[2]:6.1f} "
+            f"{single_s * 1e3:18.3f} {single_s / ref[3]:6.1f}"
+        )
 
 
 if __name__ == "__main__":

@@ -81,6 +81,9 @@ def dut_zip_version(dut_zip: Path) -> Path:
     """The shared DUT.zip, checked to be the version (:data:`DUT_ZIP_SHA256`) whose counts tests pin."""
     found = sha256_of(dut_zip)
     if found != DUT_ZIP_SHA256:
-        pytest.fail(f"{dut_zip}: sha256 {found}, not the DUT version {DUT_ZIP_SHA256} whose counts these tests "
-                    "state; check the new version's counts and update them with its checksum", pytrace=False)
+        pytest.fail(
+            f"{dut_zip}: sha256 {found}, not the DUT version {DUT_ZIP_SHA256} whose counts these tests "
+            "state; check the new version's counts and update them with its checksum",
+            pytrace=False,
+        )
     return dut_zip

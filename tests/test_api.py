@@ -42,8 +42,13 @@ def test_every_public_name_resolves_and_import_is_light():
         assert getattr(pasmap, name) is not None, name
     # A fresh interpreter: importing the package pulls in neither scikit-learn nor numpy.
     code = "import sys, pasmap; print('sklearn' in sys.modules, 'numpy' in sys.modules)"
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                            env={"PYTHONPATH": str(REPO / "src"), "PATH": ""})
+    result = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={"PYTHONPATH": str(REPO / "src"), "PATH": ""},
+    )
     assert result.stdout.split() == ["False", "False"]
     with pytest.raises(AttributeError, match="no attribute 'nothing_here'"):
         _ = pasmap.nothing_here

@@ -58,7 +58,10 @@ def test_changing_the_future_does_not_change_a_step(cut, seed):
 def test_model_inputs_and_the_summary_columns():
     window = np.arange(42.0).reshape(2, 21)
     summaries = np.arange(8.0).reshape(2, 4) + 100
-    assert model_inputs(window, summaries, "all") is not None and model_inputs(window, summaries, "all").shape == (2, 21)
+    assert model_inputs(window, summaries, "all") is not None and model_inputs(window, summaries, "all").shape == (
+        2,
+        21,
+    )
     full = model_inputs(window, summaries, "approach")
     assert full.shape == (2, 25)
     picked = select_features(full, "approach_summary")

@@ -88,17 +88,37 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("reproduce sensor-models", "--trials", TRIALS_BAD),
     ("reproduce sensor-models", "--seed", SEED_BAD),
     ("reproduce sensor-models", "--out", OUTPUT_BAD),
-    ("reproduce sensor-models", "--scheduler", ["", "::::", "tcp://", "tcp://:8786", "http://host:8786", "127.0.0.1",
-                                                "127.0.0.1:99999", "127.0.0.1:port", "tcp://127.0.0.1:8786/x",
-                                                "tcp://127.0.0.1:{closed_port}"]),
+    (
+        "reproduce sensor-models",
+        "--scheduler",
+        [
+            "",
+            "::::",
+            "tcp://",
+            "tcp://:8786",
+            "http://host:8786",
+            "127.0.0.1",
+            "127.0.0.1:99999",
+            "127.0.0.1:port",
+            "tcp://127.0.0.1:8786/x",
+            "tcp://127.0.0.1:{closed_port}",
+        ],
+    ),
     ("reproduce sensor-models", "--workers", ["0", "-1", "100000", "two"]),
-    ("reproduce sensor-models", "--families", ["bogus", ["--families", "gmm"], ["--families", "kmeans", "kmeans", "distance_only"]]),
+    (
+        "reproduce sensor-models",
+        "--families",
+        ["bogus", ["--families", "gmm"], ["--families", "kmeans", "kmeans", "distance_only"]],
+    ),
     ("reproduce sensor-models", "--target", ["anything", ""]),
     ("reproduce driving", "--trials", TRIALS_BAD),
     ("reproduce driving", "--seed", SEED_BAD),
     ("reproduce driving", "--out", OUTPUT_BAD),
-    ("reproduce driving", "--scheduler", ["", "::::", "tcp://", "http://host:8786", "127.0.0.1:port",
-                                          "tcp://127.0.0.1:{closed_port}"]),
+    (
+        "reproduce driving",
+        "--scheduler",
+        ["", "::::", "tcp://", "http://host:8786", "127.0.0.1:port", "tcp://127.0.0.1:{closed_port}"],
+    ),
     ("reproduce driving", "--workers", ["0", "-1", "100000", "two"]),
     ("data fetch", "dataset", [["data", "fetch", "pets"]]),
     ("data fetch", "--timeout", ["0", "-1", "nan", "inf", "soon"]),
@@ -110,13 +130,21 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("fit occupancy", "--out", OUTPUT_BAD),
     ("replay", "--model", ["{missing}", "{file}", "{root}", "{broken_model}", ""]),
     ("replay", "--seed", [*SEED_BAD, [*WITH_DUT, "--seed", "0"]]),
-    ("replay", "--trial", ["-1", "x", "20", "1000000000", ["--trials", "3", "--trial", "5"], [*WITH_DUT, "--trial", "0"]]),
+    (
+        "replay",
+        "--trial",
+        ["-1", "x", "20", "1000000000", ["--trials", "3", "--trial", "5"], [*WITH_DUT, "--trial", "0"]],
+    ),
     ("replay", "--trials", ["0", "-1", "14401", "x", "", [*WITH_DUT, "--trials", "20"]]),
     ("replay", "--lead-cars", [*CARS_BAD, [*WITH_DUT, "--lead-cars", "1"]]),
     ("replay", "--left-lane-cars", [*CARS_BAD, [*WITH_DUT, "--left-lane-cars", "1"]]),
     ("replay", "--dut", ["{missing}", "", ["--dut", "{data}"]]),
     ("replay", "--clip", [["--clip", "intersection_01"], ["--dut", "{data}", "--clip", ""]]),
-    ("replay", "--vehicle", ["-1", "x", ["--vehicle", "0"], ["--dut", "{data}", "--clip", "intersection_01", "--vehicle", "-2"]]),
+    (
+        "replay",
+        "--vehicle",
+        ["-1", "x", ["--vehicle", "0"], ["--dut", "{data}", "--clip", "intersection_01", "--vehicle", "-2"]],
+    ),
     ("replay", "--out", OUTPUT_BAD),
     ("replay", "--closed-loop", [["--closed-loop"], [*WITH_DUT, "--closed-loop"]]),
 ]
@@ -177,9 +205,17 @@ def sandbox(tmp_path, monkeypatch, saved_model):
 
 def _fill(text: str, root: Path) -> str:
     """Replace placeholders; any other text (drawn values too) is passed as it is."""
-    places = {"{data}": root / "data.zip", "{file}": root / "a_file", "{missing}": root / "missing.zip",
-              "{under_file}": root / "a_file" / "out", "{unwritable}": "/sys/pasmap-out", "{new}": root / "new",
-              "{model}": root / "model", "{broken_model}": root / "broken_model", "{root}": root}
+    places = {
+        "{data}": root / "data.zip",
+        "{file}": root / "a_file",
+        "{missing}": root / "missing.zip",
+        "{under_file}": root / "a_file" / "out",
+        "{unwritable}": "/sys/pasmap-out",
+        "{new}": root / "new",
+        "{model}": root / "model",
+        "{broken_model}": root / "broken_model",
+        "{root}": root,
+    }
     if "{closed_port}" in text:
         text = text.replace("{closed_port}", str(_closed_port()))
     return str(places.get(text, text))
@@ -284,8 +320,14 @@ def test_version_matches_the_package_metadata(capsys):
 
 
 def test_python_dash_m_pasmap():
-    result = subprocess.run([sys.executable, "-m", "pasmap", "--version"], capture_output=True, text=True,
-                            check=False, cwd=REPO, env={"PYTHONPATH": str(REPO / "src"), "PATH": ""})
+    result = subprocess.run(
+        [sys.executable, "-m", "pasmap", "--version"],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=REPO,
+        env={"PYTHONPATH": str(REPO / "src"), "PATH": ""},
+    )
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == f"pasmap {__version__}"
 
@@ -350,8 +392,11 @@ def test_scheduler_gone_after_the_check_is_one_line(sandbox, capsys, monkeypatch
 
     address = f"tcp://127.0.0.1:{_closed_port()}"
     monkeypatch.setattr(sensor_models, "check_scheduler", lambda scheduler: None)
-    monkeypatch.setattr(sensor_models, "run", lambda config, out, progress=True: sweep.run_tasks(
-        abs, [1], None, scheduler=config.scheduler, progress=False))
+    monkeypatch.setattr(
+        sensor_models,
+        "run",
+        lambda config, out, progress=True: sweep.run_tasks(abs, [1], None, scheduler=config.scheduler, progress=False),
+    )
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
         code, output = _run(["reproduce", "sensor-models", "--quick", "--scheduler", address, "--no-progress"], capsys)
     assert code == 2, output

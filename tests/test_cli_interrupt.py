@@ -24,8 +24,15 @@ pytestmark = pytest.mark.slow
 
 def _start(argv: list[str], cwd: Path) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"}
-    return subprocess.Popen([sys.executable, "-m", "pasmap", *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, cwd=cwd, env=env, start_new_session=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "pasmap", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=cwd,
+        env=env,
+        start_new_session=True,
+    )
 
 
 def _workers(pid: int) -> list[psutil.Process]:
@@ -86,7 +93,9 @@ def _interrupt(process: subprocess.Popen[str]) -> tuple[int, str, str]:
 
 def test_ctrl_c_while_the_process_pool_maps(tmp_path: Path) -> None:
     out = tmp_path / "new" / "occupancy"
-    process = _start(["reproduce", "occupancy", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path)
+    process = _start(
+        ["reproduce", "occupancy", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path
+    )
     _wait_for_workers(process, 2)
     time.sleep(2.0)
     code, stdout, stderr = _interrupt(process)
@@ -97,8 +106,9 @@ def test_ctrl_c_while_the_process_pool_maps(tmp_path: Path) -> None:
 
 def test_ctrl_c_while_dask_workers_run(tmp_path: Path) -> None:
     out = tmp_path / "sensor_models"
-    process = _start(["reproduce", "sensor-models", "--quick", "--workers", "2", "--no-progress", "--out", str(out)],
-                     tmp_path)
+    process = _start(
+        ["reproduce", "sensor-models", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path
+    )
     _wait_for_workers(process, 2)
     time.sleep(2.0)
     code, stdout, stderr = _interrupt(process)

@@ -20,8 +20,14 @@ def quick_run(tmp_path_factory) -> Path:
 
 
 def test_files_and_schema(quick_run):
-    for name in ("table1.json", "table1.md", "config.json", "fig4_driver_model.png", "fig5_examples.png",
-                 "fig6_similarity_over_time.png"):
+    for name in (
+        "table1.json",
+        "table1.md",
+        "config.json",
+        "fig4_driver_model.png",
+        "fig5_examples.png",
+        "fig6_similarity_over_time.png",
+    ):
         assert (quick_run / name).is_file(), name
         assert (quick_run / name).stat().st_size > 0
     table = json.loads((quick_run / "table1.json").read_text())
@@ -35,6 +41,7 @@ def test_files_and_schema(quick_run):
     assert table["seed"] == 0
     config = json.loads((quick_run / "config.json").read_text())
     assert config["n_trials"] == 60 and config["threshold"] == 0.6
+
 
 def _markdown_rows(text: str) -> dict[str, list[str]]:
     """Rows of every Markdown table in ``text``, by their first cell."""
@@ -50,19 +57,31 @@ def test_table1_markdown_shows_the_json_numbers(quick_run):
     """Every pasmap row of Table I in table1.md is the run's own numbers (to the 3 decimals printed)."""
     table = json.loads((quick_run / "table1.json").read_text())
     rows = _markdown_rows((quick_run / "table1.md").read_text())
-    ours = {"Standard grid, pasmap": table["methods"]["standard_grid"],
-            "People as sensors (our work), pasmap": table["methods"]["people_as_sensors"],
-            **{f"{name} (variant), pasmap": values for name, values in table["variants"].items()}}
+    ours = {
+        "Standard grid, pasmap": table["methods"]["standard_grid"],
+        "People as sensors (our work), pasmap": table["methods"]["people_as_sensors"],
+        **{f"{name} (variant), pasmap": values for name, values in table["variants"].items()},
+    }
     for label, values in ours.items():
         printed = [float(x) for x in rows[label][:4]]
         expected = [values[k] for k in ("avg", "t0", "t_half", "t_end")]
         assert printed == pytest.approx(expected, abs=5e-4), label
 
 
-EVIDENCE_KEYS = {"pedestrian_cell_auroc", "pedestrian_cell_ap", "frame_auroc", "frame_ap", "lead_time_s_mean",
-                 "lead_time_s_median", "lead_time_s_mean_not_seen_before_hidden", "lead_share_of_oracle",
-                 "warned_before_lidar_share", "false_warning_trial_share", "false_warning_share",
-                 "warning_threshold"}
+EVIDENCE_KEYS = {
+    "pedestrian_cell_auroc",
+    "pedestrian_cell_ap",
+    "frame_auroc",
+    "frame_ap",
+    "lead_time_s_mean",
+    "lead_time_s_median",
+    "lead_time_s_mean_not_seen_before_hidden",
+    "lead_share_of_oracle",
+    "warned_before_lidar_share",
+    "false_warning_trial_share",
+    "false_warning_share",
+    "warning_threshold",
+}
 #: Per-method keys that are not plain floats.
 EVIDENCE_EXTRA = {"false_warning_share_ci95", "n_false_warnings"}
 RULES_AND_CEILINGS = {"rule_speed_drop", "rule_mean_decel_1s", "always_warn", "driver_reaction_oracle"}
@@ -127,7 +146,10 @@ def test_ceilings_bound_every_method(quick_run):
     for block_name in ("driver_evidence", "driver_evidence_leave_one_subject_out"):
         block = table[block_name]
         methods = block["methods"]
-        always, oracle = methods["always_warn"]["lead_time_s_mean"], methods["driver_reaction_oracle"]["lead_time_s_mean"]
+        always, oracle = (
+            methods["always_warn"]["lead_time_s_mean"],
+            methods["driver_reaction_oracle"]["lead_time_s_mean"],
+        )
         assert always >= oracle > 0
         assert methods["driver_reaction_oracle"]["false_warning_share"] == 0.0
         assert methods["driver_reaction_oracle"]["lead_share_of_oracle"] == 1.0

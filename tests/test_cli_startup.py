@@ -22,8 +22,24 @@ from pasmap.experiments import argtypes, choices
 REPO = Path(__file__).resolve().parents[1]
 
 #: Packages the parser must not import (each costs from tens of milliseconds to seconds).
-HEAVY = ("numpy", "scipy", "sklearn", "matplotlib", "dask", "distributed", "pandas", "tqdm", "lxml",
-         "filterpy", "threadpoolctl", "mcap", "foxglove", "PIL", "psutil", "defusedxml")
+HEAVY = (
+    "numpy",
+    "scipy",
+    "sklearn",
+    "matplotlib",
+    "dask",
+    "distributed",
+    "pandas",
+    "tqdm",
+    "lxml",
+    "filterpy",
+    "threadpoolctl",
+    "mcap",
+    "foxglove",
+    "PIL",
+    "psutil",
+    "defusedxml",
+)
 
 _PROBE = """
 import json, sys
@@ -38,29 +54,43 @@ print(json.dumps(sorted(sys.modules)))
 
 def _modules_after(argv: list[str]) -> set[str]:
     env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
-    done = subprocess.run([sys.executable, "-c", _PROBE, *argv], capture_output=True, text=True, check=False,
-                          cwd=REPO, env=env)
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE, *argv], capture_output=True, text=True, check=False, cwd=REPO, env=env
+    )
     assert done.returncode == 0, done.stderr
     return set(json.loads(done.stdout.splitlines()[-1]))
 
 
-@pytest.mark.parametrize("argv", [
-    ["--help"],
-    ["reproduce", "occupancy", "--help"],
-    ["reproduce", "sensor-models", "--help"],
-    ["replay", "--help"],
-    ["reproduce", "occupancy", "--seed", "-1"],
-    ["reproduce", "dut", "--bootstrap", "3", "--dut", "x"],
-    ["fit", "occupancy", "--model", "nope", "--out", "x"],
-    ["nonsense"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--help"],
+        ["reproduce", "occupancy", "--help"],
+        ["reproduce", "sensor-models", "--help"],
+        ["replay", "--help"],
+        ["reproduce", "occupancy", "--seed", "-1"],
+        ["reproduce", "dut", "--bootstrap", "3", "--dut", "x"],
+        ["fit", "occupancy", "--model", "nope", "--out", "x"],
+        ["nonsense"],
+    ],
+)
 def test_the_parser_imports_no_heavy_package(argv):
     loaded = _modules_after(argv)
     heavy = sorted(m for m in loaded if m.split(".")[0] in HEAVY)
     assert not heavy, f"pasmap {' '.join(argv)} imported {heavy[:8]}"
-    experiments = sorted(m for m in loaded if m.startswith("pasmap.") and m not in {
-        "pasmap.cli", "pasmap.errors", "pasmap.experiments", "pasmap.experiments.argtypes",
-        "pasmap.experiments.choices"})
+    experiments = sorted(
+        m
+        for m in loaded
+        if m.startswith("pasmap.")
+        and m
+        not in {
+            "pasmap.cli",
+            "pasmap.errors",
+            "pasmap.experiments",
+            "pasmap.experiments.argtypes",
+            "pasmap.experiments.choices",
+        }
+    )
     assert not experiments, experiments
 
 
@@ -112,8 +142,9 @@ def test_no_progress_says_what_it_hides():
 def test_argument_errors_are_one_line_in_the_cli_style():
     env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
     for argv in (["reproduce", "occupancy", "--seed", "-1"], ["reproduce"], ["replay", "--out", "x"], ["bogus"]):
-        done = subprocess.run([sys.executable, "-m", "pasmap", *argv], capture_output=True, text=True,
-                              check=False, cwd=REPO, env=env)
+        done = subprocess.run(
+            [sys.executable, "-m", "pasmap", *argv], capture_output=True, text=True, check=False, cwd=REPO, env=env
+        )
         assert done.returncode == 2, argv
         assert done.stdout == ""
         lines = done.stderr.splitlines()

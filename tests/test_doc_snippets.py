@@ -59,11 +59,30 @@ def _documents_with_code() -> list[Path]:
 
 
 def test_the_extractor_finds_blocks_markers_and_skips_other_languages():
-    text = "\n".join([
-        "# t", "```bash", "echo no", "```", "```python", "x = 1", "```",
-        NO_RUN, "```python", "raise SystemExit", "```",
-        "- item", "    ```python", "    y = x + 1", "    ```", "````markdown", "```python", "z = 0", "```", "````",
-    ])
+    text = "\n".join(
+        [
+            "# t",
+            "```bash",
+            "echo no",
+            "```",
+            "```python",
+            "x = 1",
+            "```",
+            NO_RUN,
+            "```python",
+            "raise SystemExit",
+            "```",
+            "- item",
+            "    ```python",
+            "    y = x + 1",
+            "    ```",
+            "````markdown",
+            "```python",
+            "z = 0",
+            "```",
+            "````",
+        ]
+    )
     blocks = python_blocks(text)
     assert [(line, runs) for line, _, runs in blocks] == [(5, True), (9, False), (13, True)]
     assert blocks[0][1] == "x = 1\n" and blocks[2][1] == "y = x + 1\n"
@@ -126,10 +145,12 @@ def test_product_text_speaks_of_the_product():
     # README, docs and the package (docstrings and program output) describe pasmap, not how it was built.
     pattern = re.compile(r"issue [0-9]|\bI switched|development machine|not used in development", re.I)
     files = [*_documents(), *sorted((REPO / "src").rglob("*.py"))]
-    found = [f"{path.relative_to(REPO)}:{n}: {line.strip()}"
-             for path in files
-             for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
-             if pattern.search(line)]
+    found = [
+        f"{path.relative_to(REPO)}:{n}: {line.strip()}"
+        for path in files
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if pattern.search(line)
+    ]
     assert not found, "history wording in product text:\n" + "\n".join(found)
 
 

@@ -127,8 +127,9 @@ def _trial(rng, positive, n=30):
     good = np.where(frame_positive, 0.6, 0.2) + 0.1 * rng.random(n)
     flat = 0.3 + 0.1 * rng.random(n)
     cells = {m: score_histograms(s, frame_positive) for m, s in (("good", good), ("flat", flat))}
-    return TrialEvidence(f"t{rng.integers(1e9)}", "g", t, frame_positive, hidden, seen,
-                         {"good": good, "flat": flat}, cells)
+    return TrialEvidence(
+        f"t{rng.integers(1e9)}", "g", t, frame_positive, hidden, seen, {"good": good, "flat": flat}, cells
+    )
 
 
 def test_block_prefers_the_informative_method_and_identical_methods_tie():
@@ -150,9 +151,19 @@ def test_block_prefers_the_informative_method_and_identical_methods_tie():
     same = driver_evidence_block(test, ["good", "flat"], "good", {"good": 0.5, "flat": 0.5}, n_boot=50)
     assert same["n_test_trials"] == 60 and same["n_trials_without"] == 30
     # A method compared with itself: zero difference and a zero-width interval.
-    twin = [TrialEvidence(t.episode_id, t.group, t.time_s, t.frame_positive, t.pedestrian_hidden,
-                          t.pedestrian_seen, {"a": t.frame_score["good"], "b": t.frame_score["good"]},
-                          {"a": t.cell_histograms["good"], "b": t.cell_histograms["good"]}) for t in test]
+    twin = [
+        TrialEvidence(
+            t.episode_id,
+            t.group,
+            t.time_s,
+            t.frame_positive,
+            t.pedestrian_hidden,
+            t.pedestrian_seen,
+            {"a": t.frame_score["good"], "b": t.frame_score["good"]},
+            {"a": t.cell_histograms["good"], "b": t.cell_histograms["good"]},
+        )
+        for t in test
+    ]
     block = driver_evidence_block(twin, ["a", "b"], "a", {"a": 0.5, "b": 0.5}, n_boot=50)
     assert block["paired_vs_reference"]["b"]["frame_ap"] == [0.0, 0.0, 0.0]
 
@@ -167,8 +178,9 @@ def test_trial_evidence_follows_the_pedestrian_the_lidar_sees_first_after_hiding
     covered = np.zeros_like(truth)
     hidden_each = np.array([[1, 1], [1, 1], [1, 1], [0, 1], [0, 1], [0, 0]], bool)
     seen_each = np.array([[0, 0], [0, 0], [0, 0], [0, 0], [1, 0], [0, 1]], bool)
-    ev = trial_evidence("e", "g", np.arange(n) * 0.5, truth, hidden, covered, hidden_each, seen_each,
-                        {"m": np.full(truth.shape, 0.7)})
+    ev = trial_evidence(
+        "e", "g", np.arange(n) * 0.5, truth, hidden, covered, hidden_each, seen_each, {"m": np.full(truth.shape, 0.7)}
+    )
     assert ev.pedestrian_hidden.tolist() == hidden_each[:, 0].tolist()  # seen at step 4, before the other
     assert eligible_for_lead_time(ev.pedestrian_hidden, ev.pedestrian_seen) == 4
     assert lead_time_s(ev.time_s, ev.frame_score["m"], ev.pedestrian_hidden, 4, 0.5) == pytest.approx(2.0)

@@ -28,7 +28,8 @@ def models():
     rng = np.random.default_rng(0)
     shape = driver_grid(GridSpec(), 4.5).shape
     model = PeopleAsSensors(ImputationConfig(n_actions=3, fuse_cells="hidden", hidden_prior="base_rate")).fit(
-        rng.normal(size=(60, 21)), rng.random((60, *shape)) < 0.05)
+        rng.normal(size=(60, 21)), rng.random((60, *shape)) < 0.05
+    )
     return {"people_as_sensors": model, "map_prior": model, "best": model}
 
 
@@ -73,8 +74,12 @@ def test_culled_sweep_equals_the_brute_force_ray_cast():
     for _ in range(10):
         scene, _ = draw_scene(SceneConfig(), SceneVariation(), rng)
         corners = np.array([o.corners_xy_m() for o in scene.static_obstacles()])
-        car = np.array([[[x + 2.25, y + 0.9], [x - 2.25, y + 0.9], [x - 2.25, y - 0.9], [x + 2.25, y - 0.9]]
-                        for x, y in [(rng.uniform(20, 70), -1.75)]])
+        car = np.array(
+            [
+                [[x + 2.25, y + 0.9], [x - 2.25, y + 0.9], [x - 2.25, y - 0.9], [x + 2.25, y - 0.9]]
+                for x, y in [(rng.uniform(20, 70), -1.75)]
+            ]
+        )
         segments = segments_from_rectangles(np.concatenate([corners, car]))
         origin = np.array([rng.uniform(10, 70), 1.75])
         brute = first_hit_distances(origin, np.cos(angles), np.sin(angles), segments, np.zeros((0, 3)))
@@ -87,8 +92,11 @@ class _Spy:
     reads = 0
 
     def __init__(self, pedestrian_xy_m, pedestrian_radius_m, vehicle_boxes_m):
-        self._values = {"pedestrian_xy_m": pedestrian_xy_m, "pedestrian_radius_m": pedestrian_radius_m,
-                        "vehicle_boxes_m": vehicle_boxes_m}
+        self._values = {
+            "pedestrian_xy_m": pedestrian_xy_m,
+            "pedestrian_radius_m": pedestrian_radius_m,
+            "vehicle_boxes_m": vehicle_boxes_m,
+        }
 
     def __getattr__(self, name):
         values = object.__getattribute__(self, "_values")
@@ -152,8 +160,27 @@ def test_metrics_of_a_hand_made_collision():
     t = np.arange(n) / 30.0
     ego_x = 5.0 * t
     trial = closed_loop.ClosedLoopTrial(
-        "trial_x", "subject_0", "stand", t, ego_x, np.full(n, 5.0), np.zeros(n), 0.0, 4.5, 1.8, 5.0,
-        np.tile([10.0, 0.5], (n, 1)), np.ones(n, dtype=bool), 0.3, {}, {}, math.nan, 0.0, 4.0, "{}")
+        "trial_x",
+        "subject_0",
+        "stand",
+        t,
+        ego_x,
+        np.full(n, 5.0),
+        np.zeros(n),
+        0.0,
+        4.5,
+        1.8,
+        5.0,
+        np.tile([10.0, 0.5], (n, 1)),
+        np.ones(n, dtype=bool),
+        0.3,
+        {},
+        {},
+        math.nan,
+        0.0,
+        4.0,
+        "{}",
+    )
     m = trial_metrics(trial, 20.0)
     assert m["collision"] and not m["near_miss"] and m["timed_out"] and m["time_to_pass_s"] == 20.0
     # In the path from the start (7.45 m ahead at 5 m/s); the last moment before contact is < 1 step away.
@@ -180,12 +207,23 @@ def test_hand_made_multiple_threat_trial(models):
     from pasmap.sim import PedestrianParams, default_subjects
     from pasmap.sim.closed_loop import TrialSetup
 
-    subject = dataclasses.replace(default_subjects()[2], yield_probability=1.0, speed_up_probability=0.0,
-                                  caution_probability=0.0, distraction_probability=0.0)
+    subject = dataclasses.replace(
+        default_subjects()[2],
+        yield_probability=1.0,
+        speed_up_probability=0.0,
+        caution_probability=0.0,
+        distraction_probability=0.0,
+    )
     study = StudyConfig(
-        n_trials=1, n_subjects=1, subjects=(subject,), scene_variation=None, max_duration_s=20.0,
+        n_trials=1,
+        n_subjects=1,
+        subjects=(subject,),
+        scene_variation=None,
+        max_duration_s=20.0,
         pedestrian=PedestrianParams(hurried_fraction=0.0, walk_speed_range_mps=(1.4, 1.4), bold_gap_range_s=(2.0, 2.0)),
-        appearance_time_to_crosswalk_range_s=(4.0, 4.0), ego_gap_range_m=(10.0, 10.0))
+        appearance_time_to_crosswalk_range_s=(4.0, 4.0),
+        ego_gap_range_m=(10.0, 10.0),
+    )
     setup = TrialSetup(0, subject, "cross", np.random.SeedSequence(0))
     got = {}
     for name in ("oracle", "ignore_occlusions"):

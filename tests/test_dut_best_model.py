@@ -30,16 +30,27 @@ def _one_thread():
 def prepared() -> tuple[dut.DutExperimentConfig, list[dut.PreparedInteraction]]:
     config = dut.DutExperimentConfig(seed=3, n_bootstrap=20, placements=(dut.Placement("behind_10m", 10.0),))
     clips = load_dut(FIXTURE, scene="intersection")
-    episodes = interactions_from_dut(clips, infer_dut_crosswalk(clips).crosswalk,
-                                     replace(config.interactions, ego_behind_m=10.0))
+    episodes = interactions_from_dut(
+        clips, infer_dut_crosswalk(clips).crosswalk, replace(config.interactions, ego_behind_m=10.0)
+    )
     return config, dut.prepare(episodes, {c.name: c for c in clips}, config, False, "")
 
 
 def _evaluate(config: dut.DutExperimentConfig, data: list[dut.PreparedInteraction]) -> tuple[Any, ...]:
     evidence: list[Any] = []
     warning: dict[str, dict[str, float]] = {}
-    scores, folds, _ = dut.evaluate_split(data, "clip", config, dut._FoldCache(), False, "", feature_ablations=True,
-                                          evidence=evidence, warning=warning, best_model=True)
+    scores, folds, _ = dut.evaluate_split(
+        data,
+        "clip",
+        config,
+        dut._FoldCache(),
+        False,
+        "",
+        feature_ablations=True,
+        evidence=evidence,
+        warning=warning,
+        best_model=True,
+    )
     assert set(scores) >= {dut.BEST, dut.BEST_DISTANCE_ONLY} and set(warning) >= {dut.BEST, dut.BEST_DISTANCE_ONLY}
     return scores, folds, warning
 
@@ -96,8 +107,10 @@ def test_shared_inner_fits_give_the_same_warning_thresholds(prepared):
     base = replace(config.imputation, random_state=config.seed)
     calibrated = replace(base, **dut.CALIBRATED_OPTIONS)
     fresh = dut._stacked_fits(data)
-    models = {name: (fresh(replace(calibrated, **options), train), 0.5)
-              for name, options in {"people_as_sensors_calibrated": {}, **dut.FEATURE_ABLATIONS}.items()}
+    models = {
+        name: (fresh(replace(calibrated, **options), train), 0.5)
+        for name, options in {"people_as_sensors_calibrated": {}, **dut.FEATURE_ABLATIONS}.items()
+    }
     fitted = dut._stacked_fits(data)
     dut._choose_best(data, train, groups, calibrated, models, config, fitted)
     assert len(fitted) > 0  # the selection's inner fits

@@ -66,8 +66,13 @@ def test_crossing_events_counts_each_traversal() -> None:
 def test_too_few_crossings_or_no_cars_is_an_error() -> None:
     cars, peds, _ = _scene()
     with pytest.raises(DataFormatError, match="pedestrian crossings"):
-        infer_crosswalk([c[0] for c in cars], [c[1] for c in cars], [c[2] for c in cars], peds[:2],
-                        CrosswalkInferenceConfig(min_crossings=5))
+        infer_crosswalk(
+            [c[0] for c in cars],
+            [c[1] for c in cars],
+            [c[2] for c in cars],
+            peds[:2],
+            CrosswalkInferenceConfig(min_crossings=5),
+        )
     with pytest.raises(DataFormatError, match="no moving vehicles"):
         infer_crosswalk([cars[0][0]], [cars[0][1]], [np.zeros(200)], peds)
     with pytest.raises(ValueError, match="band_quantiles"):

@@ -18,8 +18,23 @@ PSI_KEYS = ("avg", "t0", "t_half", "t_end")
 
 
 def _run(out: Path) -> int:
-    return main(["reproduce", "dut", "--dut", str(FIXTURE), "--out", str(out), "--seed", "3", "--bootstrap", "50",
-                 "--placements", "behind_10m,adjacent_lane", "--no-progress"])
+    return main(
+        [
+            "reproduce",
+            "dut",
+            "--dut",
+            str(FIXTURE),
+            "--out",
+            str(out),
+            "--seed",
+            "3",
+            "--bootstrap",
+            "50",
+            "--placements",
+            "behind_10m,adjacent_lane",
+            "--no-progress",
+        ]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +98,15 @@ def test_best_sensor_model_is_reported_like_every_method(two_runs: tuple[Path, P
     assert all(f[best]["chosen"] == block["chosen_by_clip"][f["held_out"]] for f in table["folds"])
     assert set(block["comparisons"]) == {"vs_reference", "speed_and_acceleration_add", "vs_base_rate"}
     for comparison in block["comparisons"].values():
-        assert set(comparison) == {"against", "psi_avg", "auroc_hidden", "brier_hidden", "pedestrian_cell_ap",
-                                   "frame_ap", "lead_time_s_mean"}
+        assert set(comparison) == {
+            "against",
+            "psi_avg",
+            "auroc_hidden",
+            "brier_hidden",
+            "pedestrian_cell_ap",
+            "frame_ap",
+            "lead_time_s_mean",
+        }
         _check_interval(comparison["auroc_hidden"]["ci95"], comparison["auroc_hidden"]["value"])
         assert len(comparison["frame_ap"]) == 3
     assert block["comparisons"]["vs_reference"]["against"] == reference

@@ -67,16 +67,26 @@ def test_turn_after_centre_line_ends_episode_and_parked_cars_are_not_drivers() -
 def test_virtual_ego_on_straight_and_bent_paths() -> None:
     n = 50
     x = 2.0 * np.arange(n) / FPS
-    car = Track("car", AgentKind.VEHICLE, np.column_stack([x, np.zeros(n)]), np.zeros(n), np.full(n, 2.0),
-                np.ones(n, bool), 4.5, 1.8)
+    car = Track(
+        "car",
+        AgentKind.VEHICLE,
+        np.column_stack([x, np.zeros(n)]),
+        np.zeros(n),
+        np.full(n, 2.0),
+        np.ones(n, bool),
+        4.5,
+        1.8,
+    )
     ego = virtual_ego_track(car, behind_m=10.0)
     assert np.allclose(ego.xy_m[:, 0], x - 10.0) and np.allclose(ego.xy_m[:, 1], 0.0)
     assert np.allclose(ego.heading_rad, 0.0)
     left = virtual_ego_track(car, behind_m=3.0, left_m=3.5)
     assert np.allclose(left.xy_m[:, 1], REAL_LEFT_SIGN * 3.5) and np.allclose(left.xy_m[:, 0], x - 3.0)
     # an L-shaped path: 10 m along +x, then 5 m along +y; 5 m behind the end is the corner
-    path = np.r_[np.column_stack([np.linspace(0, 10, 101), np.zeros(101)]),
-                 np.column_stack([np.full(50, 10.0), np.linspace(0.1, 5.0, 50)])]
+    path = np.r_[
+        np.column_stack([np.linspace(0, 10, 101), np.zeros(101)]),
+        np.column_stack([np.full(50, 10.0), np.linspace(0.1, 5.0, 50)]),
+    ]
     heading = np.r_[np.zeros(101), np.full(50, np.pi / 2)]
     bent = Track("car", AgentKind.VEHICLE, path, heading, np.ones(151), np.ones(151, bool), 4.5, 1.8)
     ego = virtual_ego_track(bent, behind_m=5.0)

@@ -21,7 +21,16 @@ def _steps(n: int = 5) -> list[ReplayStep]:
             Box("ped", 8.0, 3.0, 0.0, 0.6, 0.6, "pedestrian_truth"),
             Box("shelter", 10.0, 5.0, 0.0, 6.0, 1.5, "static"),
         )
-        steps.append(ReplayStep(k / 10, Box("ego", float(k), 0.0, 0.1 * k, 4.5, 1.8, "ego"), geometry, np.full(geometry.shape, 0.5), fused, boxes))
+        steps.append(
+            ReplayStep(
+                k / 10,
+                Box("ego", float(k), 0.0, 0.1 * k, 4.5, 1.8, "ego"),
+                geometry,
+                np.full(geometry.shape, 0.5),
+                fused,
+                boxes,
+            )
+        )
     return steps
 
 
@@ -89,8 +98,17 @@ def test_gif_frame_is_filled_by_the_maps_not_by_margins(tmp_path):
 
     geometry = GridGeometry((-20.0, -10.0), 1.0, (20, 40))
     full = np.ones(geometry.shape)  # every cell certainly occupied: the maps are solid black
-    steps = [ReplayStep(k / 10, Box("ego", -15.0 + k, 0.0, 0.0, 4.5, 1.8, "ego"), geometry, full, full,
-                        (Box("car", 10.0, 0.0, 0.0, 4.5, 1.8, "vehicle"),)) for k in range(3)]
+    steps = [
+        ReplayStep(
+            k / 10,
+            Box("ego", -15.0 + k, 0.0, 0.0, 4.5, 1.8, "ego"),
+            geometry,
+            full,
+            full,
+            (Box("car", 10.0, 0.0, 0.0, 4.5, 1.8, "vehicle"),),
+        )
+        for k in range(3)
+    ]
     path = write_replay_gif(tmp_path / "r.gif", steps, max_frames=3, title="hand-made")
     with Image.open(path) as image:
         frame = np.asarray(image.convert("RGB"), dtype=float)

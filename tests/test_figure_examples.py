@@ -22,25 +22,54 @@ DT_S = 0.1
 WINDOW_S = 0.5
 
 
-def _trial(true_speed: np.ndarray, tracked_speed: np.ndarray, tracked_accel: np.ndarray) -> tuple[Episode, EpisodeFrames]:
+def _trial(
+    true_speed: np.ndarray, tracked_speed: np.ndarray, tracked_accel: np.ndarray
+) -> tuple[Episode, EpisodeFrames]:
     """A one-car trial with a pedestrian hidden in its single pedestrian cell at every step."""
     n = true_speed.size
     t = np.arange(n) * DT_S
     x = np.concatenate([[0.0], np.cumsum(true_speed[1:] * DT_S)])
-    car = Track("car", AgentKind.VEHICLE, np.column_stack([x, np.zeros(n)]), np.zeros(n), true_speed,
-                np.ones(n, dtype=bool), 4.5, 1.8)
-    ego = Track("ego", AgentKind.VEHICLE, np.column_stack([x - 10, np.zeros(n)]), np.zeros(n), true_speed,
-                np.ones(n, dtype=bool), 4.5, 1.8)
-    episode = Episode("hand_made", t, car, ego, (), (), Crosswalk((40.0, 0.0), np.pi / 2, 3.0), "g",
-                      {"driver_response": "speed_up"})
+    car = Track(
+        "car",
+        AgentKind.VEHICLE,
+        np.column_stack([x, np.zeros(n)]),
+        np.zeros(n),
+        true_speed,
+        np.ones(n, dtype=bool),
+        4.5,
+        1.8,
+    )
+    ego = Track(
+        "ego",
+        AgentKind.VEHICLE,
+        np.column_stack([x - 10, np.zeros(n)]),
+        np.zeros(n),
+        true_speed,
+        np.ones(n, dtype=bool),
+        4.5,
+        1.8,
+    )
+    episode = Episode(
+        "hand_made", t, car, ego, (), (), Crosswalk((40.0, 0.0), np.pi / 2, 3.0), "g", {"driver_response": "speed_up"}
+    )
     truth = np.zeros((n, 1, 2), dtype=bool)
     truth[:, 0, 0] = True  # the pedestrian
     states = np.full((n, 1, 2), CellState.UNKNOWN, dtype=np.int8)
     features = np.column_stack([40.0 - x, tracked_speed, tracked_accel])  # [distance, speed, accel]
     frames = EpisodeFrames(
-        "hand_made", "g", t, truth, states, np.zeros((n, 1, 2), dtype=bool), features,
-        t >= WINDOW_S - 1e-9, np.column_stack([x, np.zeros(n), np.zeros(n)]), GridGeometry((0.0, 0.0), 1.0, (1, 2)),
-        40.0 - x, tracked_speed, tracked_accel,
+        "hand_made",
+        "g",
+        t,
+        truth,
+        states,
+        np.zeros((n, 1, 2), dtype=bool),
+        features,
+        t >= WINDOW_S - 1e-9,
+        np.column_stack([x, np.zeros(n), np.zeros(n)]),
+        GridGeometry((0.0, 0.0), 1.0, (1, 2)),
+        40.0 - x,
+        tracked_speed,
+        tracked_accel,
     )
     return episode, frames
 
@@ -116,8 +145,9 @@ def test_settled_steps_matches_a_brute_force_window_scan(bad, window_steps, dela
     tracked_speed = np.where(bad_arr, 6.0, 5.0)  # 1 m/s off where bad: beyond the 0.5 m/s bound
     rule = SettledRule(min_tracked_s=delay_steps * DT_S)
     got = settled_steps(t, tracked_speed, np.zeros(n), true_speed, window_steps * DT_S, rule)
-    expected = np.array([k - window_steps >= delay_steps and not bad_arr[max(k - window_steps, 0) : k + 1].any()
-                         for k in range(n)])
+    expected = np.array(
+        [k - window_steps >= delay_steps and not bad_arr[max(k - window_steps, 0) : k + 1].any() for k in range(n)]
+    )
     np.testing.assert_array_equal(got, expected)
 
 
@@ -184,8 +214,10 @@ def _evidence(n_trials: int = 12):
         if i % 2 == 0:  # hidden from step 5, seen by the lidar from step 12
             hidden[5:12] = True
             seen[12:] = True
-        scores = {m: np.clip(rng.random(n) * 0.5 + (0.4 if i % 2 == 0 else 0.0) * (np.arange(n) >= 5), 0, 1)
-                  for m in ("a", "b", "c")}
+        scores = {
+            m: np.clip(rng.random(n) * 0.5 + (0.4 if i % 2 == 0 else 0.0) * (np.arange(n) >= 5), 0, 1)
+            for m in ("a", "b", "c")
+        }
         trials.append(TrialEvidence(f"t{i}", "g", np.arange(n) * 0.1, hidden, hidden, seen, scores))
     return trials
 
@@ -206,10 +238,17 @@ def test_lead_time_figure_gives_each_method_its_panel_and_widens_the_low_false_r
             fraction = ax.transAxes.inverted().transform(ax.transData.transform((0.2, 0.0)))[0]
             assert fraction >= 0.4
             # The panel's own method is drawn above the grey context lines of the others.
-            coloured = [line for line in ax.get_lines() if line.get_color() != "0.82" and line.get_linestyle() == "-"
-                        and len(line.get_xdata()) > 1]
+            coloured = [
+                line
+                for line in ax.get_lines()
+                if line.get_color() != "0.82" and line.get_linestyle() == "-" and len(line.get_xdata()) > 1
+            ]
             grey = [line for line in ax.get_lines() if line.get_color() == "0.82"]
-            assert len(grey) == 2 and coloured and min(c.get_zorder() for c in coloured) > max(g.get_zorder() for g in grey)
+            assert (
+                len(grey) == 2
+                and coloured
+                and min(c.get_zorder() for c in coloured) > max(g.get_zorder() for g in grey)
+            )
         assert "seed 0" in fig.get_suptitle()
     finally:
         plt.close(fig)
@@ -248,11 +287,15 @@ def test_dut_examples_skip_the_warm_up():
     truth = frames.truth[steps].copy()
     truth[t[steps] < 1.5, 0, 1] = True  # two hidden pedestrian cells during the warm-up, one after
     interaction = SimpleNamespace(
-        episode=SimpleNamespace(observed=episode.observed, labels={"clip": "c1"}), frames=frames, steps=steps,
-        truth=truth, valid=np.ones_like(truth), cell_states=frames.cell_states[steps],
+        episode=SimpleNamespace(observed=episode.observed, labels={"clip": "c1"}),
+        frames=frames,
+        steps=steps,
+        truth=truth,
+        valid=np.ones_like(truth),
+        cell_states=frames.cell_states[steps],
     )
-    (k, step), = pick_examples([interaction], n=1, window_s=WINDOW_S)
+    ((k, step),) = pick_examples([interaction], n=1, window_s=WINDOW_S)
     assert k == 0 and t[steps[step]] >= 2.0 - 1e-9
     loose = SettledRule(accel_tolerance_mps2=1e9, speed_tolerance_mps=1e9, min_tracked_s=0.0)
-    (_, loose_step), = pick_examples([interaction], n=1, window_s=WINDOW_S, rule=loose)
+    ((_, loose_step),) = pick_examples([interaction], n=1, window_s=WINDOW_S, rule=loose)
     assert t[steps[loose_step]] < 1.5

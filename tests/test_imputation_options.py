@@ -73,10 +73,12 @@ def test_tuning_is_grouped_deterministic_and_falls_back() -> None:
     config = ImputationConfig(n_actions=3, hidden_prior="base_rate", fuse_cells="hidden")
     model = InverseSensorModel()
     cache: dict = {}
-    first = tune_by_grouped_cv(feats, truth, states, valid, ["a", "b", "c", "d"], config, model, n_folds=2,
-                               encoder_cache=cache)
-    again = tune_by_grouped_cv(feats, truth, states, valid, ["a", "b", "c", "d"], config, model, n_folds=2,
-                               encoder_cache=cache)
+    first = tune_by_grouped_cv(
+        feats, truth, states, valid, ["a", "b", "c", "d"], config, model, n_folds=2, encoder_cache=cache
+    )
+    again = tune_by_grouped_cv(
+        feats, truth, states, valid, ["a", "b", "c", "d"], config, model, n_folds=2, encoder_cache=cache
+    )
     assert first == again and first.n_folds == 2 and len(cache) == 2
     # The choice is the argmin of what it reports (ties: the smaller sigma / the threshold nearest 0.6).
     assert first.spatial_sigma_cells == min(first.brier_by_sigma, key=lambda k: (first.brier_by_sigma[k], k))
@@ -119,8 +121,9 @@ def test_base_rate_counts_only_frames_where_the_cell_was_hidden():
 
     truth = np.zeros((4, 1, 1), dtype=bool)
     truth[:2] = True  # occupied in the first two frames, where the ego saw it
-    states = np.array([CellState.OCCUPIED, CellState.OCCUPIED, CellState.UNKNOWN, CellState.UNKNOWN],
-                      dtype=np.int8).reshape(4, 1, 1)
+    states = np.array(
+        [CellState.OCCUPIED, CellState.OCCUPIED, CellState.UNKNOWN, CellState.UNKNOWN], dtype=np.int8
+    ).reshape(4, 1, 1)
     model = PeopleAsSensors(ImputationConfig(n_actions=1, hidden_prior="base_rate")).fit(
         np.zeros((4, 21)), truth, cell_states=states
     )
@@ -161,8 +164,9 @@ def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monke
     monkeypatch.setattr(imputation, "PeopleAsSensors", Recording)
     sigmas = (0.0, 1.0)
     config = ImputationConfig(n_actions=2, hidden_prior="base_rate", fuse_cells="hidden")
-    result = tune_by_grouped_cv(feats, truth, states, valid, groups, config, InverseSensorModel(), sigmas=sigmas,
-                                n_folds=3)
+    result = tune_by_grouped_cv(
+        feats, truth, states, valid, groups, config, InverseSensorModel(), sigmas=sigmas, n_folds=3
+    )
     assert result.n_folds == 3
     assert sorted(i for i, _ in predicted) == sorted(list(range(len(groups))) * (len(sigmas) + 1))
     for episode, trained_on in predicted:

@@ -81,9 +81,7 @@ def test_download_of_something_else_is_refused_and_removed(tmp_path: Path) -> No
     assert list((tmp_path / "dest").iterdir()) == []
 
 
-def test_cli_prints_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch
-) -> None:
+def test_cli_prints_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
     monkeypatch.setattr(fetch, "JAAD_URL", f"http://127.0.0.1:{_closed_port()}/x.zip")
     monkeypatch.setattr(fetch.fetch_jaad, "__defaults__", (fetch.JAAD_URL, 2.0))
     status = main(["data", "fetch", "jaad", "--dest", str(tmp_path), "--timeout", "2"])

@@ -47,8 +47,7 @@ def vehicle(actions) -> str:
 
 def traffic(n, *, crossing=0, light="n/a", road="street") -> str:
     frames = "".join(
-        f'<frame id="{i}" ped_crossing="{crossing}" ped_sign="0" stop_sign="0" '
-        f'traffic_light="{light}" />'
+        f'<frame id="{i}" ped_crossing="{crossing}" ped_sign="0" stop_sign="0" traffic_light="{light}" />'
         for i in range(n)
     )
     return f"<traffic_scene><road_type>{road}</road_type>{frames}</traffic_scene>"
@@ -76,9 +75,7 @@ TWO_TRACKS = (
 
 
 def test_hand_built_records(tmp_path: Path) -> None:
-    root = write_tree(
-        tmp_path, annotation(TWO_TRACKS), actions=["stopped", "moving_fast", "decelerating"]
-    )
+    root = write_tree(tmp_path, annotation(TWO_TRACKS), actions=["stopped", "moving_fast", "decelerating"])
     data = load_jaad(root)
     assert data.video_ids == ("video_0009",)
     v = data.videos[0]
@@ -142,9 +139,7 @@ def test_non_canonical_but_valid_xml_is_read_by_the_tree_path(tmp_path: Path) ->
         + HEADER.format(vid="video_0009", n=3, w=1280, h=720)
         + "\n  <!-- reviewed -->\n"
         + '<track label="ped">\n  <box ytl="10" xtl="5" xbr="15" ybr="60" frame="1" keyframe="0" '
-        'outside="0" occluded="1">'
-        + ATTRS.format(tid="a&amp;b", occ="part")
-        + "</box>\n</track>\n</annotations>\n"
+        'outside="0" occluded="1">' + ATTRS.format(tid="a&amp;b", occ="part") + "</box>\n</track>\n</annotations>\n"
     )
     data = load_jaad(write_tree(tmp_path, odd))
     v = data.videos[0]
@@ -219,17 +214,15 @@ def test_missing_vehicle_file(tmp_path: Path) -> None:
 
 BILLION_LAUGHS = (
     '<?xml version="1.0"?><!DOCTYPE lolz [<!ENTITY lol "lol">'
-    + "".join(
-        f'<!ENTITY lol{i} "{("&lol%s;" % ("" if i == 1 else i - 1)) * 10}">' for i in range(1, 10)
-    )
+    + "".join(f'<!ENTITY lol{i} "{("&lol%s;" % ("" if i == 1 else i - 1)) * 10}">' for i in range(1, 10))
     + "]><annotations><version>&lol9;</version></annotations>"
 )
-EXTERNAL = '<?xml version="1.0"?><!DOCTYPE a [<!ENTITY xxe SYSTEM "file:///etc/passwd">]><annotations>&xxe;</annotations>'
-
-
-@pytest.mark.parametrize(
-    "document", [BILLION_LAUGHS, EXTERNAL], ids=["entity-expansion", "external-entity"]
+EXTERNAL = (
+    '<?xml version="1.0"?><!DOCTYPE a [<!ENTITY xxe SYSTEM "file:///etc/passwd">]><annotations>&xxe;</annotations>'
 )
+
+
+@pytest.mark.parametrize("document", [BILLION_LAUGHS, EXTERNAL], ids=["entity-expansion", "external-entity"])
 def test_hostile_xml_is_refused_quickly(tmp_path: Path, document: str) -> None:
     root = write_tree(tmp_path, document)
     start = time.perf_counter()
@@ -301,17 +294,11 @@ def test_bad_values_are_named(tmp_path: Path) -> None:
 
 
 def test_vehicle_file_errors(tmp_path: Path) -> None:
-    root = write_tree(
-        tmp_path / "a", annotation(TWO_TRACKS), actions=["stopped", "flying", "stopped"]
-    )
-    with pytest.raises(
-        DataFormatError, match="video_0009_vehicle.xml: <frame id=\"1\"> has action='flying'"
-    ):
+    root = write_tree(tmp_path / "a", annotation(TWO_TRACKS), actions=["stopped", "flying", "stopped"])
+    with pytest.raises(DataFormatError, match="video_0009_vehicle.xml: <frame id=\"1\"> has action='flying'"):
         load_jaad(root)
     root = write_tree(tmp_path / "b", annotation(TWO_TRACKS), actions=["stopped", "stopped"])
-    with pytest.raises(
-        DataFormatError, match="video_0009_vehicle.xml: no <frame> for 1 of 3 frames"
-    ):
+    with pytest.raises(DataFormatError, match="video_0009_vehicle.xml: no <frame> for 1 of 3 frames"):
         load_jaad(root)
 
 
@@ -374,8 +361,7 @@ def test_doctype_in_utf16_is_refused(tmp_path: Path) -> None:
     root = write_tree(tmp_path, annotation(TWO_TRACKS))
     path = root / "annotations" / "video_0009.xml"
     path.write_bytes(
-        ('<?xml version="1.0" encoding="utf-16"?><!DOCTYPE annotations [<!ENTITY e "x">]>')
-        .encode("utf-16")
+        ('<?xml version="1.0" encoding="utf-16"?><!DOCTYPE annotations [<!ENTITY e "x">]>').encode("utf-16")
         + annotation(TWO_TRACKS).encode("utf-16")[2:]  # without a second byte-order mark
     )
     with pytest.raises(DataFormatError, match=r"video_0009\.xml: refusing .*DOCTYPE annotations"):
@@ -393,18 +379,14 @@ def test_undefined_entity_and_deep_nesting_are_malformed(tmp_path: Path) -> None
 
 def test_errors_in_traffic_file_name_file_and_frame(tmp_path: Path) -> None:
     bad = traffic(3).replace('id="1" ped_crossing="0"', 'id="1" ped_crossing="2"')
-    with pytest.raises(
-        DataFormatError, match=r"video_0009_traffic\.xml: <frame id=\"1\"> has ped_crossing='2'"
-    ):
+    with pytest.raises(DataFormatError, match=r"video_0009_traffic\.xml: <frame id=\"1\"> has ped_crossing='2'"):
         load_jaad(write_tree(tmp_path / "a", annotation(TWO_TRACKS), traffic_xml=bad))
     twice = traffic(3).replace('<frame id="2"', '<frame id="1"')
     with pytest.raises(DataFormatError, match=r'_traffic\.xml: <frame id="1"> appears twice'):
         load_jaad(write_tree(tmp_path / "b", annotation(TWO_TRACKS), traffic_xml=twice))
 
 
-def test_cli_reports_a_hostile_file_in_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_cli_reports_a_hostile_file_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from pasmap.cli import main
 
     root = write_tree(tmp_path / "data", BILLION_LAUGHS)

@@ -48,10 +48,7 @@ def test_against_a_plain_elementtree_reading(jaad, jaad_zip: Path) -> None:
             rows, labels, occ = [], [], []
             for track in root.findall("track"):
                 for b in track.findall("box"):
-                    rows.append(
-                        [float(b.get(k)) for k in ("xtl", "ytl", "xbr", "ybr")]
-                        + [int(b.get("frame"))]
-                    )
+                    rows.append([float(b.get(k)) for k in ("xtl", "ytl", "xbr", "ybr")] + [int(b.get("frame"))])
                     labels.append(track.get("label"))
                     occ.append(b.find("attribute[@name='occlusion']").text)
             v = jaad.video(vid)

@@ -37,9 +37,7 @@ def test_position_hand_computed_1080p() -> None:
     # box centred 100 px right of centre, 100 px tall: X = 100 * 1.7 / 100 = 1.7 m
     # box 170 px tall centred 200 px left: Z = 900 * 1.7 / 170 = 9 m, X = -200 * 0.01 = -2 m
     boxes = [[940, 500, 980, 600], [1040, 500, 1080, 600], [740, 400, 780, 570]]
-    np.testing.assert_allclose(
-        position_from_box(boxes, 1920), [[0.0, 15.3], [1.7, 15.3], [-2.0, 9.0]], atol=1e-12
-    )
+    np.testing.assert_allclose(position_from_box(boxes, 1920), [[0.0, 15.3], [1.7, 15.3], [-2.0, 9.0]], atol=1e-12)
 
 
 def test_position_hand_computed_720p_scales_focal_length() -> None:
@@ -173,9 +171,7 @@ def test_posterior_sums_to_one_and_matches_bayes(lik: np.ndarray) -> None:
     np.testing.assert_allclose(post.sum(axis=1), 1.0)
     for row, p in zip(lik, post, strict=True):
         if row.sum() > 0:
-            np.testing.assert_allclose(
-                p, row / row.sum(), atol=1e-12
-            )  # uniform prior: Bayes by hand
+            np.testing.assert_allclose(p, row / row.sum(), atol=1e-12)  # uniform prior: Bayes by hand
         else:
             np.testing.assert_allclose(p, 1 / 15)
 
@@ -221,7 +217,5 @@ def test_cell_likelihoods_average_the_sub_grid() -> None:
     np.testing.assert_allclose(lik[:, 0], 0.5 + centres / 50.0)
     np.testing.assert_allclose(lik.sum(axis=1), 1.0)
     # a step inside a cell is averaged: p = 1 where x > -10 in cell 0 (x in -12.5..-7.5)
-    step = cell_likelihoods(
-        lambda q: np.stack([(q[:, 0] > -10.0) * 1.0, (q[:, 0] <= -10.0) * 1.0], 1), GRID
-    )
+    step = cell_likelihoods(lambda q: np.stack([(q[:, 0] > -10.0) * 1.0, (q[:, 0] <= -10.0) * 1.0], 1), GRID)
     assert step[0, 0] == pytest.approx(2 / 5)  # sub-grid x = -12, -11, -10, -9, -8

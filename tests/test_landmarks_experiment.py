@@ -46,9 +46,7 @@ def make_tree(root: Path, n_videos: int, seed: int, n_frames: int = 24, first: i
         actions = [ACTIONS[(v + f // 6) % 5] for f in range(n_frames)]
         boxes = []
         for f, action in enumerate(actions):
-            h = {"stopped": 200.0, "moving_fast": 60.0}.get(
-                action, rng.choice([60.0, 110.0, 200.0])
-            )
+            h = {"stopped": 200.0, "moving_fast": 60.0}.get(action, rng.choice([60.0, 110.0, 200.0]))
             u = 960 + rng.uniform(-300, 300) * h / 100
             boxes.append(_box(f, u, h, 1, f"0_{v}_1"))
             boxes.append(_box(f, 500, 100, 0, f"0_{v}_2"))  # unoccluded: never a sample
@@ -58,12 +56,9 @@ def make_tree(root: Path, n_videos: int, seed: int, n_frames: int = 24, first: i
             HEADER.format(vid=vid, n=n_frames) + track_a + track_b + "</annotations>"
         )
         frames = "".join(f'<frame action="{a}" id="{i}" />' for i, a in enumerate(actions))
-        (root / "annotations_vehicle" / f"{vid}_vehicle.xml").write_text(
-            f"<vehicle_info>{frames}</vehicle_info>"
-        )
+        (root / "annotations_vehicle" / f"{vid}_vehicle.xml").write_text(f"<vehicle_info>{frames}</vehicle_info>")
         cross = "".join(
-            f'<frame id="{i}" ped_crossing="{int(a == "stopped")}" ped_sign="0" stop_sign="0" '
-            'traffic_light="n/a" />'
+            f'<frame id="{i}" ped_crossing="{int(a == "stopped")}" ped_sign="0" stop_sign="0" traffic_light="n/a" />'
             for i, a in enumerate(actions)
         )
         (root / "annotations_traffic" / f"{vid}_traffic.xml").write_text(
@@ -106,9 +101,7 @@ def test_runner_writes_the_table_and_learns_the_signal(tmp_path: Path) -> None:
     assert on_disk == json.loads(json.dumps(table))
     assert set(on_disk["actions"]) == set(ACTIONS)
     for entry in on_disk["actions"].values():
-        assert {"uniform_prior", "people_as_sensors", "improvement_ratio", "n_test_samples"} <= set(
-            entry
-        )
+        assert {"uniform_prior", "people_as_sensors", "improvement_ratio", "n_test_samples"} <= set(entry)
     assert {"uniform_prior", "people_as_sensors", "log_gain_nats"} <= set(on_disk["overall"])
     assert set(on_disk["hard"]["actions"]) == set(ACTIONS)
     assert (on_disk["seed"], on_disk["n_train_videos"], on_disk["n_test_videos"]) == (4, 6, 6)
@@ -127,8 +120,13 @@ def test_runner_writes_the_table_and_learns_the_signal(tmp_path: Path) -> None:
     for name in ACTIONS:
         printed = rows[name.replace("_", " ").capitalize()]
         ours, extended = on_disk["actions"][name], on_disk["extended"]["actions"][name]
-        expected = [ours["uniform_prior"], ours["people_as_sensors"], ours["improvement_ratio"],
-                    extended["people_as_sensors"], extended["improvement_ratio"]]
+        expected = [
+            ours["uniform_prior"],
+            ours["people_as_sensors"],
+            ours["improvement_ratio"],
+            extended["people_as_sensors"],
+            extended["improvement_ratio"],
+        ]
         assert [float(x.replace("\u2212", "-")) for x in printed[3:8]] == pytest.approx(expected, abs=5e-4), name
         assert int(printed[-1]) == ours["n_test_samples"], name
 
@@ -200,8 +198,18 @@ def test_overlapping_train_and_test_videos_are_refused(tmp_path: Path) -> None:
 
 def test_cli_bad_train_fraction_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "x.zip").write_bytes(b"")  # the CLI checks that --jaad exists before anything else
-    status = main(["reproduce", "landmarks", "--jaad", str(tmp_path / "x.zip"), "--train-fraction", "1.5",
-                   "--out", str(tmp_path / "out")])
+    status = main(
+        [
+            "reproduce",
+            "landmarks",
+            "--jaad",
+            str(tmp_path / "x.zip"),
+            "--train-fraction",
+            "1.5",
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
     err = capsys.readouterr().err
     assert status == 2 and "train_fraction must be in (0, 1)" in err and err.count("\n") == 1
 
@@ -238,20 +246,13 @@ def _one_video_tree(root: Path, frames: list[list[tuple[str, float, float, int]]
         for k, (label, u, h, occluded) in enumerate(boxes):
             tracks.setdefault(k * 10 + f, []).append(_box(f, u, h, occluded, f"t{k}_{f}"))
             labels[k * 10 + f] = label
-    body = "".join(
-        f'<track label="{labels[t]}">' + "".join(b) + "</track>" for t, b in sorted(tracks.items())
-    )
+    body = "".join(f'<track label="{labels[t]}">' + "".join(b) + "</track>" for t, b in sorted(tracks.items()))
     n = len(frames)
-    (root / "annotations" / "video_0001.xml").write_text(
-        HEADER.format(vid="video_0001", n=n) + body + "</annotations>"
-    )
+    (root / "annotations" / "video_0001.xml").write_text(HEADER.format(vid="video_0001", n=n) + body + "</annotations>")
     acts = "".join(f'<frame action="stopped" id="{i}" />' for i in range(n))
-    (root / "annotations_vehicle" / "video_0001_vehicle.xml").write_text(
-        f"<vehicle_info>{acts}</vehicle_info>"
-    )
+    (root / "annotations_vehicle" / "video_0001_vehicle.xml").write_text(f"<vehicle_info>{acts}</vehicle_info>")
     traffic = "".join(
-        f'<frame id="{i}" ped_crossing="0" ped_sign="0" stop_sign="0" traffic_light="n/a" />'
-        for i in range(n)
+        f'<frame id="{i}" ped_crossing="0" ped_sign="0" stop_sign="0" traffic_light="n/a" />' for i in range(n)
     )
     (root / "annotations_traffic" / "video_0001_traffic.xml").write_text(
         f"<traffic_scene><road_type>street</road_type>{traffic}</traffic_scene>"

@@ -42,15 +42,18 @@ def test_simulated_frames_match_the_plain_sweep():
             pose = (float(driver.xy_m[step, 0]), float(driver.xy_m[step, 1]), float(driver.heading_rad[step]))
             rects = [r.corners_xy_m() for r in episode.static_obstacles] + [driver.footprint(step).corners_xy_m()]
             segments = segments_from_rectangles(np.array(rects))
-            discs = np.array([[p.xy_m[step, 0], p.xy_m[step, 1], p.width_m / 2] for p in episode.pedestrians
-                              if p.present[step]]).reshape(-1, 3)
+            discs = np.array(
+                [[p.xy_m[step, 0], p.xy_m[step, 1], p.width_m / 2] for p in episode.pedestrians if p.present[step]]
+            ).reshape(-1, 3)
             centers = world_from_body_points(geometry.cell_centers_xy_m(), *pose)
             for origin in (episode.ego.xy_m[step], driver.xy_m[step] + [1.0, 3.5]):
                 expected = scan_reference(origin, geometry, pose, segments, discs, config.lidar)
-                np.testing.assert_array_equal(scan_cell_states(origin, geometry, pose, segments, discs, config.lidar),
-                                              expected)
                 np.testing.assert_array_equal(
-                    scan_cell_states(origin, geometry, pose, segments, discs, config.lidar, centers), expected)
+                    scan_cell_states(origin, geometry, pose, segments, discs, config.lidar), expected
+                )
+                np.testing.assert_array_equal(
+                    scan_cell_states(origin, geometry, pose, segments, discs, config.lidar, centers), expected
+                )
                 checked += 1
     assert checked > 50
 
@@ -59,8 +62,11 @@ def test_simulated_frames_match_the_plain_sweep():
 @given(st.integers(0, 2**32 - 1), st.sampled_from([8, 90, 360, 1440]))
 def test_random_scenes_match_the_plain_sweep(seed, n_beams):
     rng = np.random.default_rng(seed)
-    geometry = GridGeometry((float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5))), float(rng.uniform(0.3, 2)),
-                            (int(rng.integers(1, 12)), int(rng.integers(1, 12))))
+    geometry = GridGeometry(
+        (float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5))),
+        float(rng.uniform(0.3, 2)),
+        (int(rng.integers(1, 12)), int(rng.integers(1, 12))),
+    )
     pose = (float(rng.uniform(-10, 10)), float(rng.uniform(-10, 10)), float(rng.uniform(-np.pi, np.pi)))
     corners = rng.uniform(-15, 15, (int(rng.integers(0, 4)), 1, 2)) + rng.uniform(-2, 2, (1, 4, 2))
     segments = segments_from_rectangles(corners)
@@ -69,8 +75,10 @@ def test_random_scenes_match_the_plain_sweep(seed, n_beams):
         discs = np.column_stack([rng.uniform(-15, 15, (2, 2)), rng.uniform(0.1, 1.0, 2)])
     origin = rng.uniform(-15, 15, 2)
     lidar = Lidar(n_beams=n_beams, max_range_m=float(rng.uniform(5, 50)))
-    np.testing.assert_array_equal(scan_cell_states(origin, geometry, pose, segments, discs, lidar),
-                                  scan_reference(origin, geometry, pose, segments, discs, lidar))
+    np.testing.assert_array_equal(
+        scan_cell_states(origin, geometry, pose, segments, discs, lidar),
+        scan_reference(origin, geometry, pose, segments, discs, lidar),
+    )
 
 
 def test_inverse_sensor_model_arrays_are_read_only_and_right():

@@ -120,8 +120,6 @@ def test_sample_weight_equals_duplicated_rows() -> None:
     weighted = LogitDriverModel(C=10.0).fit(x, y, sample_weight=weights)
     duplicated = LogitDriverModel(C=10.0).fit(np.vstack([x, x[:100]]), np.concatenate([y, y[:100]]))
     probe = _positions(rng, 50)
-    np.testing.assert_allclose(
-        weighted.predict_proba(probe), duplicated.predict_proba(probe), atol=1e-3
-    )
+    np.testing.assert_allclose(weighted.predict_proba(probe), duplicated.predict_proba(probe), atol=1e-3)
     with pytest.raises(PasmapError, match="sample_weight"):
         LogitDriverModel().fit(x, y, sample_weight=-weights)

@@ -37,9 +37,7 @@ def psi_reference(a: np.ndarray, b: np.ndarray) -> float:
 
 
 maps = st.integers(1, 7).flatmap(
-    lambda r: st.integers(1, 7).flatmap(
-        lambda c: st.tuples(arrays(np.bool_, (r, c)), arrays(np.bool_, (r, c)))
-    )
+    lambda r: st.integers(1, 7).flatmap(lambda c: st.tuples(arrays(np.bool_, (r, c)), arrays(np.bool_, (r, c))))
 )
 
 

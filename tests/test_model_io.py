@@ -56,7 +56,9 @@ def test_no_pickle_in_the_npz(tmp_path):
     assert document["config"]["hidden_prior"] == "base_rate"
 
 
-@pytest.mark.parametrize("damage", ["truncate_npz", "flip_npz", "truncate_json", "foreign_json", "missing_npz", "not_a_dir"])
+@pytest.mark.parametrize(
+    "damage", ["truncate_npz", "flip_npz", "truncate_json", "foreign_json", "missing_npz", "not_a_dir"]
+)
 def test_bad_files_name_the_file(tmp_path, damage):
     model, _, _ = _fitted()
     folder = tmp_path / "m"
@@ -105,7 +107,9 @@ def test_unfitted_model_cannot_be_saved(tmp_path):
 def _sensor_model_classes():
     import pasmap.sensor_models as sm
 
-    return [getattr(sm, n) for n in sm.__all__ if isinstance(getattr(sm, n), type) and hasattr(getattr(sm, n), "from_state")]
+    return [
+        getattr(sm, n) for n in sm.__all__ if isinstance(getattr(sm, n), type) and hasattr(getattr(sm, n), "from_state")
+    ]
 
 
 @pytest.mark.parametrize("cls", _sensor_model_classes(), ids=lambda c: c.__name__)

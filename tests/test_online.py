@@ -39,7 +39,9 @@ def study():
     x = np.concatenate([f.features[f.valid_step] for f in frames[:5]])
     y = np.concatenate([f.truth[f.valid_step] for f in frames[:5]])
     models = {
-        "calibrated": PeopleAsSensors(ImputationConfig(n_actions=4, fuse_cells="hidden", hidden_prior="base_rate")).fit(x, y),
+        "calibrated": PeopleAsSensors(ImputationConfig(n_actions=4, fuse_cells="hidden", hidden_prior="base_rate")).fit(
+            x, y
+        ),
         "paper": PeopleAsSensors(ImputationConfig(n_actions=4)).fit(x, y),
     }
     return episodes, frames, models, config
@@ -78,7 +80,9 @@ def test_one_shot_driver_posterior_equals_the_batch_pipeline(study, variant):
             assert estimate.drivers == ()
             continue
         (driver,) = estimate.drivers
-        reference = model.posterior(batch.features[step][None], batch.cell_states[step][None], config.inverse_sensor_model)[0]
+        reference = model.posterior(
+            batch.features[step][None], batch.cell_states[step][None], config.inverse_sensor_model
+        )[0]
         np.testing.assert_allclose(driver.features, batch.features[step], rtol=0, atol=1e-9)
         np.testing.assert_allclose(driver.posterior, reference, rtol=0, atol=1e-9)
         compared += 1
@@ -120,7 +124,9 @@ def test_several_drivers_add_their_evidence(study):
     assert len(e1.drivers) == 1 and len(e2.drivers) == 2
     # max_drivers=1 takes the nearest car to the ego: the observed one (the other is 6 m further).
     assert e1.drivers[0].track_id == episode.observed.agent_id
-    posts = [resample_into_world(d.prior_log_odds + d.evidence_log_odds, d.geometry, d.pose, e2.geometry) for d in e2.drivers]
+    posts = [
+        resample_into_world(d.prior_log_odds + d.evidence_log_odds, d.geometry, d.pose, e2.geometry) for d in e2.drivers
+    ]
     priors = [resample_into_world(d.prior_log_odds, d.geometry, d.pose, e2.geometry)[0] for d in e2.drivers]
     both = posts[0][1] & posts[1][1] & e2.hidden
     assert both.sum() > 20
@@ -154,7 +160,9 @@ def test_drivers_without_evidence_leave_the_map_prior(study):
             if step == 40:
                 break
         assert len(estimate.drivers) == 2
-        layers = [resample_into_world(d.prior_log_odds, d.geometry, d.pose, estimate.geometry) for d in estimate.drivers]
+        layers = [
+            resample_into_world(d.prior_log_odds, d.geometry, d.pose, estimate.geometry) for d in estimate.drivers
+        ]
         both = layers[0][1] & layers[1][1] & estimate.hidden
         assert both.sum() > 20
         np.testing.assert_allclose(estimate.log_odds[both], (0.5 * (layers[0][0] + layers[1][0]))[both], atol=1e-9)
@@ -224,7 +232,9 @@ def test_a_model_of_the_approach_runs_online_on_the_buffer_history(study):
         if drivers and step % 10 == 0:
             np.testing.assert_allclose(drivers[0].features, batch.model_features("approach")[step], rtol=0, atol=1e-9)
             hidden = np.full((1, *batch.geometry.shape), CellState.UNKNOWN, dtype=np.int8)
-            expected = model.posterior(batch.model_features("approach")[step : step + 1], hidden, mapping.inverse_sensor_model)
+            expected = model.posterior(
+                batch.model_features("approach")[step : step + 1], hidden, mapping.inverse_sensor_model
+            )
             lo = log_odds_from_probability(expected[0])
             np.testing.assert_allclose(drivers[0].prior_log_odds + drivers[0].evidence_log_odds, lo, atol=1e-9)
             checked += 1
@@ -238,7 +248,9 @@ def _constant_model() -> PeopleAsSensors:
     """One actionlet: every driver gives the same evidence (the base rate) in every frame."""
     rng = np.random.default_rng(0)
     truth = rng.random((60, 20, 30)) < np.linspace(0.05, 0.6, 30)[None, None, :]
-    return PeopleAsSensors(ImputationConfig(n_actions=1, hidden_prior="base_rate")).fit(rng.normal(size=(60, 21)), truth)
+    return PeopleAsSensors(ImputationConfig(n_actions=1, hidden_prior="base_rate")).fit(
+        rng.normal(size=(60, 21)), truth
+    )
 
 
 LIDAR = Lidar()
@@ -247,7 +259,9 @@ CROSSWALK = Crosswalk((60.0, 0.0), math.pi / 2, 3.0)
 
 def _frame(t: float, ranges_m: float = 1.0, agents=None) -> SensorFrame:
     car = TrackedAgent("car", AgentKind.VEHICLE, 10.0, 0.0, 0.0, speed_mps=0.0)
-    return SensorFrame(t, 0.0, 0.0, 0.0, np.full(LIDAR.n_beams, ranges_m), (car,) if agents is None else agents, CROSSWALK)
+    return SensorFrame(
+        t, 0.0, 0.0, 0.0, np.full(LIDAR.n_beams, ranges_m), (car,) if agents is None else agents, CROSSWALK
+    )
 
 
 def test_memory_decays_towards_the_prior_closed_form():

@@ -50,7 +50,11 @@ def test_replay_with_a_damaged_model_is_a_one_line_error(tmp_path, capsys):
 def test_reproduce_online_smoke(tmp_path):
     from pasmap.experiments.online import OnlineExperimentConfig, run
 
-    table = run(OnlineExperimentConfig(n_trials=15, n_actions=3, n_boot=20, lead_cars=0, left_lane_cars=0), tmp_path, progress=False)
+    table = run(
+        OnlineExperimentConfig(n_trials=15, n_actions=3, n_boot=20, lead_cars=0, left_lane_cars=0),
+        tmp_path,
+        progress=False,
+    )
     block = table["driver_evidence"]
     assert block["reference"] == "one_shot_one_driver"
     assert set(block["paired_vs_reference"]) >= {"filtered_one_driver", "filtered_all_drivers_dempster_shafer"}

@@ -48,7 +48,6 @@ def test_wall_at_5_m_free_before_occupied_at_unknown_beyond():
     assert states[10, 5] == CellState.FREE and states[0, 10] == CellState.FREE
 
 
-
 def test_heading_rotates_the_beams():
     ranges = np.full(360, np.inf)
     ranges[180] = 5.2  # the sensor's forward beam; the sensor faces +y
@@ -77,7 +76,9 @@ def test_resampling_a_known_grid_shifted_and_rotated():
 
 def test_resampling_outside_the_world_grid_is_empty():
     world = GridGeometry((0.0, 0.0), 1.0, (5, 5))
-    out, covered = resample_into_world(np.ones((2, 2)), GridGeometry((0.0, 0.0), 1.0, (2, 2)), (50.0, 50.0, 0.3), world, 0.0)
+    out, covered = resample_into_world(
+        np.ones((2, 2)), GridGeometry((0.0, 0.0), 1.0, (2, 2)), (50.0, 50.0, 0.3), world, 0.0
+    )
     assert not covered.any() and (out == 0).all()
 
 
@@ -114,7 +115,9 @@ def test_dempster_shafer_closed_forms():
     # Evidence masses: simple support, vacuous without evidence.
     np.testing.assert_allclose(masses_from_evidence(np.array(0.0)), [0.0, 0.0, 1.0])
     np.testing.assert_allclose(masses_from_evidence(np.array(2.0)), [0.95 * np.tanh(1.0), 0.0, 1 - 0.95 * np.tanh(1.0)])
-    np.testing.assert_allclose(masses_from_evidence(np.array(-2.0)), [0.0, 0.95 * np.tanh(1.0), 1 - 0.95 * np.tanh(1.0)])
+    np.testing.assert_allclose(
+        masses_from_evidence(np.array(-2.0)), [0.0, 0.95 * np.tanh(1.0), 1 - 0.95 * np.tanh(1.0)]
+    )
     # Drivers that add no evidence leave the prior unchanged.
     p0 = 0.01
     prior = np.full((2, 3), np.log(p0 / (1 - p0)))
@@ -156,7 +159,9 @@ def test_track_buffer_features_equal_batch_window_features():
     x = np.cumsum(speed) / 30.0
     crosswalk = Crosswalk((20.0, 0.0), np.pi / 2, 3.0)
     spec = WindowSpec()
-    ref, valid = window_features(t, crosswalk.signed_distance_m(np.column_stack([x, 0 * x]), 0 * x), speed, acceleration_mps2(t, speed), spec)
+    ref, valid = window_features(
+        t, crosswalk.signed_distance_m(np.column_stack([x, 0 * x]), 0 * x), speed, acceleration_mps2(t, speed), spec
+    )
     buffer = TrackBuffer(24)  # smaller than the track: the ring wraps
     for k in range(40):
         buffer.append(float(t[k]), _agent(t[k], float(x[k]), float(speed[k])), max_gap_s=0.25)
@@ -189,7 +194,8 @@ def test_the_filtered_mapper_clamps_hidden_cells_to_octomaps_bounds():
     # One actionlet: the evidence is each cell's base rate, from almost never to almost always occupied.
     truth = rng.random((400, 20, 30)) < np.linspace(0.005, 0.995, 30)[None, None, :]
     model = PeopleAsSensors(ImputationConfig(n_actions=1, hidden_prior="base_rate")).fit(
-        rng.normal(size=(400, 21)), truth)
+        rng.normal(size=(400, 21)), truth
+    )
     lidar = Lidar()
     crosswalk = Crosswalk((60.0, 0.0), math.pi / 2, 3.0)
     car = TrackedAgent("car", AgentKind.VEHICLE, 10.0, 0.0, 0.0, speed_mps=0.0)

@@ -14,8 +14,16 @@ from pasmap.trajectory import AgentKind, Crosswalk, Episode, Track
 
 def _track(agent_id, kind, xy, speed, length=4.5, width=1.8, present=None):
     n = xy.shape[0]
-    return Track(agent_id, kind, xy, np.zeros(n), np.full(n, speed), np.ones(n, bool) if present is None else present,
-                 length, width)
+    return Track(
+        agent_id,
+        kind,
+        xy,
+        np.zeros(n),
+        np.full(n, speed),
+        np.ones(n, bool) if present is None else present,
+        length,
+        width,
+    )
 
 
 def _scene(n=31, ped_y=-1.5):
@@ -24,7 +32,8 @@ def _scene(n=31, ped_y=-1.5):
     ego_xy = np.column_stack([5.0 * t - 6.0, np.full(n, 0.0)])  # directly behind the driver
     ped_xy = np.tile([[12.5, ped_y]], (n, 1))  # 12.5 m ahead of the driver's centre
     return Episode(
-        "scene", t,
+        "scene",
+        t,
         observed=_track("driver", AgentKind.VEHICLE, driver_xy, 5.0),
         ego=_track("ego", AgentKind.VEHICLE, ego_xy, 5.0),
         others=(_track("ped", AgentKind.PEDESTRIAN, ped_xy, 0.0, 0.6, 0.6),),
@@ -69,8 +78,9 @@ def test_people_as_sensors_uninformative_model_keeps_standard_grid():
     assert post.shape == (steps.size, 20, 30)
     assert ((post >= 0) & (post <= 1)).all()
     hidden_only = PeopleAsSensors(ImputationConfig(n_actions=3, fuse_cells="hidden")).fit(features, truth)
-    post_hidden = hidden_only.posterior(frames.features[steps], frames.cell_states[steps],
-                                        MappingConfig().inverse_sensor_model)
+    post_hidden = hidden_only.posterior(
+        frames.features[steps], frames.cell_states[steps], MappingConfig().inverse_sensor_model
+    )
     seen = frames.cell_states[steps] != CellState.UNKNOWN
     standard = frames.standard_grid(MappingConfig().inverse_sensor_model)[steps]
     np.testing.assert_allclose(post_hidden[seen], standard[seen])

@@ -76,8 +76,15 @@ def test_a_wall_of_p_one_stops_the_ego_before_it(rule):
     estimate = _estimate(x, wall)
     for _ in range(int(15 / dt)):
         # The grid does not move with the ego here: only its pose does.
-        estimate = MapEstimate(0.0, estimate.geometry, estimate.log_odds, estimate.standard_log_odds,
-                               estimate.cell_states, (), (x, 0.0, 0.0))
+        estimate = MapEstimate(
+            0.0,
+            estimate.geometry,
+            estimate.log_odds,
+            estimate.standard_log_odds,
+            estimate.cell_states,
+            (),
+            (x, 0.0, 0.0),
+        )
         plan = planner.plan(estimate, v, 6.0)
         a = plan.accel_mps2
         if v + a * dt < 0:

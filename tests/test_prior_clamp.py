@@ -43,8 +43,13 @@ def test_clamp_below_the_base_rate_wins_with_the_closed_form_log_loss() -> None:
 def test_grouped_cv_picks_a_low_clamp_and_keeps_old_results_without_candidates() -> None:
     rng = np.random.default_rng(1)
     episodes = [_data(rng, 200, 0.01) for _ in range(6)]
-    args = ([e[0] for e in episodes], [e[1] for e in episodes], [e[2] for e in episodes],
-            [np.ones_like(e[1]) for e in episodes], [f"g{i}" for i in range(6)])
+    args = (
+        [e[0] for e in episodes],
+        [e[1] for e in episodes],
+        [e[2] for e in episodes],
+        [np.ones_like(e[1]) for e in episodes],
+        [f"g{i}" for i in range(6)],
+    )
     config = ImputationConfig(n_actions=2, fuse_cells="hidden", hidden_prior="base_rate")
     plain = tune_by_grouped_cv(*args, config, InverseSensorModel(), n_folds=3)
     assert plain.prior_clamp_low is None and plain.log_loss_by_clamp == {}

@@ -11,15 +11,36 @@ from pasmap.experiments import sensor_models as sm
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, InverseSensorModel
 
-KEYS = {"pedestrian_cell_auroc", "pedestrian_cell_ap", "frame_auroc", "frame_ap", "lead_time_s_mean",
-        "lead_time_s_median", "warned_before_lidar_share", "false_warning_trial_share", "warning_threshold",
-        "false_warning_share", "false_warning_share_ci95", "lead_share_of_oracle", "psi_avg", "fit_s_per_frame", "predict_s_per_frame"}
+KEYS = {
+    "pedestrian_cell_auroc",
+    "pedestrian_cell_ap",
+    "frame_auroc",
+    "frame_ap",
+    "lead_time_s_mean",
+    "lead_time_s_median",
+    "warned_before_lidar_share",
+    "false_warning_trial_share",
+    "warning_threshold",
+    "false_warning_share",
+    "false_warning_share_ci95",
+    "lead_share_of_oracle",
+    "psi_avg",
+    "fit_s_per_frame",
+    "predict_s_per_frame",
+}
 
 
 def test_tiny_run_writes_the_driver_evidence_block(tmp_path):
     config = sm.SensorModelsConfig(
-        n_trials=20, seed=1, histories_s=(0.5, 2.0), kmeans_k=(2,), gmm_k=(2,), fit_stride=8, n_bootstrap=20,
-        scheduler="synchronous", families=("distance_only", "kmeans", "gmm"),
+        n_trials=20,
+        seed=1,
+        histories_s=(0.5, 2.0),
+        kmeans_k=(2,),
+        gmm_k=(2,),
+        fit_stride=8,
+        n_bootstrap=20,
+        scheduler="synchronous",
+        families=("distance_only", "kmeans", "gmm"),
     )
     table = sm.run(config, tmp_path, progress=False)
     saved = json.loads((tmp_path / "sensor_models.json").read_text())
@@ -56,8 +77,9 @@ def test_grouped_selection_prefers_the_model_that_reads_braking():
         valid.append(np.ones((200, 2, 2), dtype=bool))
         groups.append(f"clip{g}")
     candidates = {
-        "distance_only": ImputationConfig(n_actions=4, feature_set="distance_only", fuse_cells="hidden",
-                                          hidden_prior="base_rate"),
+        "distance_only": ImputationConfig(
+            n_actions=4, feature_set="distance_only", fuse_cells="hidden", hidden_prior="base_rate"
+        ),
         "gmm": ImputationConfig(n_actions=4, sensor_model="gmm", fuse_cells="hidden", hidden_prior="base_rate"),
     }
     choice = sm.select_sensor_model_by_grouped_cv(
@@ -72,12 +94,21 @@ def test_grouped_selection_prefers_the_model_that_reads_braking():
     def fit(options, train):
         seen.append(train)
         x, y = np.concatenate([feats[i] for i in train]), np.concatenate([truth[i] for i in train])
-        return PeopleAsSensors(options).fit(x, y, np.concatenate([valid[i] for i in train]),
-                                               cell_states=np.concatenate([states[i] for i in train]))
+        return PeopleAsSensors(options).fit(
+            x, y, np.concatenate([valid[i] for i in train]), cell_states=np.concatenate([states[i] for i in train])
+        )
 
     again = sm.select_sensor_model_by_grouped_cv(
-        feats, truth, states, valid, groups, candidates, InverseSensorModel(), n_folds=3,
-        thresholds=(0.3, 0.5, 0.7), fit=fit,
+        feats,
+        truth,
+        states,
+        valid,
+        groups,
+        candidates,
+        InverseSensorModel(),
+        n_folds=3,
+        thresholds=(0.3, 0.5, 0.7),
+        fit=fit,
     )
     assert again.log_loss == choice.log_loss  # the same fits as the default
     assert again.threshold in (0.3, 0.5, 0.7) and set(again.psi_by_threshold) == {0.3, 0.5, 0.7}
@@ -96,6 +127,7 @@ def test_grouped_selection_skips_a_candidate_that_cannot_be_fitted():
         "too_many_actionlets": ImputationConfig(n_actions=100, fuse_cells="hidden", hidden_prior="base_rate"),
         "kmeans": ImputationConfig(n_actions=2, fuse_cells="hidden", hidden_prior="base_rate"),
     }
-    choice = sm.select_sensor_model_by_grouped_cv(feats, truth, states, valid, ["a", "b", "c", "d"], candidates,
-                                                  InverseSensorModel(), n_folds=2)
+    choice = sm.select_sensor_model_by_grouped_cv(
+        feats, truth, states, valid, ["a", "b", "c", "d"], candidates, InverseSensorModel(), n_folds=2
+    )
     assert choice.best == "kmeans" and choice.log_loss["too_many_actionlets"] == float("inf")

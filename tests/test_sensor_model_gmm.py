@@ -19,7 +19,8 @@ def test_likelihoods_integrate_to_one_over_behaviour():
     # The ratio is the ratio of those densities.
     np.testing.assert_allclose(
         model.log_likelihood_ratio(grid[::1000]),
-        model.log_likelihood(grid[::1000])[1] - model.log_likelihood(grid[::1000])[0], atol=1e-9,
+        model.log_likelihood(grid[::1000])[1] - model.log_likelihood(grid[::1000])[0],
+        atol=1e-9,
     )
     np.testing.assert_allclose(np.exp(model.log_mixing_).sum(axis=2), 1.0)
 
@@ -35,6 +36,4 @@ def test_well_separated_components_reduce_to_the_counted_table():
     hard = np.argsort(order)[gmm.responsibilities(x).argmax(axis=1)]
     table = EmpiricalCellModel(alpha=1.0).fit(occ, hard, 3)
     probe = centres[:, None]
-    np.testing.assert_allclose(
-        gmm.log_likelihood_ratio(probe), table.log_likelihood_ratio(np.arange(3)), atol=1e-6
-    )
+    np.testing.assert_allclose(gmm.log_likelihood_ratio(probe), table.log_likelihood_ratio(np.arange(3)), atol=1e-6)

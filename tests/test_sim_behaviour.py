@@ -38,18 +38,12 @@ def study() -> list[Episode]:
 
 def _visible(ep: Episode) -> np.ndarray:
     ped = ep.others[0]
-    eye = driver_eye_xy(
-        ep.observed.xy_m[:, 0], ep.observed.xy_m[:, 1], 0.0, SCENE.driver_eye_offset_m
-    )
+    eye = driver_eye_xy(ep.observed.xy_m[:, 0], ep.observed.xy_m[:, 1], 0.0, SCENE.driver_eye_offset_m)
     return disc_visible(eye, ped.xy_m, 0.3, ep.static_obstacles) & ped.present
 
 
 def _ped_trials(study: list[Episode], behaviour: str | None = None) -> list[Episode]:
-    return [
-        ep
-        for ep in study
-        if ep.others and (behaviour is None or ep.labels["pedestrian"] == behaviour)
-    ]
+    return [ep for ep in study if ep.others and (behaviour is None or ep.labels["pedestrian"] == behaviour)]
 
 
 def test_pedestrian_hidden_behind_the_bus_stop_at_appearance(study: list[Episode]) -> None:
@@ -90,9 +84,7 @@ def test_no_collisions_between_the_car_and_the_pedestrian(study: list[Episode]) 
     n_yield = 0
     for ep in _ped_trials(study):
         ped = ep.others[0]
-        hit = rectangle_disc_overlap(
-            ep.observed.xy_m, ep.observed.heading_rad, 4.5, 1.8, ped.xy_m, 0.3
-        )
+        hit = rectangle_disc_overlap(ep.observed.xy_m, ep.observed.heading_rad, 4.5, 1.8, ped.xy_m, 0.3)
         assert not (hit & ped.present).any(), ep.episode_id
         n_yield += ep.labels["driver_response"] == "yield"
     assert n_yield > 150
@@ -145,9 +137,7 @@ def test_pedestrian_walks_off_the_far_side(study: list[Episode]) -> None:
             far_side += 1
             assert y[-1] == y.max()
     crossed = [
-        ep
-        for ep in _ped_trials(study, "cross")
-        if ep.others[0].xy_m[-1, 1] > scene_from_episode(ep).left_edge_y_m
+        ep for ep in _ped_trials(study, "cross") if ep.others[0].xy_m[-1, 1] > scene_from_episode(ep).left_edge_y_m
     ]
     assert far_side + len(crossed) > 0
 
@@ -160,11 +150,7 @@ def test_yielding_drivers_keep_out_of_the_pedestrians_path(study: list[Episode])
         lane_top = scene.right_lane_center_y_m + scene.lane_width_m / 2
         ped = ep.others[0]
         front = ep.observed.xy_m[:, 0] + 2.25
-        in_lane = (
-            ped.present
-            & (ped.xy_m[:, 1] > scene.right_kerb_y_m - 0.3)
-            & (ped.xy_m[:, 1] < lane_top + 0.3)
-        )
+        in_lane = ped.present & (ped.xy_m[:, 1] > scene.right_kerb_y_m - 0.3) & (ped.xy_m[:, 1] < lane_top + 0.3)
         ahead = in_lane & (front < ped.xy_m[:, 0])
         if ahead.any():
             n_cases += 1
@@ -218,9 +204,7 @@ def test_driver_reacts_only_to_what_it_sees(study: list[Episode]) -> None:
             continue
         vis = _visible(ep)
         k_seen = int(np.argmax(vis)) if vis.any() else ep.n_steps
-        twin = simulate_trial(
-            CONFIG, default_subjects()[i % 5], "none", np.random.default_rng(seeds[i]), i
-        )
+        twin = simulate_trial(CONFIG, default_subjects()[i % 5], "none", np.random.default_rng(seeds[i]), i)
         n = min(k_seen + 1, twin.n_steps, ep.n_steps)
         assert np.array_equal(ep.observed.speed_mps[:n], twin.observed.speed_mps[:n])
         checked += 1

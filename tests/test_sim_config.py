@@ -47,9 +47,7 @@ def test_invalid_study_config_raises(kwargs: dict, match: str) -> None:
 
 
 def test_more_subjects_allowed_when_given() -> None:
-    subjects = default_subjects() + (
-        dataclasses.replace(default_subjects()[0], subject_id=5, name="extra"),
-    )
+    subjects = default_subjects() + (dataclasses.replace(default_subjects()[0], subject_id=5, name="extra"),)
     assert len(StudyConfig(n_subjects=6, subjects=subjects).resolved_subjects()) == 6
 
 

@@ -31,10 +31,7 @@ def test_figures_and_summary(tmp_path) -> None:
 
 
 def test_main_writes_the_figures(tmp_path, capsys) -> None:
-    assert (
-        main(["--out", str(tmp_path), "--n-trials", "12", "--summary", str(tmp_path / "s.json")])
-        == 0
-    )
+    assert main(["--out", str(tmp_path), "--n-trials", "12", "--summary", str(tmp_path / "s.json")]) == 0
     assert (tmp_path / "sim_speed_profiles.png").is_file()
     assert (tmp_path / "sim_population_checks.png").is_file()
     assert (tmp_path / "sim_peak_deceleration.png").is_file()

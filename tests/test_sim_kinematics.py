@@ -128,9 +128,7 @@ def test_determinism_and_per_trial_seeds() -> None:
     c = simulate_study(small, seed=8)
     for ea, eb in zip(a, b, strict=True):
         assert ea.labels == eb.labels
-        for ta, tb in zip(
-            [ea.observed, ea.ego, *ea.others], [eb.observed, eb.ego, *eb.others], strict=True
-        ):
+        for ta, tb in zip([ea.observed, ea.ego, *ea.others], [eb.observed, eb.ego, *eb.others], strict=True):
             assert np.array_equal(ta.xy_m, tb.xy_m) and np.array_equal(ta.speed_mps, tb.speed_mps)
             assert np.array_equal(ta.present, tb.present)
     assert any(

@@ -23,8 +23,9 @@ def test_trial_generator_reproduces_the_study() -> None:
     config, episodes = _study()
     subjects = config.resolved_subjects()
     for i in (0, 7, 39):
-        again = simulate_trial(config, subjects[i % config.n_subjects], episodes[i].labels["pedestrian"],
-                               trial_generator(5, i), i)
+        again = simulate_trial(
+            config, subjects[i % config.n_subjects], episodes[i].labels["pedestrian"], trial_generator(5, i), i
+        )
         assert np.array_equal(again.observed.xy_m, episodes[i].observed.xy_m)
         assert np.array_equal(again.observed.speed_mps, episodes[i].observed.speed_mps)
 
@@ -48,8 +49,9 @@ def test_onsets_none_without_pedestrian_or_reaction_and_a_true_departure_otherwi
         # Identical before the onset, different at it.
         assert np.array_equal(episode.observed.speed_mps[:onset], without.observed.speed_mps[:onset])
         assert np.array_equal(episode.observed.xy_m[:onset], without.observed.xy_m[:onset])
-        assert (episode.observed.speed_mps[onset] != without.observed.speed_mps[onset]
-                or np.any(episode.observed.xy_m[onset] != without.observed.xy_m[onset]))
+        assert episode.observed.speed_mps[onset] != without.observed.speed_mps[onset] or np.any(
+            episode.observed.xy_m[onset] != without.observed.xy_m[onset]
+        )
         assert onset > 0
     assert reacted > 3  # the study has drivers who react
 

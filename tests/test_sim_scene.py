@@ -50,13 +50,8 @@ def test_drawn_parameters_lie_in_the_documented_ranges(scenes) -> None:
         assert scene.building_setback_m >= VAR.building_setback_range_m[0] - 1e-9
         car = scene.parked_car()
         if car is not None:
-            assert (
-                car.center_x_m + car.length_m / 2
-                < scene.bus_stop_center_x_m - scene.bus_stop_length_m / 2
-            )
-            front_gap = (
-                scene.bus_stop_center_x_m - scene.bus_stop_length_m / 2 - (car.center_x_m + 2.25)
-            )
+            assert car.center_x_m + car.length_m / 2 < scene.bus_stop_center_x_m - scene.bus_stop_length_m / 2
+            front_gap = scene.bus_stop_center_x_m - scene.bus_stop_length_m / 2 - (car.center_x_m + 2.25)
             assert _inside(front_gap, VAR.parked_car_gap_range_m)
             assert car.center_y_m + car.width_m / 2 < scene.right_kerb_y_m  # off the road
 

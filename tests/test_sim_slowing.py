@@ -82,12 +82,9 @@ def test_slowing_without_a_pedestrian_comes_from_caution_and_distraction(study: 
 
 def test_subjects_without_caution_or_distraction_never_brake_hard() -> None:
     subjects = tuple(
-        dataclasses.replace(s, caution_probability=0.0, distraction_probability=0.0)
-        for s in default_subjects()
+        dataclasses.replace(s, caution_probability=0.0, distraction_probability=0.0) for s in default_subjects()
     )
-    eps = simulate_study(
-        StudyConfig(n_trials=100, pedestrian_fraction=0.0, subjects=subjects), seed=1
-    )
+    eps = simulate_study(StudyConfig(n_trials=100, pedestrian_fraction=0.0, subjects=subjects), seed=1)
     assert max(peak_deceleration_mps2(ep.time_s, ep.observed.speed_mps) for ep in eps) < 0.8
 
 

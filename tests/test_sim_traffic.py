@@ -64,14 +64,8 @@ def test_extra_cars_are_well_formed_vehicle_tracks(study: list[Episode]) -> None
             # The same exact update as the observed car: never reverses, bounded acceleration.
             x, v = car.xy_m[:, 0], car.speed_mps
             a = np.diff(v) / DT
-            np.testing.assert_allclose(
-                x[1:], x[:-1] + v[:-1] * DT + 0.5 * a * DT**2, rtol=0, atol=1e-9
-            )
-            assert (
-                np.all(v >= 0)
-                and a.max() <= CONFIG.accel_bound_mps2 + 1e-9
-                and a.min() >= -8.0 - 1e-9
-            )
+            np.testing.assert_allclose(x[1:], x[:-1] + v[:-1] * DT + 0.5 * a * DT**2, rtol=0, atol=1e-9)
+            assert np.all(v >= 0) and a.max() <= CONFIG.accel_bound_mps2 + 1e-9 and a.min() >= -8.0 - 1e-9
         assert lanes == ["right", "right", "left", "left"]
         lead, follower = cars[0], cars[1]
         assert np.all(lead.xy_m[0, 0] > ep.observed.xy_m[0, 0] > follower.xy_m[0, 0])
@@ -84,9 +78,7 @@ def test_no_contacts_between_cars_or_with_the_pedestrian(study: list[Episode]) -
         for i, a in enumerate(cars):
             for b in cars[i + 1 :]:
                 same_lane = abs(a.xy_m[0, 1] - b.xy_m[0, 1]) < 1.8
-                assert not (same_lane and (np.abs(a.xy_m[:, 0] - b.xy_m[:, 0]) < 4.5).any()), (
-                    ep.episode_id
-                )
+                assert not (same_lane and (np.abs(a.xy_m[:, 0] - b.xy_m[:, 0]) < 4.5).any()), ep.episode_id
         for ped in ep.pedestrians:
             for car in cars:
                 hit = rectangle_disc_overlap(car.xy_m, car.heading_rad, 4.5, 1.8, ped.xy_m, 0.3)
@@ -94,16 +86,13 @@ def test_no_contacts_between_cars_or_with_the_pedestrian(study: list[Episode]) -
         ego_front = ep.ego.xy_m[:, 0] + 2.25
         for car in cars:
             if abs(car.xy_m[0, 1] - ep.ego.xy_m[0, 1]) < 1.8:
-                assert np.all(
-                    ego_front[:-1] < car.xy_m[:-1, 0] - 2.25
-                )  # the ego never runs into it
+                assert np.all(ego_front[:-1] < car.xy_m[:-1, 0] - 2.25)  # the ego never runs into it
 
 
 def test_several_drivers_react_to_the_same_pedestrian(study: list[Episode]) -> None:
     ped_trials = [ep for ep in study if ep.pedestrians]
     n_reacting = [
-        sum(ep.labels[k] in ("yield", "slow") for k in ep.labels if k.endswith("_response"))
-        for ep in ped_trials
+        sum(ep.labels[k] in ("yield", "slow") for k in ep.labels if k.endswith("_response")) for ep in ped_trials
     ]
     assert np.mean(np.array(n_reacting) >= 2) > 0.3
     for ep in study:

@@ -49,19 +49,13 @@ def test_scalar_and_vectorised_forms_agree() -> None:
     start = rng.uniform(-3, 3, (2000, 2))
     end = rng.uniform(-3, 3, (2000, 2))
     vec = segments_hit_rectangle(start, end, BOX)
-    scalar = [
-        segment_hits_box_scalar(*s, *e, -1.0, 1.0, -0.5, 0.5)
-        for s, e in zip(start, end, strict=True)
-    ]
+    scalar = [segment_hits_box_scalar(*s, *e, -1.0, 1.0, -0.5, 0.5) for s, e in zip(start, end, strict=True)]
     assert np.array_equal(vec, scalar)
     assert 0.1 < vec.mean() < 0.9
     eye = rng.uniform(-4, 4, (500, 2))
     centre = rng.uniform(-4, 4, (500, 2))
     vis = disc_visible(eye, centre, 0.3, [BOX])
-    vis_s = [
-        disc_visible_scalar(*e, *c, 0.3, [(-1.0, 1.0, -0.5, 0.5)])
-        for e, c in zip(eye, centre, strict=True)
-    ]
+    vis_s = [disc_visible_scalar(*e, *c, 0.3, [(-1.0, 1.0, -0.5, 0.5)]) for e, c in zip(eye, centre, strict=True)]
     assert np.array_equal(vis, vis_s)
 
 

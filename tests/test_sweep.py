@@ -20,7 +20,9 @@ def shared():
     return sm._Shared(
         train=[sm._trial_data(f, 6) for f in frames[:5]],
         validation=[sm._trial_data(f, 4) for f in frames[5:]],
-        mapping=mapping, n_window_samples=10, threshold=0.6,
+        mapping=mapping,
+        n_window_samples=10,
+        threshold=0.6,
     )
 
 

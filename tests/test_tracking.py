@@ -88,12 +88,28 @@ def test_bad_input_is_refused():
 
 def _prefix(episode: Episode, n: int) -> Episode:
     def cut(track: Track) -> Track:
-        return Track(track.agent_id, track.kind, track.xy_m[:n], track.heading_rad[:n], track.speed_mps[:n],
-                     track.present[:n], track.length_m, track.width_m)
+        return Track(
+            track.agent_id,
+            track.kind,
+            track.xy_m[:n],
+            track.heading_rad[:n],
+            track.speed_mps[:n],
+            track.present[:n],
+            track.length_m,
+            track.width_m,
+        )
 
-    return Episode(episode.episode_id, episode.time_s[:n], cut(episode.observed),
-                   None if episode.ego is None else cut(episode.ego), tuple(cut(o) for o in episode.others),
-                   episode.static_obstacles, episode.crosswalk, episode.group, dict(episode.labels))
+    return Episode(
+        episode.episode_id,
+        episode.time_s[:n],
+        cut(episode.observed),
+        None if episode.ego is None else cut(episode.ego),
+        tuple(cut(o) for o in episode.others),
+        episode.static_obstacles,
+        episode.crosswalk,
+        episode.group,
+        dict(episode.labels),
+    )
 
 
 def test_pipeline_features_are_causal_in_every_column():
@@ -159,11 +175,27 @@ def _constant_speed_episode(index: int, speed_mps: float = 6.3, n: int = 240) ->
     xy = np.column_stack([speed_mps * t, np.zeros(n)])
 
     def track(agent_id: str, offset_m: float) -> Track:
-        return Track(agent_id, AgentKind.VEHICLE, xy + [offset_m, 0.0], np.zeros(n), np.full(n, speed_mps),
-                     np.ones(n, bool), 4.5, 1.8)
+        return Track(
+            agent_id,
+            AgentKind.VEHICLE,
+            xy + [offset_m, 0.0],
+            np.zeros(n),
+            np.full(n, speed_mps),
+            np.ones(n, bool),
+            4.5,
+            1.8,
+        )
 
-    return Episode(f"steady_{index}", t, observed=track("driver", 0.0), ego=track("ego", -8.0), others=(),
-                   static_obstacles=(), crosswalk=Crosswalk((60.0, 0.0), np.pi / 2, 4.0), group="g")
+    return Episode(
+        f"steady_{index}",
+        t,
+        observed=track("driver", 0.0),
+        ego=track("ego", -8.0),
+        others=(),
+        static_obstacles=(),
+        crosswalk=Crosswalk((60.0, 0.0), np.pi / 2, 4.0),
+        group="g",
+    )
 
 
 def test_no_valid_window_departs_from_a_constant_speed_by_more_than_three_sigma():

@@ -41,30 +41,77 @@ def test_scores_are_monotone_and_onsets_fill_from_the_step() -> None:
     assert np.all(np.diff(score_from_rule(r)) > 0) and score_from_rule(0.0) == 0.5
     assert onset_scores(5, 2).tolist() == [0, 0, 1, 1, 1]
     assert onset_scores(3, None).tolist() == [0, 0, 0]
-    extra = extra_frame_scores(np.arange(5) * 0.1, np.full(5, 5.0), np.zeros(5), np.ones(5, dtype=bool),
-                               np.array([1, 3]), oracle=True, onset_step=2)
+    extra = extra_frame_scores(
+        np.arange(5) * 0.1,
+        np.full(5, 5.0),
+        np.zeros(5),
+        np.ones(5, dtype=bool),
+        np.array([1, 3]),
+        oracle=True,
+        onset_step=2,
+    )
     assert extra["driver_reaction_oracle"].tolist() == [0.0, 1.0] and extra["always_warn"].tolist() == [1.0, 1.0]
 
 
 def _trial(name: str, positive, hidden, seen, scores, group="g") -> TrialEvidence:
     n = len(positive)
-    return TrialEvidence(name, group, np.arange(n) * 0.5, np.array(positive, bool), np.array(hidden, bool),
-                         np.array(seen, bool), {k: np.asarray(v, float) for k, v in scores.items()}, {})
+    return TrialEvidence(
+        name,
+        group,
+        np.arange(n) * 0.5,
+        np.array(positive, bool),
+        np.array(hidden, bool),
+        np.array(seen, bool),
+        {k: np.asarray(v, float) for k, v in scores.items()},
+        {},
+    )
 
 
 def test_block_scores_rules_and_ceilings_like_methods() -> None:
     # Trial a: hidden from step 1, lidar at step 4. Trial b: seen at step 0, hidden at 1, re-seen at 3.
-    a = _trial("a", [0, 1, 1, 1, 1], [0, 1, 1, 1, 0], [0, 0, 0, 0, 1],
-               {"always_warn": [1, 1, 1, 1, 1], "driver_reaction_oracle": [0, 0, 1, 1, 1],
-                "rule_speed_drop": [0.5, 0.5, 0.9, 0.9, 0.9], "ref": [0.2, 0.2, 0.2, 0.2, 0.2]})
-    b = _trial("b", [1, 1, 1, 1], [0, 1, 1, 0], [1, 0, 0, 1],
-               {"always_warn": [1, 1, 1, 1], "driver_reaction_oracle": [0, 0, 0, 0],
-                "rule_speed_drop": [0.5, 0.5, 0.5, 0.5], "ref": [0.2, 0.2, 0.2, 0.2]})
-    c = _trial("c", [0, 0, 0], [0, 0, 0], [0, 0, 0],
-               {"always_warn": [0, 1, 1], "driver_reaction_oracle": [0, 0, 0],
-                "rule_speed_drop": [0.5, 0.95, 0.5], "ref": [0.2, 0.2, 0.2]})
-    block = driver_evidence_block([a, b, c], ["ref", "rule_speed_drop", "always_warn", "driver_reaction_oracle"],
-                                  "ref", {"ref": 0.5, "rule_speed_drop": 0.8}, n_boot=50)
+    a = _trial(
+        "a",
+        [0, 1, 1, 1, 1],
+        [0, 1, 1, 1, 0],
+        [0, 0, 0, 0, 1],
+        {
+            "always_warn": [1, 1, 1, 1, 1],
+            "driver_reaction_oracle": [0, 0, 1, 1, 1],
+            "rule_speed_drop": [0.5, 0.5, 0.9, 0.9, 0.9],
+            "ref": [0.2, 0.2, 0.2, 0.2, 0.2],
+        },
+    )
+    b = _trial(
+        "b",
+        [1, 1, 1, 1],
+        [0, 1, 1, 0],
+        [1, 0, 0, 1],
+        {
+            "always_warn": [1, 1, 1, 1],
+            "driver_reaction_oracle": [0, 0, 0, 0],
+            "rule_speed_drop": [0.5, 0.5, 0.5, 0.5],
+            "ref": [0.2, 0.2, 0.2, 0.2],
+        },
+    )
+    c = _trial(
+        "c",
+        [0, 0, 0],
+        [0, 0, 0],
+        [0, 0, 0],
+        {
+            "always_warn": [0, 1, 1],
+            "driver_reaction_oracle": [0, 0, 0],
+            "rule_speed_drop": [0.5, 0.95, 0.5],
+            "ref": [0.2, 0.2, 0.2],
+        },
+    )
+    block = driver_evidence_block(
+        [a, b, c],
+        ["ref", "rule_speed_drop", "always_warn", "driver_reaction_oracle"],
+        "ref",
+        {"ref": 0.5, "rule_speed_drop": 0.8},
+        n_boot=50,
+    )
     m = block["methods"]
     # always_warn: a warns at step 1 (lead 1.5 s), b at step 1 (lead 1.0 s)
     assert m["always_warn"]["lead_time_s_mean"] == pytest.approx(1.25)

@@ -53,6 +53,7 @@ __all__ = [
     "simulate_study",
 ]
 
+
 def __getattr__(name: str) -> object:  # object, not typing.Any: importing pasmap stays light
     module = _LAZY.get(name)
     if module is None:

@@ -177,8 +177,10 @@ class ActionletEncoder:
     def state_meta(self) -> dict[str, Any]:
         """Hyperparameters as JSON-able values."""
         return {
-            "n_actions": int(self.n_actions), "group_weighting": str(self.group_weighting),
-            "n_init": int(self.n_init), "random_state": int(self.random_state),
+            "n_actions": int(self.n_actions),
+            "group_weighting": str(self.group_weighting),
+            "n_init": int(self.n_init),
+            "random_state": int(self.random_state),
         }
 
     @classmethod
@@ -188,7 +190,9 @@ class ActionletEncoder:
         The rebuilt encoder predicts, transforms and reports centroids exactly as the fitted one
         (it has no ``kmeans_``: k-means is not refitted).
         """
-        encoder = cls(int(meta["n_actions"]), str(meta["group_weighting"]), int(meta["n_init"]), int(meta["random_state"]))
+        encoder = cls(
+            int(meta["n_actions"]), str(meta["group_weighting"]), int(meta["n_init"]), int(meta["random_state"])
+        )
         mean = np.asarray(arrays["mean"], dtype=float)
         scale = np.asarray(arrays["scale"], dtype=float)
         centers = np.asarray(arrays["centers"], dtype=float)

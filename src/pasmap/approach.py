@@ -64,7 +64,9 @@ def model_inputs(window_features: ArrayLike, approach: ArrayLike | None, feature
         raise ValueError(f"feature_set {feature_set!r} reads the approach summaries, none were given")
     summaries = np.asarray(approach, dtype=float)
     if summaries.shape != (window.shape[0], len(APPROACH_FEATURES)):
-        raise ValueError(f"approach summaries must have shape ({window.shape[0]}, {len(APPROACH_FEATURES)}), got {summaries.shape}")
+        raise ValueError(
+            f"approach summaries must have shape ({window.shape[0]}, {len(APPROACH_FEATURES)}), got {summaries.shape}"
+        )
     return np.concatenate([window, summaries], axis=1)
 
 
@@ -116,9 +118,7 @@ class RunningPeak:
         return self.peak_mps - float(speed_mps), float(time_s) - self.peak_time_s
 
 
-def approach_features(
-    time_s: ArrayLike, speed_mps: ArrayLike, start_s: ArrayLike
-) -> NDArray[np.float64]:
+def approach_features(time_s: ArrayLike, speed_mps: ArrayLike, start_s: ArrayLike) -> NDArray[np.float64]:
     """The approach summaries at every step of one track, shape (T, len(APPROACH_FEATURES)).
 
     Parameters
@@ -140,7 +140,9 @@ def approach_features(
     v = np.asarray(speed_mps, dtype=float)
     start = np.asarray(start_s, dtype=float)
     if not (t.ndim == 1 and v.shape == t.shape and start.shape == t.shape):
-        raise ValueError(f"time_s, speed_mps and start_s must have the same shape (T,), got {t.shape}, {v.shape}, {start.shape}")
+        raise ValueError(
+            f"time_s, speed_mps and start_s must have the same shape (T,), got {t.shape}, {v.shape}, {start.shape}"
+        )
     out = np.zeros((t.size, len(APPROACH_FEATURES)))
     peak = RunningPeak()
     for step in range(t.size):

@@ -53,8 +53,13 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
-        if (action.default is None or action.default is False or action.default == argparse.SUPPRESS or "default" in text
-                or not (action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE))):
+        if (
+            action.default is None
+            or action.default is False
+            or action.default == argparse.SUPPRESS
+            or "default" in text
+            or not (action.option_strings or action.nargs in (argparse.OPTIONAL, argparse.ZERO_OR_MORE))
+        ):
             return text
         return f"{text} (default: %(default)s)"
 
@@ -79,7 +84,9 @@ def _runner(module_name: str) -> Runner:
     return run
 
 
-def _command(subparsers: Subcommands, name: str, summary: str, description: str | None = None) -> argparse.ArgumentParser:
+def _command(
+    subparsers: Subcommands, name: str, summary: str, description: str | None = None
+) -> argparse.ArgumentParser:
     parser: argparse.ArgumentParser = subparsers.add_parser(
         name, help=summary, description=description or summary, formatter_class=_HelpFormatter
     )
@@ -89,8 +96,11 @@ def _command(subparsers: Subcommands, name: str, summary: str, description: str 
 def _runs(parser: argparse.ArgumentParser, run: Runner) -> None:
     """Bind ``run`` and record, for messages and path checks, each option's name and path kind."""
     options = {action.dest: max(action.option_strings, key=len) for action in parser._actions if action.option_strings}
-    paths = {action.dest: argtypes.PATH_TYPES[action.type] for action in parser._actions  # type: ignore[index]
-             if action.type in argtypes.PATH_TYPES}
+    paths = {
+        action.dest: argtypes.PATH_TYPES[action.type]
+        for action in parser._actions  # type: ignore[index]
+        if action.type in argtypes.PATH_TYPES
+    }
     parser.set_defaults(_run=run, _options=options, _paths=paths)
 
 
@@ -103,8 +113,13 @@ def _seed(parser: argparse.ArgumentParser, what: str, default: int | None = 0) -
 
 def _out(parser: argparse.ArgumentParser, default: str | None, what: str = "folder the results are written to") -> None:
     # A string default goes through ``type`` too, once parsing has succeeded.
-    parser.add_argument("--out", type=argtypes.output_dir, required=default is None, default=default,
-                        help=f"{what} (created if missing)")
+    parser.add_argument(
+        "--out",
+        type=argtypes.output_dir,
+        required=default is None,
+        default=default,
+        help=f"{what} (created if missing)",
+    )
 
 
 def _no_progress(parser: argparse.ArgumentParser, what: str | None) -> None:
@@ -114,97 +129,172 @@ def _no_progress(parser: argparse.ArgumentParser, what: str | None) -> None:
 
 def _workers(parser: argparse.ArgumentParser, what: str) -> None:
     cpus = os.cpu_count() or 1
-    parser.add_argument("--workers", type=argtypes.int_in_range(1, cpus), default=min(2, cpus),
-                        help=f"{what}; results do not depend on it (at most {cpus}, the CPUs)")
+    parser.add_argument(
+        "--workers",
+        type=argtypes.int_in_range(1, cpus),
+        default=min(2, cpus),
+        help=f"{what}; results do not depend on it (at most {cpus}, the CPUs)",
+    )
 
 
 def _cars(parser: argparse.ArgumentParser, default: int | None, what: str = "") -> None:
     cars = argtypes.int_in_range(0, argtypes.MAX_CARS)
-    parser.add_argument("--lead-cars", type=cars, default=default,
-                        help=f"simulated cars queued ahead of the observed car, 0 to {argtypes.MAX_CARS}{what}")
-    parser.add_argument("--left-lane-cars", type=cars, default=default,
-                        help=f"simulated cars in the left lane, 0 to {argtypes.MAX_CARS}{what}")
+    parser.add_argument(
+        "--lead-cars",
+        type=cars,
+        default=default,
+        help=f"simulated cars queued ahead of the observed car, 0 to {argtypes.MAX_CARS}{what}",
+    )
+    parser.add_argument(
+        "--left-lane-cars",
+        type=cars,
+        default=default,
+        help=f"simulated cars in the left lane, 0 to {argtypes.MAX_CARS}{what}",
+    )
 
 
 # --- the commands ---------------------------------------------------------------------------------
 
 
 def _occupancy_command(reproduce: Subcommands) -> None:
-    parser = _command(reproduce, "occupancy", "Case 1 (Table I, Figs. 4-6) on the built-in crosswalk simulator",
-                      "Case 1 of the paper on the built-in crosswalk simulator: fit the people-as-sensors "
-                      "models on training trials, tune them on validation trials, score the maps of the test "
-                      "trials (Table I) and draw Figs. 4-6.")
-    parser.add_argument("--trials", type=argtypes.int_in_range(1, argtypes.MAX_TRIALS), default=None,
-                        help=f"number of simulated trials (default: 1440, the paper's; 60 with --quick; "
-                             f"at most {argtypes.MAX_TRIALS:,})")
+    parser = _command(
+        reproduce,
+        "occupancy",
+        "Case 1 (Table I, Figs. 4-6) on the built-in crosswalk simulator",
+        "Case 1 of the paper on the built-in crosswalk simulator: fit the people-as-sensors "
+        "models on training trials, tune them on validation trials, score the maps of the test "
+        "trials (Table I) and draw Figs. 4-6.",
+    )
+    parser.add_argument(
+        "--trials",
+        type=argtypes.int_in_range(1, argtypes.MAX_TRIALS),
+        default=None,
+        help=f"number of simulated trials (default: 1440, the paper's; 60 with --quick; "
+        f"at most {argtypes.MAX_TRIALS:,})",
+    )
     _seed(parser, "the simulation, the trial split and the k-means fits")
     _out(parser, "results/occupancy")
     parser.add_argument("--quick", action="store_true", help="a small run for a first look (60 trials, about a minute)")
-    parser.add_argument("--k", type=argtypes.positive_int, default=None,
-                        help="fix the number of actionlets instead of choosing it on validation trials")
+    parser.add_argument(
+        "--k",
+        type=argtypes.positive_int,
+        default=None,
+        help="fix the number of actionlets instead of choosing it on validation trials",
+    )
     _workers(parser, "processes that map trials")
     _no_progress(parser, "simulation, mapping, k search, tuning")
     _runs(parser, _runner("pasmap.experiments.occupancy"))
 
 
 def _landmarks_command(reproduce: Subcommands) -> None:
-    parser = _command(reproduce, "landmarks", "Case 2 (Table II, Fig. 8) on the JAAD dataset",
-                      "Case 2 of the paper on the JAAD annotations: infer crosswalks, stop signs and traffic "
-                      "lights from how the driver acts (Table II, Fig. 8).")
+    parser = _command(
+        reproduce,
+        "landmarks",
+        "Case 2 (Table II, Fig. 8) on the JAAD dataset",
+        "Case 2 of the paper on the JAAD annotations: infer crosswalks, stop signs and traffic "
+        "lights from how the driver acts (Table II, Fig. 8).",
+    )
     parser.add_argument("--jaad", type=argtypes.input_path, required=True, help="JAAD annotation zip or folder")
-    parser.add_argument("--test-jaad", type=argtypes.input_path, default=None,
-                        help="a second JAAD zip or folder to test on (then --jaad is used whole for training)")
+    parser.add_argument(
+        "--test-jaad",
+        type=argtypes.input_path,
+        default=None,
+        help="a second JAAD zip or folder to test on (then --jaad is used whole for training)",
+    )
     _seed(parser, "the first random video split", 0)
-    parser.add_argument("--n-splits", type=argtypes.positive_int, default=5,
-                        help="random video splits without --test-jaad")
-    parser.add_argument("--train-fraction", type=float, default=0.2,
-                        help="fraction of the videos that train, without --test-jaad (0.2 is the paper's)")
+    parser.add_argument(
+        "--n-splits", type=argtypes.positive_int, default=5, help="random video splits without --test-jaad"
+    )
+    parser.add_argument(
+        "--train-fraction",
+        type=float,
+        default=0.2,
+        help="fraction of the videos that train, without --test-jaad (0.2 is the paper's)",
+    )
     _out(parser, "results/landmarks")
-    parser.add_argument("--cache-dir", type=argtypes.output_dir, default=None,
-                        help="cache of parsed annotations (default: $XDG_CACHE_HOME/pasmap)")
-    parser.add_argument("--selection", choices=choices.LANDMARK_SELECTION_CRITERIA, default="macro_log_gain",
-                        help="cross-validation criterion of the extended model")
-    parser.add_argument("--samples", choices=choices.LANDMARK_SAMPLE_SELECTIONS, default="boxes",
-                        help="one sample per occluded pedestrian box (boxes), or per frame for its tallest "
-                             "occluded pedestrian (nearest)")
+    parser.add_argument(
+        "--cache-dir",
+        type=argtypes.output_dir,
+        default=None,
+        help="cache of parsed annotations (default: $XDG_CACHE_HOME/pasmap)",
+    )
+    parser.add_argument(
+        "--selection",
+        choices=choices.LANDMARK_SELECTION_CRITERIA,
+        default="macro_log_gain",
+        help="cross-validation criterion of the extended model",
+    )
+    parser.add_argument(
+        "--samples",
+        choices=choices.LANDMARK_SAMPLE_SELECTIONS,
+        default="boxes",
+        help="one sample per occluded pedestrian box (boxes), or per frame for its tallest "
+        "occluded pedestrian (nearest)",
+    )
     parser.add_argument("--no-cache", action="store_true", help="neither read nor write the annotation cache")
-    parser.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
-                        help="hide the progress bars (annotation loading, video splits)")
+    parser.add_argument(
+        "--quiet",
+        "--no-progress",
+        dest="quiet",
+        action="store_true",
+        help="hide the progress bars (annotation loading, video splits)",
+    )
     _runs(parser, _runner("pasmap.experiments.landmarks.runner"))
 
 
 def _dut_command(reproduce: Subcommands) -> None:
-    parser = _command(reproduce, "dut", "Case 1 on real drivers: the DUT crosswalk trajectories",
-                      "Case 1 on real drivers: map what a virtual ego behind each observed car of the DUT "
-                      "crosswalk clips cannot see, from how that car moves; leave-one-clip-out scores with "
-                      "bootstrap intervals.")
+    parser = _command(
+        reproduce,
+        "dut",
+        "Case 1 on real drivers: the DUT crosswalk trajectories",
+        "Case 1 on real drivers: map what a virtual ego behind each observed car of the DUT "
+        "crosswalk clips cannot see, from how that car moves; leave-one-clip-out scores with "
+        "bootstrap intervals.",
+    )
     parser.add_argument("--dut", type=argtypes.input_path, required=True, help="DUT.zip or its extracted folder")
     _out(parser, "results/dut")
     _seed(parser, "k-means and the bootstrap")
-    parser.add_argument("--clips", default=None,
-                        help="comma-separated crosswalk clips to use (default: every intersection_* clip)")
-    parser.add_argument("--bootstrap", type=argtypes.int_in_range(10, choices.DUT_MAX_BOOTSTRAP), default=2000,
-                        help=f"bootstrap resamples, at most {choices.DUT_MAX_BOOTSTRAP:,}")
-    parser.add_argument("--placements", default=None,
-                        help=f"comma-separated ego placements, the first is the main one "
-                             f"(default: {','.join(choices.DUT_PLACEMENTS)})")
-    parser.add_argument("--best-candidates", default=None,
-                        help=f"comma-separated sensor models the per-fold choice of model picks from, or 'none' to "
-                             f"skip it (default: {','.join(choices.DUT_BEST_CANDIDATES)}; the MLP takes most of "
-                             f"the run time)")
+    parser.add_argument(
+        "--clips", default=None, help="comma-separated crosswalk clips to use (default: every intersection_* clip)"
+    )
+    parser.add_argument(
+        "--bootstrap",
+        type=argtypes.int_in_range(10, choices.DUT_MAX_BOOTSTRAP),
+        default=2000,
+        help=f"bootstrap resamples, at most {choices.DUT_MAX_BOOTSTRAP:,}",
+    )
+    parser.add_argument(
+        "--placements",
+        default=None,
+        help=f"comma-separated ego placements, the first is the main one (default: {','.join(choices.DUT_PLACEMENTS)})",
+    )
+    parser.add_argument(
+        "--best-candidates",
+        default=None,
+        help=f"comma-separated sensor models the per-fold choice of model picks from, or 'none' to "
+        f"skip it (default: {','.join(choices.DUT_BEST_CANDIDATES)}; the MLP takes most of "
+        f"the run time)",
+    )
     _no_progress(parser, "mapping the interactions, the leave-one-clip-out folds")
     _runs(parser, _runner("pasmap.experiments.dut"))
 
 
 def _online_command(reproduce: Subcommands) -> None:
-    parser = _command(reproduce, "online", "the online mapper: one shot vs memory, one vs several drivers, "
-                      "log-odds vs Dempster-Shafer",
-                      "The online mapper on simulated trials with extra traffic: one-shot against filtered "
-                      "maps, one driver against all, log-odds against Dempster-Shafer fusion; frame AP and "
-                      "warning lead time of each.")
+    parser = _command(
+        reproduce,
+        "online",
+        "the online mapper: one shot vs memory, one vs several drivers, log-odds vs Dempster-Shafer",
+        "The online mapper on simulated trials with extra traffic: one-shot against filtered "
+        "maps, one driver against all, log-odds against Dempster-Shafer fusion; frame AP and "
+        "warning lead time of each.",
+    )
     defaults = choices.ONLINE_DEFAULTS
-    parser.add_argument("--trials", type=argtypes.trial_count, default=defaults["n_trials"],
-                        help=f"simulated trials, at most {argtypes.MAX_TRIALS:,}")
+    parser.add_argument(
+        "--trials",
+        type=argtypes.trial_count,
+        default=defaults["n_trials"],
+        help=f"simulated trials, at most {argtypes.MAX_TRIALS:,}",
+    )
     _seed(parser, "the simulation, the trial split and the k-means fit")
     parser.add_argument("--k", type=argtypes.positive_int, default=defaults["n_actions"], help="number of actionlets")
     _cars(parser, defaults["lead_cars"])
@@ -214,60 +304,103 @@ def _online_command(reproduce: Subcommands) -> None:
 
 
 def _sensor_models_command(reproduce: Subcommands) -> None:
-    parser = _command(reproduce, "sensor-models", "driver sensor models compared: history, k-means/GMM "
-                      "actionlets, learned",
-                      "Driver sensor models compared on the simulator: how much history, k-means or "
-                      "Gaussian-mixture actionlets, or a learned classifier; chosen on validation trials, "
-                      "scored on test trials. Runs its grid on Dask.")
-    parser.add_argument("--trials", type=argtypes.trial_count, default=None,
-                        help=f"number of simulated trials (default: 1440; 60 with --quick; at most "
-                             f"{argtypes.MAX_TRIALS:,})")
+    parser = _command(
+        reproduce,
+        "sensor-models",
+        "driver sensor models compared: history, k-means/GMM actionlets, learned",
+        "Driver sensor models compared on the simulator: how much history, k-means or "
+        "Gaussian-mixture actionlets, or a learned classifier; chosen on validation trials, "
+        "scored on test trials. Runs its grid on Dask.",
+    )
+    parser.add_argument(
+        "--trials",
+        type=argtypes.trial_count,
+        default=None,
+        help=f"number of simulated trials (default: 1440; 60 with --quick; at most {argtypes.MAX_TRIALS:,})",
+    )
     _seed(parser, "the simulation, the trial split and the model fits")
     _out(parser, "results/sensor_models")
-    parser.add_argument("--scheduler", default=None,
-                        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
-                             "'synchronous' runs without Dask)")
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
+        "'synchronous' runs without Dask)",
+    )
     _workers(parser, "local Dask worker processes")
     parser.add_argument("--quick", action="store_true", help="a small run for a first look (60 trials, small grid)")
-    parser.add_argument("--families", nargs="+", choices=choices.SENSOR_MODEL_FAMILIES, default=None,
-                        help=f"families to compare (default: all, {' '.join(choices.SENSOR_MODEL_FAMILIES)}; "
-                             f"{choices.SENSOR_MODEL_REFERENCE} is required)")
-    parser.add_argument("--target", choices=choices.SENSOR_MODEL_TARGETS, default="pedestrians",
-                        help="what the models learn: the pedestrian layer, or occupancy by anything")
+    parser.add_argument(
+        "--families",
+        nargs="+",
+        choices=choices.SENSOR_MODEL_FAMILIES,
+        default=None,
+        help=f"families to compare (default: all, {' '.join(choices.SENSOR_MODEL_FAMILIES)}; "
+        f"{choices.SENSOR_MODEL_REFERENCE} is required)",
+    )
+    parser.add_argument(
+        "--target",
+        choices=choices.SENSOR_MODEL_TARGETS,
+        default="pedestrians",
+        help="what the models learn: the pedestrian layer, or occupancy by anything",
+    )
     _no_progress(parser, "simulation, mapping, the sensor-model sweep, scoring")
     _runs(parser, _runner("pasmap.experiments.sensor_models"))
 
 
 def _driving_command(reproduce: Subcommands) -> None:
-    parser = _command(reproduce, "driving", "a closed-loop ego plans its speed on the maps: safety and time per policy",
-                      "A closed-loop ego drives through the crosswalk on the online mapper's maps: one speed "
-                      "planner fed by each policy's map (oracle, ignore occlusions, phantom, map prior, people as "
-                      "sensors, the best sensor model), risk threshold chosen on validation trials; collisions, "
-                      "near misses, time lost and comfort on test trials. Runs its trials on Dask.")
-    parser.add_argument("--trials", type=argtypes.trial_count, default=None,
-                        help=f"number of simulated trials (default: {choices.DRIVING_DEFAULT_TRIALS}; "
-                             f"{choices.DRIVING_QUICK_TRIALS} with --quick; at most {argtypes.MAX_TRIALS:,})")
+    parser = _command(
+        reproduce,
+        "driving",
+        "a closed-loop ego plans its speed on the maps: safety and time per policy",
+        "A closed-loop ego drives through the crosswalk on the online mapper's maps: one speed "
+        "planner fed by each policy's map (oracle, ignore occlusions, phantom, map prior, people as "
+        "sensors, the best sensor model), risk threshold chosen on validation trials; collisions, "
+        "near misses, time lost and comfort on test trials. Runs its trials on Dask.",
+    )
+    parser.add_argument(
+        "--trials",
+        type=argtypes.trial_count,
+        default=None,
+        help=f"number of simulated trials (default: {choices.DRIVING_DEFAULT_TRIALS}; "
+        f"{choices.DRIVING_QUICK_TRIALS} with --quick; at most {argtypes.MAX_TRIALS:,})",
+    )
     _seed(parser, "the simulation, the trial split and the model fits")
     _out(parser, "results/driving")
-    parser.add_argument("--scheduler", default=None,
-                        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
-                             "'synchronous' runs without Dask)")
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
+        "'synchronous' runs without Dask)",
+    )
     _workers(parser, "local Dask worker processes")
-    parser.add_argument("--quick", action="store_true", help="a small run for a first look (fewer trials, two risk thresholds)")
+    parser.add_argument(
+        "--quick", action="store_true", help="a small run for a first look (fewer trials, two risk thresholds)"
+    )
     _no_progress(parser, "simulation, model fits, closed-loop trials")
     _runs(parser, _runner("pasmap.experiments.driving"))
 
 
 def _fit_occupancy_command(fit: Subcommands) -> None:
-    parser = _command(fit, "occupancy", "people-as-sensors occupancy model on the simulator",
-                      "Fit a people-as-sensors occupancy model on simulated trials and save it (JSON and npz) "
-                      "with its warning thresholds, for pasmap replay or the Python API.")
-    parser.add_argument("--trials", type=argtypes.trial_count, default=200,
-                        help=f"simulated trials: 20%% fit the model, 10%% fix its warning thresholds (at most "
-                             f"{argtypes.MAX_TRIALS:,})")
+    parser = _command(
+        fit,
+        "occupancy",
+        "people-as-sensors occupancy model on the simulator",
+        "Fit a people-as-sensors occupancy model on simulated trials and save it (JSON and npz) "
+        "with its warning thresholds, for pasmap replay or the Python API.",
+    )
+    parser.add_argument(
+        "--trials",
+        type=argtypes.trial_count,
+        default=200,
+        help=f"simulated trials: 20%% fit the model, 10%% fix its warning thresholds (at most {argtypes.MAX_TRIALS:,})",
+    )
     _seed(parser, "the simulation, the trial split and the k-means fit")
-    parser.add_argument("--model", choices=choices.FIT_MODEL_KINDS, default="calibrated", metavar="KIND",
-                        help=f"model kind: one of {', '.join(choices.FIT_MODEL_KINDS)}")
+    parser.add_argument(
+        "--model",
+        choices=choices.FIT_MODEL_KINDS,
+        default="calibrated",
+        metavar="KIND",
+        help=f"model kind: one of {', '.join(choices.FIT_MODEL_KINDS)}",
+    )
     parser.add_argument("--k", type=argtypes.positive_int, default=10, help="number of actionlets")
     _out(parser, None, "model folder to write")
     _no_progress(parser, "simulation, mapping")
@@ -275,37 +408,62 @@ def _fit_occupancy_command(fit: Subcommands) -> None:
 
 
 def _replay_command(commands: Subcommands) -> None:
-    parser = _command(commands, "replay", "run the online mapper over a trial or DUT clip; MCAP, GIF, JSON",
-                      "Run the online mapper of a saved model over one simulated trial or one DUT clip and "
-                      "write a Foxglove MCAP file, an animated GIF and a JSON summary.")
+    parser = _command(
+        commands,
+        "replay",
+        "run the online mapper over a trial or DUT clip; MCAP, GIF, JSON",
+        "Run the online mapper of a saved model over one simulated trial or one DUT clip and "
+        "write a Foxglove MCAP file, an animated GIF and a JSON summary.",
+    )
     parser.add_argument("--model", type=argtypes.input_dir, required=True, help="model folder (pasmap fit occupancy)")
     _seed(parser, "the simulated study (default: the model's)", None)
-    parser.add_argument("--trial", type=argtypes.int_at_least(0), default=None,
-                        help="trial index (default: the first test trial with a pedestrian)")
-    parser.add_argument("--trials", type=argtypes.int_in_range(1, argtypes.MAX_TRIALS), default=None,
-                        help=f"study size (default: the model's; at most {argtypes.MAX_TRIALS:,})")
+    parser.add_argument(
+        "--trial",
+        type=argtypes.int_at_least(0),
+        default=None,
+        help="trial index (default: the first test trial with a pedestrian)",
+    )
+    parser.add_argument(
+        "--trials",
+        type=argtypes.int_in_range(1, argtypes.MAX_TRIALS),
+        default=None,
+        help=f"study size (default: the model's; at most {argtypes.MAX_TRIALS:,})",
+    )
     _cars(parser, None, " (default: 0)")
     parser.add_argument("--dut", type=argtypes.input_path, default=None, help="DUT.zip: replay a real clip instead")
     parser.add_argument("--clip", default=None, help="DUT clip name (with --dut)")
-    parser.add_argument("--vehicle", type=argtypes.int_at_least(0), default=None,
-                        help="which interaction of the clip (with --dut; default: 0)")
-    parser.add_argument("--closed-loop", action="store_true",
-                        help="drive a simulated trial with a policy saved by 'pasmap reproduce driving' "
-                             "(--model results/driving/models/<policy>): MCAP, GIF and JSON of the closed loop")
+    parser.add_argument(
+        "--vehicle",
+        type=argtypes.int_at_least(0),
+        default=None,
+        help="which interaction of the clip (with --dut; default: 0)",
+    )
+    parser.add_argument(
+        "--closed-loop",
+        action="store_true",
+        help="drive a simulated trial with a policy saved by 'pasmap reproduce driving' "
+        "(--model results/driving/models/<policy>): MCAP, GIF and JSON of the closed loop",
+    )
     _out(parser, None)
     _no_progress(parser, None)
     _runs(parser, _runner("pasmap.experiments.replay"))
 
 
 def _fetch_command(data: Subcommands) -> None:
-    parser = _command(data, "fetch", "download a public dataset's annotations",
-                      "Download and verify the public JAAD annotations (never the videos); offline, say what "
-                      "to download and where to put it.")
+    parser = _command(
+        data,
+        "fetch",
+        "download a public dataset's annotations",
+        "Download and verify the public JAAD annotations (never the videos); offline, say what "
+        "to download and where to put it.",
+    )
     parser.add_argument("dataset", choices=["jaad"], help="dataset to download")
-    parser.add_argument("--dest", type=argtypes.output_dir, default=None,
-                        help="folder for the zip (default: $XDG_DATA_HOME/pasmap)")
-    parser.add_argument("--timeout", type=argtypes.positive_float, default=choices.FETCH_TIMEOUT_S,
-                        help="network timeout [s]")
+    parser.add_argument(
+        "--dest", type=argtypes.output_dir, default=None, help="folder for the zip (default: $XDG_DATA_HOME/pasmap)"
+    )
+    parser.add_argument(
+        "--timeout", type=argtypes.positive_float, default=choices.FETCH_TIMEOUT_S, help="network timeout [s]"
+    )
     _no_progress(parser, None)
     _runs(parser, _run_fetch)
 
@@ -322,14 +480,20 @@ def _run_fetch(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the full argument parser; it imports no experiment module."""
-    parser = _Parser(prog="pasmap", formatter_class=_HelpFormatter,
-                     description="People as sensors: impute occluded map regions from other drivers' actions.")
+    parser = _Parser(
+        prog="pasmap",
+        formatter_class=_HelpFormatter,
+        description="People as sensors: impute occluded map regions from other drivers' actions.",
+    )
     parser.add_argument("--version", action="version", version=f"pasmap {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    reproduce = commands.add_parser("reproduce", help="reproduce a table or figure of the paper, or a study beyond it",
-                                    description="Reproduce a table or figure of the paper, or a study beyond it.",
-                                    formatter_class=_HelpFormatter)
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="reproduce a table or figure of the paper, or a study beyond it",
+        description="Reproduce a table or figure of the paper, or a study beyond it.",
+        formatter_class=_HelpFormatter,
+    )
     studies = reproduce.add_subparsers(dest="experiment", required=True, metavar="EXPERIMENT")
     _occupancy_command(studies)
     _landmarks_command(studies)
@@ -338,12 +502,14 @@ def build_parser() -> argparse.ArgumentParser:
     _sensor_models_command(studies)
     _driving_command(studies)
 
-    fit = commands.add_parser("fit", help="fit and save a model", description="Fit and save a model.",
-                              formatter_class=_HelpFormatter)
+    fit = commands.add_parser(
+        "fit", help="fit and save a model", description="Fit and save a model.", formatter_class=_HelpFormatter
+    )
     _fit_occupancy_command(fit.add_subparsers(dest="fit_command", required=True, metavar="MODEL"))
     _replay_command(commands)
-    data = commands.add_parser("data", help="dataset utilities", description="Dataset utilities.",
-                               formatter_class=_HelpFormatter)
+    data = commands.add_parser(
+        "data", help="dataset utilities", description="Dataset utilities.", formatter_class=_HelpFormatter
+    )
     _fetch_command(data.add_subparsers(dest="data_command", required=True, metavar="ACTION"))
     return parser
 
@@ -440,6 +606,7 @@ def _remove_partial(outputs: list[_OutputFolder]) -> None:
     that were not there before go.
     """
     import shutil
+
     for output in outputs:
         if output.created:
             top = output.created[-1]

@@ -114,9 +114,7 @@ class Rectangle:
 
     def __post_init__(self) -> None:
         if not (self.length_m > 0 and self.width_m > 0):
-            raise ValueError(
-                f"Rectangle needs positive length and width, got {self.length_m} x {self.width_m} m"
-            )
+            raise ValueError(f"Rectangle needs positive length and width, got {self.length_m} x {self.width_m} m")
 
     def corners_xy_m(self) -> FloatArray:
         """Corners in the world frame, counter-clockwise, shape (4, 2) [m]."""

@@ -155,8 +155,10 @@ def select_features(features: ArrayLike, feature_set: str) -> NDArray[np.float64
     if feature_set == "approach_summary":
         n_window = x.shape[1] - len(APPROACH_FEATURES)
         if x.ndim != 2 or n_window < 3 or n_window % 2 != 1:
-            raise ValueError(f"feature_set 'approach_summary' needs window features followed by "
-                             f"{len(APPROACH_FEATURES)} approach summaries, got {x.shape[1]} columns")
+            raise ValueError(
+                f"feature_set 'approach_summary' needs window features followed by "
+                f"{len(APPROACH_FEATURES)} approach summaries, got {x.shape[1]} columns"
+            )
         n = (n_window - 1) // 2
         return x[:, [0, n, 2 * n, *range(n_window, x.shape[1])]]
     if feature_set == "distance_only":
@@ -260,7 +262,9 @@ class PeopleAsSensors:
         if valid_step is not None:
             keep = np.asarray(valid_step)
             if keep.dtype != np.bool_ or keep.shape != (occ.shape[0],):
-                raise ValueError(f"valid_step must be a boolean array of shape ({occ.shape[0]},), got {keep.dtype} {keep.shape}")
+                raise ValueError(
+                    f"valid_step must be a boolean array of shape ({occ.shape[0]},), got {keep.dtype} {keep.shape}"
+                )
             x, occ = x[keep], occ[keep]
             valid = None if valid is None else np.asarray(valid)[keep]
             cell_states = None if cell_states is None else np.asarray(cell_states)[keep]
@@ -286,8 +290,9 @@ class PeopleAsSensors:
             # Learn from the pairs the evidence is used on: hidden cells when the states are known.
             counted = np.ones(occ.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
             pairs = (counted & (states == CellState.UNKNOWN)).reshape(occ.shape[0], -1) if states is not None else mask
-            self.sensor_model_ = MLPCellModel(self.grid_shape_, max_pairs=cfg.mlp_max_pairs,
-                                              random_state=cfg.random_state)
+            self.sensor_model_ = MLPCellModel(
+                self.grid_shape_, max_pairs=cfg.mlp_max_pairs, random_state=cfg.random_state
+            )
             self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), pairs)
             return self
         if encoder is None and x.shape[0] < cfg.n_actions:
@@ -310,9 +315,7 @@ class PeopleAsSensors:
 
     def _check_fitted(self, method: str) -> None:
         if not hasattr(self, "sensor_model_"):
-            raise NotFittedError(
-                f"this PeopleAsSensors is not fitted yet: call fit(features, truth) before {method}()"
-            )
+            raise NotFittedError(f"this PeopleAsSensors is not fitted yet: call fit(features, truth) before {method}()")
 
     def actions(self, features: ArrayLike) -> NDArray[np.int64]:
         """Actionlet of each feature vector, shape (N,) (hard k-means models only).
@@ -353,9 +356,7 @@ class PeopleAsSensors:
             prior = np.where(states == CellState.UNKNOWN, log_odds_from_probability(rate), prior)
         return prior
 
-    def posterior(
-        self, features: ArrayLike, cell_states: ArrayLike, model: InverseSensorModel
-    ) -> NDArray[np.float64]:
+    def posterior(self, features: ArrayLike, cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
         """p(m_i = 1 | x_t, z_t, a_t) for each map.
 
         Parameters
@@ -631,7 +632,9 @@ def tune_by_grouped_cv(
             if encoder_cache is not None:
                 encoder_cache[train] = encoder
         for sigma in sigmas:
-            estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(x, y, m, encoder, cell_states=s)
+            estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(
+                x, y, m, encoder, cell_states=s
+            )
             fitted[(k, sigma)] = estimator
             for i in test.tolist():
                 hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]
@@ -639,8 +642,9 @@ def tune_by_grouped_cv(
                     post = with_prior_clamp(estimator, low).posterior(features[i], cell_states[i], model)
                     brier_sum[sigma][low] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
                 if clamps:
-                    sums, _ = hidden_log_loss_by_clamp(estimator, [features[i]], [truth[i]], [cell_states[i]],
-                                                       [valid[i]], model, clamps)
+                    sums, _ = hidden_log_loss_by_clamp(
+                        estimator, [features[i]], [truth[i]], [cell_states[i]], [valid[i]], model, clamps
+                    )
                     for low, value in sums.items():
                         loss_sum[sigma][low] += value
                 if sigma == sigmas[0]:
@@ -668,8 +672,9 @@ def tune_by_grouped_cv(
             n_frames += int(post.shape[0])
     psi_by_threshold = {float(t): psi_sum[t] / max(n_frames, 1) for t in thresholds}
     log_loss = {low: loss_sum[best_sigma][low] / count for low in clamps}
-    return TuningResult(float(best_sigma), lowest_psi_threshold(psi_by_threshold), brier, psi_by_threshold, folds,
-                        best_low, log_loss)
+    return TuningResult(
+        float(best_sigma), lowest_psi_threshold(psi_by_threshold), brier, psi_by_threshold, folds, best_low, log_loss
+    )
 
 
 def lowest_psi_threshold(psi_by_threshold: Mapping[float, float]) -> float:

@@ -64,9 +64,7 @@ class CameraModel:
         return self.focal_px * np.asarray(width_px, dtype=float) / self.reference_width_px
 
 
-def position_from_box(
-    ltrb_px: ArrayLike, image_width_px: ArrayLike, camera: CameraModel | None = None
-) -> FloatArray:
+def position_from_box(ltrb_px: ArrayLike, image_width_px: ArrayLike, camera: CameraModel | None = None) -> FloatArray:
     """Estimate a pedestrian's ground position from its bounding box.
 
     ``Z = f H / h`` and ``X = (u - c_x) H / h``, with ``h`` the box height, ``u`` its centre column,
@@ -104,9 +102,7 @@ def position_from_box(
     return np.stack([x_m, z_m], axis=1)
 
 
-def position_covariance(
-    xz_m: ArrayLike, relative_sigma: float = 0.1, isotropic_sigma_m: float = 0.3
-) -> FloatArray:
+def position_covariance(xz_m: ArrayLike, relative_sigma: float = 0.1, isotropic_sigma_m: float = 0.3) -> FloatArray:
     """Covariance of a position estimate: ``relative_sigma^2 p p^T + isotropic_sigma_m^2 I``.
 
     The first term is a relative height error, which moves the estimate along the viewing ray ``p``.

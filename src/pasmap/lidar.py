@@ -188,9 +188,7 @@ def scan_cell_states(
         rel = cell_centers_world_xy_m - origin
         rel_x, rel_y = rel[..., 0], rel[..., 1]
     x0, x1, y0, y1 = geometry.extent_m
-    corners = world_from_body_points(
-        np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), x_m, y_m, heading_rad
-    )
+    corners = world_from_body_points(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), x_m, y_m, heading_rad)
     beams = _beam_window(origin, corners, lidar)
     angles = _beam_angles(lidar.n_beams)[beams]
     dx, dy = np.cos(angles), np.sin(angles)

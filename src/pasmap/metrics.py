@@ -25,9 +25,7 @@ __all__ = [
 OCCUPANCY_THRESHOLD = 0.6
 
 
-def occupancy_from_probability(
-    probability: ArrayLike, threshold: float = OCCUPANCY_THRESHOLD
-) -> NDArray[np.bool_]:
+def occupancy_from_probability(probability: ArrayLike, threshold: float = OCCUPANCY_THRESHOLD) -> NDArray[np.bool_]:
     """Binary map A[i] = p_i >= threshold (the paper's thresholding before psi).
 
     Raises
@@ -127,7 +125,9 @@ def _pack_rows(maps: NDArray[np.bool_]) -> NDArray[np.unsignedinteger[Any]]:
 
 
 def _distance_sums_packed(
-    probes: NDArray[np.unsignedinteger[Any]], targets: NDArray[np.unsignedinteger[Any]], cols: int,
+    probes: NDArray[np.unsignedinteger[Any]],
+    targets: NDArray[np.unsignedinteger[Any]],
+    cols: int,
     chunk: int = 8192,
 ) -> NDArray[np.int64]:
     """:func:`distance_sums` on bit-packed rows (see :func:`_pack_rows`), shape (n,)."""
@@ -199,9 +199,7 @@ def distance_sums(probes: ArrayLike, targets: ArrayLike) -> NDArray[np.int64]:
     return _distance_sums_packed(_pack_rows(p), _pack_rows(t), cols)
 
 
-def image_similarity_batch(
-    a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None
-) -> NDArray[np.float64]:
+def image_similarity_batch(a: ArrayLike, b: ArrayLike, valid: ArrayLike | None = None) -> NDArray[np.float64]:
     """Birk-Carpin image similarity psi for a batch of pairs of binary maps (lower is better).
 
     psi(A, B) = sum over c in {0, 1} of d(A, B, c) + d(B, A, c), where d(A, B, c) is the mean, over

@@ -271,7 +271,9 @@ def config_from_json(cls: type, data: dict[str, Any], source: str | Path) -> Any
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
-        raise PasmapError(f"{source}: {cls.__name__} fields {unknown} are unknown to this pasmap (saved by another version?)")
+        raise PasmapError(
+            f"{source}: {cls.__name__} fields {unknown} are unknown to this pasmap (saved by another version?)"
+        )
     try:
         return cls(**{k: _tuples(v) for k, v in data.items()})
     except (TypeError, ValueError) as error:

@@ -213,7 +213,10 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         ped_body_xy = body_from_world_points(ped_xy, px, py, ph)
         ped_radius = np.broadcast_to(np.asarray(radius, dtype=float), (1, len(pedestrians)))
         truth |= cells_covered_by_discs_batch(
-            geometry, ped_body_xy, radius, np.stack([p.present for p in pedestrians], axis=1),
+            geometry,
+            ped_body_xy,
+            radius,
+            np.stack([p.present for p in pedestrians], axis=1),
         )
     covered_static = np.zeros_like(truth)
     if statics:
@@ -259,17 +262,16 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         discs = np.array(
             [[pedestrians[j].xy_m[step, 0], pedestrians[j].xy_m[step, 1], pedestrians[j].width_m / 2.0] for j in alive]
         ).reshape(-1, 3)
-        states[step] = scan_cell_states(
-            ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step]
-        )
+        states[step] = scan_cell_states(ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step])
         if discs.shape[0]:
             seen_each[step, alive] = pedestrians_seen_by_lidar(ego.xy_m[step], discs, seg, config.lidar)
     hidden_each = np.zeros_like(seen_each)
     if pedestrians:
         open_cells = (states == CellState.UNKNOWN) & ~vehicle_cells
         for j, p in enumerate(pedestrians):
-            own = cells_covered_by_discs_batch(geometry, ped_body_xy[:, j : j + 1], ped_radius[:, j : j + 1],
-                                               p.present[:, None])
+            own = cells_covered_by_discs_batch(
+                geometry, ped_body_xy[:, j : j + 1], ped_radius[:, j : j + 1], p.present[:, None]
+            )
             hidden_each[:, j] = (own & open_cells).any(axis=(1, 2)) & ~seen_each[:, j]
 
     if config.tracker is None:
@@ -343,7 +345,8 @@ def pedestrians_seen_by_lidar(
     if on_pedestrian.any():
         a = angles[on_pedestrian]
         ends = origin + with_peds[on_pedestrian, None] * np.stack([np.cos(a), np.sin(a)], axis=-1)
-        rim = np.abs(np.hypot(ends[:, None, 0] - discs[None, :, 0], ends[:, None, 1] - discs[None, :, 1])
-                     - discs[None, :, 2])
+        rim = np.abs(
+            np.hypot(ends[:, None, 0] - discs[None, :, 0], ends[:, None, 1] - discs[None, :, 1]) - discs[None, :, 2]
+        )
         seen[np.unique(np.argmin(rim, axis=1))] = True
     return seen

@@ -122,9 +122,7 @@ def cells_covered_by_rectangles_batch(
     return covered
 
 
-def cells_covered_by_discs(
-    geometry: GridGeometry, centers_xy_m: ArrayLike, radii_m: ArrayLike
-) -> NDArray[np.bool_]:
+def cells_covered_by_discs(geometry: GridGeometry, centers_xy_m: ArrayLike, radii_m: ArrayLike) -> NDArray[np.bool_]:
     """Cells that intersect any disc; centres (D, 2) in the grid frame, radii (D,) or scalar [m].
 
     Returns an array of shape (rows, cols), bool.

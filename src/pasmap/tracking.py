@@ -116,9 +116,7 @@ def track_rng(config: TrackerConfig, episode_id: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([config.seed, zlib.crc32(episode_id.encode("utf-8"))]))
 
 
-def measure_positions(
-    xy_m: ArrayLike, config: TrackerConfig, rng: np.random.Generator
-) -> NDArray[np.float64]:
+def measure_positions(xy_m: ArrayLike, config: TrackerConfig, rng: np.random.Generator) -> NDArray[np.float64]:
     """True positions plus independent Gaussian noise of ``position_noise_m`` per coordinate."""
     xy = np.asarray(xy_m, dtype=float)
     return xy + rng.normal(0.0, 1.0, size=xy.shape) * config.position_noise_m
@@ -140,11 +138,13 @@ def initial_covariance(sigma_m: float, dt_s: float, accel_sigma_mps2: float) -> 
     ``[[s^2, s^2/dt, 0], [s^2/dt, 2 s^2/dt^2 + sa^2 dt^2/4, sa^2 dt/2], [0, sa^2 dt/2, sa^2]]``.
     """
     s2, a2 = sigma_m * sigma_m, accel_sigma_mps2 * accel_sigma_mps2
-    return np.array([
-        [s2, s2 / dt_s, 0.0],
-        [s2 / dt_s, 2.0 * s2 / (dt_s * dt_s) + a2 * dt_s * dt_s / 4.0, a2 * dt_s / 2.0],
-        [0.0, a2 * dt_s / 2.0, a2],
-    ])
+    return np.array(
+        [
+            [s2, s2 / dt_s, 0.0],
+            [s2 / dt_s, 2.0 * s2 / (dt_s * dt_s) + a2 * dt_s * dt_s / 4.0, a2 * dt_s / 2.0],
+            [0.0, a2 * dt_s / 2.0, a2],
+        ]
+    )
 
 
 class ConstantAccelerationFilter:
@@ -218,8 +218,9 @@ class ConstantAccelerationFilter:
         else:
             key = round(dt, 9)
             if key not in self._cache:
-                q = Q_discrete_white_noise(dim=3, dt=key, var=self.config.jerk_noise_mps3**2, block_size=2,
-                                           order_by_dim=True)
+                q = Q_discrete_white_noise(
+                    dim=3, dt=key, var=self.config.jerk_noise_mps3**2, block_size=2, order_by_dim=True
+                )
                 self._cache[key] = (_transition(key), q)
             kf.F, kf.Q = self._cache[key]
             kf.predict()
@@ -236,9 +237,7 @@ def along_track(state: NDArray[np.float64]) -> tuple[float, float]:
     return speed, (ax * vx + ay * vy) / scale
 
 
-def estimate_track(
-    time_s: ArrayLike, measured_xy_m: ArrayLike, config: TrackerConfig
-) -> TrackEstimate:
+def estimate_track(time_s: ArrayLike, measured_xy_m: ArrayLike, config: TrackerConfig) -> TrackEstimate:
     """Run the constant-acceleration Kalman filter forward over position measurements.
 
     See :class:`ConstantAccelerationFilter`: step 0 holds the first measurement with zero
@@ -265,7 +264,9 @@ def estimate_track(
     t = np.asarray(time_s, dtype=float)
     z = np.asarray(measured_xy_m, dtype=float)
     if t.ndim != 1 or t.size < 2 or z.shape != (t.size, 2):
-        raise ValueError(f"need time_s of shape (T,) with T >= 2 and measured_xy_m of shape (T, 2), got {t.shape}, {z.shape}")
+        raise ValueError(
+            f"need time_s of shape (T,) with T >= 2 and measured_xy_m of shape (T, 2), got {t.shape}, {z.shape}"
+        )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(z))):
         raise ValueError("time_s and measured_xy_m must be finite")
     if np.any(np.diff(t) <= 0):
@@ -278,8 +279,13 @@ def estimate_track(
     xy = states[:, [0, 3]]
     velocity = states[:, [1, 4]]
     speed_accel = np.array([along_track(s) for s in states])
-    return TrackEstimate(xy_m=xy, velocity_xy_mps=velocity, speed_mps=speed_accel[:, 0],
-                         accel_mps2=speed_accel[:, 1], speed_sigma_mps=sigma)
+    return TrackEstimate(
+        xy_m=xy,
+        velocity_xy_mps=velocity,
+        speed_mps=speed_accel[:, 0],
+        accel_mps2=speed_accel[:, 1],
+        speed_sigma_mps=sigma,
+    )
 
 
 def settled_since(time_s: ArrayLike, speed_sigma_mps: ArrayLike, bound_mps: float) -> NDArray[np.float64]:

@@ -67,8 +67,7 @@ class Track:
         for name in ("heading_rad", "speed_mps", "present"):
             if getattr(self, name).shape != (n,):
                 raise ValueError(
-                    f"track {self.agent_id}: {name} must have shape ({n},), "
-                    f"got {getattr(self, name).shape}"
+                    f"track {self.agent_id}: {name} must have shape ({n},), got {getattr(self, name).shape}"
                 )
         if not (self.length_m > 0 and self.width_m > 0):
             raise ValueError(f"track {self.agent_id}: footprint must be positive")
@@ -165,8 +164,7 @@ class Episode:
         for track in tracks:
             if track.n_steps != n:
                 raise ValueError(
-                    f"episode {self.episode_id}: track {track.agent_id} has {track.n_steps} steps, "
-                    f"time base has {n}"
+                    f"episode {self.episode_id}: track {track.agent_id} has {track.n_steps} steps, time base has {n}"
                 )
 
     @property

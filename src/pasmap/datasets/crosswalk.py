@@ -197,9 +197,7 @@ def infer_crosswalk(
     road = _axial_mode_rad(heading[moving])
     axis = np.array([np.cos(road), np.sin(road)])
     normal = np.array([-np.sin(road), np.cos(road)])
-    aligned = moving & (
-        np.abs(wrap_angle(2.0 * (heading - road))) < np.radians(2.0 * cfg.axis_tolerance_deg)
-    )
+    aligned = moving & (np.abs(wrap_angle(2.0 * (heading - road))) < np.radians(2.0 * cfg.axis_tolerance_deg))
     lateral = xy[aligned] @ normal
     extent = tuple(float(q) for q in np.quantile(lateral, cfg.lane_quantiles))
     points, direction = crossing_events(pedestrian_xy_m, normal, extent)  # type: ignore[arg-type]

@@ -222,9 +222,7 @@ class DutSource:
         marker = f"{_TRAJ_DIR}/"
         prefixes = sorted({n[: n.index(marker)] for n in names if marker in n}, key=len)
         if not prefixes:
-            raise DataFormatError(
-                f"{self.path}: no '{_TRAJ_DIR}/' inside; is this the DUT dataset (DUT.zip)?"
-            )
+            raise DataFormatError(f"{self.path}: no '{_TRAJ_DIR}/' inside; is this the DUT dataset (DUT.zip)?")
         return prefixes[0]
 
     def close(self) -> None:
@@ -292,18 +290,14 @@ def _parse_table(
         if not row or all(not cell.strip() for cell in row):
             continue
         if len(row) != len(header):
-            raise DataFormatError(
-                f"{where}: row {row_number} has {len(row)} fields, header has {len(header)}"
-            )
+            raise DataFormatError(f"{where}: row {row_number} has {len(row)} fields, header has {len(header)}")
         values = []
         for name, i in zip(columns, index, strict=True):
             cell = row[i].strip()
             try:
                 value = float(cell)
             except ValueError:
-                raise DataFormatError(
-                    f"{where}: row {row_number}, column '{name}': {cell!r} is not a number"
-                ) from None
+                raise DataFormatError(f"{where}: row {row_number}, column '{name}': {cell!r} is not a number") from None
             if not np.isfinite(value):
                 raise DataFormatError(f"{where}: row {row_number}, column '{name}': {cell!r} is not finite")
             if name in int_columns and value != int(value):
@@ -368,9 +362,7 @@ def _read_ratio(source: DutSource, clip: str) -> float:
     return ratio
 
 
-def load_dut(
-    path: str | Path, clips: Sequence[str] | None = None, scene: str | None = None
-) -> list[DutClip]:
+def load_dut(path: str | Path, clips: Sequence[str] | None = None, scene: str | None = None) -> list[DutClip]:
     """Load DUT clips into the common frame.
 
     Parameters
@@ -454,9 +446,7 @@ def _load_clip(source: DutSource, name: str, offsets: dict[str, tuple[float, flo
     )
 
 
-def infer_dut_crosswalk(
-    clips: Sequence[DutClip], config: CrosswalkInferenceConfig | None = None
-) -> CrosswalkEstimate:
+def infer_dut_crosswalk(clips: Sequence[DutClip], config: CrosswalkInferenceConfig | None = None) -> CrosswalkEstimate:
     """Infer the crossing band from all given clips at once (they share the common frame).
 
     Parked vehicles are left out of the road estimate; see

@@ -147,9 +147,7 @@ def find_observed_drivers(
     return found
 
 
-def virtual_ego_track(
-    observed: Track, behind_m: float, left_m: float = 0.0, agent_id: str = "ego"
-) -> Track:
+def virtual_ego_track(observed: Track, behind_m: float, left_m: float = 0.0, agent_id: str = "ego") -> Track:
     """A virtual ego that follows ``observed`` along its own path.
 
     At each step the ego sits ``behind_m`` of arc length behind the observed car on the path the

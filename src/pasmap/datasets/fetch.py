@@ -75,9 +75,7 @@ def verify_jaad_zip(path: str | os.PathLike[str]) -> dict:
         raise DataFormatError(f"{path}: not a valid zip file ({error})") from None
     videos = [n for n in names if _VIDEO.search(n)]
     if not videos:
-        raise DataFormatError(
-            f"{path}: no annotations/video_NNNN.xml inside; not the JAAD repository"
-        )
+        raise DataFormatError(f"{path}: no annotations/video_NNNN.xml inside; not the JAAD repository")
     root = videos[0][: videos[0].index("annotations/")]
     ids = {n.rsplit("/", 1)[1][:-4] for n in videos}
     missing = []
@@ -128,9 +126,7 @@ def _urlopen_with_deadline(url: str, timeout_s: float):  # noqa: ANN202 - a resp
     return box["response"]
 
 
-def fetch_jaad(
-    dest: str | os.PathLike[str], *, url: str = JAAD_URL, timeout_s: float = _TIMEOUT_S
-) -> Path:
+def fetch_jaad(dest: str | os.PathLike[str], *, url: str = JAAD_URL, timeout_s: float = _TIMEOUT_S) -> Path:
     """Download the JAAD annotation zip into ``dest`` and verify it.
 
     Returns

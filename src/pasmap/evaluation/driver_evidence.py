@@ -254,8 +254,9 @@ def trial_evidence(
         if t_lidar is not None and (best is None or t_lidar < best):
             chosen, best = j, t_lidar
     if chosen is None:
-        first = [int(np.argmax(hidden_each[:, j])) if hidden_each[:, j].any() else None
-                 for j in range(hidden_each.shape[1])]
+        first = [
+            int(np.argmax(hidden_each[:, j])) if hidden_each[:, j].any() else None for j in range(hidden_each.shape[1])
+        ]
         candidates = [(f, j) for j, f in enumerate(first) if f is not None]
         chosen = min(candidates)[1] if candidates else None
     n = y.shape[0]
@@ -276,8 +277,9 @@ def trial_evidence(
         pedestrian_hidden=ped_hidden.copy(),
         pedestrian_seen=ped_seen.copy(),
         frame_score={**{name: frame_scores(p, cells) for name, p in probabilities.items()}, **extra},
-        cell_histograms={name: compact_histogram(score_histograms(p[cells], y[cells]))
-                         for name, p in probabilities.items()},
+        cell_histograms={
+            name: compact_histogram(score_histograms(p[cells], y[cells])) for name, p in probabilities.items()
+        },
     )
 
 
@@ -342,7 +344,7 @@ def _max_score(trial: TrialEvidence, method: str) -> float:
 
 
 def threshold_rule(trials: Sequence[TrialEvidence]) -> str:
-    """"trials" when some calibration trial has no hidden pedestrian, else "frames" (see below)."""
+    """ "trials" when some calibration trial has no hidden pedestrian, else "frames" (see below)."""
     return "trials" if any(not t.has_hidden_pedestrian for t in trials) else "frames"
 
 
@@ -358,17 +360,22 @@ def calibration_negatives(trials: Sequence[TrialEvidence], method: str) -> NDArr
 
 
 def calibrate_threshold_choices(
-    trials: Sequence[TrialEvidence], methods: Sequence[str], max_false_share: float = 0.1,
+    trials: Sequence[TrialEvidence],
+    methods: Sequence[str],
+    max_false_share: float = 0.1,
     confidence: float = DEFAULT_CONFIDENCE,
 ) -> dict[str, ThresholdChoice]:
     """Per method, :func:`~pasmap.evaluation.warning_thresholds.threshold_with_upper_bound` on
     :func:`calibration_negatives` (the upper confidence bound of the share, not its estimate)."""
-    return {m: threshold_with_upper_bound(calibration_negatives(trials, m), max_false_share, confidence)
-            for m in methods}
+    return {
+        m: threshold_with_upper_bound(calibration_negatives(trials, m), max_false_share, confidence) for m in methods
+    }
 
 
 def calibrate_thresholds(
-    trials: Sequence[TrialEvidence], methods: Sequence[str], max_false_share: float = 0.1,
+    trials: Sequence[TrialEvidence],
+    methods: Sequence[str],
+    max_false_share: float = 0.1,
     confidence: float = DEFAULT_CONFIDENCE,
 ) -> dict[str, float]:
     """Warning threshold of each method from calibration (out-of-fold or validation) trials.
@@ -379,14 +386,20 @@ def calibrate_thresholds(
     interactions: DUT), the same rule is applied to frames instead (:func:`threshold_rule` says
     which was used). See :func:`calibrate_threshold_choices` for the counts behind each.
     """
-    return {m: c.threshold for m, c in calibrate_threshold_choices(trials, methods, max_false_share,
-                                                                   confidence).items()}
+    return {
+        m: c.threshold for m, c in calibrate_threshold_choices(trials, methods, max_false_share, confidence).items()
+    }
 
 
 def choice_record(choice: ThresholdChoice) -> dict[str, float | int | bool]:
     """What a :class:`ThresholdChoice` promises, as JSON numbers."""
-    return {"threshold": choice.threshold, "n_negatives": choice.n_negatives, "n_warned": choice.n_warned,
-            "upper_bound": choice.upper_bound, "bound_met": choice.bound_met}
+    return {
+        "threshold": choice.threshold,
+        "n_negatives": choice.n_negatives,
+        "n_warned": choice.n_warned,
+        "upper_bound": choice.upper_bound,
+        "bound_met": choice.bound_met,
+    }
 
 
 def _trial_lead(trial: TrialEvidence, method: str, threshold: float) -> float | None:
@@ -494,19 +507,27 @@ def driver_evidence_block(
             return float(per_group[trial.group]) if per_group else threshold
 
         cells = _cell_histograms(trials, method)
-        frames = np.stack(
-            [score_histograms(t.frame_score[method], t.frame_positive) for t in trials]
-        ).reshape(n, -1) if n else np.zeros((0, 2 * LOGIT_BINS))
+        frames = (
+            np.stack([score_histograms(t.frame_score[method], t.frame_positive) for t in trials]).reshape(n, -1)
+            if n
+            else np.zeros((0, 2 * LOGIT_BINS))
+        )
         frame_total = frames.sum(axis=0).reshape(2, LOGIT_BINS)
-        leads = np.array([(_trial_lead(t, method, threshold_of(t)) or 0.0) if e else 0.0
-                          for t, e in zip(trials, eligible, strict=True)], dtype=float)
+        leads = np.array(
+            [
+                (_trial_lead(t, method, threshold_of(t)) or 0.0) if e else 0.0
+                for t, e in zip(trials, eligible, strict=True)
+            ],
+            dtype=float,
+        )
         warned_before = (leads > 0) & eligible
         if rule == "trials":
             flagged = np.array([_max_score(t, method) >= threshold_of(t) for t in trials], dtype=bool) & negative
             n_false, n_neg = int(flagged.sum()), int(negative.sum())
         else:
-            n_false = sum(int(np.count_nonzero(t.frame_score[method][~t.frame_positive] >= threshold_of(t)))
-                          for t in trials)
+            n_false = sum(
+                int(np.count_nonzero(t.frame_score[method][~t.frame_positive] >= threshold_of(t))) for t in trials
+            )
             n_neg = sum(int(np.count_nonzero(~t.frame_positive)) for t in trials)
         eligible_leads = leads[eligible]
         direct = leads[eligible & ~seen_first]
@@ -539,8 +560,11 @@ def driver_evidence_block(
         }
         with np.errstate(invalid="ignore", divide="ignore"):
             boot[method] = {
-                "pedestrian_cell_ap": (average_precision_from_histograms((weights @ cells).reshape(-1, 2, LOGIT_BINS))
-                                       if cells is not None else np.full(n_boot, np.nan)),
+                "pedestrian_cell_ap": (
+                    average_precision_from_histograms((weights @ cells).reshape(-1, 2, LOGIT_BINS))
+                    if cells is not None
+                    else np.full(n_boot, np.nan)
+                ),
                 "frame_ap": average_precision_from_histograms((weights @ frames).reshape(-1, 2, LOGIT_BINS)),
                 "lead_time_s_mean": (weights @ (leads * eligible)) / (weights @ eligible.astype(float)),
             }
@@ -563,10 +587,17 @@ def driver_evidence_block(
     if rules:
         # The stronger rule on these very trials: the harder comparison for every method.
         best_rule = max(rules, key=lambda m: (np.nan_to_num(per_method[m]["lead_time_s_mean"], nan=-1.0), m))
-        against_rule = {"rule": best_rule, "methods": {
-            m: {key: _interval(point[m][key] - point[best_rule][key], boot[m][key] - boot[best_rule][key])
-                for key in ("frame_ap", "lead_time_s_mean")}
-            for m in methods if m != best_rule and m not in RULES and m not in CEILINGS}}
+        against_rule = {
+            "rule": best_rule,
+            "methods": {
+                m: {
+                    key: _interval(point[m][key] - point[best_rule][key], boot[m][key] - boot[best_rule][key])
+                    for key in ("frame_ap", "lead_time_s_mean")
+                }
+                for m in methods
+                if m != best_rule and m not in RULES and m not in CEILINGS
+            },
+        }
     return {
         "reference": reference,
         "methods": per_method,
@@ -579,7 +610,8 @@ def driver_evidence_block(
         "n_lead_time_trials_seen_before_hidden": int(seen_first.sum()),
         "false_warning_rule": rule,
         "false_warning_target": float(max_false_share),
-        "n_false_warning_negatives": (int(negative.sum()) if rule == "trials"
-                                      else sum(int(np.count_nonzero(~t.frame_positive)) for t in trials)),
+        "n_false_warning_negatives": (
+            int(negative.sum()) if rule == "trials" else sum(int(np.count_nonzero(~t.frame_positive)) for t in trials)
+        ),
         "n_bootstrap": int(n_boot),
     }

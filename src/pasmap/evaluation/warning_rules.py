@@ -102,8 +102,13 @@ def onset_scores(n_steps: int, onset_step: int | None) -> NDArray[np.float64]:
 
 
 def extra_frame_scores(
-    time_s: ArrayLike, speed_mps: ArrayLike, accel_mps2: ArrayLike, valid_step: ArrayLike,
-    steps: ArrayLike, oracle: bool = False, onset_step: int | None = None,
+    time_s: ArrayLike,
+    speed_mps: ArrayLike,
+    accel_mps2: ArrayLike,
+    valid_step: ArrayLike,
+    steps: ArrayLike,
+    oracle: bool = False,
+    onset_step: int | None = None,
 ) -> dict[str, NDArray[np.float64]]:
     """Rules and ceilings of one trial at its scored ``steps`` (indices into the trial's steps).
 

@@ -145,8 +145,9 @@ def name_list(text: str, option: str, known: Sequence[str], noun: str, *, or_els
     wanted = [name.strip() for name in text.split(",") if name.strip()]
     unknown = [name for name in wanted if name not in known]
     if unknown or not wanted:
-        raise PasmapError(f"{option}: unknown {noun}(s) {', '.join(unknown) or '(none)'}; choose from "
-                          f"{', '.join(known)}{or_else}")
+        raise PasmapError(
+            f"{option}: unknown {noun}(s) {', '.join(unknown) or '(none)'}; choose from {', '.join(known)}{or_else}"
+        )
     if len(set(wanted)) != len(wanted):
         raise PasmapError(f"{option}: the same {noun} is named twice in {text!r}")
     return tuple(wanted)

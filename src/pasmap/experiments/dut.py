@@ -74,8 +74,13 @@ from pasmap.trajectory import Episode
 
 __all__ = ["DutExperimentConfig", "Placement", "PreparedInteraction", "run", "run_from_args"]
 
-METHODS = ("standard_grid", "people_as_sensors", "people_as_sensors_calibrated", "people_as_sensors_hidden_only",
-           "calibrated_prior_only")
+METHODS = (
+    "standard_grid",
+    "people_as_sensors",
+    "people_as_sensors_calibrated",
+    "people_as_sensors_hidden_only",
+    "calibrated_prior_only",
+)
 REFERENCES = ("standard_grid", "calibrated_prior_only")
 #: The driver-evidence reference: the calibrated model on the distance feature alone (the map prior).
 EVIDENCE_REFERENCE = "calibrated_distance_only"
@@ -119,8 +124,9 @@ def _default_placements() -> tuple[Placement, ...]:
 
 def _default_mapping() -> MappingConfig:
     # DUT protocol: +-10 m sideways, 20 m ahead of the front bumper, 1 m cells; 0.4 m truth discs
-    return MappingConfig(grid=GridSpec(ahead_m=20.0, half_width_m=10.0, resolution_m=1.0),
-                         pedestrian_truth_radius_m=0.2)
+    return MappingConfig(
+        grid=GridSpec(ahead_m=20.0, half_width_m=10.0, resolution_m=1.0), pedestrian_truth_radius_m=0.2
+    )
 
 
 @dataclass(frozen=True)
@@ -207,8 +213,9 @@ class DutExperimentConfig:
             raise PasmapError("sigma and threshold candidates must not be empty")
         unknown = sorted(set(self.best_candidates) - set(BEST_CANDIDATES))
         if unknown or len(set(self.best_candidates)) != len(self.best_candidates):
-            raise PasmapError(f"best_candidates must be distinct names among {list(BEST_CANDIDATES)}, "
-                              f"got {self.best_candidates}")
+            raise PasmapError(
+                f"best_candidates must be distinct names among {list(BEST_CANDIDATES)}, got {self.best_candidates}"
+            )
         if self.mlp_max_pairs < 2:
             raise PasmapError(f"mlp_max_pairs must be at least 2, got {self.mlp_max_pairs}")
 
@@ -247,13 +254,15 @@ def tracked_mask(frames: EpisodeFrames, clip: DutClip, margin_m: float) -> NDArr
     x0, y0, x1, y1 = clip.crop_bounds_m(margin_m)
     centres = frames.geometry.cell_centers_xy_m()
     pose = frames.driver_pose
-    world = world_from_body_points(centres[None], pose[:, None, None, 0], pose[:, None, None, 1],
-                                   pose[:, None, None, 2])
+    world = world_from_body_points(
+        centres[None], pose[:, None, None, 0], pose[:, None, None, 1], pose[:, None, None, 2]
+    )
     return (world[..., 0] >= x0) & (world[..., 0] <= x1) & (world[..., 1] >= y0) & (world[..., 1] <= y1)
 
 
-def prepare(episodes: Sequence[Episode], clips: dict[str, DutClip], config: DutExperimentConfig,
-            progress: bool, desc: str) -> list[PreparedInteraction]:
+def prepare(
+    episodes: Sequence[Episode], clips: dict[str, DutClip], config: DutExperimentConfig, progress: bool, desc: str
+) -> list[PreparedInteraction]:
     """Map every episode and cut it to its scored steps and cells."""
     prepared = []
     for episode in tqdm(episodes, desc=desc, unit="interaction", disable=not progress, file=sys.stderr):
@@ -286,19 +295,32 @@ class _FoldCache:
 
     def encoder(self, options: ImputationConfig, x: NDArray[np.float64], train: tuple[int, ...]) -> ActionletEncoder:
         """The encoder of ``options`` fitted on ``x`` (the stacked features of ``train``)."""
-        key = (options.n_actions, options.feature_set, options.group_weighting, options.random_state, train,
-               _fingerprint(x))
+        key = (
+            options.n_actions,
+            options.feature_set,
+            options.group_weighting,
+            options.random_state,
+            train,
+            _fingerprint(x),
+        )
         if key not in self.outer:
-            self.outer[key] = ActionletEncoder(options.n_actions, options.group_weighting,
-                                               random_state=options.random_state).fit(
-                select_features(x, options.feature_set))
+            self.outer[key] = ActionletEncoder(
+                options.n_actions, options.group_weighting, random_state=options.random_state
+            ).fit(select_features(x, options.feature_set))
         return self.outer[key]
 
 
 def evaluate_split(
-    data: list[PreparedInteraction], split: str, config: DutExperimentConfig, cache: _FoldCache,
-    progress: bool, desc: str, keep_posteriors: bool = False, feature_ablations: bool = False,
-    evidence: list[TrialEvidence] | None = None, warning: dict[str, dict[str, float]] | None = None,
+    data: list[PreparedInteraction],
+    split: str,
+    config: DutExperimentConfig,
+    cache: _FoldCache,
+    progress: bool,
+    desc: str,
+    keep_posteriors: bool = False,
+    feature_ablations: bool = False,
+    evidence: list[TrialEvidence] | None = None,
+    warning: dict[str, dict[str, float]] | None = None,
     best_model: bool = False,
 ) -> tuple[dict[str, list[InteractionScores]], list[dict[str, Any]], dict[str, list[NDArray[np.float64]]]]:
     """Leave one group (clip or session) out: fit on the others, score the held-out interactions.
@@ -355,28 +377,51 @@ def evaluate_split(
         if x.shape[0] < base.n_actions:
             raise PasmapError(f"fold without {held_out}: {x.shape[0]} training maps, fewer than k = {base.n_actions}")
         every = slice(None, None, config.tuning_stride)  # neighbouring frames are near-duplicates
-        train_args = ([data[i].features[every] for i in train], [data[i].truth[every] for i in train],
-                      [data[i].cell_states[every] for i in train], [data[i].valid[every] for i in train],
-                      [groups[i] for i in train])
+        train_args = (
+            [data[i].features[every] for i in train],
+            [data[i].truth[every] for i in train],
+            [data[i].cell_states[every] for i in train],
+            [data[i].valid[every] for i in train],
+            [groups[i] for i in train],
+        )
         models: dict[str, tuple[PeopleAsSensors, float]] = {}
         for name, options in fixed.items():
-            models[name] = (PeopleAsSensors(options).fit(x, y, m, cache.encoder(options, x, train), cell_states=s),
-                            config.paper_threshold)
-        fold: dict[str, Any] = {"held_out": held_out, "n_train_interactions": len(train),
-                                "n_train_maps": int(x.shape[0])}
+            models[name] = (
+                PeopleAsSensors(options).fit(x, y, m, cache.encoder(options, x, train), cell_states=s),
+                config.paper_threshold,
+            )
+        fold: dict[str, Any] = {
+            "held_out": held_out,
+            "n_train_interactions": len(train),
+            "n_train_maps": int(x.shape[0]),
+        }
         for name, options in tuned_variants.items():
             sigmas = config.sigma_candidates if options.n_actions > 1 else (0.0,)  # k = 1: no evidence to pool
             inner = cache.inner.setdefault((options.n_actions, options.feature_set, train, _fingerprint(x)), {})
-            tuned = tune_by_grouped_cv(*train_args, options, ism, sigmas, config.threshold_candidates,
-                                       config.inner_folds, inner, config.prior_clamp_candidates)
+            tuned = tune_by_grouped_cv(
+                *train_args,
+                options,
+                ism,
+                sigmas,
+                config.threshold_candidates,
+                config.inner_folds,
+                inner,
+                config.prior_clamp_candidates,
+            )
             chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
             if tuned.prior_clamp_low is not None:
                 chosen = replace(chosen, prior_clamp=(tuned.prior_clamp_low, options.prior_clamp[1]))
-            models[name] = (PeopleAsSensors(chosen).fit(x, y, m, cache.encoder(chosen, x, train), cell_states=s),
-                            tuned.threshold)
-            fold[name] = {"sigma_cells": tuned.spatial_sigma_cells, "threshold": tuned.threshold,
-                          "inner_folds": tuned.n_folds, "prior_clamp": list(chosen.prior_clamp),
-                          "log_loss_by_clamp": {repr(c): v for c, v in tuned.log_loss_by_clamp.items()}}
+            models[name] = (
+                PeopleAsSensors(chosen).fit(x, y, m, cache.encoder(chosen, x, train), cell_states=s),
+                tuned.threshold,
+            )
+            fold[name] = {
+                "sigma_cells": tuned.spatial_sigma_cells,
+                "threshold": tuned.threshold,
+                "inner_folds": tuned.n_folds,
+                "prior_clamp": list(chosen.prior_clamp),
+                "log_loss_by_clamp": {repr(c): v for c, v in tuned.log_loss_by_clamp.items()},
+            }
         # This fold's fits on subsets of its training interactions: the selection's inner fits
         # are the ones the warning thresholds need, so they are made once.
         fitted = _stacked_fits(data)
@@ -384,12 +429,15 @@ def evaluate_split(
             fold[BEST] = _choose_best(data, train, groups, calibrated, models, config, fitted)
         folds.append(fold)
         if warning is not None:
-            for name, value in _fold_warning(data, train, groups, {n: mo.config for n, (mo, _) in models.items()},
-                                             config, fitted).items():
+            for name, value in _fold_warning(
+                data, train, groups, {n: mo.config for n, (mo, _) in models.items()}, config, fitted
+            ).items():
                 warning.setdefault(name, {})[held_out] = value
         for i in test:
             d = data[i]
-            probabilities = {"standard_grid": (ism.probabilities[d.cell_states.astype(np.int64)], config.paper_threshold)}
+            probabilities = {
+                "standard_grid": (ism.probabilities[d.cell_states.astype(np.int64)], config.paper_threshold)
+            }
             for name, (model, threshold) in models.items():
                 probabilities[name] = (model.posterior(d.features, d.cell_states, ism), threshold)
             for name, (prob, threshold) in probabilities.items():
@@ -405,8 +453,13 @@ def evaluate_split(
 
 
 def _choose_best(
-    data: list[PreparedInteraction], train: tuple[int, ...], groups: list[str], calibrated: ImputationConfig,
-    models: dict[str, tuple[PeopleAsSensors, float]], config: DutExperimentConfig, fitted: StackedFits,
+    data: list[PreparedInteraction],
+    train: tuple[int, ...],
+    groups: list[str],
+    calibrated: ImputationConfig,
+    models: dict[str, tuple[PeopleAsSensors, float]],
+    config: DutExperimentConfig,
+    fitted: StackedFits,
 ) -> dict[str, Any]:
     """Choose this fold's sensor model on its training interactions and add it to ``models``.
 
@@ -438,15 +491,21 @@ def _choose_best(
         if options.get("sensor_model") == "mlp":
             options["mlp_max_pairs"] = config.mlp_max_pairs
         candidates[name] = replace(calibrated, **options)
-    lists = ([data[i].features for i in train], [data[i].truth for i in train],
-             [data[i].cell_states for i in train], [data[i].valid for i in train], [groups[i] for i in train])
+    lists = (
+        [data[i].features for i in train],
+        [data[i].truth for i in train],
+        [data[i].cell_states for i in train],
+        [data[i].valid for i in train],
+        [groups[i] for i in train],
+    )
 
     def fit(options: ImputationConfig, inner: tuple[int, ...]) -> PeopleAsSensors:
         return fitted(options, tuple(train[j] for j in inner))
 
     def select(options: dict[str, ImputationConfig]) -> SensorModelChoice:
-        return select_sensor_model_by_grouped_cv(*lists, options, config.mapping.inverse_sensor_model,
-                                                 config.inner_folds, config.threshold_candidates, fit)
+        return select_sensor_model_by_grouped_cv(
+            *lists, options, config.mapping.inverse_sensor_model, config.inner_folds, config.threshold_candidates, fit
+        )
 
     choice = select(candidates)
     winner = candidates[choice.best]
@@ -457,14 +516,20 @@ def _choose_best(
         distance = replace(winner, feature_set="distance_only")
         distance_threshold = select({choice.best: distance}).threshold
         models[BEST_DISTANCE_ONLY] = (fitted(distance, train), distance_threshold)
-    return {"chosen": choice.best, "log_loss": choice.log_loss, "threshold": choice.threshold,
-            "inner_folds": choice.n_folds, "distance_only_threshold": models[BEST_DISTANCE_ONLY][1]}
+    return {
+        "chosen": choice.best,
+        "log_loss": choice.log_loss,
+        "threshold": choice.threshold,
+        "inner_folds": choice.n_folds,
+        "distance_only_threshold": models[BEST_DISTANCE_ONLY][1],
+    }
 
 
 def _stacked_fits(data: list[PreparedInteraction]) -> StackedFits:
     """Cached fits on subsets of ``data`` (indices into it)."""
-    return StackedFits([d.features for d in data], [d.truth for d in data], [d.cell_states for d in data],
-                       [d.valid for d in data])
+    return StackedFits(
+        [d.features for d in data], [d.truth for d in data], [d.cell_states for d in data], [d.valid for d in data]
+    )
 
 
 def _reuse(models: dict[str, tuple[PeopleAsSensors, float]], options: ImputationConfig) -> PeopleAsSensors | None:
@@ -480,15 +545,25 @@ def _evidence(d: PreparedInteraction, group: str, probabilities: dict[str, NDArr
     """
     f = d.frames
     return trial_evidence(
-        d.episode.episode_id, group, f.time_s[d.steps], d.truth, d.cell_states == CellState.UNKNOWN,
-        ~d.valid, f.pedestrian_hidden_each[d.steps], f.pedestrian_seen_each[d.steps], probabilities,
+        d.episode.episode_id,
+        group,
+        f.time_s[d.steps],
+        d.truth,
+        d.cell_states == CellState.UNKNOWN,
+        ~d.valid,
+        f.pedestrian_hidden_each[d.steps],
+        f.pedestrian_seen_each[d.steps],
+        probabilities,
         extra_frame_scores(f.time_s, f.speed_mps, f.accel_mps2, f.valid_step, d.steps),
     )
 
 
 def _fold_warning(
-    data: list[PreparedInteraction], train: tuple[int, ...], groups: list[str],
-    options: dict[str, ImputationConfig], config: DutExperimentConfig,
+    data: list[PreparedInteraction],
+    train: tuple[int, ...],
+    groups: list[str],
+    options: dict[str, ImputationConfig],
+    config: DutExperimentConfig,
     fitted: StackedFits | None = None,
 ) -> dict[str, float]:
     """Warning thresholds of one outer fold from out-of-fold scores of its training interactions.
@@ -512,8 +587,7 @@ def _fold_warning(
         inner_train = tuple(i for i in train if fold_of[groups[i]] != k)
         inner_test = [i for i in train if fold_of[groups[i]] == k]
         n_maps = sum(data[i].steps.size for i in inner_train)
-        inner_models = {name: fitted(opts, inner_train) for name, opts in options.items()
-                        if n_maps >= opts.n_actions}
+        inner_models = {name: fitted(opts, inner_train) for name, opts in options.items() if n_maps >= opts.n_actions}
         for i in inner_test:
             d = data[i]
             probs = {"standard_grid": ism.probabilities[d.cell_states.astype(np.int64)]}
@@ -565,14 +639,24 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
         is_main = placement is main
         evidence: list[TrialEvidence] | None = [] if is_main else None
         warning: dict[str, dict[str, float]] | None = {} if is_main else None
-        scores, folds, posteriors = evaluate_split(data, "clip", config, cache, progress,
-                                                   f"leave one clip out ({placement.name})", keep_posteriors=is_main,
-                                                   feature_ablations=is_main, evidence=evidence, warning=warning,
-                                                   best_model=is_main)
+        scores, folds, posteriors = evaluate_split(
+            data,
+            "clip",
+            config,
+            cache,
+            progress,
+            f"leave one clip out ({placement.name})",
+            keep_posteriors=is_main,
+            feature_ablations=is_main,
+            evidence=evidence,
+            warning=warning,
+            best_model=is_main,
+        )
         summary = bootstrap_summary(scores, config.n_bootstrap, config.seed, REFERENCES)
         main_only = (*FEATURE_ABLATIONS, BEST, BEST_DISTANCE_ONLY)
         per_placement[placement.name] = {
-            "behind_m": placement.behind_m, "left_m": placement.left_m,
+            "behind_m": placement.behind_m,
+            "left_m": placement.left_m,
             "methods": {name: value for name, value in summary.items() if name not in main_only},
             **_hidden_share(data),
         }
@@ -581,10 +665,12 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
             sessions = sorted({d.group("session") for d in data})
             session_split: dict[str, Any] = {"split": "leave_one_session_out", "sessions": sessions}
             if len(sessions) >= 2:
-                session_scores, session_folds, _ = evaluate_split(data, "session", config, cache, progress,
-                                                                  f"leave one session out ({placement.name})")
-                session_split["methods"] = bootstrap_summary(session_scores, config.n_bootstrap, config.seed,
-                                                             REFERENCES)
+                session_scores, session_folds, _ = evaluate_split(
+                    data, "session", config, cache, progress, f"leave one session out ({placement.name})"
+                )
+                session_split["methods"] = bootstrap_summary(
+                    session_scores, config.n_bootstrap, config.seed, REFERENCES
+                )
                 session_split["folds"] = session_folds
             else:
                 session_split["skipped"] = "fewer than two sessions among the chosen clips"
@@ -605,15 +691,30 @@ def _run(config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: b
             }
             assert evidence is not None and warning is not None
             names = list(evidence[0].frame_score) if evidence else []
-            table["driver_evidence"] = driver_evidence_block(evidence, names, EVIDENCE_REFERENCE, warning,
-                                                             config.n_bootstrap, config.seed,
-                                                             config.max_false_warning_share)
+            table["driver_evidence"] = driver_evidence_block(
+                evidence,
+                names,
+                EVIDENCE_REFERENCE,
+                warning,
+                config.n_bootstrap,
+                config.seed,
+                config.max_false_warning_share,
+            )
             table["driver_evidence"]["warning_confidence"] = config.warning_confidence
             table["driver_evidence"]["warning_threshold_by_clip"] = warning
             table["driver_evidence"]["warning_threshold_rule"] = threshold_rule(evidence)
             if BEST in scores:
-                table[BEST] = best_block(scores, folds, evidence, warning, config.best_candidates, EVIDENCE_REFERENCE,
-                                         "calibrated_prior_only", config.n_bootstrap, config.seed)
+                table[BEST] = best_block(
+                    scores,
+                    folds,
+                    evidence,
+                    warning,
+                    config.best_candidates,
+                    EVIDENCE_REFERENCE,
+                    "calibrated_prior_only",
+                    config.n_bootstrap,
+                    config.seed,
+                )
     table["placements"] = per_placement
     table["crosswalk_per_fold"] = crosswalk_per_fold
     table["seed"] = config.seed
@@ -686,25 +787,45 @@ def _config_dict(config: DutExperimentConfig) -> dict[str, Any]:
     payload["methods"] = {
         "standard_grid": {"threshold": config.paper_threshold},
         "people_as_sensors": {**PAPER_OPTIONS, "threshold": config.paper_threshold},
-        "people_as_sensors_calibrated": {**CALIBRATED_OPTIONS, "spatial_sigma_cells": "chosen on training clips",
-                                         "prior_clamp": "lower bound chosen on training clips",
-                                         "threshold": "chosen on training clips"},
-        "people_as_sensors_hidden_only": {"fuse_cells": "hidden", "hidden_prior": "unknown",
-                                          "threshold": config.paper_threshold},
+        "people_as_sensors_calibrated": {
+            **CALIBRATED_OPTIONS,
+            "spatial_sigma_cells": "chosen on training clips",
+            "prior_clamp": "lower bound chosen on training clips",
+            "threshold": "chosen on training clips",
+        },
+        "people_as_sensors_hidden_only": {
+            "fuse_cells": "hidden",
+            "hidden_prior": "unknown",
+            "threshold": config.paper_threshold,
+        },
         "calibrated_prior_only": {**CALIBRATED_OPTIONS, "n_actions": 1, "threshold": "chosen on training clips"},
-        **{name: {**CALIBRATED_OPTIONS, **options, "spatial_sigma_cells": "chosen on training clips",
-                  "threshold": "chosen on training clips"} for name, options in FEATURE_ABLATIONS.items()},
+        **{
+            name: {
+                **CALIBRATED_OPTIONS,
+                **options,
+                "spatial_sigma_cells": "chosen on training clips",
+                "threshold": "chosen on training clips",
+            }
+            for name, options in FEATURE_ABLATIONS.items()
+        },
     }
     if config.best_candidates:
-        candidates = {name: {**BEST_CANDIDATES[name], **({"mlp_max_pairs": config.mlp_max_pairs}
-                                                          if name == "mlp" else {})}
-                      for name in config.best_candidates}
-        payload["methods"][BEST] = {**CALIBRATED_OPTIONS, "candidates": candidates,
-                                    "sensor_model": "chosen on training clips (held-out log-loss)",
-                                    "threshold": "chosen on training clips"}
-        payload["methods"][BEST_DISTANCE_ONLY] = {**CALIBRATED_OPTIONS, "feature_set": "distance_only",
-                                                  "sensor_model": f"as {BEST} in the same fold",
-                                                  "threshold": "chosen on training clips"}
+        candidates = {
+            name: {**BEST_CANDIDATES[name], **({"mlp_max_pairs": config.mlp_max_pairs} if name == "mlp" else {})}
+            for name in config.best_candidates
+        }
+        payload["methods"][BEST] = {
+            **CALIBRATED_OPTIONS,
+            "candidates": candidates,
+            "sensor_model": "chosen on training clips (held-out log-loss)",
+            "threshold": "chosen on training clips",
+        }
+        payload["methods"][BEST_DISTANCE_ONLY] = {
+            **CALIBRATED_OPTIONS,
+            "feature_set": "distance_only",
+            "sensor_model": f"as {BEST} in the same fold",
+            "threshold": "chosen on training clips",
+        }
     return payload
 
 
@@ -741,13 +862,16 @@ def dut_markdown(table: dict[str, Any]) -> str:
     header = ["Method", "psi avg", "psi t = 0", "psi t = T/2", "psi t = T", "AUROC hidden", "Brier hidden"]
     methods = {**table["methods"], **table["ablations"]}
     text = "# Case 1 on real drivers: DUT crosswalk\n\n"
-    text += (f"{table['n_interactions']} observed-driver interactions in {table['n_clips']} clips, "
-             f"{table['n_frames']} scored frames; ego {table['main_placement']}; "
-             f"95% bootstrap intervals over interactions ({table['n_bootstrap']} resamples). "
-             "psi: lower is better; AUROC: higher is better; Brier: lower is better.\n\n")
+    text += (
+        f"{table['n_interactions']} observed-driver interactions in {table['n_clips']} clips, "
+        f"{table['n_frames']} scored frames; ego {table['main_placement']}; "
+        f"95% bootstrap intervals over interactions ({table['n_bootstrap']} resamples). "
+        "psi: lower is better; AUROC: higher is better; Brier: lower is better.\n\n"
+    )
     if "driver_evidence" in table:
         text += driver_evidence_markdown(
-            table["driver_evidence"], "Driver evidence, leave one clip out",
+            table["driver_evidence"],
+            "Driver evidence, leave one clip out",
             "Trials are interactions. Warning thresholds come from out-of-fold scores of each fold's training "
             "clips; every interaction has a hidden pedestrian at some frame, so the negatives are frames: each "
             "threshold is the lowest whose one-sided 95% Clopper-Pearson upper bound of the share of out-of-fold "
@@ -759,9 +883,11 @@ def dut_markdown(table: dict[str, Any]) -> str:
         text += best_markdown(table[BEST]) + "\n"
     if "crosswalk_per_fold" in table:
         band = table["crosswalk_per_fold"]
-        text += (f"Crossing band inferred without each clip, against the band from all clips: centre moves at most "
-                 f"{band['max_center_shift_m']:.2f} m, heading {band['max_abs_heading_change_deg']:.2f} deg, width "
-                 f"{band['max_abs_width_change_m']:.2f} m.\n\n")
+        text += (
+            f"Crossing band inferred without each clip, against the band from all clips: centre moves at most "
+            f"{band['max_center_shift_m']:.2f} m, heading {band['max_abs_heading_change_deg']:.2f} deg, width "
+            f"{band['max_abs_width_change_m']:.2f} m.\n\n"
+        )
     text += "## Leave one clip out\n\n" + markdown_table(header, _method_rows(methods))
     session = table["session_split"]
     text += "\n## Leave one session out\n\n"
@@ -778,31 +904,47 @@ def dut_markdown(table: dict[str, Any]) -> str:
             if key not in m or (reference != "standard_grid" and name not in versus_prior):
                 continue
             d = m[key]
-            rows.append([f"{LABELS.get(name, name)} minus {LABELS[reference].lower()}",
-                         _ci(d["avg"]["value"], d["avg"]["ci95"]),
-                         _ci(d["auroc_hidden"]["value"], d["auroc_hidden"]["ci95"], 3),
-                         _ci(d["brier_hidden"]["value"], d["brier_hidden"]["ci95"], 3)])
+            rows.append(
+                [
+                    f"{LABELS.get(name, name)} minus {LABELS[reference].lower()}",
+                    _ci(d["avg"]["value"], d["avg"]["ci95"]),
+                    _ci(d["auroc_hidden"]["value"], d["auroc_hidden"]["ci95"], 3),
+                    _ci(d["brier_hidden"]["value"], d["brier_hidden"]["ci95"], 3),
+                ]
+            )
     text += markdown_table(["Difference", "psi avg", "AUROC hidden", "Brier hidden"], rows)
     text += "\n## Per ego placement (leave one clip out)\n\n"
     rows = []
     for pname, p in table["placements"].items():
         for name, m in p["methods"].items():
-            rows.append([pname, f"{p['hidden_share_of_occupied']:.2f}", LABELS.get(name, name),
-                         _ci(m["psi"]["avg"], m["psi_ci95"]["avg"]), _ci(m["auroc_hidden"], m["auroc_hidden_ci95"], 3),
-                         _ci(m["brier_hidden"], m["brier_hidden_ci95"], 3)])
-    text += markdown_table(["Ego", "hidden share of occupied cells", "Method", "psi avg", "AUROC hidden",
-                            "Brier hidden"], rows)
+            rows.append(
+                [
+                    pname,
+                    f"{p['hidden_share_of_occupied']:.2f}",
+                    LABELS.get(name, name),
+                    _ci(m["psi"]["avg"], m["psi_ci95"]["avg"]),
+                    _ci(m["auroc_hidden"], m["auroc_hidden_ci95"], 3),
+                    _ci(m["brier_hidden"], m["brier_hidden_ci95"], 3),
+                ]
+            )
+    text += markdown_table(
+        ["Ego", "hidden share of occupied cells", "Method", "psi avg", "AUROC hidden", "Brier hidden"], rows
+    )
     chosen = table["folds"]
     sigmas = sorted({f["people_as_sensors_calibrated"]["sigma_cells"] for f in chosen})
     thresholds = [f["people_as_sensors_calibrated"]["threshold"] for f in chosen]
-    text += (f"\nCalibrated options chosen on the training clips of each fold: strength sharing sigma in "
-             f"{sigmas} cells, threshold {min(thresholds):.2f}-{max(thresholds):.2f} "
-             f"(median {float(np.median(thresholds)):.2f}).\n")
+    text += (
+        f"\nCalibrated options chosen on the training clips of each fold: strength sharing sigma in "
+        f"{sigmas} cells, threshold {min(thresholds):.2f}-{max(thresholds):.2f} "
+        f"(median {float(np.median(thresholds)):.2f}).\n"
+    )
     cw = table["crosswalk"]
-    text += (f"Crossing band inferred from {cw['n_crossings']} pedestrian crossings: centre "
-             f"({cw['center_xy_m'][0]:.1f}, {cw['center_xy_m'][1]:.1f}) m, width {cw['width_m']:.1f} m, "
-             f"centre line at {cw['line_heading_deg']:.1f} deg (perpendicular to the road), pedestrians "
-             f"walking at {cw['walk_heading_deg']:.1f} deg on average.\n")
+    text += (
+        f"Crossing band inferred from {cw['n_crossings']} pedestrian crossings: centre "
+        f"({cw['center_xy_m'][0]:.1f}, {cw['center_xy_m'][1]:.1f}) m, width {cw['width_m']:.1f} m, "
+        f"centre line at {cw['line_heading_deg']:.1f} deg (perpendicular to the road), pedestrians "
+        f"walking at {cw['walk_heading_deg']:.1f} deg on average.\n"
+    )
     return text
 
 
@@ -823,8 +965,13 @@ def run_from_args(args: argparse.Namespace) -> int:
         placements = tuple(known[name] for name in wanted)
     if clips is not None and len(set(clips)) != len(clips):
         raise PasmapError(f"--clips: a clip is named twice in {args.clips!r}")
-    config = DutExperimentConfig(seed=args.seed, clips=clips, n_bootstrap=args.bootstrap, placements=placements,
-                                 best_candidates=best_candidates_from_arg(args.best_candidates))
+    config = DutExperimentConfig(
+        seed=args.seed,
+        clips=clips,
+        n_bootstrap=args.bootstrap,
+        placements=placements,
+        best_candidates=best_candidates_from_arg(args.best_candidates),
+    )
     try:
         table = run(config, args.dut, args.out, progress=not args.no_progress)
     except DataFormatError as error:

@@ -15,8 +15,7 @@ from pasmap.experiments.argtypes import name_list
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary
 from pasmap.experiments.io import markdown_table
 
-__all__ = ["BEST", "BEST_CANDIDATES", "BEST_DISTANCE_ONLY", "best_block", "best_candidates_from_arg",
-           "best_markdown"]
+__all__ = ["BEST", "BEST_CANDIDATES", "BEST_DISTANCE_ONLY", "best_block", "best_candidates_from_arg", "best_markdown"]
 
 #: The best sensor model, chosen per leave-one-clip-out fold on its training clips (main placement).
 BEST = "best_sensor_model"
@@ -33,9 +32,15 @@ BEST_CANDIDATES: dict[str, dict[str, Any]] = {
 
 
 def best_block(
-    scores: Mapping[str, Sequence[InteractionScores]], folds: list[dict[str, Any]], evidence: Sequence[TrialEvidence],
-    warning: Mapping[str, Mapping[str, float]], candidates: Sequence[str], reference: str, base_rate: str,
-    n_bootstrap: int, seed: int,
+    scores: Mapping[str, Sequence[InteractionScores]],
+    folds: list[dict[str, Any]],
+    evidence: Sequence[TrialEvidence],
+    warning: Mapping[str, Mapping[str, float]],
+    candidates: Sequence[str],
+    reference: str,
+    base_rate: str,
+    n_bootstrap: int,
+    seed: int,
 ) -> dict[str, Any]:
     """What the per-fold choice of sensor model picked, and how the result compares.
 
@@ -66,16 +71,28 @@ def best_block(
     """
     chosen = {f["held_out"]: f[BEST]["chosen"] for f in folds}
     comparisons = {}
-    for key, against in (("vs_reference", reference), ("speed_and_acceleration_add", BEST_DISTANCE_ONLY),
-                         ("vs_base_rate", base_rate)):
+    for key, against in (
+        ("vs_reference", reference),
+        ("speed_and_acceleration_add", BEST_DISTANCE_ONLY),
+        ("vs_base_rate", base_rate),
+    ):
         pair = {BEST: scores[BEST], against: scores[against]}
-        hidden = cast(dict[str, Any], bootstrap_summary(pair, n_bootstrap, seed, (against,))[BEST][
-            f"delta_vs_{against}"])
-        paired = cast(dict[str, Any], driver_evidence_block(
-            evidence, [against, BEST], against, {m: warning[m] for m in (against, BEST)}, n_bootstrap, seed)[
-            "paired_vs_reference"])
-        comparisons[key] = {"against": against, "psi_avg": hidden["avg"], "auroc_hidden": hidden["auroc_hidden"],
-                            "brier_hidden": hidden["brier_hidden"], **paired[BEST]}
+        hidden = cast(
+            dict[str, Any], bootstrap_summary(pair, n_bootstrap, seed, (against,))[BEST][f"delta_vs_{against}"]
+        )
+        paired = cast(
+            dict[str, Any],
+            driver_evidence_block(
+                evidence, [against, BEST], against, {m: warning[m] for m in (against, BEST)}, n_bootstrap, seed
+            )["paired_vs_reference"],
+        )
+        comparisons[key] = {
+            "against": against,
+            "psi_avg": hidden["avg"],
+            "auroc_hidden": hidden["auroc_hidden"],
+            "brier_hidden": hidden["brier_hidden"],
+            **paired[BEST],
+        }
     return {
         "candidates": list(candidates),
         "criterion": "mean log-loss of hidden scored cells, inner folds grouped by clip on the fold's training clips",
@@ -88,9 +105,11 @@ def best_block(
 def best_markdown(block: dict[str, Any]) -> str:
     """The best-model section: how often each candidate won a fold, and the paired comparisons."""
     text = "## Best sensor model, chosen on training clips\n\n"
-    text += (f"In each leave-one-clip-out fold, a sensor model is chosen among {', '.join(block['candidates'])} by the "
-             f"{block['criterion']} (the held-out clip is never seen), then fitted on all the fold's training clips. "
-             "Its distance-only version is the same family on the distance feature (for k-means: the reference).\n\n")
+    text += (
+        f"In each leave-one-clip-out fold, a sensor model is chosen among {', '.join(block['candidates'])} by the "
+        f"{block['criterion']} (the held-out clip is never seen), then fitted on all the fold's training clips. "
+        "Its distance-only version is the same family on the distance feature (for k-means: the reference).\n\n"
+    )
     text += markdown_table(["Sensor model", "folds won"], [[name, str(n)] for name, n in block["wins"].items()])
 
     def delta(d: dict[str, Any], digits: int) -> str:
@@ -102,16 +121,27 @@ def best_markdown(block: dict[str, Any]) -> str:
         return f"{v[0]:+.{digits}f} [{v[1]:+.{digits}f}, {v[2]:+.{digits}f}]"
 
     rows = []
-    for key, title in (("vs_reference", "minus the reference (distance only)"),
-                       ("speed_and_acceleration_add", "minus its distance-only version (do speed and acceleration add?)"),
-                       ("vs_base_rate", "minus the base rate (calibrated prior, no driver)")):
+    for key, title in (
+        ("vs_reference", "minus the reference (distance only)"),
+        ("speed_and_acceleration_add", "minus its distance-only version (do speed and acceleration add?)"),
+        ("vs_base_rate", "minus the base rate (calibrated prior, no driver)"),
+    ):
         c = block["comparisons"][key]
-        rows.append([f"Best {title}", delta(c["auroc_hidden"], 3), delta(c["brier_hidden"], 3),
-                     paired(c["pedestrian_cell_ap"], 3), paired(c["frame_ap"], 3), paired(c["lead_time_s_mean"], 2),
-                     delta(c["psi_avg"], 2)])
+        rows.append(
+            [
+                f"Best {title}",
+                delta(c["auroc_hidden"], 3),
+                delta(c["brier_hidden"], 3),
+                paired(c["pedestrian_cell_ap"], 3),
+                paired(c["frame_ap"], 3),
+                paired(c["lead_time_s_mean"], 2),
+                delta(c["psi_avg"], 2),
+            ]
+        )
     text += "\nPaired differences, 95% bootstrap intervals over interactions (same resamples as every table):\n\n"
-    text += markdown_table(["Difference", "AUROC hidden", "Brier hidden", "ped.-cell AP", "frame AP", "mean lead [s]",
-                            "psi avg"], rows)
+    text += markdown_table(
+        ["Difference", "AUROC hidden", "Brier hidden", "ped.-cell AP", "frame AP", "mean lead [s]", "psi avg"], rows
+    )
     return text
 
 

@@ -64,9 +64,20 @@ def driver_evidence_markdown(
     unit = "frames" if block.get("false_warning_rule") == "frames" else "trials"
     text = f"## {title}\n\n"
     text += markdown_table(
-        ["Method", "ped.-cell AUROC", "ped.-cell AP", "frame AUROC", "frame AP", "lead mean [s]",
-         "lead median [s]", "lead mean, not seen before hidden [s]", "lead share of oracle", "warned before lidar",
-         f"false-warning {unit} [95% CI] / target", "warning threshold"],
+        [
+            "Method",
+            "ped.-cell AUROC",
+            "ped.-cell AP",
+            "frame AUROC",
+            "frame AP",
+            "lead mean [s]",
+            "lead median [s]",
+            "lead mean, not seen before hidden [s]",
+            "lead share of oracle",
+            "warned before lidar",
+            f"false-warning {unit} [95% CI] / target",
+            "warning threshold",
+        ],
         rows,
     )
     text += (
@@ -76,8 +87,12 @@ def driver_evidence_markdown(
         f"({block.get('n_lead_time_trials_seen_before_hidden', 0)} of them seen by the lidar before they were hidden: "
         "their lead is to a re-sighting). Rules and ceilings have no map (no pedestrian-cell scores); "
         "`always_warn` warns at every step with a pedestrian cell"
-        + (", `driver_reaction_oracle` from the step the observed driver's trajectory departs from the same trial "
-           "without the pedestrian" if "driver_reaction_oracle" in block["methods"] else "")
+        + (
+            ", `driver_reaction_oracle` from the step the observed driver's trajectory departs from the same trial "
+            "without the pedestrian"
+            if "driver_reaction_oracle" in block["methods"]
+            else ""
+        )
         + f". {note}\n"
     )
     paired = [
@@ -88,19 +103,29 @@ def driver_evidence_markdown(
     text += markdown_table(["Method", "ped.-cell AP", "frame AP", "mean lead [s]"], paired)
     versus_rule = block.get("paired_vs_best_rule")
     if versus_rule:
-        text += (f"\nAgainst the stronger rule on these trials ({versus_rule['rule']}, by mean lead), same "
-                 "intervals:\n\n")
+        text += (
+            f"\nAgainst the stronger rule on these trials ({versus_rule['rule']}, by mean lead), same intervals:\n\n"
+        )
         text += markdown_table(
             ["Method", "frame AP", "mean lead [s]"],
-            [[name, _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
-             for name, d in versus_rule["methods"].items()],
+            [
+                [name, _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
+                for name, d in versus_rule["methods"].items()
+            ],
         )
     extra = block.get("paired_vs_pedestrian_layer_reference")
     if extra:
         text += "\nThe pedestrian layer against its own distance-only reference (same intervals):\n\n"
         text += markdown_table(
             ["Method", "ped.-cell AP", "frame AP", "mean lead [s]"],
-            [[name, _interval(d["pedestrian_cell_ap"]), _interval(d["frame_ap"]), _interval(d["lead_time_s_mean"], 2)]
-             for name, d in extra.items()],
+            [
+                [
+                    name,
+                    _interval(d["pedestrian_cell_ap"]),
+                    _interval(d["frame_ap"]),
+                    _interval(d["lead_time_s_mean"], 2),
+                ]
+                for name, d in extra.items()
+            ],
         )
     return text

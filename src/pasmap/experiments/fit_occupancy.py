@@ -53,8 +53,14 @@ def mapper_config_of(extra: dict[str, Any], base: MapperConfig | None = None) ->
 
 
 def fit_and_save(
-    n_trials: int, seed_value: int, kind: str, n_actions: int, out: Path, progress: bool = True,
-    train_fraction: float = TRAIN_FRACTION, validation_fraction: float = VALIDATION_FRACTION,
+    n_trials: int,
+    seed_value: int,
+    kind: str,
+    n_actions: int,
+    out: Path,
+    progress: bool = True,
+    train_fraction: float = TRAIN_FRACTION,
+    validation_fraction: float = VALIDATION_FRACTION,
 ) -> tuple[PeopleAsSensors, dict[str, Any]]:
     """Simulate, fit, fix the warning thresholds on validation trials and save to ``out``."""
     if kind not in MODEL_KINDS:
@@ -64,11 +70,16 @@ def fit_and_save(
     episodes = simulate_study(study, seed=seed_value, progress=progress)
     split = split_by_trial([e.group for e in episodes], train_fraction, validation_fraction, seed_value)
     mapping = MappingConfig()
-    training = [map_episode(episodes[i], mapping) for i in tqdm(split["train"], desc="mapping training trials", disable=not progress, file=sys.stderr)]
+    training = [
+        map_episode(episodes[i], mapping)
+        for i in tqdm(split["train"], desc="mapping training trials", disable=not progress, file=sys.stderr)
+    ]
     model = fit_model(training, variant, n_actions, seed_value)
     methods = {"online": MapperConfig(lidar=mapping.lidar, driver_grid=mapping.grid, window=mapping.window)}
-    records = [evaluate_trial(episodes[i], model, mapping, methods)[0]
-               for i in tqdm(split["validation"], desc="validation trials", disable=not progress, file=sys.stderr)]
+    records = [
+        evaluate_trial(episodes[i], model, mapping, methods)[0]
+        for i in tqdm(split["validation"], desc="validation trials", disable=not progress, file=sys.stderr)
+    ]
     thresholds = calibrate_thresholds(records, ["online", "standard_grid"])
     extra = {
         "fitted_on": "pasmap simulator",

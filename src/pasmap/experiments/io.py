@@ -72,8 +72,13 @@ def report_written(out_dir: str | Path, since_s: float | None = None) -> str:
         since_s = psutil.Process().create_time()
     # File times come from a coarse kernel clock: allow it to lag the start by a little.
     newer = since_s - _CLOCK_SLACK_S
-    names = sorted(entry.name + ("/" if entry.is_dir() else "") for entry in out.iterdir()
-                   if entry.stat().st_mtime >= newer) if out.is_dir() else []
+    names = (
+        sorted(
+            entry.name + ("/" if entry.is_dir() else "") for entry in out.iterdir() if entry.stat().st_mtime >= newer
+        )
+        if out.is_dir()
+        else []
+    )
     line = f"pasmap: results written to {out} ({', '.join(names)})"
     print(line, file=sys.stderr)
     return line

@@ -72,14 +72,19 @@ VARIANTS: dict[str, dict[str, str]] = {
     # it moves). What these reach is map knowledge; what the full model adds is the driver.
     "people_as_sensors_distance_only": {"fuse_cells": "all", "hidden_prior": "unknown", "feature_set": "distance_only"},
     "people_as_sensors_calibrated_distance_only": {
-        "fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": "distance_only",
+        "fuse_cells": "hidden",
+        "hidden_prior": "base_rate",
+        "feature_set": "distance_only",
     },
     # The pedestrian layer: the same calibrated model fitted on where pedestrians are (static
     # obstacles removed from the truth), so that its posterior over pedestrian cells is about
     # pedestrians, not about a facade that may or may not stand there in this trial's street.
     "pedestrian_layer_calibrated": {"fuse_cells": "hidden", "hidden_prior": "base_rate", "target": "pedestrians"},
     "pedestrian_layer_calibrated_distance_only": {
-        "fuse_cells": "hidden", "hidden_prior": "base_rate", "feature_set": "distance_only", "target": "pedestrians",
+        "fuse_cells": "hidden",
+        "hidden_prior": "base_rate",
+        "feature_set": "distance_only",
+        "target": "pedestrians",
     },
 }
 
@@ -211,8 +216,13 @@ REFERENCE = "people_as_sensors_calibrated_distance_only"
 #: The pedestrian layer's own distance-only reference (paired differences reported beside).
 PEDESTRIAN_REFERENCE = "pedestrian_layer_calibrated_distance_only"
 #: Variants refitted for the leave-one-subject-out evaluation (with the references).
-LOSO_VARIANTS = ("people_as_sensors", "people_as_sensors_calibrated", REFERENCE, "pedestrian_layer_calibrated",
-                 PEDESTRIAN_REFERENCE)
+LOSO_VARIANTS = (
+    "people_as_sensors",
+    "people_as_sensors_calibrated",
+    REFERENCE,
+    "pedestrian_layer_calibrated",
+    PEDESTRIAN_REFERENCE,
+)
 
 
 def _init_worker(
@@ -222,8 +232,9 @@ def _init_worker(
     thresholds: dict[str, float] | None = None,
     loso_models: dict[str, dict[str, PeopleAsSensors]] | None = None,
 ) -> None:
-    _WORKER_STATE.update(mapping=mapping, models=models, threshold=threshold, thresholds=thresholds or {},
-                         loso_models=loso_models or {})
+    _WORKER_STATE.update(
+        mapping=mapping, models=models, threshold=threshold, thresholds=thresholds or {}, loso_models=loso_models or {}
+    )
 
 
 def _map_only(episode: Episode) -> EpisodeFrames:
@@ -251,15 +262,21 @@ def _score_chunk(items: list[tuple[Episode, int | None]]) -> _ChunkResult:
     return _ChunkResult(trials, sums)
 
 
-def _parallel_map(func: Any, items: list[Any], config: OccupancyExperimentConfig, desc: str,
-                  models: dict[str, PeopleAsSensors] | None, progress: bool,
-                  thresholds: dict[str, float] | None = None,
-                  loso_models: dict[str, dict[str, PeopleAsSensors]] | None = None,
-                  unit: str = "trial", sizes: list[int] | None = None) -> Iterator[Any]:
+def _parallel_map(
+    func: Any,
+    items: list[Any],
+    config: OccupancyExperimentConfig,
+    desc: str,
+    models: dict[str, PeopleAsSensors] | None,
+    progress: bool,
+    thresholds: dict[str, float] | None = None,
+    loso_models: dict[str, dict[str, PeopleAsSensors]] | None = None,
+    unit: str = "trial",
+    sizes: list[int] | None = None,
+) -> Iterator[Any]:
     """Results of ``func`` over ``items`` in order, as they come (so callers can reduce them)."""
     init_args = (config.mapping, models, config.threshold, thresholds, loso_models)
-    bar = tqdm(total=sum(sizes) if sizes else len(items), desc=desc, unit=unit, disable=not progress,
-               file=sys.stderr)
+    bar = tqdm(total=sum(sizes) if sizes else len(items), desc=desc, unit=unit, disable=not progress, file=sys.stderr)
     if config.workers == 1 or len(items) < 4:
         _init_worker(*init_args)
         for index, item in enumerate(items):
@@ -339,16 +356,36 @@ def _stack_training(frames: list[EpisodeFrames], stride: int = 1) -> _Training:
         peds.append(f.truth[steps] & ~f.vehicle_cells[steps])
         covered.append(f.vehicle_cells[steps])
         rules = rule_frame_scores(f.time_s, f.speed_mps, f.accel_mps2, f.valid_step)
-        extras.append(_TrialExtra(f.episode_id, f.time_s[steps], f.pedestrian_hidden_each[steps],
-                                  f.pedestrian_seen_each[steps], {n: r[steps] for n, r in rules.items()}))
+        extras.append(
+            _TrialExtra(
+                f.episode_id,
+                f.time_s[steps],
+                f.pedestrian_hidden_each[steps],
+                f.pedestrian_seen_each[steps],
+                {n: r[steps] for n, r in rules.items()},
+            )
+        )
     offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
-    return _Training(np.concatenate(feats), np.concatenate(truth), np.concatenate(states), np.concatenate(peds),
-                     offsets, tuple(f.group for f in frames), np.concatenate(covered), tuple(extras))
+    return _Training(
+        np.concatenate(feats),
+        np.concatenate(truth),
+        np.concatenate(states),
+        np.concatenate(peds),
+        offsets,
+        tuple(f.group for f in frames),
+        np.concatenate(covered),
+        tuple(extras),
+    )
 
 
-def _fit(config: OccupancyExperimentConfig, k: int, training: _Training,
-         variant: dict[str, Any] | None = None, encoders: dict[str, ActionletEncoder] | None = None,
-         spatial_sigma_cells: float | None = None) -> PeopleAsSensors:
+def _fit(
+    config: OccupancyExperimentConfig,
+    k: int,
+    training: _Training,
+    variant: dict[str, Any] | None = None,
+    encoders: dict[str, ActionletEncoder] | None = None,
+    spatial_sigma_cells: float | None = None,
+) -> PeopleAsSensors:
     """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means.
 
     A variant with ``"target": "pedestrians"`` learns the pedestrian layer (truth without static
@@ -419,8 +456,7 @@ def _tune(
     features, truth, states = training.features, training.truth, training.states
     thresholds: dict[str, float] = {}
     report: dict[str, Any] = {}
-    for name in tqdm([n for n in TUNED_VARIANTS if n in models], desc="tuning", disable=not progress,
-                     file=sys.stderr):
+    for name in tqdm([n for n in TUNED_VARIANTS if n in models], desc="tuning", disable=not progress, file=sys.stderr):
         options = models[name].config
         tuned = tune_by_grouped_cv(*args, options, config.mapping.inverse_sensor_model, n_folds=5)
         chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
@@ -455,12 +491,20 @@ def _tune_clamps(
         if model.config.hidden_prior != "base_rate":
             continue
         truth = validation.pedestrian_truth if _target_of(name) == "pedestrians" else validation.truth
-        low, loss = tune_prior_clamp(model, [validation.features[r] for r in rows], [truth[r] for r in rows],
-                                     [validation.states[r] for r in rows], None, config.mapping.inverse_sensor_model,
-                                     config.prior_clamp_candidates)
+        low, loss = tune_prior_clamp(
+            model,
+            [validation.features[r] for r in rows],
+            [truth[r] for r in rows],
+            [validation.states[r] for r in rows],
+            None,
+            config.mapping.inverse_sensor_model,
+            config.prior_clamp_candidates,
+        )
         models[name] = with_prior_clamp(model, low)
-        report[name] = {"prior_clamp": list(models[name].config.prior_clamp),
-                        "validation_log_loss_by_low": {repr(c): v for c, v in loss.items()}}
+        report[name] = {
+            "prior_clamp": list(models[name].config.prior_clamp),
+            "validation_log_loss_by_low": {repr(c): v for c, v in loss.items()},
+        }
     return report
 
 
@@ -474,8 +518,12 @@ class _Chosen(NamedTuple):
 
 
 def _choose_and_fit(
-    config: OccupancyExperimentConfig, training: _Training, validation: _Training, variants: tuple[str, ...],
-    progress: bool, record_calibrated: bool = True,
+    config: OccupancyExperimentConfig,
+    training: _Training,
+    validation: _Training,
+    variants: tuple[str, ...],
+    progress: bool,
+    record_calibrated: bool = True,
 ) -> _Chosen:
     """k on validation trials, the variants fitted on training trials, pooling by CV, clamps on validation."""
     if config.n_actions is None:
@@ -490,7 +538,10 @@ def _choose_and_fit(
 
 
 def _loso_models(
-    config: OccupancyExperimentConfig, training: _Training, validation: _Training, progress: bool,
+    config: OccupancyExperimentConfig,
+    training: _Training,
+    validation: _Training,
+    progress: bool,
 ) -> tuple[dict[str, dict[str, PeopleAsSensors]], dict[str, Any]]:
     """Per held-out subject: k, pooling and prior clamp chosen without it, and the LOSO variants fitted.
 
@@ -500,23 +551,34 @@ def _loso_models(
     out: dict[str, dict[str, PeopleAsSensors]] = {}
     report: dict[str, Any] = {}
     train_groups, val_groups = np.array(training.groups), np.array(validation.groups)
-    for subject in tqdm(sorted(set(training.groups)), desc="leave one subject out", disable=not progress,
-                        file=sys.stderr):
-        chosen = _choose_and_fit(config, training.subset(train_groups != subject),
-                                 validation.subset(val_groups != subject), LOSO_VARIANTS, False,
-                                 record_calibrated=False)
+    for subject in tqdm(
+        sorted(set(training.groups)), desc="leave one subject out", disable=not progress, file=sys.stderr
+    ):
+        chosen = _choose_and_fit(
+            config,
+            training.subset(train_groups != subject),
+            validation.subset(val_groups != subject),
+            LOSO_VARIANTS,
+            False,
+            record_calibrated=False,
+        )
         out[subject] = chosen.models
         report[subject] = {
             "k": chosen.k,
             "spatial_sigma_cells": {n: m.config.spatial_sigma_cells for n, m in chosen.models.items()},
-            "prior_clamp": {n: list(m.config.prior_clamp) for n, m in chosen.models.items()
-                            if m.config.hidden_prior == "base_rate"},
+            "prior_clamp": {
+                n: list(m.config.prior_clamp) for n, m in chosen.models.items() if m.config.hidden_prior == "base_rate"
+            },
         }
     return out, report
 
 
-def _refit(models: dict[str, PeopleAsSensors], data: _Training, stride: int,
-           encoders: dict[tuple[Any, ...], ActionletEncoder] | None = None) -> dict[str, PeopleAsSensors]:
+def _refit(
+    models: dict[str, PeopleAsSensors],
+    data: _Training,
+    stride: int,
+    encoders: dict[tuple[Any, ...], ActionletEncoder] | None = None,
+) -> dict[str, PeopleAsSensors]:
     """The same options as ``models`` fitted on ``data``.
 
     k-means runs on every ``stride``-th row (shared by feature set: the costly part); the sensor
@@ -532,9 +594,9 @@ def _refit(models: dict[str, PeopleAsSensors], data: _Training, stride: int,
         truth = data.pedestrian_truth if _target_of(name) == "pedestrians" else data.truth
         key = (options.feature_set, options.n_actions, options.group_weighting, options.random_state)
         if key not in encoders:
-            encoders[key] = ActionletEncoder(options.n_actions, options.group_weighting,
-                                             random_state=options.random_state).fit(
-                select_features(thinned, options.feature_set))
+            encoders[key] = ActionletEncoder(
+                options.n_actions, options.group_weighting, random_state=options.random_state
+            ).fit(select_features(thinned, options.feature_set))
         out[name] = PeopleAsSensors(options).fit(data.features, truth, encoder=encoders[key], cell_states=data.states)
     return out
 
@@ -550,9 +612,18 @@ def _pool_evidence(
     probabilities = {"standard_grid": ism.probabilities[states.astype(np.int64)]}
     for name, model in models.items():
         probabilities[name] = model.posterior(pool.features[rows], states, ism)
-    return trial_evidence(extra.episode_id, pool.groups[index], extra.time_s, pool.truth[rows],
-                          states == CellState.UNKNOWN, pool.covered[rows], extra.hidden_each, extra.seen_each,
-                          probabilities, extra.rules)
+    return trial_evidence(
+        extra.episode_id,
+        pool.groups[index],
+        extra.time_s,
+        pool.truth[rows],
+        states == CellState.UNKNOWN,
+        pool.covered[rows],
+        extra.hidden_each,
+        extra.seen_each,
+        probabilities,
+        extra.rules,
+    )
 
 
 def trial_folds(groups: tuple[str, ...], n_folds: int, seed_value: int) -> NDArray[np.int64]:
@@ -566,7 +637,10 @@ def trial_folds(groups: tuple[str, ...], n_folds: int, seed_value: int) -> NDArr
 
 
 def _out_of_fold_evidence(
-    config: OccupancyExperimentConfig, pool: _Training, models: dict[str, PeopleAsSensors], progress: bool,
+    config: OccupancyExperimentConfig,
+    pool: _Training,
+    models: dict[str, PeopleAsSensors],
+    progress: bool,
 ) -> list[TrialEvidence]:
     """Every pool trial scored by models with ``models``' options fitted on the other folds."""
     fold = trial_folds(pool.groups, config.threshold_folds, config.seed)
@@ -579,7 +653,9 @@ def _out_of_fold_evidence(
 
 
 def _loso_out_of_fold_evidence(
-    config: OccupancyExperimentConfig, pool: _Training, loso_models: dict[str, dict[str, PeopleAsSensors]],
+    config: OccupancyExperimentConfig,
+    pool: _Training,
+    loso_models: dict[str, dict[str, PeopleAsSensors]],
     progress: bool,
 ) -> dict[str, list[TrialEvidence]]:
     """Per held-out subject s: each other subject j's pool trials, scored by models with s's options
@@ -588,18 +664,25 @@ def _loso_out_of_fold_evidence(
     cache: dict[tuple[Any, ...], PeopleAsSensors] = {}
     encoders: dict[tuple[Any, ...], dict[tuple[Any, ...], ActionletEncoder]] = {}
     out: dict[str, list[TrialEvidence]] = {}
-    for subject in tqdm(sorted(loso_models), desc="leave one subject out, out-of-fold", disable=not progress,
-                        file=sys.stderr):
+    for subject in tqdm(
+        sorted(loso_models), desc="leave one subject out, out-of-fold", disable=not progress, file=sys.stderr
+    ):
         records: list[TrialEvidence] = []
         for other in sorted(set(pool.groups) - {subject}):
             pair = tuple(sorted((subject, other)))
             missing = {n: m for n, m in loso_models[subject].items() if (pair, n, m.config) not in cache}
             if missing:
-                fitted = _refit(missing, pool.subset((groups != subject) & (groups != other)),
-                                config.threshold_fit_stride, encoders.setdefault(pair, {}))
+                fitted = _refit(
+                    missing,
+                    pool.subset((groups != subject) & (groups != other)),
+                    config.threshold_fit_stride,
+                    encoders.setdefault(pair, {}),
+                )
                 cache.update({(pair, n, m.config): fitted[n] for n, m in missing.items()})
             fold_models = {n: cache[(pair, n, m.config)] for n, m in loso_models[subject].items()}
-            records += [_pool_evidence(pool, int(i), fold_models, config.mapping) for i in np.flatnonzero(groups == other)]
+            records += [
+                _pool_evidence(pool, int(i), fold_models, config.mapping) for i in np.flatnonzero(groups == other)
+            ]
         out[subject] = records
     return out
 
@@ -625,10 +708,16 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     t = lap("simulate_s", t)
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
 
-    fit_frames = list(_parallel_map(
-        _map_only, [episodes[i] for i in split["train"] + split["validation"]], config, "mapping train/val", None,
-        progress,
-    ))
+    fit_frames = list(
+        _parallel_map(
+            _map_only,
+            [episodes[i] for i in split["train"] + split["validation"]],
+            config,
+            "mapping train/val",
+            None,
+            progress,
+        )
+    )
     # The training and validation maps are kept once, stacked; their per-trial frames are let go.
     pool = _stack_training(fit_frames)
     del fit_frames
@@ -647,8 +736,9 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     methods = ["standard_grid", *VARIANTS]
     calibrated_methods = [*methods, *RULES]
     oof = _out_of_fold_evidence(config, pool, models, progress)
-    choices = calibrate_threshold_choices(oof, calibrated_methods, config.max_false_warning_share,
-                                          config.warning_confidence)
+    choices = calibrate_threshold_choices(
+        oof, calibrated_methods, config.max_false_warning_share, config.warning_confidence
+    )
     warning: dict[str, Any] = {m: c.threshold for m, c in choices.items()}
     del oof
     t = lap("warning_thresholds_s", t)
@@ -656,8 +746,9 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     loso_warning: dict[str, dict[str, float]] = {m: {} for m in [*loso_methods, *RULES]}
     loso_choices: dict[str, dict[str, Any]] = {}
     for subject, records in _loso_out_of_fold_evidence(config, pool, loso_models, progress).items():
-        fold_choices = calibrate_threshold_choices(records, [*loso_methods, *RULES], config.max_false_warning_share,
-                                                   config.warning_confidence)
+        fold_choices = calibrate_threshold_choices(
+            records, [*loso_methods, *RULES], config.max_false_warning_share, config.warning_confidence
+        )
         loso_choices[subject] = {m: choice_record(c) for m, c in fold_choices.items()}
         for name, c in fold_choices.items():
             loso_warning[name][subject] = c.threshold
@@ -670,8 +761,17 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     chunks = _chunks(list(zip(test_episodes, onsets, strict=True)), 8)
     sums = HistogramSums()
     results: list[TrialResult] = []
-    for chunk in _parallel_map(_score_chunk, chunks, config, "mapping test", models, progress, thresholds,
-                               loso_models, sizes=[len(c) for c in chunks]):
+    for chunk in _parallel_map(
+        _score_chunk,
+        chunks,
+        config,
+        "mapping test",
+        models,
+        progress,
+        thresholds,
+        loso_models,
+        sizes=[len(c) for c in chunks],
+    ):
         sums.add(chunk.sums)  # reduced as it arrives: memory stays flat in the number of trials
         results.extend(chunk.trials)
     t = lap("map_and_score_test_s", t)
@@ -687,26 +787,38 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     )
     table["driver_evidence"]["warning_threshold_calibration"] = {
         "rule": "lowest threshold whose one-sided Clopper-Pearson upper bound of the calibration false-warning "
-                "share is within the target",
+        "share is within the target",
         "calibration_trials": "out-of-fold: training and validation trials",
-        "n_folds": config.threshold_folds, "fit_stride": config.threshold_fit_stride,
-        "confidence": config.warning_confidence, "target": target,
+        "n_folds": config.threshold_folds,
+        "fit_stride": config.threshold_fit_stride,
+        "confidence": config.warning_confidence,
+        "target": target,
         "methods": {m: choice_record(c) for m, c in choices.items()},
     }
     loso_reported = [*loso_methods, *RULES, *CEILINGS]
     loso_trials = [r.loso_evidence for r in results if r.loso_evidence is not None]
     table["driver_evidence_leave_one_subject_out"] = driver_evidence_block(
-        loso_trials, loso_reported, REFERENCE, loso_warning, config.n_bootstrap, config.seed, target,
+        loso_trials,
+        loso_reported,
+        REFERENCE,
+        loso_warning,
+        config.n_bootstrap,
+        config.seed,
+        target,
     )
     table["driver_evidence_leave_one_subject_out"]["warning_threshold_by_subject"] = loso_warning
     table["driver_evidence_leave_one_subject_out"]["warning_threshold_calibration"] = {
         "calibration_trials": "each other subject's training and validation trials, scored by models fitted "
-                              "without that subject and without the held-out one",
-        "fit_stride": config.threshold_fit_stride, "confidence": config.warning_confidence, "target": target,
+        "without that subject and without the held-out one",
+        "fit_stride": config.threshold_fit_stride,
+        "confidence": config.warning_confidence,
+        "target": target,
         "by_subject": loso_choices,
     }
-    for key, trials, warn in (("driver_evidence", [r.evidence for r in results], warning),
-                              ("driver_evidence_leave_one_subject_out", loso_trials, loso_warning)):
+    for key, trials, warn in (
+        ("driver_evidence", [r.evidence for r in results], warning),
+        ("driver_evidence_leave_one_subject_out", loso_trials, loso_warning),
+    ):
         pair = ["pedestrian_layer_calibrated", PEDESTRIAN_REFERENCE]
         table[key]["paired_vs_pedestrian_layer_reference"] = driver_evidence_block(
             trials, pair, PEDESTRIAN_REFERENCE, {m: warn[m] for m in pair}, config.n_bootstrap, config.seed, target
@@ -717,8 +829,14 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     occupancy_plots.write_figures(
         out, config, models["people_as_sensors"], episodes, split, results, models["people_as_sensors_calibrated"]
     )
-    occupancy_plots.write_lead_time_figure(out / "fig_lead_time.png", [r.evidence for r in results], methods,
-                                           warning, config.max_false_warning_share, occupancy_plots.run_note(config, split))
+    occupancy_plots.write_lead_time_figure(
+        out / "fig_lead_time.png",
+        [r.evidence for r in results],
+        methods,
+        warning,
+        config.max_false_warning_share,
+        occupancy_plots.run_note(config, split),
+    )
     lap("figures_s", t)
     timings["total_s"] = round(time.perf_counter() - started, 3)
     write_json(out / "table1.json", table)
@@ -861,18 +979,37 @@ def table1_markdown(table: dict[str, Any]) -> str:
         text += "\n## psi with and without the frames that pay the empty-class penalty\n\n"
         text += markdown_table(
             ["Method", "psi avg", "share of frames paying the penalty", "psi avg without those frames"],
-            [[n, f"{v['avg']:.3f}", f"{v['empty_penalty_frame_share']:.1%}", f"{v['avg_without_penalty_frames']:.3f}"]
-             for n, v in table["psi_empty_penalty"].items()],
+            [
+                [
+                    n,
+                    f"{v['avg']:.3f}",
+                    f"{v['empty_penalty_frame_share']:.1%}",
+                    f"{v['avg_without_penalty_frames']:.3f}",
+                ]
+                for n, v in table["psi_empty_penalty"].items()
+            ],
         )
     text += "\n## Hidden cells (unknown in the standard grid): how well the map ranks them\n\n"
     hidden_rows = [
-        [n, f"{v['auroc']:.3f}", f"{v['brier']:.4f}", f"{v['pedestrian_auroc']:.3f}", f"{v['pedestrian_brier']:.4f}",
-         f"{v['hidden_pedestrian_detection_auroc']:.3f}"]
+        [
+            n,
+            f"{v['auroc']:.3f}",
+            f"{v['brier']:.4f}",
+            f"{v['pedestrian_auroc']:.3f}",
+            f"{v['pedestrian_brier']:.4f}",
+            f"{v['hidden_pedestrian_detection_auroc']:.3f}",
+        ]
         for n, v in table["hidden_cells"].items()
     ]
     text += markdown_table(
-        ["Method", "AUROC, all hidden", "Brier, all hidden", "AUROC, hidden off the static map",
-         "Brier, hidden off the static map", "AUROC, frame has a hidden pedestrian"],
+        [
+            "Method",
+            "AUROC, all hidden",
+            "Brier, all hidden",
+            "AUROC, hidden off the static map",
+            "Brier, hidden off the static map",
+            "AUROC, frame has a hidden pedestrian",
+        ],
         hidden_rows,
     )
     text += (
@@ -893,8 +1030,13 @@ def table1_markdown(table: dict[str, Any]) -> str:
         )
     text += "\n## Average psi by pedestrian behaviour\n\n"
     beh_rows = [
-        [b, str(v["n_trials"]), f"{v['standard_grid']['avg']:.3f}", f"{v['people_as_sensors']['avg']:.3f}",
-         f"{v['people_as_sensors_calibrated']['avg']:.3f}"]
+        [
+            b,
+            str(v["n_trials"]),
+            f"{v['standard_grid']['avg']:.3f}",
+            f"{v['people_as_sensors']['avg']:.3f}",
+            f"{v['people_as_sensors_calibrated']['avg']:.3f}",
+        ]
         for b, v in table["by_pedestrian_behaviour"].items()
     ]
     text += markdown_table(
@@ -911,8 +1053,10 @@ def table1_markdown(table: dict[str, Any]) -> str:
         text += "\n## Grid search of k (validation trials)\n\n"
         text += markdown_table(
             ["k", "validation psi (paper recipe, chooses k)", "validation psi (calibrated)"],
-            [[str(r["k"]), f"{r['validation_psi']:.4f}", f"{r['validation_psi_calibrated']:.4f}"]
-             for r in table["k_search"]],
+            [
+                [str(r["k"]), f"{r['validation_psi']:.4f}", f"{r['validation_psi_calibrated']:.4f}"]
+                for r in table["k_search"]
+            ],
         )
     return text
 

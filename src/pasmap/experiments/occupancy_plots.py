@@ -24,8 +24,15 @@ from pasmap.pipeline import EpisodeFrames, map_episode  # noqa: E402
 from pasmap.sensor_models.empirical import EmpiricalCellModel  # noqa: E402
 from pasmap.trajectory import Episode  # noqa: E402
 
-__all__ = ["draw_map_panel", "example_step", "fig4_figure", "lead_time_figure", "pick_example", "write_figures",
-           "write_lead_time_figure"]
+__all__ = [
+    "draw_map_panel",
+    "example_step",
+    "fig4_figure",
+    "lead_time_figure",
+    "pick_example",
+    "write_figures",
+    "write_lead_time_figure",
+]
 
 COLOURS = {"ego": "tab:orange", "driver": "tab:blue", "pedestrian": "tab:red"}
 #: Okabe-Ito colours (readable with every common colour-vision deficiency) for Fig. 6's methods.
@@ -71,8 +78,9 @@ def write_figures(
     sim_figures.plot_peak_deceleration(episodes, out / "sim_peak_deceleration.png", note=study)
 
 
-def example_step(episode: Episode, frames: EpisodeFrames, accel_sign: float, window_s: float,
-                 rule: SettledRule | None = None) -> tuple[float, int] | None:
+def example_step(
+    episode: Episode, frames: EpisodeFrames, accel_sign: float, window_s: float, rule: SettledRule | None = None
+) -> tuple[float, int] | None:
     """The step of one trial that best shows the driver accelerating with sign ``accel_sign``.
 
     Only steps with a full window, a pedestrian hidden from the ego, a settled tracked window
@@ -83,8 +91,9 @@ def example_step(episode: Episode, frames: EpisodeFrames, accel_sign: float, win
     """
     pedestrian_cells = frames.truth & ~frames.vehicle_cells
     hidden_ped = (pedestrian_cells & (frames.cell_states == CellState.UNKNOWN)).sum(axis=(1, 2))
-    settled = settled_steps(frames.time_s, frames.speed_mps, frames.accel_mps2, episode.observed.speed_mps,
-                            window_s, rule)
+    settled = settled_steps(
+        frames.time_s, frames.speed_mps, frames.accel_mps2, episode.observed.speed_mps, window_s, rule
+    )
     true_accel = acceleration_mps2(frames.time_s, episode.observed.speed_mps)
     # Both the driver (true) and what the model reads (tracked) must show the action: the weaker counts.
     strength = np.minimum(accel_sign * true_accel, accel_sign * frames.features[:, -1])
@@ -96,12 +105,18 @@ def example_step(episode: Episode, frames: EpisodeFrames, accel_sign: float, win
 
 def run_note(config: Any, split: dict[str, list[int]]) -> str:
     """What a figure of this run shows: seed and trial counts (a caption line)."""
-    return (f"simulated study, seed {config.seed}: {config.n_trials} trials ({len(split['train'])} training, "
-            f"{len(split['validation'])} validation, {len(split['test'])} test); examples and curves from test trials")
+    return (
+        f"simulated study, seed {config.seed}: {config.n_trials} trials ({len(split['train'])} training, "
+        f"{len(split['validation'])} validation, {len(split['test'])} test); examples and curves from test trials"
+    )
 
 
 def pick_example(
-    episodes: list[Episode], responses: tuple[str, ...], mapping: Any, accel_sign: float, max_candidates: int = 40,
+    episodes: list[Episode],
+    responses: tuple[str, ...],
+    mapping: Any,
+    accel_sign: float,
+    max_candidates: int = 40,
     rule: SettledRule | None = None,
 ) -> tuple[Episode, EpisodeFrames, int] | None:
     """A trial whose driver responded as in ``responses``, at its :func:`example_step`.
@@ -133,31 +148,53 @@ def _cell_corners_world(frames: EpisodeFrames, step: int) -> tuple[np.ndarray, n
     return world[..., 0], world[..., 1]
 
 
-def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, probability: np.ndarray,
-                   title: str) -> Any:
+def draw_map_panel(
+    ax: Any, episode: Episode, frames: EpisodeFrames, step: int, probability: np.ndarray, title: str
+) -> Any:
     """Occupancy probabilities over the driver-frame grid in world coordinates, with the agents."""
     gx, gy = _cell_corners_world(frames, step)
     mesh = ax.pcolormesh(gx, gy, probability, cmap="Greys", vmin=0.0, vmax=1.0, shading="flat")
     cw = episode.crosswalk
     for rect in episode.static_obstacles:
         # Outlines only: the map underneath must stay readable.
-        ax.add_patch(Polygon(rect.corners_xy_m(), closed=True, facecolor="none", edgecolor="tab:green",
-                             lw=1.5, label="static obstacles (shelter, buildings), outline"))
+        ax.add_patch(
+            Polygon(
+                rect.corners_xy_m(),
+                closed=True,
+                facecolor="none",
+                edgecolor="tab:green",
+                lw=1.5,
+                label="static obstacles (shelter, buildings), outline",
+            )
+        )
     for track, key in ((episode.ego, "ego"), (episode.observed, "driver")):
         if track is not None:
-            ax.add_patch(Polygon(track.footprint(step).corners_xy_m(), closed=True, color=COLOURS[key], alpha=0.9,
-                                 label="ego" if key == "ego" else "observed driver"))
+            ax.add_patch(
+                Polygon(
+                    track.footprint(step).corners_xy_m(),
+                    closed=True,
+                    color=COLOURS[key],
+                    alpha=0.9,
+                    label="ego" if key == "ego" else "observed driver",
+                )
+            )
     for ped in episode.pedestrians:
         if ped.present[step]:
             ax.add_patch(Circle(ped.xy_m[step], ped.width_m / 2, color=COLOURS["pedestrian"], label="pedestrian"))
     normal = np.array([np.cos(cw.line_heading_rad), np.sin(cw.line_heading_rad)])
     centre = np.asarray(cw.center_xy_m)
-    ax.plot(*np.stack([centre - 8 * normal, centre + 8 * normal]).T, color="gold", lw=1, ls="--",
-            label="crosswalk centre line")
+    ax.plot(
+        *np.stack([centre - 8 * normal, centre + 8 * normal]).T,
+        color="gold",
+        lw=1,
+        ls="--",
+        label="crosswalk centre line",
+    )
     ax.set_aspect("equal")
     pad = 3.0
-    ax.set_xlim(min(gx.min(), episode.ego.xy_m[step, 0] - 4 if episode.ego is not None else gx.min()) - pad,
-                gx.max() + pad)
+    ax.set_xlim(
+        min(gx.min(), episode.ego.xy_m[step, 0] - 4 if episode.ego is not None else gx.min()) - pad, gx.max() + pad
+    )
     ax.set_ylim(gy.min() - pad, gy.max() + pad)
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("x [m]")
@@ -165,21 +202,30 @@ def draw_map_panel(ax: Any, episode: Episode, frames: EpisodeFrames, step: int, 
     return mesh
 
 
-def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
-          config: Any, calibrated: PeopleAsSensors | None = None, note: str = "") -> None:
+def _fig5(
+    path: Path,
+    examples: dict[str, tuple[Episode, EpisodeFrames, int]],
+    model: PeopleAsSensors,
+    config: Any,
+    calibrated: PeopleAsSensors | None = None,
+    note: str = "",
+) -> None:
     ism = config.mapping.inverse_sensor_model
     n = max(len(examples), 1)
     n_cols = 3 if calibrated is None else 4
-    fig, axes = plt.subplots(n, n_cols, figsize=(4.1 * n_cols + 1.0, 2.5 * n + 1.6), squeeze=False,
-                             layout="constrained")
+    fig, axes = plt.subplots(
+        n, n_cols, figsize=(4.1 * n_cols + 1.0, 2.5 * n + 1.6), squeeze=False, layout="constrained"
+    )
     mesh = None
     for row, (title, (episode, frames, step)) in enumerate(examples.items()):
         standard = frames.standard_grid(ism)[step]
         posterior = model.posterior(frames.features[step : step + 1], frames.cell_states[step : step + 1], ism)[0]
         true_accel = acceleration_mps2(frames.time_s, episode.observed.speed_mps)[step]
-        label = (f"{episode.episode_id}, t = {frames.time_s[step]:.2f} s: {title}\n"
-                 f"tracked v = {frames.speed_mps[step]:.1f} m/s, a = {frames.features[step, -1]:+.1f} m/s$^2$ "
-                 f"(true {episode.observed.speed_mps[step]:.1f}, {true_accel:+.1f})")
+        label = (
+            f"{episode.episode_id}, t = {frames.time_s[step]:.2f} s: {title}\n"
+            f"tracked v = {frames.speed_mps[step]:.1f} m/s, a = {frames.features[step, -1]:+.1f} m/s$^2$ "
+            f"(true {episode.observed.speed_mps[step]:.1f}, {true_accel:+.1f})"
+        )
         draw_map_panel(axes[row, 0], episode, frames, step, standard, f"Standard grid (ego lidar)\n{label}")
         mesh = draw_map_panel(axes[row, 1], episode, frames, step, posterior, "People as sensors (paper recipe)")
         if calibrated is not None:
@@ -187,16 +233,16 @@ def _fig5(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], m
             draw_map_panel(axes[row, 2], episode, frames, step, tuned, "People as sensors, calibrated prior")
         draw_map_panel(axes[row, n_cols - 1], episode, frames, step, frames.truth[step].astype(float), "Ground truth")
     if not examples:
-        axes[0, 0].text(0.5, 0.5, "no settled test step with a hidden pedestrian", ha="center",
-                        transform=axes[0, 0].transAxes)
+        axes[0, 0].text(
+            0.5, 0.5, "no settled test step with a hidden pedestrian", ha="center", transform=axes[0, 0].transAxes
+        )
     handles, labels = axes[0, 0].get_legend_handles_labels()
     unique = dict(zip(labels, handles, strict=True))
     fig.legend(unique.values(), unique.keys(), loc="outside lower center", ncol=5, fontsize=8)
     if mesh is not None:
         fig.colorbar(mesh, ax=axes, shrink=0.8, pad=0.01, label="p(occupied)")
     caption = "\n".join(x for x in (note, SettledRule().describe()) if x)
-    fig.suptitle("Fig. 5: standard grid vs people as sensors (darker = more likely occupied)\n" + caption,
-                 fontsize=10)
+    fig.suptitle("Fig. 5: standard grid vs people as sensors (darker = more likely occupied)\n" + caption, fontsize=10)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -215,18 +261,19 @@ def actionlet_tick_labels(centroids: np.ndarray, n_samples: int) -> list[str]:
     return [f"#{i + 1}: {c[0]:.0f} m, {c[n_samples]:.1f} m/s, {c[-1]:+.1f}" for i, c in enumerate(rows)]
 
 
-def _fig4(path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
-          note: str = "") -> None:
+def _fig4(
+    path: Path, examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors, note: str = ""
+) -> None:
     fig = fig4_figure(examples, model, note)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def fig4_figure(examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors,
-                note: str = "") -> Any:
+def fig4_figure(examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: PeopleAsSensors, note: str = "") -> Any:
     """Fig. 4 as a matplotlib Figure (the caller saves and closes it)."""
-    fig, (ax_grid, ax_bar) = plt.subplots(1, 2, figsize=(14, 6.2), gridspec_kw={"width_ratios": [1.1, 1]},
-                                          layout="constrained")
+    fig, (ax_grid, ax_bar) = plt.subplots(
+        1, 2, figsize=(14, 6.2), gridspec_kw={"width_ratios": [1.1, 1]}, layout="constrained"
+    )
     example = examples.get("driver slows down") or next(iter(examples.values()), None)
     table = model.sensor_model_
     assert isinstance(table, EmpiricalCellModel), "Fig. 4 shows the paper's counted k-means model"
@@ -247,14 +294,25 @@ def fig4_figure(examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: 
         res = frames.geometry.resolution_m
         ax_grid.add_patch(plt.Rectangle((x - res / 2, y - res / 2), res, res, fill=False, edgecolor="tab:red", lw=2.5))
         ax_grid.legend(
-            handles=[matplotlib.patches.Patch(facecolor="white", edgecolor="0.6", label="free"),
-                     matplotlib.patches.Patch(facecolor="#7f7f7f", label="occupied: shelter or building"),
-                     matplotlib.patches.Patch(facecolor="black", label="occupied: pedestrian"),
-                     matplotlib.patches.Patch(facecolor="none", edgecolor="tab:red", lw=2,
-                                              label=f"cell {cell} (row, col), right panel")],
-            loc="upper center", bbox_to_anchor=(0.5, -0.14), ncols=2, fontsize=9, frameon=False)
-        ax_grid.set_title(f"Ground-truth grid ahead of the observed driver (1 m cells)\nt = {frames.time_s[step]:.2f} s "
-                          f"of {frames.episode_id}", fontsize=12)
+            handles=[
+                matplotlib.patches.Patch(facecolor="white", edgecolor="0.6", label="free"),
+                matplotlib.patches.Patch(facecolor="#7f7f7f", label="occupied: shelter or building"),
+                matplotlib.patches.Patch(facecolor="black", label="occupied: pedestrian"),
+                matplotlib.patches.Patch(
+                    facecolor="none", edgecolor="tab:red", lw=2, label=f"cell {cell} (row, col), right panel"
+                ),
+            ],
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.14),
+            ncols=2,
+            fontsize=9,
+            frameon=False,
+        )
+        ax_grid.set_title(
+            f"Ground-truth grid ahead of the observed driver (1 m cells)\nt = {frames.time_s[step]:.2f} s "
+            f"of {frames.episode_id}",
+            fontsize=12,
+        )
         ax_grid.set_xlabel("ahead of the driver's centre, x [m]", fontsize=11)
         ax_grid.set_ylabel("left of the driver, y [m]", fontsize=11)
         ax_grid.tick_params(labelsize=10)
@@ -269,16 +327,22 @@ def fig4_figure(examples: dict[str, tuple[Episode, EpisodeFrames, int]], model: 
             ax_bar.set_xticks(xs, labels, fontsize=10 if k <= 6 else 9)
         else:  # one rotated line each: every actionlet keeps its own, distinct label
             ax_bar.set_xticks(xs, labels, fontsize=8 if k <= 20 else 7, rotation=90)
-        ax_bar.set_xlabel("actionlet a: #rank by distance, then its centroid's distance to the crosswalk [m],\n"
-                          "latest speed [m/s] and acceleration [m/s²]", fontsize=10)
+        ax_bar.set_xlabel(
+            "actionlet a: #rank by distance, then its centroid's distance to the crosswalk [m],\n"
+            "latest speed [m/s] and acceleration [m/s²]",
+            fontsize=10,
+        )
         ax_bar.set_xlim(-0.7, k - 0.3)
         ax_bar.tick_params(axis="y", labelsize=10)
         ax_bar.set_ylabel("probability", fontsize=11)
-        ax_bar.set_title(f"Driver sensor model p(a | m) at cell {cell}\n{k} actionlets, sorted by distance to the "
-                         "crosswalk", fontsize=12)
+        ax_bar.set_title(
+            f"Driver sensor model p(a | m) at cell {cell}\n{k} actionlets, sorted by distance to the crosswalk",
+            fontsize=12,
+        )
         ax_bar.legend(fontsize=10)
-    fig.suptitle("Fig. 4: an occupancy grid and the action distribution it gives" + (f"\n{note}" if note else ""),
-                 fontsize=12)
+    fig.suptitle(
+        "Fig. 4: an occupancy grid and the action distribution it gives" + (f"\n{note}" if note else ""), fontsize=12
+    )
     return fig
 
 
@@ -306,8 +370,10 @@ def _fig6(path: Path, results: list[Any], note: str = "") -> None:
     ax_all.set_title("All methods", fontsize=12)
     ax_pas.set_title("People as sensors only (own scale)", fontsize=12)
     ax_all.legend(fontsize=9, loc="upper left")
-    fig.suptitle(f"Fig. 6: psi over time, mean ± standard error over {len(results)} test trials"
-                 + (f"\n{note}" if note else ""), fontsize=12)
+    fig.suptitle(
+        f"Fig. 6: psi over time, mean ± standard error over {len(results)} test trials" + (f"\n{note}" if note else ""),
+        fontsize=12,
+    )
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
@@ -343,12 +409,16 @@ def lead_time_curves(trials: list[Any], methods: list[str], warning: dict[str, f
     for method in methods:
         scores = np.concatenate([t.frame_score[method] for t in trials])
         negative_max = np.array([t.frame_score[method].max() for t in trials if not t.has_hidden_pedestrian])
-        grid = np.unique(np.concatenate([
-            np.quantile(scores, np.linspace(0.0, 1.0, 41)),
-            np.quantile(negative_max, np.linspace(0.0, 1.0, 61)) if negative_max.size else [],
-            np.nextafter(negative_max, np.inf) if negative_max.size <= 200 else [],
-            [warning[method], 1.0 + 1e-9],
-        ]))
+        grid = np.unique(
+            np.concatenate(
+                [
+                    np.quantile(scores, np.linspace(0.0, 1.0, 41)),
+                    np.quantile(negative_max, np.linspace(0.0, 1.0, 61)) if negative_max.size else [],
+                    np.nextafter(negative_max, np.inf) if negative_max.size <= 200 else [],
+                    [warning[method], 1.0 + 1e-9],
+                ]
+            )
+        )
         lead, false = lead_time_curve(trials, method, grid)
         order = np.lexsort((lead, false))
         at, at_false = lead_time_curve(trials, method, [warning[method]])
@@ -356,8 +426,14 @@ def lead_time_curves(trials: list[Any], methods: list[str], warning: dict[str, f
     return curves
 
 
-def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], warning: dict[str, float],
-                           max_false_share: float = 0.1, note: str = "") -> None:
+def write_lead_time_figure(
+    path: Path,
+    trials: list[Any],
+    methods: list[str],
+    warning: dict[str, float],
+    max_false_share: float = 0.1,
+    note: str = "",
+) -> None:
     """Mean warning lead time against the share of trials without a hidden pedestrian that warn.
 
     Small multiples: one panel per method (its curve over thresholds in colour, every other
@@ -370,15 +446,23 @@ def write_lead_time_figure(path: Path, trials: list[Any], methods: list[str], wa
     plt.close(fig)
 
 
-def lead_time_figure(trials: list[Any], methods: list[str], warning: dict[str, float], max_false_share: float = 0.1,
-                     note: str = "") -> Any:
+def lead_time_figure(
+    trials: list[Any], methods: list[str], warning: dict[str, float], max_false_share: float = 0.1, note: str = ""
+) -> Any:
     """The figure of :func:`write_lead_time_figure` (the caller saves and closes it)."""
     curves = lead_time_curves(trials, methods, warning)
     n = len(methods)
     n_cols = min(4, n)
     n_rows = int(np.ceil(n / n_cols))
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(3.3 * n_cols + 0.6, 2.7 * n_rows + 1.3), sharex=True,
-                             sharey=True, squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(
+        n_rows,
+        n_cols,
+        figsize=(3.3 * n_cols + 0.6, 2.7 * n_rows + 1.3),
+        sharex=True,
+        sharey=True,
+        squeeze=False,
+        layout="constrained",
+    )
     colours = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#882255"]
     top = max([float(np.nanmax(c[1])) for c in curves.values() if np.isfinite(c[1]).any()] + [0.1])
     for index, method in enumerate(methods):
@@ -390,8 +474,17 @@ def lead_time_figure(trials: list[Any], methods: list[str], warning: dict[str, f
         colour = colours[index % len(colours)]
         ax.plot(false, lead, color=colour, lw=2.0, drawstyle="steps-post", zorder=3)
         ax.plot([at_false], [at], "o", color=colour, mec="black", ms=7, zorder=4)
-        ax.text(0.03, 0.96, f"at the warning threshold:\n{at:.2f} s lead, {at_false:.2f} false", transform=ax.transAxes,
-                ha="left", va="top", fontsize=8, zorder=5, bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})
+        ax.text(
+            0.03,
+            0.96,
+            f"at the warning threshold:\n{at:.2f} s lead, {at_false:.2f} false",
+            transform=ax.transAxes,
+            ha="left",
+            va="top",
+            fontsize=8,
+            zorder=5,
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8},
+        )
         ax.axvline(max_false_share, color="0.4", lw=0.9, ls=":", zorder=2)
         ax.set_title(EVIDENCE_LABELS.get(method, method), fontsize=9, color=colour)
         ax.grid(alpha=0.3)

@@ -105,8 +105,15 @@ def rule_scores_of_frames(
     frames: EpisodeFrames, oracle: bool = False, onset_step: int | None = None
 ) -> dict[str, NDArray[np.float64]]:
     """Rules and ceilings of a mapped trial at its scored steps (:func:`extra_frame_scores`)."""
-    return extra_frame_scores(frames.time_s, frames.speed_mps, frames.accel_mps2, frames.valid_step,
-                              np.flatnonzero(frames.valid_step), oracle, onset_step)
+    return extra_frame_scores(
+        frames.time_s,
+        frames.speed_mps,
+        frames.accel_mps2,
+        frames.valid_step,
+        np.flatnonzero(frames.valid_step),
+        oracle,
+        onset_step,
+    )
 
 
 def evidence_of_frames(
@@ -126,10 +133,16 @@ def evidence_of_frames(
     if probabilities is None:
         probabilities = _probabilities(frames, steps, models, mapping)
     return trial_evidence(
-        frames.episode_id, frames.group, frames.time_s[steps], frames.truth[steps],
-        frames.cell_states[steps] == CellState.UNKNOWN, frames.vehicle_cells[steps],
-        frames.pedestrian_hidden_each[steps], frames.pedestrian_seen_each[steps],
-        probabilities, rule_scores_of_frames(frames, oracle, onset_step),
+        frames.episode_id,
+        frames.group,
+        frames.time_s[steps],
+        frames.truth[steps],
+        frames.cell_states[steps] == CellState.UNKNOWN,
+        frames.vehicle_cells[steps],
+        frames.pedestrian_hidden_each[steps],
+        frames.pedestrian_seen_each[steps],
+        probabilities,
+        rule_scores_of_frames(frames, oracle, onset_step),
     )
 
 
@@ -168,11 +181,16 @@ def score_frames(
             sums.update("hidden", name, prob[hidden], truth[hidden])
             sums.update("pedestrian", name, prob[dynamic], truth[dynamic])
             has_dynamic = dynamic.any(axis=(1, 2))
-            sums.update("detection", name, frame_scores(prob, dynamic)[has_dynamic],
-                        frame_labels(truth, dynamic)[has_dynamic])
+            sums.update(
+                "detection", name, frame_scores(prob, dynamic)[has_dynamic], frame_labels(truth, dynamic)[has_dynamic]
+            )
     if sums is not None:
-        for key, value in (("n_hidden", hidden.sum()), ("n_hidden_occupied", (hidden & truth).sum()),
-                           ("n_hidden_dynamic", dynamic.sum()), ("n_maps", steps.size)):
+        for key, value in (
+            ("n_hidden", hidden.sum()),
+            ("n_hidden_occupied", (hidden & truth).sum()),
+            ("n_hidden_dynamic", dynamic.sum()),
+            ("n_maps", steps.size),
+        ):
             sums.counts[key] = sums.counts.get(key, 0) + int(value)
     evidence = evidence_of_frames(frames, models, mapping, probabilities, oracle, onset_step)
     loso = None

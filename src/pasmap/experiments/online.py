@@ -107,7 +107,11 @@ class OnlineExperimentConfig:
     def __post_init__(self) -> None:
         if self.n_trials < 10:
             raise PasmapError(f"--trials must be at least 10, got {self.n_trials}")
-        if not (0 < self.train_fraction < 1 and 0 < self.validation_fraction < 1 and self.train_fraction + self.validation_fraction < 1):
+        if not (
+            0 < self.train_fraction < 1
+            and 0 < self.validation_fraction < 1
+            and self.train_fraction + self.validation_fraction < 1
+        ):
             raise PasmapError("train and validation fractions must lie in (0, 1) and leave test trials")
         for option, value in (("--lead-cars", self.lead_cars), ("--left-lane-cars", self.left_lane_cars)):
             if not 0 <= value <= MAX_CARS:
@@ -136,7 +140,9 @@ def fit_model(frames: list[EpisodeFrames], variant: str, n_actions: int, seed_va
     x = np.concatenate([f.features[f.valid_step] for f in frames])
     y = np.concatenate([f.truth[f.valid_step] for f in frames])
     if x.shape[0] < n_actions:
-        raise PasmapError(f"--k {n_actions}: only {x.shape[0]} training frames for {n_actions} actionlets; use more --trials")
+        raise PasmapError(
+            f"--k {n_actions}: only {x.shape[0]} training frames for {n_actions} actionlets; use more --trials"
+        )
     options = ImputationConfig(n_actions=n_actions, random_state=seed_value, **VARIANTS[variant])  # type: ignore[arg-type]
     return PeopleAsSensors(options).fit(x, y)
 
@@ -184,7 +190,9 @@ def with_world_cell_states(estimates: list[MapEstimate], batch: EpisodeFrames) -
         x, y, h = batch.driver_pose[step]
         points = world_from_body_points(centres, x, y, h)
         estimate = estimates[step]
-        states[step] = sample_world(estimate.cell_states.astype(float), estimate.geometry, points, fill=float(CellState.UNKNOWN))
+        states[step] = sample_world(
+            estimate.cell_states.astype(float), estimate.geometry, points, fill=float(CellState.UNKNOWN)
+        )
     return replace(batch, cell_states=states)
 
 
@@ -208,7 +216,12 @@ def evaluate_trial(
 
 
 def _mapper_configs(mapping: MappingConfig) -> dict[str, MapperConfig]:
-    base = MapperConfig(lidar=mapping.lidar, inverse_sensor_model=mapping.inverse_sensor_model, driver_grid=mapping.grid, window=mapping.window)
+    base = MapperConfig(
+        lidar=mapping.lidar,
+        inverse_sensor_model=mapping.inverse_sensor_model,
+        driver_grid=mapping.grid,
+        window=mapping.window,
+    )
     return {name: replace(base, **options) for name, options in METHODS.items()}
 
 
@@ -220,7 +233,10 @@ def run(config: OnlineExperimentConfig, out_dir: Path, progress: bool = True) ->
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
     if not split["test"] or not split["validation"]:
         raise PasmapError(f"{config.n_trials} trials leave no validation or test trials; use more --trials")
-    training = [map_episode(episodes[i], config.mapping) for i in tqdm(split["train"], desc="mapping training trials", disable=not progress, file=sys.stderr)]
+    training = [
+        map_episode(episodes[i], config.mapping)
+        for i in tqdm(split["train"], desc="mapping training trials", disable=not progress, file=sys.stderr)
+    ]
     model = fit_model(training, config.variant, config.n_actions, config.seed)
     methods = _mapper_configs(config.mapping)
     names = [*methods, "standard_grid"]
@@ -252,7 +268,10 @@ def run(config: OnlineExperimentConfig, out_dir: Path, progress: bool = True) ->
     )
     (out / "online.md").write_text(
         "# Online mapper: one shot vs memory, one driver vs several, log-odds sum vs Dempster-Shafer\n\n"
-        + note + "\n" + driver_evidence_markdown(block, "Driver evidence of the online variants") + "\n",
+        + note
+        + "\n"
+        + driver_evidence_markdown(block, "Driver evidence of the online variants")
+        + "\n",
         encoding="utf-8",
     )
     return table
@@ -261,7 +280,11 @@ def run(config: OnlineExperimentConfig, out_dir: Path, progress: bool = True) ->
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce online``."""
     config = OnlineExperimentConfig(
-        n_trials=args.trials, seed=args.seed, n_actions=args.k, lead_cars=args.lead_cars, left_lane_cars=args.left_lane_cars
+        n_trials=args.trials,
+        seed=args.seed,
+        n_actions=args.k,
+        lead_cars=args.lead_cars,
+        left_lane_cars=args.left_lane_cars,
     )
     sizes = check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
     check_k(config.n_actions, sizes["train"], StudyConfig(n_trials=config.n_trials))

@@ -35,7 +35,11 @@ __all__ = ["replay", "run_from_args"]
 
 
 def _sim_episode(
-    extra: dict[str, Any], seed_value: int | None, trial: int | None, n_trials: int | None, cars: tuple[int, int] = (0, 0)
+    extra: dict[str, Any],
+    seed_value: int | None,
+    trial: int | None,
+    n_trials: int | None,
+    cars: tuple[int, int] = (0, 0),
 ) -> Episode:
     study = extra.get("study", {})
     n = n_trials or int(study.get("n_trials", 200))
@@ -77,19 +81,40 @@ def _steps(episode: Episode, frames: list[SensorFrame], estimates: list[MapEstim
         boxes = [Box(a.track_id, a.x_m, a.y_m, a.heading_rad, a.length_m, a.width_m, "vehicle") for a in frame.agents]
         for p in episode.pedestrians:
             if p.present[k]:
-                boxes.append(Box(p.agent_id, float(p.xy_m[k, 0]), float(p.xy_m[k, 1]), 0.0, p.width_m, p.width_m, "pedestrian_truth"))
-        steps.append(ReplayStep(
-            time_s=float(frame.time_s),
-            ego=Box("ego", frame.ego_x_m, frame.ego_y_m, frame.ego_heading_rad, ego.length_m, ego.width_m, "ego"),
-            geometry=estimate.geometry, standard=estimate.standard, fused=estimate.probability,
-            boxes=tuple(boxes) + statics,
-        ))
+                boxes.append(
+                    Box(
+                        p.agent_id,
+                        float(p.xy_m[k, 0]),
+                        float(p.xy_m[k, 1]),
+                        0.0,
+                        p.width_m,
+                        p.width_m,
+                        "pedestrian_truth",
+                    )
+                )
+        steps.append(
+            ReplayStep(
+                time_s=float(frame.time_s),
+                ego=Box("ego", frame.ego_x_m, frame.ego_y_m, frame.ego_heading_rad, ego.length_m, ego.width_m, "ego"),
+                geometry=estimate.geometry,
+                standard=estimate.standard,
+                fused=estimate.probability,
+                boxes=tuple(boxes) + statics,
+            )
+        )
     return steps
 
 
-def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_value: int | None = None,
-           trial: int | None = None, n_trials: int | None = None, gif_frames: int = 60,
-           cars: tuple[int, int] = (0, 0)) -> dict[str, Any]:
+def replay(
+    model_dir: Path,
+    out_dir: Path,
+    episode: Episode | None = None,
+    seed_value: int | None = None,
+    trial: int | None = None,
+    n_trials: int | None = None,
+    gif_frames: int = 60,
+    cars: tuple[int, int] = (0, 0),
+) -> dict[str, Any]:
     """Replay one episode (a simulated trial by default) and write the three files.
 
     ``cars`` adds (queued ahead, left lane) human-driven cars to the simulated scene.
@@ -100,15 +125,21 @@ def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_
     if episode is None:
         episode = _sim_episode(extra, seed_value, trial, n_trials, cars)
     config = mapper_config_of(extra)
-    mapping = MappingConfig(grid=GridSpec(**extra["mapping"]["grid"])) if "grid" in extra.get("mapping", {}) else MappingConfig()
+    mapping = (
+        MappingConfig(grid=GridSpec(**extra["mapping"]["grid"]))
+        if "grid" in extra.get("mapping", {})
+        else MappingConfig()
+    )
     frames = list(frames_from_episode(episode, mapping.lidar, tracker=mapping.tracker))
     mapper = OcclusionMapper(model, config)
     started = time.perf_counter()
     estimates = [mapper.update(frame) for frame in frames]
     elapsed = time.perf_counter() - started
     batch = map_episode(episode, mapping)
-    probabilities = {"online": driver_frame_probability(estimates, batch),
-                     "standard_grid": driver_frame_probability(estimates, batch, which="standard")}
+    probabilities = {
+        "online": driver_frame_probability(estimates, batch),
+        "standard_grid": driver_frame_probability(estimates, batch, which="standard"),
+    }
     record = evidence_of_frames(with_world_cell_states(estimates, batch), {}, mapping, probabilities=probabilities)
     saved = extra.get("warning_threshold")
     thresholds = {m: float(saved[m]) if saved and m in saved else 0.5 for m in ("online", "standard_grid")}
@@ -122,8 +153,13 @@ def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_
         "labels": episode.labels,
         "frames": len(frames),
         "frames_per_second": len(frames) / elapsed if elapsed > 0 else None,
-        "mapper": {"mode": config.mode, "fusion": config.fusion, "max_drivers": config.max_drivers,
-                   "world_size_m": config.world_size_m, "resolution_m": config.resolution_m},
+        "mapper": {
+            "mode": config.mode,
+            "fusion": config.fusion,
+            "max_drivers": config.max_drivers,
+            "world_size_m": config.world_size_m,
+            "resolution_m": config.resolution_m,
+        },
         "most_drivers_in_a_frame": max((len(e.drivers) for e in estimates), default=0),
         "warning_threshold_source": "saved with the model (validation trials)" if saved else "default 0.5 (none saved)",
         "lidar_first_sight_s": None if t_lidar is None else float(record.time_s[t_lidar]),
@@ -136,8 +172,13 @@ def replay(model_dir: Path, out_dir: Path, episode: Episode | None = None, seed_
 
 
 #: Options that choose or shape a simulated trial (not used with --dut), by dest.
-_SIM_OPTIONS = {"seed": "--seed", "trial": "--trial", "trials": "--trials", "lead_cars": "--lead-cars",
-                "left_lane_cars": "--left-lane-cars"}
+_SIM_OPTIONS = {
+    "seed": "--seed",
+    "trial": "--trial",
+    "trials": "--trials",
+    "lead_cars": "--lead-cars",
+    "left_lane_cars": "--left-lane-cars",
+}
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -183,8 +224,15 @@ def run_from_args(args: argparse.Namespace) -> int:
     episode = None
     if args.dut is not None:
         episode = _dut_episode(args.dut, args.clip, args.vehicle or 0)
-    summary = replay(args.model, args.out, episode, args.seed, args.trial, args.trials,
-                     cars=(args.lead_cars or 0, args.left_lane_cars or 0))
+    summary = replay(
+        args.model,
+        args.out,
+        episode,
+        args.seed,
+        args.trial,
+        args.trials,
+        cars=(args.lead_cars or 0, args.left_lane_cars or 0),
+    )
     print(f"{summary['episode_id']}: {summary['frames']} frames at {summary['frames_per_second']:.0f} frames/s")
     report_written(args.out)
     return 0

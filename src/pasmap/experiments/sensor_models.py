@@ -212,8 +212,14 @@ class SensorModelsConfig:
 def quick_config(seed: int = 0) -> SensorModelsConfig:
     """A small configuration for smoke tests."""
     return SensorModelsConfig(
-        n_trials=60, seed=seed, histories_s=(0.5, 1.0), kmeans_k=(2, 5), gmm_k=(3,), fit_stride=6,
-        n_bootstrap=100, test_chunk=6,
+        n_trials=60,
+        seed=seed,
+        histories_s=(0.5, 1.0),
+        kmeans_k=(2, 5),
+        gmm_k=(3,),
+        fit_stride=6,
+        n_bootstrap=100,
+        test_chunk=6,
     )
 
 
@@ -244,10 +250,17 @@ WARNING_TARGET = 0.1
 def _trial_data(frames: EpisodeFrames, stride: int = 1) -> _TrialData:
     steps = np.flatnonzero(frames.valid_step)[::stride]
     return _TrialData(
-        frames.episode_id, frames.group, frames.time_s,
-        np.stack([frames.distance_m, frames.speed_mps, frames.accel_mps2]), steps,
-        frames.truth[steps], frames.cell_states[steps], frames.vehicle_cells[steps],
-        frames.pedestrian_hidden_each[steps], frames.pedestrian_seen_each[steps], frames.approach_features,
+        frames.episode_id,
+        frames.group,
+        frames.time_s,
+        np.stack([frames.distance_m, frames.speed_mps, frames.accel_mps2]),
+        steps,
+        frames.truth[steps],
+        frames.cell_states[steps],
+        frames.vehicle_cells[steps],
+        frames.pedestrian_hidden_each[steps],
+        frames.pedestrian_seen_each[steps],
+        frames.approach_features,
     )
 
 
@@ -270,20 +283,28 @@ class _Shared:
 
 def _evidence(trial: _TrialData, probabilities: dict[str, NDArray[np.float64]]) -> TrialEvidence:
     return trial_evidence(
-        trial.episode_id, trial.group, trial.time_s[trial.steps], trial.truth,
-        trial.cell_states == CellState.UNKNOWN, trial.covered, trial.pedestrian_hidden_each,
-        trial.pedestrian_seen_each, probabilities,
+        trial.episode_id,
+        trial.group,
+        trial.time_s[trial.steps],
+        trial.truth,
+        trial.cell_states == CellState.UNKNOWN,
+        trial.covered,
+        trial.pedestrian_hidden_each,
+        trial.pedestrian_seen_each,
+        probabilities,
     )
 
 
 def _reliability(prob: NDArray[np.float64], label: NDArray[np.bool_]) -> NDArray[np.float64]:
     """Per probability bin: count, positives, sum of probabilities; shape (3, N_RELIABILITY_BINS)."""
     bins = np.minimum((prob * N_RELIABILITY_BINS).astype(np.int64), N_RELIABILITY_BINS - 1)
-    return np.stack([
-        np.bincount(bins, minlength=N_RELIABILITY_BINS).astype(float),
-        np.bincount(bins, weights=label.astype(float), minlength=N_RELIABILITY_BINS),
-        np.bincount(bins, weights=prob, minlength=N_RELIABILITY_BINS),
-    ])
+    return np.stack(
+        [
+            np.bincount(bins, minlength=N_RELIABILITY_BINS).astype(float),
+            np.bincount(bins, weights=label.astype(float), minlength=N_RELIABILITY_BINS),
+            np.bincount(bins, weights=prob, minlength=N_RELIABILITY_BINS),
+        ]
+    )
 
 
 @dataclass(frozen=True)
@@ -366,8 +387,11 @@ def _score_chunk(
     for episode in episodes:
         trial = _trial_data(map_episode(episode, shared.mapping))
         probs = {
-            name: model.posterior(_features(trial, shared.histories_s[name], shared.n_window_samples,
-                                            model.config.feature_set), trial.cell_states, isd)
+            name: model.posterior(
+                _features(trial, shared.histories_s[name], shared.n_window_samples, model.config.feature_set),
+                trial.cell_states,
+                isd,
+            )
             for name, model in shared.models.items()
         }
         psi = {name: image_similarity_batch(p >= shared.threshold, trial.truth) for name, p in probs.items()}
@@ -386,14 +410,18 @@ def _select(results: list[ValidationResult]) -> tuple[dict[str, ModelSpec], list
         rows.setdefault((r.spec.family, r.spec.history_s, r.spec.k), []).append(r)
     table: list[dict[str, Any]] = []
     for (family, h, k), rs in rows.items():
-        table.append({
-            "family": family, "history_s": h, "k": k,
-            "validation_frame_ap": float(np.mean([r.frame_ap for r in rs])),
-            "validation_pedestrian_cell_ap": float(np.mean([r.cell_ap for r in rs])),
-            "validation_psi_avg": float(np.mean([r.psi_mean for r in rs])),
-            "fit_s_per_frame": float(np.mean([r.fit_s / max(r.n_fit_frames, 1) for r in rs])),
-            "predict_s_per_frame": float(np.mean([r.predict_s_per_frame for r in rs])),
-        })
+        table.append(
+            {
+                "family": family,
+                "history_s": h,
+                "k": k,
+                "validation_frame_ap": float(np.mean([r.frame_ap for r in rs])),
+                "validation_pedestrian_cell_ap": float(np.mean([r.cell_ap for r in rs])),
+                "validation_psi_avg": float(np.mean([r.psi_mean for r in rs])),
+                "fit_s_per_frame": float(np.mean([r.fit_s / max(r.n_fit_frames, 1) for r in rs])),
+                "predict_s_per_frame": float(np.mean([r.predict_s_per_frame for r in rs])),
+            }
+        )
     chosen: dict[str, ModelSpec] = {}
     for family in FAMILIES:
         candidates = [row for row in table if row["family"] == family]
@@ -410,17 +438,24 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
     out = ensure_out_dir(out_dir)
     timings: dict[str, float] = {}
     started = t = time.perf_counter()
-    engine = {"scheduler": config.scheduler, "workers": config.workers, "progress": progress}
+    engine: dict[str, Any] = {"scheduler": config.scheduler, "workers": config.workers, "progress": progress}
     episodes = simulate_study(StudyConfig(n_trials=config.n_trials), seed=config.seed, progress=progress)
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
     fit_episodes = [episodes[i] for i in split["train"] + split["validation"]]
-    frames = [f for chunk in run_tasks(_map_chunk, _chunks(fit_episodes, config.test_chunk), config.mapping,
-                                       desc="mapping train/val", **engine) for f in chunk]  # type: ignore[arg-type]
+    frames = [
+        f
+        for chunk in run_tasks(
+            _map_chunk, _chunks(fit_episodes, config.test_chunk), config.mapping, desc="mapping train/val", **engine
+        )
+        for f in chunk
+    ]
     n_train = len(split["train"])
     shared = _Shared(
         train=[_trial_data(f, config.fit_stride) for f in frames[:n_train]],
         validation=[_trial_data(f) for f in frames[n_train:]],
-        mapping=config.mapping, n_window_samples=config.n_window_samples, threshold=config.threshold,
+        mapping=config.mapping,
+        n_window_samples=config.n_window_samples,
+        threshold=config.threshold,
         target=config.target,
     )
     del frames
@@ -433,16 +468,25 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
     paper = ModelSpec(PAPER, 0.5, 10, config.seed)
     with threadpool_limits(limits=1):  # as in the tasks: same sums, no oversubscribed cores
         paper_val = _validate(paper, shared)
-    val_by_name: dict[str, ValidationResult] = {f: next(r for r in validation if r.spec == s) for f, s in chosen.items()}
+    val_by_name: dict[str, ValidationResult] = {
+        f: next(r for r in validation if r.spec == s) for f, s in chosen.items()
+    }
     val_by_name[PAPER] = paper_val
     chosen[PAPER] = paper
     best = max((f for f in chosen if f not in (REFERENCE, PAPER)), key=lambda f: val_by_name[f].frame_ap)
 
     # Warning thresholds on validation trials only.
     val_trials = [
-        TrialEvidence(t0.episode_id, t0.group, t0.time_s, t0.frame_positive, t0.pedestrian_hidden, t0.pedestrian_seen,
-                      {name: r.trials[i].frame_score["m"] for name, r in val_by_name.items()},
-                      {name: r.trials[i].cell_histograms["m"] for name, r in val_by_name.items()})
+        TrialEvidence(
+            t0.episode_id,
+            t0.group,
+            t0.time_s,
+            t0.frame_positive,
+            t0.pedestrian_hidden,
+            t0.pedestrian_seen,
+            {name: r.trials[i].frame_score["m"] for name, r in val_by_name.items()},
+            {name: r.trials[i].cell_histograms["m"] for name, r in val_by_name.items()},
+        )
         for i, t0 in enumerate(paper_val.trials)
     ]
     methods = [REFERENCE, *[f for f in FAMILIES if f != REFERENCE and f in chosen], PAPER]
@@ -459,33 +503,55 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
         fit_times[name] = time.perf_counter() - start
     timings["refit_s"] = time.perf_counter() - t
     t = time.perf_counter()
-    test_shared = _TestShared(models, {n: chosen[n].history_s for n in methods}, config.mapping,
-                              config.n_window_samples, config.threshold)
+    test_shared = _TestShared(
+        models, {n: chosen[n].history_s for n in methods}, config.mapping, config.n_window_samples, config.threshold
+    )
     test_episodes = [episodes[i] for i in split["test"]]
     del episodes
-    scored = [r for chunk in run_tasks(_score_chunk, _chunks(test_episodes, config.test_chunk), test_shared,
-                                       desc="mapping and scoring test", **engine) for r in chunk]  # type: ignore[arg-type]
+    scored = [
+        r
+        for chunk in run_tasks(
+            _score_chunk,
+            _chunks(test_episodes, config.test_chunk),
+            test_shared,
+            desc="mapping and scoring test",
+            **engine,
+        )
+        for r in chunk
+    ]
     timings["test_s"] = time.perf_counter() - t
     test_trials = [e for e, _ in scored]
-    block = driver_evidence_block(test_trials, methods, REFERENCE, thresholds, config.n_bootstrap, config.seed,
-                                  WARNING_TARGET)
+    block = driver_evidence_block(
+        test_trials, methods, REFERENCE, thresholds, config.n_bootstrap, config.seed, WARNING_TARGET
+    )
     n_fit = sum(t.steps.size for t in shared.train)
     for name in methods:
-        row = next((r for r in grid_table if (r["family"], r["history_s"], r["k"]) ==
-                    (chosen[name].family, chosen[name].history_s, chosen[name].k)), None)
-        block["methods"][name].update({  # type: ignore[index]
-            "psi_avg": float(np.concatenate([psi[name] for _, psi in scored]).mean()),
-            "fit_s_per_frame": fit_times[name] / max(n_fit, 1),
-            "predict_s_per_frame": row["predict_s_per_frame"] if row else val_by_name[name].predict_s_per_frame,
-            "history_s": chosen[name].history_s,
-            "k": chosen[name].k,
-            "validation_frame_ap": val_by_name[name].frame_ap,
-        })
+        row = next(
+            (
+                r
+                for r in grid_table
+                if (r["family"], r["history_s"], r["k"])
+                == (chosen[name].family, chosen[name].history_s, chosen[name].k)
+            ),
+            None,
+        )
+        block["methods"][name].update(  # type: ignore[index]
+            {
+                "psi_avg": float(np.concatenate([psi[name] for _, psi in scored]).mean()),
+                "fit_s_per_frame": fit_times[name] / max(n_fit, 1),
+                "predict_s_per_frame": row["predict_s_per_frame"] if row else val_by_name[name].predict_s_per_frame,
+                "history_s": chosen[name].history_s,
+                "k": chosen[name].k,
+                "validation_frame_ap": val_by_name[name].frame_ap,
+            }
+        )
     table: dict[str, Any] = {
         "driver_evidence": block,
         "best": best,
-        "selection": {"criterion": "validation frame AP (mean over seeds)", "chosen": {
-            n: {"history_s": s.history_s, "k": s.k, "seed": s.seed} for n, s in chosen.items()}},
+        "selection": {
+            "criterion": "validation frame AP (mean over seeds)",
+            "chosen": {n: {"history_s": s.history_s, "k": s.k, "seed": s.seed} for n, s in chosen.items()},
+        },
         "grid": grid_table,
         "reliability_validation": {n: r.reliability.tolist() for n, r in val_by_name.items()},
         "warning_threshold_rule": rule,
@@ -523,31 +589,82 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
     )
     rows = []
     for name, m in block["methods"].items():
-        rows.append([
-            name, f"{m['history_s']:g}", str(m["k"]), f"{m['pedestrian_cell_auroc']:.3f}", f"{m['pedestrian_cell_ap']:.3f}",
-            f"{m['frame_auroc']:.3f}", f"{m['frame_ap']:.3f}", f"{m['lead_time_s_mean']:.2f}",
-            f"{m['lead_time_s_median']:.2f}", f"{m['warned_before_lidar_share']:.2f}",
-            f"{m['false_warning_trial_share']:.2f}", f"{m['psi_avg']:.3f}",
-            f"{m['fit_s_per_frame'] * 1e3:.3f}", f"{m['predict_s_per_frame'] * 1e3:.3f}",
-        ])
+        rows.append(
+            [
+                name,
+                f"{m['history_s']:g}",
+                str(m["k"]),
+                f"{m['pedestrian_cell_auroc']:.3f}",
+                f"{m['pedestrian_cell_ap']:.3f}",
+                f"{m['frame_auroc']:.3f}",
+                f"{m['frame_ap']:.3f}",
+                f"{m['lead_time_s_mean']:.2f}",
+                f"{m['lead_time_s_median']:.2f}",
+                f"{m['warned_before_lidar_share']:.2f}",
+                f"{m['false_warning_trial_share']:.2f}",
+                f"{m['psi_avg']:.3f}",
+                f"{m['fit_s_per_frame'] * 1e3:.3f}",
+                f"{m['predict_s_per_frame'] * 1e3:.3f}",
+            ]
+        )
     text += markdown_table(
-        ["Model", "history [s]", "k", "ped-cell AUROC", "ped-cell AP", "frame AUROC", "frame AP", "lead mean [s]",
-         "lead median [s]", "warned before lidar", "false-warning trials", "psi avg", "fit [ms/frame]",
-         "predict [ms/frame]"], rows)
+        [
+            "Model",
+            "history [s]",
+            "k",
+            "ped-cell AUROC",
+            "ped-cell AP",
+            "frame AUROC",
+            "frame AP",
+            "lead mean [s]",
+            "lead median [s]",
+            "warned before lidar",
+            "false-warning trials",
+            "psi avg",
+            "fit [ms/frame]",
+            "predict [ms/frame]",
+        ],
+        rows,
+    )
     text += f"\n## Paired differences to `{ref}` over test trials (estimate [95% bootstrap interval])\n\n"
     prow = []
     for name, d in block["paired_vs_reference"].items():
-        prow.append([name, *[f"{d[k][0]:+.3f} [{d[k][1]:+.3f}, {d[k][2]:+.3f}]" for k in
-                             ("pedestrian_cell_ap", "frame_ap", "lead_time_s_mean")]])
+        prow.append(
+            [
+                name,
+                *[
+                    f"{d[k][0]:+.3f} [{d[k][1]:+.3f}, {d[k][2]:+.3f}]"
+                    for k in ("pedestrian_cell_ap", "frame_ap", "lead_time_s_mean")
+                ],
+            ]
+        )
     text += markdown_table(["Model", "ped-cell AP", "frame AP", "mean lead [s]"], prow)
     text += "\n## Validation grid (selection)\n\n"
     grid = sorted(table["grid"], key=lambda r: (r["family"], r["history_s"], r["k"]))
     text += markdown_table(
-        ["family", "history [s]", "k", "val frame AP", "val ped-cell AP", "val psi avg", "fit [ms/frame]",
-         "predict [ms/frame]"],
-        [[r["family"], f"{r['history_s']:g}", str(r["k"]), f"{r['validation_frame_ap']:.3f}",
-          f"{r['validation_pedestrian_cell_ap']:.3f}", f"{r['validation_psi_avg']:.3f}",
-          f"{r['fit_s_per_frame'] * 1e3:.3f}", f"{r['predict_s_per_frame'] * 1e3:.3f}"] for r in grid],
+        [
+            "family",
+            "history [s]",
+            "k",
+            "val frame AP",
+            "val ped-cell AP",
+            "val psi avg",
+            "fit [ms/frame]",
+            "predict [ms/frame]",
+        ],
+        [
+            [
+                r["family"],
+                f"{r['history_s']:g}",
+                str(r["k"]),
+                f"{r['validation_frame_ap']:.3f}",
+                f"{r['validation_pedestrian_cell_ap']:.3f}",
+                f"{r['validation_psi_avg']:.3f}",
+                f"{r['fit_s_per_frame'] * 1e3:.3f}",
+                f"{r['predict_s_per_frame'] * 1e3:.3f}",
+            ]
+            for r in grid
+        ],
     )
     return text
 
@@ -689,8 +806,13 @@ def select_sensor_model_by_grouped_cv(
     if not thresholds:
         return SensorModelChoice(best, scores, n_folds=folds)
     n_frames = sum(post.shape[0] for post in held_out[best].values())
-    psi = {float(t): sum(float(image_similarity_batch(post >= t, truth[i], valid[i]).sum())
-                         for i, post in held_out[best].items()) / max(n_frames, 1) for t in thresholds}
+    psi = {
+        float(t): sum(
+            float(image_similarity_batch(post >= t, truth[i], valid[i]).sum()) for i, post in held_out[best].items()
+        )
+        / max(n_frames, 1)
+        for t in thresholds
+    }
     return SensorModelChoice(best, scores, lowest_psi_threshold(psi), psi, folds)
 
 
@@ -705,8 +827,11 @@ class StackedFits:
     """
 
     def __init__(
-        self, features: Sequence[NDArray[np.float64]], truth: Sequence[NDArray[np.bool_]],
-        cell_states: Sequence[NDArray[np.int8]], valid: Sequence[NDArray[np.bool_]],
+        self,
+        features: Sequence[NDArray[np.float64]],
+        truth: Sequence[NDArray[np.bool_]],
+        cell_states: Sequence[NDArray[np.int8]],
+        valid: Sequence[NDArray[np.bool_]],
     ) -> None:
         self._arrays = (features, truth, valid, cell_states)
         self._stack: tuple[tuple[int, ...], tuple[NDArray[Any], ...]] | None = None

@@ -27,8 +27,10 @@ def write_figures(out: Path, table: dict[str, Any]) -> None:
 def _run_note(table: dict[str, Any]) -> str:
     """Seed and trial counts of the run, for a caption ("" when the table lacks them)."""
     try:
-        return (f"simulated study, seed {table['seed']}: {table['n_trials']} trials ({table['n_train_trials']} "
-                f"training, {table['n_validation_trials']} validation, {table['n_test_trials']} test)")
+        return (
+            f"simulated study, seed {table['seed']}: {table['n_trials']} trials ({table['n_train_trials']} "
+            f"training, {table['n_validation_trials']} validation, {table['n_test_trials']} test)"
+        )
     except KeyError:
         return ""
 
@@ -38,8 +40,10 @@ def _differences(path: Path, table: dict[str, Any]) -> None:
     names = list(block["paired_vs_reference"])
     fig, axes = plt.subplots(1, 3, figsize=(12, 0.45 * len(names) + 2.2), layout="constrained", sharey=True)
     for ax, key, label in zip(
-        axes, ("frame_ap", "lead_time_s_mean", "pedestrian_cell_ap"),
-        ("frame AP", "mean warning lead [s]", "pedestrian-cell AP"), strict=True,
+        axes,
+        ("frame_ap", "lead_time_s_mean", "pedestrian_cell_ap"),
+        ("frame AP", "mean warning lead [s]", "pedestrian-cell AP"),
+        strict=True,
     ):
         values = np.array([block["paired_vs_reference"][n][key] for n in names], dtype=float)
         y = np.arange(len(names))
@@ -52,8 +56,11 @@ def _differences(path: Path, table: dict[str, Any]) -> None:
         ax.grid(axis="x", alpha=0.3)
         ax.xaxis.set_major_locator(MaxNLocator(5))
     note = _run_note(table)
-    fig.suptitle(f"Sensor models on test trials: paired differences to {block['reference']}, 95% bootstrap "
-                 f"intervals (green: best on validation)" + (f"\n{note}" if note else ""), fontsize=9)
+    fig.suptitle(
+        f"Sensor models on test trials: paired differences to {block['reference']}, 95% bootstrap "
+        f"intervals (green: best on validation)" + (f"\n{note}" if note else ""),
+        fontsize=9,
+    )
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
@@ -71,8 +78,10 @@ def _reliability(path: Path, table: dict[str, Any]) -> None:
     ax.set_yscale("symlog", linthresh=0.01)
     ax.legend(fontsize=7, loc="upper left")
     note = _run_note(table)
-    ax.set_title("Reliability on validation trials (dashed: perfect calibration; symlog axes)"
-                 + (f"\n{note}" if note else ""), fontsize=8)
+    ax.set_title(
+        "Reliability on validation trials (dashed: perfect calibration; symlog axes)" + (f"\n{note}" if note else ""),
+        fontsize=8,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

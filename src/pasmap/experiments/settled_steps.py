@@ -46,9 +46,11 @@ class SettledRule:
 
     def describe(self) -> str:
         """The rule in words (for a figure's caption)."""
-        return (f"example steps: tracked speed within {self.speed_tolerance_mps:g} m/s and acceleration within "
-                f"{self.accel_tolerance_mps2:g} m/s$^2$ of the truth over the whole window, "
-                f"window starting >= {self.min_tracked_s:g} s into the track")
+        return (
+            f"example steps: tracked speed within {self.speed_tolerance_mps:g} m/s and acceleration within "
+            f"{self.accel_tolerance_mps2:g} m/s$^2$ of the truth over the whole window, "
+            f"window starting >= {self.min_tracked_s:g} s into the track"
+        )
 
 
 def settled_steps(
@@ -84,15 +86,18 @@ def settled_steps(
     a_track = np.asarray(tracked_accel_mps2, dtype=float)
     v_true = np.asarray(true_speed_mps, dtype=float)
     if not (t.ndim == 1 and v_track.shape == a_track.shape == v_true.shape == t.shape):
-        raise ValueError(f"time and the three series must have one shape (T,), got {t.shape}, {v_track.shape}, "
-                         f"{a_track.shape}, {v_true.shape}")
+        raise ValueError(
+            f"time and the three series must have one shape (T,), got {t.shape}, {v_track.shape}, "
+            f"{a_track.shape}, {v_true.shape}"
+        )
     if not window_s >= 0:
         raise ValueError(f"window_s must be >= 0, got {window_s}")
     if t.size == 0:
         return np.zeros(0, dtype=bool)
     a_true = acceleration_mps2(t, v_true)
-    bad = ~((np.abs(v_track - v_true) <= rule.speed_tolerance_mps)
-            & (np.abs(a_track - a_true) <= rule.accel_tolerance_mps2))
+    bad = ~(
+        (np.abs(v_track - v_true) <= rule.speed_tolerance_mps) & (np.abs(a_track - a_true) <= rule.accel_tolerance_mps2)
+    )
     # For each step, whether any bad sample lies in [t - window_s, t] (cumulative count).
     bad_before = np.concatenate([[0], np.cumsum(bad)])
     first = np.searchsorted(t, t - window_s - 1e-9, side="left")

@@ -121,9 +121,7 @@ def summarise_study(episodes: Sequence[Episode]) -> dict:
             "share_above_without_pedestrian": float(np.mean(peaks[~has_ped] > HARD_BRAKE_MPS2))
             if (~has_ped).any()
             else None,
-            "share_above_with_pedestrian": float(np.mean(peaks[has_ped] > HARD_BRAKE_MPS2))
-            if has_ped.any()
-            else None,
+            "share_above_with_pedestrian": float(np.mean(peaks[has_ped] > HARD_BRAKE_MPS2)) if has_ped.any() else None,
         },
         "no_pedestrian": {
             "speed_drop_at_crosswalk_mps_mean": float(np.mean([speed_drop_at_crosswalk_mps(ep) for ep in no_ped]))
@@ -156,9 +154,7 @@ def summarise_study(episodes: Sequence[Episode]) -> dict:
             else None,
             "peak_decel_mps2_median": float(np.median(peak_decel)) if yields else None,
             "peak_decel_mps2_max": float(np.max(peak_decel)) if yields else None,
-            "fraction_slowed_below_1_mps": float(np.mean(np.array(min_speed) < 1.0))
-            if yields
-            else None,
+            "fraction_slowed_below_1_mps": float(np.mean(np.array(min_speed) < 1.0)) if yields else None,
             "fraction_full_stop": float(np.mean(np.array(min_speed) < 0.05)) if yields else None,
         },
     }
@@ -237,8 +233,7 @@ def plot_speed_profiles(
         ax.set_ylabel("speed [m/s]")
     subjects = sorted({int(ep.labels.get("subject", "0")) for ep in episodes})
     handles = [
-        plt.Line2D([], [], color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)], label=f"subject {k}")
-        for k in subjects
+        plt.Line2D([], [], color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)], label=f"subject {k}") for k in subjects
     ]
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.suptitle(
@@ -341,8 +336,10 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: 
     ax.legend(fontsize=8, title="driver", title_fontsize=8)
     for a in axes:
         a.grid(alpha=0.3)
-    fig.suptitle("Peak braking of the human-driven car, trials with and without a pedestrian"
-                 + (f"\n{note}" if note else ""), fontsize=10)
+    fig.suptitle(
+        "Peak braking of the human-driven car, trials with and without a pedestrian" + (f"\n{note}" if note else ""),
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -431,9 +428,7 @@ def plot_population_checks(episodes: Sequence[Episode], path: str | Path, note: 
     rates = []
     for g in groups:
         seen = [ep for ep in episodes if ep.group == g and ep.labels["driver_response"] != "none"]
-        rates.append(
-            np.mean([ep.labels["driver_response"] == "yield" for ep in seen]) if seen else 0.0
-        )
+        rates.append(np.mean([ep.labels["driver_response"] == "yield" for ep in seen]) if seen else 0.0)
     ax.bar(
         range(len(groups)),
         rates,
@@ -441,15 +436,18 @@ def plot_population_checks(episodes: Sequence[Episode], path: str | Path, note: 
     )
     ax.axhspan(0.2, 0.7, color="tab:green", alpha=0.15, label="~20-70 % (Fitzpatrick 2006)", zorder=0)
     ax.set_xticks(range(len(groups)), [g.replace("subject_", "s") for g in groups])
-    ax.set(title="yield rate when a pedestrian was seen", ylim=(0, 1), xlabel="subject",
-           ylabel="share of trials that yield")
+    ax.set(
+        title="yield rate when a pedestrian was seen",
+        ylim=(0, 1),
+        xlabel="subject",
+        ylabel="share of trials that yield",
+    )
     ax.legend(fontsize=7)
     for a in axes.ravel()[:5]:
         a.set_ylabel("trials")
     for a in axes.ravel():
         a.grid(alpha=0.3)
-    fig.suptitle("Simulated population vs published human-factors ranges" + (f" ({note})" if note else ""),
-                 fontsize=10)
+    fig.suptitle("Simulated population vs published human-factors ranges" + (f" ({note})" if note else ""), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
@@ -458,15 +456,11 @@ def plot_population_checks(episodes: Sequence[Episode], path: str | Path, note: 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Simulate the default study and write the three figures (and a JSON summary) to ``--out``."""
-    parser = argparse.ArgumentParser(
-        prog="python -m pasmap.experiments.sim_figures", description=__doc__
-    )
+    parser = argparse.ArgumentParser(prog="python -m pasmap.experiments.sim_figures", description=__doc__)
     parser.add_argument("--out", type=Path, default=Path("docs/figures"), help="output folder")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--n-trials", type=int, default=1440)
-    parser.add_argument(
-        "--summary", type=Path, default=None, help="also write the summary JSON here"
-    )
+    parser.add_argument("--summary", type=Path, default=None, help="also write the summary JSON here")
     args = parser.parse_args(argv)
     t0 = time.perf_counter()
     episodes = simulate_study(StudyConfig(n_trials=args.n_trials), seed=args.seed)

@@ -133,9 +133,13 @@ def run_tasks(
 
         if scheduler is None:
             cluster: Any = LocalCluster(
-                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
                 # No dashboard; its bare HTTP server on a free port, not 8787 (a warning when taken).
-                scheduler_kwargs={"dashboard_address": ":0"}, silence_logs=logging.ERROR,
+                scheduler_kwargs={"dashboard_address": ":0"},
+                silence_logs=logging.ERROR,
             )
             client = Client(cluster)
         else:

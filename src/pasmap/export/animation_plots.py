@@ -71,8 +71,9 @@ def _outline(b: Box) -> Any:
     return Polygon(_corners(b), closed=True, fill=False, edgecolor=colour, lw=1.5)
 
 
-def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: int = 60, fps: int = 10,
-                     title: str = "") -> Path:
+def write_replay_gif(
+    path: str | Path, steps: Sequence[ReplayStep], max_frames: int = 60, fps: int = 10, title: str = ""
+) -> Path:
     """Standard grid and fused map side by side, every n-th step so at most ``max_frames`` frames.
 
     Parameters
@@ -104,13 +105,23 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
     x_lo, x_hi, y_lo, y_hi = replay_extent_m(chosen)
     aspect = (y_hi - y_lo) / max(x_hi - x_lo, 1e-9)
     panel_in = 4.2
-    fig, axes = plt.subplots(1, 2, figsize=(2 * panel_in + 1.2, panel_in * aspect + 1.3), dpi=80,
-                             layout="constrained", sharey=True)
+    fig, axes = plt.subplots(
+        1, 2, figsize=(2 * panel_in + 1.2, panel_in * aspect + 1.3), dpi=80, layout="constrained", sharey=True
+    )
     images: list[Any] = []
     for ax, name in zip(axes, ("standard grid (ego lidar only)", "people as sensors (fused map)"), strict=True):
         x0, x1, y0, y1 = chosen[0].geometry.extent_m
-        images.append(ax.imshow(chosen[0].standard if not images else chosen[0].fused, origin="lower",
-                                extent=(x0, x1, y0, y1), cmap="Greys", vmin=0.0, vmax=1.0, interpolation="nearest"))
+        images.append(
+            ax.imshow(
+                chosen[0].standard if not images else chosen[0].fused,
+                origin="lower",
+                extent=(x0, x1, y0, y1),
+                cmap="Greys",
+                vmin=0.0,
+                vmax=1.0,
+                interpolation="nearest",
+            )
+        )
         ax.set_facecolor(OUTSIDE_MAP)
         ax.set_xlim(x_lo, x_hi)
         ax.set_ylim(y_lo, y_hi)
@@ -120,10 +131,21 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
         ax.tick_params(labelsize=8)
     axes[0].set_ylabel("y [m]")
     fig.colorbar(images[1], ax=list(axes), shrink=0.85, pad=0.02, label="p(occupied)")
-    handles: list[Any] = [Line2D([], [], color=colour, lw=2, marker="o" if kind == "pedestrian_truth" else "s",
-                      markerfacecolor="none", ls="none", ms=8, label=label)
-               for kind, (label, colour) in OUTLINE_STYLES.items()
-               if kind not in _CLOSED_LOOP_KINDS or any(b.kind == kind for step in chosen for b in step.boxes)]
+    handles: list[Any] = [
+        Line2D(
+            [],
+            [],
+            color=colour,
+            lw=2,
+            marker="o" if kind == "pedestrian_truth" else "s",
+            markerfacecolor="none",
+            ls="none",
+            ms=8,
+            label=label,
+        )
+        for kind, (label, colour) in OUTLINE_STYLES.items()
+        if kind not in _CLOSED_LOOP_KINDS or any(b.kind == kind for step in chosen for b in step.boxes)
+    ]
     handles.append(Patch(facecolor=OUTSIDE_MAP, edgecolor="0.6", label="outside the map"))
     fig.legend(handles=handles, loc="outside lower center", ncols=3, fontsize=8, frameon=False)
     heading = fig.suptitle("", fontsize=10)
@@ -144,8 +166,18 @@ def write_replay_gif(path: str | Path, steps: Sequence[ReplayStep], max_frames: 
             for b in (*step.boxes, step.ego):
                 drawn.append(ax.add_patch(_outline(b)))
         if step.texts:
-            drawn.append(axes[1].text(0.02, 0.02, "\n".join(step.texts), transform=axes[1].transAxes, fontsize=7,
-                                      color="white", va="bottom", bbox={"facecolor": "black", "alpha": 0.5, "pad": 2}))
+            drawn.append(
+                axes[1].text(
+                    0.02,
+                    0.02,
+                    "\n".join(step.texts),
+                    transform=axes[1].transAxes,
+                    fontsize=7,
+                    color="white",
+                    va="bottom",
+                    bbox={"facecolor": "black", "alpha": 0.5, "pad": 2},
+                )
+            )
         heading.set_text(f"{title + ':  ' if title else ''}t = {step.time_s:.1f} s   (darker = more likely occupied)")
         return []
 

@@ -76,7 +76,9 @@ def write_replay_mcap(path: str | Path, steps: Sequence[ReplayStep], start_ns: i
         }
         scene = channels.SceneUpdateChannel("/scene", context=context)
         tf = channels.FrameTransformChannel("/tf", context=context)
-        field = messages.PackedElementField(name="occupancy", offset=0, type=messages.PackedElementFieldNumericType.Float32)
+        field = messages.PackedElementField(
+            name="occupancy", offset=0, type=messages.PackedElementFieldNumericType.Float32
+        )
 
         def quaternion(yaw: float) -> messages.Quaternion:
             return messages.Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
@@ -87,18 +89,24 @@ def write_replay_mcap(path: str | Path, steps: Sequence[ReplayStep], start_ns: i
         def entity(box: Box, ns: int) -> messages.SceneEntity:
             r, g, b, a = _COLOURS.get(box.kind, (1.0, 1.0, 1.0, 0.8))
             h = _HEIGHT_M.get(box.kind, 1.5)
-            pose = messages.Pose(position=messages.Vector3(x=box.x_m, y=box.y_m, z=h / 2), orientation=quaternion(box.heading_rad))
+            pose = messages.Pose(
+                position=messages.Vector3(x=box.x_m, y=box.y_m, z=h / 2), orientation=quaternion(box.heading_rad)
+            )
             size = messages.Vector3(x=box.length_m, y=box.width_m, z=h)
             colour = messages.Color(r=r, g=g, b=b, a=a)
             metadata = [messages.KeyValuePair(key="kind", value=box.kind)]
             entity_id = f"{box.kind}/{box.box_id}"
             if box.kind == "pedestrian_truth":
-                cylinder = messages.CylinderPrimitive(pose=pose, size=size, bottom_scale=1.0, top_scale=1.0, color=colour)
+                cylinder = messages.CylinderPrimitive(
+                    pose=pose, size=size, bottom_scale=1.0, top_scale=1.0, color=colour
+                )
                 return messages.SceneEntity(
                     timestamp=stamp(ns), frame_id="world", id=entity_id, metadata=metadata, cylinders=[cylinder]
                 )
             cube = messages.CubePrimitive(pose=pose, size=size, color=colour)
-            return messages.SceneEntity(timestamp=stamp(ns), frame_id="world", id=entity_id, metadata=metadata, cubes=[cube])
+            return messages.SceneEntity(
+                timestamp=stamp(ns), frame_id="world", id=entity_id, metadata=metadata, cubes=[cube]
+            )
 
         for step in steps:
             ns = _log_time_ns(step.time_s, start_ns)
@@ -121,17 +129,30 @@ def write_replay_mcap(path: str | Path, steps: Sequence[ReplayStep], start_ns: i
             entities = [entity(step.ego, ns)] + [entity(b, ns) for b in step.boxes]
             if step.texts:
                 text = messages.TextPrimitive(
-                    pose=messages.Pose(position=messages.Vector3(x=step.ego.x_m, y=step.ego.y_m, z=3.0),
-                                       orientation=quaternion(0.0)),
-                    billboard=True, font_size=14.0, scale_invariant=True,
-                    color=messages.Color(r=1.0, g=1.0, b=1.0, a=1.0), text="\n".join(step.texts))
-                entities.append(messages.SceneEntity(timestamp=stamp(ns), frame_id="world", id="ego/plan",
-                                                     metadata=[messages.KeyValuePair(key="kind", value="plan")],
-                                                     texts=[text]))
+                    pose=messages.Pose(
+                        position=messages.Vector3(x=step.ego.x_m, y=step.ego.y_m, z=3.0), orientation=quaternion(0.0)
+                    ),
+                    billboard=True,
+                    font_size=14.0,
+                    scale_invariant=True,
+                    color=messages.Color(r=1.0, g=1.0, b=1.0, a=1.0),
+                    text="\n".join(step.texts),
+                )
+                entities.append(
+                    messages.SceneEntity(
+                        timestamp=stamp(ns),
+                        frame_id="world",
+                        id="ego/plan",
+                        metadata=[messages.KeyValuePair(key="kind", value="plan")],
+                        texts=[text],
+                    )
+                )
             scene.log(messages.SceneUpdate(entities=entities), log_time=ns)
             tf.log(
                 messages.FrameTransform(
-                    timestamp=stamp(ns), parent_frame_id="world", child_frame_id="ego",
+                    timestamp=stamp(ns),
+                    parent_frame_id="world",
+                    child_frame_id="ego",
                     translation=messages.Vector3(x=step.ego.x_m, y=step.ego.y_m, z=0.0),
                     rotation=quaternion(step.ego.heading_rad),
                 ),

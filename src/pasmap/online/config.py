@@ -111,7 +111,9 @@ class MapperConfig:
             raise PasmapError(f"MapperConfig.evidence_gain must lie in (0, 1], got {self.evidence_gain!r}")
         lo, hi = self.clamp_probability
         if not 0 < lo < self.inverse_sensor_model.p_unknown < hi < 1:
-            raise PasmapError(f"MapperConfig.clamp_probability must satisfy 0 < lo < p_unknown < hi < 1, got {self.clamp_probability}")
+            raise PasmapError(
+                f"MapperConfig.clamp_probability must satisfy 0 < lo < p_unknown < hi < 1, got {self.clamp_probability}"
+            )
         if not 0 < self.ds_ignorance < 1:
             raise PasmapError(f"MapperConfig.ds_ignorance must lie in (0, 1), got {self.ds_ignorance!r}")
         if int(self.track_capacity) != self.track_capacity or self.track_capacity < self.window.n_samples:

@@ -133,7 +133,9 @@ def check_frame(frame: SensorFrame, n_beams: int, last_time_s: float | None) -> 
     if ranges.shape != (n_beams,):
         raise PasmapError(f"frame at {frame.time_s} s: {ranges.shape} ranges, the lidar has {n_beams} beams")
     if np.isnan(ranges).any():
-        raise PasmapError(f"frame at {frame.time_s} s: {int(np.isnan(ranges).sum())} ranges are NaN (use inf for no return)")
+        raise PasmapError(
+            f"frame at {frame.time_s} s: {int(np.isnan(ranges).sum())} ranges are NaN (use inf for no return)"
+        )
     if (ranges < 0).any():
         raise PasmapError(f"frame at {frame.time_s} s: negative ranges")
     seen: set[str] = set()
@@ -143,7 +145,9 @@ def check_frame(frame: SensorFrame, n_beams: int, last_time_s: float | None) -> 
         _agent_kind(agent.kind)
         for name in ("x_m", "y_m", "heading_rad", "length_m", "width_m"):
             if not _finite(getattr(agent, name)):
-                raise PasmapError(f"frame at {frame.time_s} s: track {agent.track_id} has {name} = {getattr(agent, name)!r}")
+                raise PasmapError(
+                    f"frame at {frame.time_s} s: track {agent.track_id} has {name} = {getattr(agent, name)!r}"
+                )
         if not (agent.length_m > 0 and agent.width_m > 0):
             raise PasmapError(f"frame at {frame.time_s} s: track {agent.track_id} has a non-positive size")
         for name in ("speed_mps", "accel_mps2"):

@@ -36,11 +36,15 @@ __all__ = [
 ]
 
 
-def _covered(posterior_log_odds: ArrayLike, prior_log_odds: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+def _covered(
+    posterior_log_odds: ArrayLike, prior_log_odds: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     post = np.asarray(posterior_log_odds, dtype=float)
     prior = np.asarray(prior_log_odds, dtype=float)
     if post.shape != prior.shape or post.ndim < 1:
-        raise ValueError(f"posterior and prior log-odds must have the same shape (n_drivers, ...), got {post.shape}, {prior.shape}")
+        raise ValueError(
+            f"posterior and prior log-odds must have the same shape (n_drivers, ...), got {post.shape}, {prior.shape}"
+        )
     return post, prior, ~(np.isnan(post) | np.isnan(prior))
 
 
@@ -96,7 +100,9 @@ def dempster_combine(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[
     o1, f1, u1 = a[..., 0], a[..., 1], a[..., 2]
     o2, f2, u2 = b[..., 0], b[..., 1], b[..., 2]
     norm = 1.0 - (o1 * f2 + f1 * o2)
-    return np.stack([(o1 * o2 + o1 * u2 + u1 * o2) / norm, (f1 * f2 + f1 * u2 + u1 * f2) / norm, u1 * u2 / norm], axis=-1)
+    return np.stack(
+        [(o1 * o2 + o1 * u2 + u1 * o2) / norm, (f1 * f2 + f1 * u2 + u1 * f2) / norm, u1 * u2 / norm], axis=-1
+    )
 
 
 def pignistic_probability(masses: NDArray[np.float64]) -> NDArray[np.float64]:

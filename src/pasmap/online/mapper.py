@@ -168,9 +168,10 @@ class OcclusionMapper:
         self._driver_geometry: dict[float, GridGeometry] = {}
         # For a table model (k-means actionlets + EmpiricalCellModel) a hidden cell's posterior
         # depends on the features only through the actionlet: cache it per actionlet.
-        self._per_action = getattr(model, "encoder_", None) is not None and type(
-            getattr(model, "sensor_model_", None)
-        ).__name__ == "EmpiricalCellModel"
+        self._per_action = (
+            getattr(model, "encoder_", None) is not None
+            and type(getattr(model, "sensor_model_", None)).__name__ == "EmpiricalCellModel"
+        )
         self._evidence_by_action: dict[int, NDArray[np.float64]] = {}
         self._approach = model.config.feature_set in APPROACH_FEATURE_SETS
         self._hidden_prior = _readonly(np.asarray(model.prior_log_odds(self._unknown, ism), dtype=float))
@@ -242,9 +243,7 @@ class OcclusionMapper:
         xs = (geometry.origin_xy_m[0] - ego[0] + self._lattice_m)[None, :].astype(np.float32)
         ys = (geometry.origin_xy_m[1] - ego[1] + self._lattice_m)[:, None].astype(np.float32)
         sweep = beam_ends(frame.ranges_m, np.array(ego[:2]), ego[2], cfg.lidar)
-        states = cell_states_from_ranges(
-            sweep, cfg.lidar, geometry, (0.0, 0.0, 0.0), xs, ys, relative=True
-        )
+        states = cell_states_from_ranges(sweep, cfg.lidar, geometry, (0.0, 0.0, 0.0), xs, ys, relative=True)
         standard = self._state_log_odds[states]
         hidden = states == CellState.UNKNOWN
 
@@ -260,7 +259,9 @@ class OcclusionMapper:
                 if features is None:
                     continue
                 pose = buffer.pose()
-                candidates.append((math.hypot(pose[0] - ego[0], pose[1] - ego[1]), tid, pose, features, buffer.length_m))
+                candidates.append(
+                    (math.hypot(pose[0] - ego[0], pose[1] - ego[1]), tid, pose, features, buffer.length_m)
+                )
             candidates.sort(key=lambda c: (c[0], c[1]))
             for _, tid, pose, features, length in candidates[: cfg.max_drivers]:
                 drivers.append(self._driver(sweep, tid, pose, features, length))
@@ -304,7 +305,12 @@ class OcclusionMapper:
         return estimate, log_odds, origin_ij
 
     def _driver(
-        self, sweep: BeamEnds, tid: str, pose: tuple[float, float, float], features: NDArray[np.float64], length_m: float
+        self,
+        sweep: BeamEnds,
+        tid: str,
+        pose: tuple[float, float, float],
+        features: NDArray[np.float64],
+        length_m: float,
     ) -> DriverEvidence:
         cfg, model = self.config, self.model
         geometry = self._geometry_for(length_m)

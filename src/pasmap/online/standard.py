@@ -38,7 +38,11 @@ class BeamEnds:
     """
 
     def __init__(
-        self, origin_xy_m: NDArray[np.float64], heading_rad: float, free_range_sq_m2: NDArray[np.float64], ends_xy_m: NDArray[np.float64]
+        self,
+        origin_xy_m: NDArray[np.float64],
+        heading_rad: float,
+        free_range_sq_m2: NDArray[np.float64],
+        ends_xy_m: NDArray[np.float64],
     ) -> None:
         self.origin_xy_m = origin_xy_m
         self.heading_rad = heading_rad
@@ -46,7 +50,9 @@ class BeamEnds:
         self.ends_xy_m = ends_xy_m
 
 
-def beam_ends(ranges_m: NDArray[np.float64], origin_xy_m: NDArray[np.float64], heading_rad: float, lidar: Lidar) -> BeamEnds:
+def beam_ends(
+    ranges_m: NDArray[np.float64], origin_xy_m: NDArray[np.float64], heading_rad: float, lidar: Lidar
+) -> BeamEnds:
     """Free lengths and return points of one sweep (``ranges_m`` beyond the range count as no return)."""
     origin = np.asarray(origin_xy_m, dtype=float)
     hit = ranges_m <= lidar.max_range_m

@@ -140,9 +140,7 @@ class TrackBuffer:
         row = self._last()
         return float(row[_X]), float(row[_Y]), float(row[_H])
 
-    def features(
-        self, spec: WindowSpec, crosswalk: Crosswalk, approach: bool = False
-    ) -> NDArray[np.float64] | None:
+    def features(self, spec: WindowSpec, crosswalk: Crosswalk, approach: bool = False) -> NDArray[np.float64] | None:
         """Window features at the newest sample, or None while the track is not a sensor yet.
 
         Shape (1 + 2 n_samples,), or with ``approach`` the approach summaries appended

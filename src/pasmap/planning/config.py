@@ -79,13 +79,28 @@ class PlannerConfig:
     speed_time_constant_s: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("comfort_decel_mps2", "reaction_time_s", "max_brake_mps2", "pedestrian_speed_mps",
-                     "horizon_m", "ego_length_m", "ego_width_m", "idm_max_accel_mps2", "idm_exponent", "speed_time_constant_s"):
+        for name in (
+            "comfort_decel_mps2",
+            "reaction_time_s",
+            "max_brake_mps2",
+            "pedestrian_speed_mps",
+            "horizon_m",
+            "ego_length_m",
+            "ego_width_m",
+            "idm_max_accel_mps2",
+            "idm_exponent",
+            "speed_time_constant_s",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"PlannerConfig.{name} must be a positive number, got {value!r}")
-        for name in ("pedestrian_radius_m", "lateral_margin_m", "stop_margin_m", "detection_margin_m",
-                     "vehicle_margin_m"):
+        for name in (
+            "pedestrian_radius_m",
+            "lateral_margin_m",
+            "stop_margin_m",
+            "detection_margin_m",
+            "vehicle_margin_m",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"PlannerConfig.{name} must be a number >= 0, got {value!r}")

@@ -37,8 +37,9 @@ def safe_speed_mps(distance_m: float, decel_mps2: float, reaction_time_s: float)
     return 2.0 * d / (tr + math.sqrt(tr * tr + 2.0 * d / b))
 
 
-def idm_free_acceleration_mps2(speed_mps: float, desired_speed_mps: float, max_accel_mps2: float,
-                               exponent: float = 4.0) -> float:
+def idm_free_acceleration_mps2(
+    speed_mps: float, desired_speed_mps: float, max_accel_mps2: float, exponent: float = 4.0
+) -> float:
     """IDM's free-road acceleration ``a (1 - (v / v0)^delta)`` (Treiber, Hennecke, Helbing 2000) [m/s^2]."""
     if desired_speed_mps <= 0.0:
         return -max_accel_mps2 if speed_mps > 0 else 0.0

@@ -93,6 +93,8 @@ def risk_sources_from_estimate(
             c, s = np.cos(heading), np.sin(heading)
             dx, dy = xy[:, 0] - x, xy[:, 1] - y
             along, across = c * dx + s * dy, -s * dx + c * dy
-            keep &= ~((np.abs(along) <= length / 2 + vehicle_margin_m) & (np.abs(across) <= width / 2 + vehicle_margin_m))
+            keep &= ~(
+                (np.abs(along) <= length / 2 + vehicle_margin_m) & (np.abs(across) <= width / 2 + vehicle_margin_m)
+            )
         xy = xy[keep]
     return xy

@@ -107,8 +107,9 @@ def first_conflict_distance_m(
     return float(max(start[ahead].min(), 0.0))
 
 
-def _path_frame(sources_xy_m: NDArray[np.float64], ego_pose: tuple[float, float, float],
-                config: PlannerConfig) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _path_frame(
+    sources_xy_m: NDArray[np.float64], ego_pose: tuple[float, float, float], config: PlannerConfig
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Sources in the path frame: ``u`` ahead of the front bumper, ``d`` outside the body band [m]."""
     x, y, heading = ego_pose
     c, s = math.cos(heading), math.sin(heading)
@@ -146,7 +147,12 @@ def admissible_speed_mps(
     u, d, r_src = u[keep], d[keep], r_src[keep]
     if not u.size:
         return math.inf
-    b, tr, vp, margin = config.comfort_decel_mps2, config.reaction_time_s, config.pedestrian_speed_mps, config.stop_margin_m
+    b, tr, vp, margin = (
+        config.comfort_decel_mps2,
+        config.reaction_time_s,
+        config.pedestrian_speed_mps,
+        config.stop_margin_m,
+    )
     rho = d
     v_reach = b * ((rho - r_src) / vp - tr)  # below it the source cannot reach the path in time
 
@@ -191,7 +197,9 @@ class SpeedPlanner:
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
 
-    def corridor_xy_m(self, ego_pose: tuple[float, float, float], speed_mps: float) -> tuple[float, float, float, float]:
+    def corridor_xy_m(
+        self, ego_pose: tuple[float, float, float], speed_mps: float
+    ) -> tuple[float, float, float, float]:
         """World box (x_min, x_max, y_min, y_max) holding every source that could matter now [m].
 
         Sources farther from the path than the reach, or beyond the horizon plus the reach,
@@ -207,8 +215,9 @@ class SpeedPlanner:
         xs, ys = [p[0] for p in corners], [p[1] for p in corners]
         return min(xs), max(xs), min(ys), max(ys)
 
-    def command(self, limit_mps: float, conflict_distance_m: float, speed_mps: float,
-                desired_speed_mps: float) -> float:
+    def command(
+        self, limit_mps: float, conflict_distance_m: float, speed_mps: float, desired_speed_mps: float
+    ) -> float:
         """Acceleration [m/s^2] for a speed limit and the current ``s*``."""
         cfg = self.config
         free = idm_free_acceleration_mps2(speed_mps, desired_speed_mps, cfg.idm_max_accel_mps2, cfg.idm_exponent)
@@ -263,11 +272,19 @@ class SpeedPlanner:
             Detected pedestrians' centres [m].
         """
         cfg = self.config
-        cells = risk_sources_from_estimate(estimate, cfg.hidden_rule, cfg.risk_threshold, vehicles, cfg.vehicle_margin_m,
-                                           self.corridor_xy_m(estimate.ego_pose, speed_mps))
+        cells = risk_sources_from_estimate(
+            estimate,
+            cfg.hidden_rule,
+            cfg.risk_threshold,
+            vehicles,
+            cfg.vehicle_margin_m,
+            self.corridor_xy_m(estimate.ego_pose, speed_mps),
+        )
         radius: float | NDArray[np.float64] = estimate.geometry.resolution_m / 2
         sources = cells
         if len(pedestrians):
             sources = np.concatenate([cells, np.asarray(pedestrians, dtype=float).reshape(-1, 2)])
-            radius = np.concatenate([np.full(cells.shape[0], radius), np.full(len(pedestrians), cfg.detection_margin_m)])
+            radius = np.concatenate(
+                [np.full(cells.shape[0], radius), np.full(len(pedestrians), cfg.detection_margin_m)]
+            )
         return self.plan_sources(sources, radius, estimate.ego_pose, speed_mps, desired_speed_mps)

@@ -52,9 +52,7 @@ class BehaviourSensorModel(Protocol):
     n_cells_: int
     occupancy_rate_: NDArray[np.float64]
 
-    def fit(
-        self, features: ArrayLike, occupied: ArrayLike, valid: ArrayLike | None = None
-    ) -> BehaviourSensorModel:
+    def fit(self, features: ArrayLike, occupied: ArrayLike, valid: ArrayLike | None = None) -> BehaviourSensorModel:
         """Learn from behaviour features (N, n_features) and occupancy (N, n_cells) bool."""
         ...
 

@@ -146,7 +146,11 @@ class EmpiricalCellModel:
     def from_state(cls, arrays: dict[str, NDArray[Any]], meta: dict[str, Any]) -> EmpiricalCellModel:
         """Rebuild a fitted model from :meth:`state_arrays` and :meth:`state_meta`."""
         shape = meta["grid_shape"]
-        model = cls(float(meta["alpha"]), float(meta["spatial_sigma_cells"]), None if shape is None else (int(shape[0]), int(shape[1])))
+        model = cls(
+            float(meta["alpha"]),
+            float(meta["spatial_sigma_cells"]),
+            None if shape is None else (int(shape[0]), int(shape[1])),
+        )
         model.n_cells_, model.n_actions_ = int(meta["n_cells"]), int(meta["n_actions"])
         model.counts_ = np.asarray(arrays["counts"], dtype=float)
         model.log_lik_ = np.asarray(arrays["log_lik"], dtype=float)

@@ -61,7 +61,11 @@ class GaussianActionletModel:
     """
 
     def __init__(
-        self, n_components: int = 10, alpha: float = 1.0, reg_covar: float = 1e-3, max_iter: int = 100,
+        self,
+        n_components: int = 10,
+        alpha: float = 1.0,
+        reg_covar: float = 1e-3,
+        max_iter: int = 100,
         random_state: int = 0,
     ) -> None:
         self.n_components = n_components
@@ -70,9 +74,7 @@ class GaussianActionletModel:
         self.max_iter = max_iter
         self.random_state = random_state
 
-    def fit(
-        self, features: ArrayLike, occupied: ArrayLike, valid: ArrayLike | None = None
-    ) -> GaussianActionletModel:
+    def fit(self, features: ArrayLike, occupied: ArrayLike, valid: ArrayLike | None = None) -> GaussianActionletModel:
         """Fit the mixture on behaviour features, then the soft counts per cell state.
 
         Parameters
@@ -98,8 +100,11 @@ class GaussianActionletModel:
         self.scale_ = np.where(scale > 0, scale, 1.0)
         z = (x - self.mean_) / self.scale_
         mixture = GaussianMixture(
-            n_components=int(self.n_components), covariance_type="diag", reg_covar=self.reg_covar,
-            max_iter=self.max_iter, random_state=self.random_state,
+            n_components=int(self.n_components),
+            covariance_type="diag",
+            reg_covar=self.reg_covar,
+            max_iter=self.max_iter,
+            random_state=self.random_state,
         ).fit(z)
         self.weights_ = np.asarray(mixture.weights_, dtype=float)
         self.means_ = np.asarray(mixture.means_, dtype=float)
@@ -148,16 +153,25 @@ class GaussianActionletModel:
     def state_arrays(self) -> dict[str, NDArray[Any]]:
         """Learned state as arrays."""
         return {
-            "mean": self.mean_, "scale": self.scale_, "weights": self.weights_, "means": self.means_,
-            "variances": self.variances_, "log_mixing": self.log_mixing_, "occupancy_rate": self.occupancy_rate_,
+            "mean": self.mean_,
+            "scale": self.scale_,
+            "weights": self.weights_,
+            "means": self.means_,
+            "variances": self.variances_,
+            "log_mixing": self.log_mixing_,
+            "occupancy_rate": self.occupancy_rate_,
         }
 
     def state_meta(self) -> dict[str, Any]:
         """Hyperparameters and the format tag."""
         return {
-            "format": FORMAT, "n_components": int(self.n_components), "alpha": float(self.alpha),
-            "reg_covar": float(self.reg_covar), "max_iter": int(self.max_iter),
-            "random_state": int(self.random_state), "n_cells": int(self.n_cells_),
+            "format": FORMAT,
+            "n_components": int(self.n_components),
+            "alpha": float(self.alpha),
+            "reg_covar": float(self.reg_covar),
+            "max_iter": int(self.max_iter),
+            "random_state": int(self.random_state),
+            "n_cells": int(self.n_cells_),
         }
 
     @classmethod

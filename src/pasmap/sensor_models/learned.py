@@ -70,8 +70,14 @@ class MLPCellModel:
     """
 
     def __init__(
-        self, grid_shape: tuple[int, int] | None = None, hidden_layer_sizes: tuple[int, ...] = (64, 64), l2: float = 1e-4,
-        max_pairs: int = 200_000, max_iter: int = 60, prior_maps: int = 2000, random_state: int = 0,
+        self,
+        grid_shape: tuple[int, int] | None = None,
+        hidden_layer_sizes: tuple[int, ...] = (64, 64),
+        l2: float = 1e-4,
+        max_pairs: int = 200_000,
+        max_iter: int = 60,
+        prior_maps: int = 2000,
+        random_state: int = 0,
     ) -> None:
         self.grid_shape = grid_shape
         self.hidden_layer_sizes = hidden_layer_sizes
@@ -133,8 +139,13 @@ class MLPCellModel:
         labels = np.concatenate([np.ones(n_pos, dtype=int), np.zeros(n_neg, dtype=int)])
         order = rng.permutation(labels.size)
         classifier = MLPClassifier(
-            hidden_layer_sizes=tuple(self.hidden_layer_sizes), alpha=self.l2, batch_size=512,
-            learning_rate_init=1e-3, max_iter=self.max_iter, early_stopping=True, n_iter_no_change=5,
+            hidden_layer_sizes=tuple(self.hidden_layer_sizes),
+            alpha=self.l2,
+            batch_size=512,
+            learning_rate_init=1e-3,
+            max_iter=self.max_iter,
+            early_stopping=True,
+            n_iter_no_change=5,
             random_state=self.random_state,
         )
         classifier.fit(self._inputs(z, maps[order], cells[order]), labels[order])
@@ -147,8 +158,9 @@ class MLPCellModel:
         sample = np.sort(rng.choice(x.shape[0], min(x.shape[0], self.prior_maps), replace=False))
         prob = np.clip(1.0 / (1.0 + np.exp(-self.posterior_log_odds(x[sample]))), _EPS, 1 - _EPS)
         weight = mask[sample]
-        mean = np.where(weight.sum(axis=0) > 0, (prob * weight).sum(axis=0) / np.maximum(weight.sum(axis=0), 1),
-                        prob.mean(axis=0))
+        mean = np.where(
+            weight.sum(axis=0) > 0, (prob * weight).sum(axis=0) / np.maximum(weight.sum(axis=0), 1), prob.mean(axis=0)
+        )
         mean = np.clip(mean, _EPS, 1 - _EPS)
         self.prior_log_odds_ = np.log(mean) - np.log1p(-mean)
         return self
@@ -166,7 +178,10 @@ class MLPCellModel:
         n_feat = z.shape[1]
         h_map = z.astype(np.float32) @ first_w[:n_feat]  # (N, H)
         h_cell = self._positions().astype(np.float32) @ first_w[n_feat:] + self.intercepts_[0].astype(np.float32)
-        layers = [(w.astype(np.float32), b.astype(np.float32)) for w, b in zip(self.coefs_[1:], self.intercepts_[1:], strict=True)]
+        layers = [
+            (w.astype(np.float32), b.astype(np.float32))
+            for w, b in zip(self.coefs_[1:], self.intercepts_[1:], strict=True)
+        ]
         out = np.empty((x.shape[0], self.n_cells_))
         chunk = max(1, 65536 // self.n_cells_)
         for start in range(0, x.shape[0], chunk):
@@ -187,8 +202,11 @@ class MLPCellModel:
     def state_arrays(self) -> dict[str, NDArray[Any]]:
         """Learned state as arrays (``coef_0``, ``intercept_0``, ... per layer)."""
         arrays: dict[str, NDArray[Any]] = {
-            "mean": self.mean_, "scale": self.scale_, "prior_log_odds": self.prior_log_odds_,
-            "occupancy_rate": self.occupancy_rate_, "free_rate": np.array(self.free_rate_),
+            "mean": self.mean_,
+            "scale": self.scale_,
+            "prior_log_odds": self.prior_log_odds_,
+            "occupancy_rate": self.occupancy_rate_,
+            "free_rate": np.array(self.free_rate_),
         }
         for i, (w, b) in enumerate(zip(self.coefs_, self.intercepts_, strict=True)):
             arrays[f"coef_{i}"] = w
@@ -198,10 +216,15 @@ class MLPCellModel:
     def state_meta(self) -> dict[str, Any]:
         """Hyperparameters and the format tag."""
         return {
-            "format": FORMAT, "grid_shape": [int(v) for v in self.grid_shape_],
-            "hidden_layer_sizes": [int(v) for v in self.hidden_layer_sizes], "l2": float(self.l2),
-            "max_pairs": int(self.max_pairs), "max_iter": int(self.max_iter), "prior_maps": int(self.prior_maps),
-            "random_state": int(self.random_state), "n_layers": len(self.coefs_),
+            "format": FORMAT,
+            "grid_shape": [int(v) for v in self.grid_shape_],
+            "hidden_layer_sizes": [int(v) for v in self.hidden_layer_sizes],
+            "l2": float(self.l2),
+            "max_pairs": int(self.max_pairs),
+            "max_iter": int(self.max_iter),
+            "prior_maps": int(self.prior_maps),
+            "random_state": int(self.random_state),
+            "n_layers": len(self.coefs_),
         }
 
     @classmethod
@@ -210,8 +233,13 @@ class MLPCellModel:
         if meta.get("format") != FORMAT:
             raise ValueError(f"not a {FORMAT} state: {meta.get('format')!r}")
         model = cls(
-            tuple(meta["grid_shape"]), tuple(meta["hidden_layer_sizes"]), meta["l2"], meta["max_pairs"],  # type: ignore[arg-type]
-            meta["max_iter"], meta["prior_maps"], meta["random_state"],
+            tuple(meta["grid_shape"]),
+            tuple(meta["hidden_layer_sizes"]),
+            meta["l2"],
+            meta["max_pairs"],  # type: ignore[arg-type]
+            meta["max_iter"],
+            meta["prior_maps"],
+            meta["random_state"],
         )
         model.mean_ = np.asarray(arrays["mean"], dtype=float)
         model.scale_ = np.asarray(arrays["scale"], dtype=float)

@@ -76,9 +76,7 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
 
     def _check_params(self) -> None:
         if int(self.degree) != self.degree or self.degree < 1:
-            raise PasmapError(
-                f"LogitDriverModel.degree must be a positive integer, got {self.degree}"
-            )
+            raise PasmapError(f"LogitDriverModel.degree must be a positive integer, got {self.degree}")
         if not self.C > 0:
             raise PasmapError(f"LogitDriverModel.C must be positive, got {self.C}")
         if len(self.position_scale_m) != 2 or min(self.position_scale_m) <= 0:
@@ -87,9 +85,7 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
     def _expand(self, X: ArrayLike) -> NDArray[np.float64]:
         x = np.asarray(X, dtype=float)
         if x.ndim != 2 or x.shape[1] < 2:
-            raise PasmapError(
-                f"LogitDriverModel: X must have shape (n, 2 + n_context), got {x.shape}"
-            )
+            raise PasmapError(f"LogitDriverModel: X must have shape (n, 2 + n_context), got {x.shape}")
         if not np.isfinite(x).all():
             raise PasmapError("LogitDriverModel: X must be finite")
         position = x[:, :2] / np.asarray(self.position_scale_m, dtype=float)
@@ -100,9 +96,7 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
             parts.append((context[:, :, None] * poly[:, None, :]).reshape(x.shape[0], -1))
         return np.hstack(parts)
 
-    def fit(
-        self, X: ArrayLike, y: ArrayLike, sample_weight: ArrayLike | None = None
-    ) -> LogitDriverModel:
+    def fit(self, X: ArrayLike, y: ArrayLike, sample_weight: ArrayLike | None = None) -> LogitDriverModel:
         """Fit the logit.
 
         Parameters
@@ -134,19 +128,13 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
         self.feature_mean_ = features.mean(axis=0)
         scale = features.std(axis=0)
         self.feature_scale_ = np.where(scale > 0, scale, 1.0)
-        self._model = LogisticRegression(
-            C=float(self.C), max_iter=int(self.max_iter), random_state=self.random_state
-        )
+        self._model = LogisticRegression(C=float(self.C), max_iter=int(self.max_iter), random_state=self.random_state)
         weight = None
         if sample_weight is not None:
             weight = np.asarray(sample_weight, dtype=float).ravel()
             if weight.shape != labels.shape or (weight < 0).any() or not np.isfinite(weight).all():
-                raise PasmapError(
-                    "LogitDriverModel.fit: sample_weight must be n finite values >= 0"
-                )
-        self._model.fit(
-            (features - self.feature_mean_) / self.feature_scale_, labels, sample_weight=weight
-        )
+                raise PasmapError("LogitDriverModel.fit: sample_weight must be n finite values >= 0")
+        self._model.fit((features - self.feature_mean_) / self.feature_scale_, labels, sample_weight=weight)
         self.coef_ = self._model.coef_
         self._columns = np.searchsorted(self.classes_, self._model.classes_)
         return self
@@ -157,9 +145,7 @@ class LogitDriverModel(ClassifierMixin, BaseEstimator):
             raise PasmapError("LogitDriverModel: call fit before predict_proba")
         x = np.asarray(X, dtype=float)
         if x.ndim != 2 or x.shape[1] != 2 + self.n_context_:
-            raise PasmapError(
-                f"LogitDriverModel: X must have {2 + self.n_context_} columns, got shape {x.shape}"
-            )
+            raise PasmapError(f"LogitDriverModel: X must have {2 + self.n_context_} columns, got shape {x.shape}")
         features = (self._expand(x) - self.feature_mean_) / self.feature_scale_
         out = np.zeros((x.shape[0], self.classes_.size))
         out[:, self._columns] = self._model.predict_proba(features)

@@ -43,9 +43,7 @@ def peak_deceleration_mps2(time_s: ArrayLike, speed_mps: ArrayLike, window_s: fl
     t = np.asarray(time_s, dtype=float)
     v = np.asarray(speed_mps, dtype=float)
     if t.shape != v.shape or t.ndim != 1:
-        raise ValueError(
-            f"time_s and speed_mps must be 1-D of the same shape, got {t.shape}, {v.shape}"
-        )
+        raise ValueError(f"time_s and speed_mps must be 1-D of the same shape, got {t.shape}, {v.shape}")
     if not window_s > 0:
         raise ValueError(f"window_s must be positive, got {window_s}")
     # Index of the window's end for each start (tolerance: float time stamps on a 30 Hz base).

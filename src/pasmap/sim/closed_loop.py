@@ -268,8 +268,7 @@ def trial_setups(config: StudyConfig, seed: int) -> list[TrialSetup]:
     behaviours = assign_behaviours(config, np.random.default_rng(seq.spawn(1)[0]))
     subjects = config.resolved_subjects()
     return [
-        TrialSetup(i, subjects[i % config.n_subjects], behaviours[i], trial_seeds[i])
-        for i in range(config.n_trials)
+        TrialSetup(i, subjects[i % config.n_subjects], behaviours[i], trial_seeds[i]) for i in range(config.n_trials)
     ]
 
 
@@ -295,8 +294,9 @@ class _OnlineTrack:
         self.n = 0
         self._q: dict[float, list[list[float]]] = {}
 
-    def _predict_update(self, x: list[float], p: list[list[float]], dt: float, q: list[list[float]],
-                        z: float) -> tuple[list[float], list[list[float]]]:
+    def _predict_update(
+        self, x: list[float], p: list[list[float]], dt: float, q: list[list[float]], z: float
+    ) -> tuple[list[float], list[list[float]]]:
         h = 0.5 * dt * dt
         x0 = x[0] + dt * x[1] + h * x[2]
         x1 = x[1] + dt * x[2]
@@ -404,18 +404,33 @@ def simulate_closed_loop(
     tta0 = d0 / v0
     lead = min(float(rng.uniform(*config.appearance_time_to_crosswalk_range_s)), tta0)
     appear_step = int(round((tta0 - lead) / dt))
-    observed = _Car("driver", DriverAgent(subject, plan, config, scene), x, v0, lane_y + lane_offset, eye_dy,
-                    plan.reaction_time_s, subject.tracking_delay_ratio, dt, False)
+    observed = _Car(
+        "driver",
+        DriverAgent(subject, plan, config, scene),
+        x,
+        v0,
+        lane_y + lane_offset,
+        eye_dy,
+        plan.reaction_time_s,
+        subject.tracking_delay_ratio,
+        dt,
+        False,
+    )
     cars = [observed, *_extra_cars(config, scene, observed, rng)]
     ped: PedestrianAgent | None = None
     if behaviour != "none":
-        ped = PedestrianAgent(draw_pedestrian_plan(scene, config.pedestrian, behaviour, appear_step, rng),
-                              scene, config.pedestrian, dt)
+        ped = PedestrianAgent(
+            draw_pedestrian_plan(scene, config.pedestrian, behaviour, appear_step, rng), scene, config.pedestrian, dt
+        )
     extra = cars[1:]
     r = config.pedestrian.radius_m
     boxes = tuple(
-        (o.center_x_m - o.length_m / 2, o.center_x_m + o.length_m / 2,
-         o.center_y_m - o.width_m / 2, o.center_y_m + o.width_m / 2)
+        (
+            o.center_x_m - o.length_m / 2,
+            o.center_x_m + o.length_m / 2,
+            o.center_y_m - o.width_m / 2,
+            o.center_y_m + o.width_m / 2,
+        )
         for o in scene.occluders()
     )
     episode_id = f"trial_{setup.index:04d}"
@@ -463,7 +478,9 @@ def simulate_closed_loop(
                     continue
                 view = boxes
                 if extra:
-                    view = boxes + tuple((c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars if c is not car)
+                    view = boxes + tuple(
+                        (c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars if c is not car
+                    )
                 car.visible.append(disc_visible_scalar(car.x + eye_dx, car.eye_y, ped.x, ped.y, r, view))
         for car in cars:
             car.xs.append(car.x)
@@ -499,11 +516,23 @@ def simulate_closed_loop(
         for car in cars:
             est = trackers[car.track_id].measure(t, car.x, car.y)
             if est is not None:
-                tracked.append(TrackedVehicle(car.track_id, est[0], est[1], 0.0, scene.vehicle_length_m,
-                                              scene.vehicle_width_m, est[2], est[3], est[4]))
+                tracked.append(
+                    TrackedVehicle(
+                        car.track_id,
+                        est[0],
+                        est[1],
+                        0.0,
+                        scene.vehicle_length_m,
+                        scene.vehicle_width_m,
+                        est[2],
+                        est[3],
+                        est[4],
+                    )
+                )
         sensors = EgoSensors(t, ego_x, ego_y, 0.0, ego_v, ego_speed0, ranges, tuple(tracked), pedestrians, crosswalk)
         truth = GroundTruth(
-            (ped.x, ped.y) if ped_on and ped is not None else None, r,
+            (ped.x, ped.y) if ped_on and ped is not None else None,
+            r,
             tuple((c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars),
         )
         command = float(policy.acceleration(sensors, truth))

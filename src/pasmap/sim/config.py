@@ -79,13 +79,9 @@ class PedestrianParams:
         _check_range("wait_gap_range_s", self.wait_gap_range_s, 0.0, 30.0)
         _check_range("start_delay_range_s", self.start_delay_range_s, 0.0, 10.0)
         if not 0.0 <= self.hurried_fraction <= 1.0:
-            raise ValueError(
-                f"PedestrianParams.hurried_fraction must be in [0, 1], got {self.hurried_fraction}"
-            )
+            raise ValueError(f"PedestrianParams.hurried_fraction must be in [0, 1], got {self.hurried_fraction}")
         if not 0.0 < self.slowed_speed_ratio < 1.0:
-            raise ValueError(
-                f"PedestrianParams.slowed_speed_ratio must be in (0, 1), got {self.slowed_speed_ratio}"
-            )
+            raise ValueError(f"PedestrianParams.slowed_speed_ratio must be in (0, 1), got {self.slowed_speed_ratio}")
 
 
 @dataclass(frozen=True)
@@ -176,22 +172,16 @@ class SubjectParams:
             "recovery_brake_probability",
         ):
             if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(
-                    f"SubjectParams.{name} must be a probability in [0, 1], got {getattr(self, name)}"
-                )
+                raise ValueError(f"SubjectParams.{name} must be a probability in [0, 1], got {getattr(self, name)}")
         if not self.comfort_decel_mps2 <= self.firm_decel_mps2 <= self.emergency_decel_mps2 <= 9.0:
             raise ValueError(
                 "SubjectParams: need comfort_decel_mps2 <= firm_decel_mps2 <= emergency_decel_mps2 <= 9 m/s^2, "
                 f"got {self.comfort_decel_mps2}, {self.firm_decel_mps2}, {self.emergency_decel_mps2}"
             )
         if not 0.0 < self.tracking_delay_ratio <= 1.0:
-            raise ValueError(
-                f"SubjectParams.tracking_delay_ratio must be in (0, 1], got {self.tracking_delay_ratio}"
-            )
+            raise ValueError(f"SubjectParams.tracking_delay_ratio must be in (0, 1], got {self.tracking_delay_ratio}")
         if self.max_accel_mps2 > 2.5:
-            raise ValueError(
-                f"SubjectParams.max_accel_mps2 must be <= 2.5 m/s^2, got {self.max_accel_mps2}"
-            )
+            raise ValueError(f"SubjectParams.max_accel_mps2 must be <= 2.5 m/s^2, got {self.max_accel_mps2}")
         _check_range("reaction_time_range_s", self.reaction_time_range_s, 0.0, 5.0)
         _check_range("slow_factor_range", self.slow_factor_range, 0.05, 1.0)
         _check_range("speed_up_boost_mps_range", self.speed_up_boost_mps_range, 0.0, 5.0)
@@ -201,13 +191,9 @@ class SubjectParams:
         _check_range("distraction_onset_range_s", self.distraction_onset_range_s, 0.0, 60.0)
         _check_range("distraction_duration_range_s", self.distraction_duration_range_s, 0.0, 10.0)
         _check_range("recovery_brake_range_mps2", self.recovery_brake_range_mps2, 0.0, 6.0)
-        _check_range(
-            "recovery_brake_duration_range_s", self.recovery_brake_duration_range_s, 0.0, 5.0
-        )
+        _check_range("recovery_brake_duration_range_s", self.recovery_brake_duration_range_s, 0.0, 5.0)
         if not 0.0 <= self.coast_decel_mps2 <= 2.0:
-            raise ValueError(
-                f"SubjectParams.coast_decel_mps2 must be in [0, 2] m/s^2, got {self.coast_decel_mps2}"
-            )
+            raise ValueError(f"SubjectParams.coast_decel_mps2 must be in [0, 2] m/s^2, got {self.coast_decel_mps2}")
 
 
 def default_subjects() -> tuple[SubjectParams, ...]:
@@ -404,13 +390,9 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         if not _is_int(self.n_trials) or self.n_trials <= 0:
-            raise ValueError(
-                f"StudyConfig.n_trials must be a positive integer, got {self.n_trials!r}"
-            )
+            raise ValueError(f"StudyConfig.n_trials must be a positive integer, got {self.n_trials!r}")
         if not _is_int(self.n_subjects) or self.n_subjects <= 0:
-            raise ValueError(
-                f"StudyConfig.n_subjects must be a positive integer, got {self.n_subjects!r}"
-            )
+            raise ValueError(f"StudyConfig.n_subjects must be a positive integer, got {self.n_subjects!r}")
         available = len(self.subjects) if self.subjects is not None else len(default_subjects())
         if self.n_subjects > available:
             raise ValueError(
@@ -420,9 +402,7 @@ class StudyConfig:
         if not (isinstance(self.dt_s, int | float) and 0 < self.dt_s <= 0.2):
             raise ValueError(f"StudyConfig.dt_s must be in (0, 0.2] s, got {self.dt_s!r}")
         if not 0.0 <= self.pedestrian_fraction <= 1.0:
-            raise ValueError(
-                f"StudyConfig.pedestrian_fraction must be in [0, 1], got {self.pedestrian_fraction}"
-            )
+            raise ValueError(f"StudyConfig.pedestrian_fraction must be in [0, 1], got {self.pedestrian_fraction}")
         _check_range("instructed_speed_range_mps", self.instructed_speed_range_mps, 0.5, 40.0)
         _check_range("nominal_duration_range_s", self.nominal_duration_range_s, 0.5, 60.0)
         _check_range(
@@ -438,14 +418,10 @@ class StudyConfig:
                 f"StudyConfig: need 0 < min_duration_s < max_duration_s, got {self.min_duration_s}, {self.max_duration_s}"
             )
         if not 0 < self.accel_bound_mps2 <= 5.0:
-            raise ValueError(
-                f"StudyConfig.accel_bound_mps2 must be in (0, 5] m/s^2, got {self.accel_bound_mps2}"
-            )
+            raise ValueError(f"StudyConfig.accel_bound_mps2 must be in (0, 5] m/s^2, got {self.accel_bound_mps2}")
         for s in self.resolved_subjects():
             if s.max_accel_mps2 > self.accel_bound_mps2:
-                raise ValueError(
-                    f"subject {s.name}: max_accel_mps2 exceeds StudyConfig.accel_bound_mps2"
-                )
+                raise ValueError(f"subject {s.name}: max_accel_mps2 exceeds StudyConfig.accel_bound_mps2")
 
     def resolved_subjects(self) -> tuple[SubjectParams, ...]:
         """The ``n_subjects`` subjects used by the study."""

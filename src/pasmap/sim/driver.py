@@ -89,9 +89,7 @@ class DriverPlan:
     recovery_brake_steps: int = 0
 
 
-def draw_driver_plan(
-    config: StudyConfig, subject: SubjectParams, rng: np.random.Generator
-) -> DriverPlan:
+def draw_driver_plan(config: StudyConfig, subject: SubjectParams, rng: np.random.Generator) -> DriverPlan:
     """Draw a trial's driver variability (a fixed number of draws).
 
     Parameters
@@ -206,11 +204,7 @@ class DriverAgent:
         self.cw_x = scene.crosswalk_center_x_m
         self.band_half = scene.crosswalk_width_m / 2
         self.kerb_y = scene.right_kerb_y_m
-        self.lane_top_y = (
-            scene.right_lane_center_y_m + scene.lane_width_m / 2
-            if lane_top_y_m is None
-            else lane_top_y_m
-        )
+        self.lane_top_y = scene.right_lane_center_y_m + scene.lane_width_m / 2 if lane_top_y_m is None else lane_top_y_m
         self.r = ped.radius_m
         self.accel_bound = config.accel_bound_mps2
         self.noise = plan.speed_noise_mps.tolist()

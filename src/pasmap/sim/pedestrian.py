@@ -164,9 +164,7 @@ class PedestrianAgent:
         "_clear_y",
     )
 
-    def __init__(
-        self, plan: PedestrianPlan, scene: SceneConfig, params: PedestrianParams, dt_s: float
-    ) -> None:
+    def __init__(self, plan: PedestrianPlan, scene: SceneConfig, params: PedestrianParams, dt_s: float) -> None:
         self.plan = plan
         self.dt = dt_s
         self.accel = params.accel_mps2
@@ -203,9 +201,7 @@ class PedestrianAgent:
         tx, ty = self.path[0]
         self.heading = math.atan2(ty - self.y, tx - self.x)
 
-    def _gap_ok(
-        self, front_x: float, rear_x: float, car_speed: float, gap_s: float, extra_s: float
-    ) -> bool:
+    def _gap_ok(self, front_x: float, rear_x: float, car_speed: float, gap_s: float, extra_s: float) -> bool:
         if rear_x > self.far_x:
             return True
         if front_x > self.line_x:
@@ -214,9 +210,7 @@ class PedestrianAgent:
             return True
         return (self.line_x - front_x) / car_speed - extra_s > gap_s
 
-    def _car_yielding(
-        self, front_x: float, car_speed: float, car_accel: float, ref_speed: float
-    ) -> bool:
+    def _car_yielding(self, front_x: float, car_speed: float, car_accel: float, ref_speed: float) -> bool:
         """The car visibly slows for the pedestrian: nearly stopped before the crossing line, or
         braking, well below its arrival speed, still >= 2 s away and able to stop comfortably."""
         room = self.line_x - front_x - 1.0
@@ -260,9 +254,9 @@ class PedestrianAgent:
             if plan.behaviour == "cross" and not self.committed:
                 v = max(self.speed, 0.1)
                 if dist <= v * v / (2 * self.accel) + 0.4:
-                    self.committed = self._gap_ok(
-                        front_x, rear_x, car_speed, plan.gap_s, dist / v
-                    ) and all(self._gap_ok(f, b, s, plan.gap_s, dist / v) for f, b, s, _ in others)
+                    self.committed = self._gap_ok(front_x, rear_x, car_speed, plan.gap_s, dist / v) and all(
+                        self._gap_ok(f, b, s, plan.gap_s, dist / v) for f, b, s, _ in others
+                    )
             if not self.committed:
                 # Brake to arrive at rest: the remaining distance shrinks to 0 in finitely many steps.
                 target_speed = min(target_speed, math.sqrt(2 * self.accel * dist))
@@ -301,15 +295,12 @@ class PedestrianAgent:
             )
             if go and others:
                 go = all(
-                    self._gap_ok(f, b, s, plan.gap_s, 0.0)
-                    or (wait and self._car_yielding(f, s, a, ref))
+                    self._gap_ok(f, b, s, plan.gap_s, 0.0) or (wait and self._car_yielding(f, s, a, ref))
                     for (f, b, s, a), ref in zip(others, self.other_ref_speeds, strict=True)
                 )
             if self.delay_left < 0:
                 if go:
-                    self.delay_left = (
-                        plan.start_delay_s if plan.behaviour == "wait" else 0.5 * plan.start_delay_s
-                    )
+                    self.delay_left = plan.start_delay_s if plan.behaviour == "wait" else 0.5 * plan.start_delay_s
             elif not go:
                 self.delay_left = -1.0  # a last look before stepping off: the gap has closed
             else:

@@ -28,9 +28,7 @@ SCENE_LABEL = "scene"
 
 def _check_range(name: str, value: tuple[float, float], lo: float, hi: float) -> None:
     if len(value) != 2 or not (lo <= value[0] <= value[1] <= hi):
-        raise ValueError(
-            f"{name} must be an interval (low, high) with {lo} <= low <= high <= {hi}, got {value}"
-        )
+        raise ValueError(f"{name} must be an interval (low, high) with {lo} <= low <= high <= {hi}, got {value}")
 
 
 def _is_int(value: object) -> bool:
@@ -41,9 +39,7 @@ def _check_positive(obj: object, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
         if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
-            raise ValueError(
-                f"{type(obj).__name__}.{name} must be a positive finite number, got {value!r}"
-            )
+            raise ValueError(f"{type(obj).__name__}.{name} must be a positive finite number, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -99,62 +95,37 @@ class SceneConfig:
         )
         eps = 1e-9
         if abs(self.right_lane_center_y_m - self.lane_width_m / 2 - self.right_kerb_y_m) > eps:
-            raise ValueError(
-                "SceneConfig: right_kerb_y_m must be lane_width_m/2 to the right of the right lane centre"
-            )
+            raise ValueError("SceneConfig: right_kerb_y_m must be lane_width_m/2 to the right of the right lane centre")
         if abs(self.left_lane_center_y_m - self.right_lane_center_y_m - self.lane_width_m) > eps:
-            raise ValueError(
-                "SceneConfig: the left lane centre must be one lane width left of the right lane centre"
-            )
+            raise ValueError("SceneConfig: the left lane centre must be one lane width left of the right lane centre")
         if abs(self.left_lane_center_y_m + self.lane_width_m / 2 - self.left_edge_y_m) > eps:
-            raise ValueError(
-                "SceneConfig: left_edge_y_m must be lane_width_m/2 left of the left lane centre"
-            )
+            raise ValueError("SceneConfig: left_edge_y_m must be lane_width_m/2 left of the left lane centre")
         if self.bus_stop_center_y_m + self.bus_stop_depth_m / 2 > self.right_kerb_y_m + eps:
-            raise ValueError(
-                "SceneConfig: the bus stop must stand on the right sidewalk (below right_kerb_y_m)"
-            )
+            raise ValueError("SceneConfig: the bus stop must stand on the right sidewalk (below right_kerb_y_m)")
         if self.bus_stop_center_x_m + self.bus_stop_length_m / 2 > self.crosswalk_near_x_m + eps:
             raise ValueError("SceneConfig: the bus stop must end before the crosswalk's near edge")
         if not (self.building_setback_m >= 0 and self.building_depth_m > 0):
-            raise ValueError(
-                "SceneConfig: building_setback_m must be >= 0 and building_depth_m > 0"
-            )
+            raise ValueError("SceneConfig: building_setback_m must be >= 0 and building_depth_m > 0")
         if self.building_span_x_m[0] >= self.building_span_x_m[1]:
             raise ValueError("SceneConfig: building_span_x_m must be an interval (low, high)")
         shelter_back_y_m = self.bus_stop_center_y_m - self.bus_stop_depth_m / 2
-        if (
-            self.building_setback_m > 0
-            and self.right_kerb_y_m - self.building_setback_m > shelter_back_y_m - 1.5
-        ):
-            raise ValueError(
-                "SceneConfig: buildings must leave 1.5 m behind the bus stop for the pedestrian"
-            )
+        if self.building_setback_m > 0 and self.right_kerb_y_m - self.building_setback_m > shelter_back_y_m - 1.5:
+            raise ValueError("SceneConfig: buildings must leave 1.5 m behind the bus stop for the pedestrian")
         if self.vehicle_width_m > self.lane_width_m:
             raise ValueError("SceneConfig: vehicle_width_m must not exceed lane_width_m")
         for name in ("right_facade_gaps_x_m", "left_facade_gaps_x_m"):
             for gap in getattr(self, name):
                 if len(gap) != 2 or not gap[0] < gap[1]:
-                    raise ValueError(
-                        f"SceneConfig.{name}: every gap must be an interval (low, high), got {gap}"
-                    )
+                    raise ValueError(f"SceneConfig.{name}: every gap must be an interval (low, high), got {gap}")
         if self.parked_car_center_x_m is not None:
             car = self.parked_car()
             assert car is not None
-            if (
-                car.center_x_m + car.length_m / 2
-                > self.bus_stop_center_x_m - self.bus_stop_length_m / 2 - 0.5
-            ):
-                raise ValueError(
-                    "SceneConfig: the parked car must stand at least 0.5 m before the bus stop"
-                )
+            if car.center_x_m + car.length_m / 2 > self.bus_stop_center_x_m - self.bus_stop_length_m / 2 - 0.5:
+                raise ValueError("SceneConfig: the parked car must stand at least 0.5 m before the bus stop")
             if self.building_setback_m > 0 and (
-                self.right_kerb_y_m - self.building_setback_m
-                > car.center_y_m - car.width_m / 2 - 0.5
+                self.right_kerb_y_m - self.building_setback_m > car.center_y_m - car.width_m / 2 - 0.5
             ):
-                raise ValueError(
-                    "SceneConfig: the parked car's lay-by must leave 0.5 m before the facade"
-                )
+                raise ValueError("SceneConfig: the parked car's lay-by must leave 0.5 m before the facade")
 
     @property
     def crosswalk_near_x_m(self) -> float:
@@ -196,9 +167,7 @@ class SceneConfig:
         if self.parked_car_center_x_m is None:
             return None
         y = self.right_kerb_y_m - self.parked_car_kerb_gap_m - self.vehicle_width_m / 2
-        return Rectangle(
-            self.parked_car_center_x_m, y, self.vehicle_length_m, self.vehicle_width_m, 0.0
-        )
+        return Rectangle(self.parked_car_center_x_m, y, self.vehicle_length_m, self.vehicle_width_m, 0.0)
 
     def buildings(self) -> tuple[Rectangle, ...]:
         """Facade blocks on both sides of the street, split at the gaps (none when
@@ -230,9 +199,7 @@ class SceneConfig:
 
     def to_json(self) -> str:
         """The scene as JSON (floats round-trip exactly); the inverse is :meth:`from_json`."""
-        return json.dumps(
-            {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}, sort_keys=True
-        )
+        return json.dumps({f.name: getattr(self, f.name) for f in dataclasses.fields(self)}, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> SceneConfig:
@@ -245,9 +212,7 @@ class SceneConfig:
         return cls(**raw)
 
 
-def _blocks(
-    span: tuple[float, float], gaps: tuple[tuple[float, float], ...]
-) -> list[tuple[float, float]]:
+def _blocks(span: tuple[float, float], gaps: tuple[tuple[float, float], ...]) -> list[tuple[float, float]]:
     """The parts of ``span`` outside the gaps (gaps may overlap or stick out of the span)."""
     blocks = []
     x = span[0]
@@ -333,9 +298,7 @@ class SceneVariation:
             )
 
 
-def draw_scene(
-    base: SceneConfig, variation: SceneVariation, rng: np.random.Generator
-) -> tuple[SceneConfig, float]:
+def draw_scene(base: SceneConfig, variation: SceneVariation, rng: np.random.Generator) -> tuple[SceneConfig, float]:
     """Draw one trial's street and the observed car's lateral offset in its lane.
 
     Always makes the same number of draws, so that the rest of the trial's stream does not depend on

@@ -81,13 +81,9 @@ def simulate_study(config: StudyConfig, seed: int, progress: bool = False) -> li
     behaviours = assign_behaviours(config, np.random.default_rng(seq.spawn(1)[0]))
     subjects = config.resolved_subjects()
     episodes = []
-    for i in tqdm(
-        range(config.n_trials), desc="simulating trials", disable=not progress, unit="trial"
-    ):
+    for i in tqdm(range(config.n_trials), desc="simulating trials", disable=not progress, unit="trial"):
         rng = np.random.default_rng(trial_seeds[i])
-        episodes.append(
-            simulate_trial(config, subjects[i % config.n_subjects], behaviours[i], rng, i)
-        )
+        episodes.append(simulate_trial(config, subjects[i % config.n_subjects], behaviours[i], rng, i))
     return episodes
 
 
@@ -174,9 +170,7 @@ def simulate_trial(
         If ``behaviour`` is unknown.
     """
     if behaviour not in PEDESTRIAN_BEHAVIOURS:
-        raise ValueError(
-            f"unknown pedestrian behaviour {behaviour!r}; expected one of {PEDESTRIAN_BEHAVIOURS}"
-        )
+        raise ValueError(f"unknown pedestrian behaviour {behaviour!r}; expected one of {PEDESTRIAN_BEHAVIOURS}")
     dt = config.dt_s
     if config.scene_variation is None:
         scene, lane_offset = config.scene, 0.0
@@ -227,8 +221,12 @@ def simulate_trial(
     left_cars = [c for c in extra if c.left_lane]
     r = config.pedestrian.radius_m
     boxes = tuple(
-        (o.center_x_m - o.length_m / 2, o.center_x_m + o.length_m / 2,
-         o.center_y_m - o.width_m / 2, o.center_y_m + o.width_m / 2)
+        (
+            o.center_x_m - o.length_m / 2,
+            o.center_x_m + o.length_m / 2,
+            o.center_y_m - o.width_m / 2,
+            o.center_y_m + o.width_m / 2,
+        )
         for o in scene.occluders()
     )
     n_max, n_min = config.n_max_steps, config.n_min_steps
@@ -265,11 +263,7 @@ def simulate_trial(
         ego_front = ego_x0 + ego_v * (k * dt) + half
         if k == n_max - 1 or (
             k >= n_min - 1
-            and (
-                rear > far_x
-                or ego_front >= rear
-                or (left_cars and any(ego_front >= c.x - half for c in left_cars))
-            )
+            and (rear > far_x or ego_front >= rear or (left_cars and any(ego_front >= c.x - half for c in left_cars)))
         ):
             break
         for car in cars:
@@ -364,9 +358,7 @@ def _distraction_label(steps: tuple[int, int], dt: float) -> str:
     return "none" if off <= on else f"{on * dt!r}-{off * dt!r}"
 
 
-def _extra_cars(
-    config: StudyConfig, scene: SceneConfig, observed: _Car, rng: np.random.Generator
-) -> list[_Car]:
+def _extra_cars(config: StudyConfig, scene: SceneConfig, observed: _Car, rng: np.random.Generator) -> list[_Car]:
     """The extra human-driven cars of ``config.traffic``, with their leaders set (no draws when
     there are none)."""
     traffic = config.traffic
@@ -380,11 +372,19 @@ def _extra_cars(
     def make(x: float, y: float, left: bool) -> _Car:
         subject = subjects[int(rng.integers(len(subjects)))]
         plan = draw_driver_plan(config, subject, rng)
-        lane_top = (scene.left_edge_y_m if left else scene.right_lane_center_y_m + scene.lane_width_m / 2)
+        lane_top = scene.left_edge_y_m if left else scene.right_lane_center_y_m + scene.lane_width_m / 2
         driver = DriverAgent(subject, plan, config, scene, lane_top_y_m=lane_top)
         car = _Car(
-            f"car_{len(cars) + 1}", driver, x, plan.initial_speed_mps, y, eye_dy,
-            plan.reaction_time_s, subject.tracking_delay_ratio, config.dt_s, left,
+            f"car_{len(cars) + 1}",
+            driver,
+            x,
+            plan.initial_speed_mps,
+            y,
+            eye_dy,
+            plan.reaction_time_s,
+            subject.tracking_delay_ratio,
+            config.dt_s,
+            left,
         )
         cars.append(car)
         return car

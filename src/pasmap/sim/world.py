@@ -31,9 +31,7 @@ BoolArray = NDArray[np.bool_]
 _EPS = 1e-12
 
 
-def segments_hit_rectangle(
-    start_xy_m: ArrayLike, end_xy_m: ArrayLike, rect: Rectangle
-) -> BoolArray:
+def segments_hit_rectangle(start_xy_m: ArrayLike, end_xy_m: ArrayLike, rect: Rectangle) -> BoolArray:
     """Whether segments touch or cross an oriented rectangle (Liang-Barsky slab clipping).
 
     Parameters
@@ -71,9 +69,7 @@ def segments_hit_rectangle(
     return hit & (t_lo <= t_hi)
 
 
-def _disc_sample_points(
-    eye_xy_m: FloatArray, center_xy_m: FloatArray, radius_m: float
-) -> FloatArray:
+def _disc_sample_points(eye_xy_m: FloatArray, center_xy_m: FloatArray, radius_m: float) -> FloatArray:
     """Centre and the two points of the disc's rim seen side-on from the eye, shape (..., 3, 2)."""
     v = center_xy_m - eye_xy_m
     norm = np.linalg.norm(v, axis=-1, keepdims=True)

@@ -45,19 +45,13 @@ def write_cache(cache_file: Path, dataset: JaadDataset, fingerprint: str) -> Non
     for name in _VIDEO_INT:
         arrays[f"video_{name}"] = np.array([getattr(x, name) for x in v], dtype=np.int64)
     for name in _FRAME_ARRAYS:
-        arrays[f"frame_{name}"] = (
-            np.concatenate([getattr(x, name) for x in v]) if v else np.zeros(0)
-        )
+        arrays[f"frame_{name}"] = np.concatenate([getattr(x, name) for x in v]) if v else np.zeros(0)
     for name in _BOX_ARRAYS:
-        arrays[f"box_{name}"] = (
-            np.concatenate([getattr(x.boxes, name) for x in v]) if v else np.zeros(0)
-        )
+        arrays[f"box_{name}"] = np.concatenate([getattr(x.boxes, name) for x in v]) if v else np.zeros(0)
     arrays["video_n_boxes"] = np.array([len(x.boxes) for x in v], dtype=np.int64)
     arrays["video_n_tracks"] = np.array([len(x.track_ids) for x in v], dtype=np.int64)
     arrays["track_ids"] = np.array([t for x in v for t in x.track_ids], dtype=str)
-    arrays["track_labels"] = (
-        np.concatenate([x.track_labels for x in v]) if v else np.zeros(0, np.int8)
-    )
+    arrays["track_labels"] = np.concatenate([x.track_labels for x in v]) if v else np.zeros(0, np.int8)
     split_keys = []
     for kind, names in dataset.splits.items():
         for name, ids in names.items():

@@ -42,19 +42,11 @@ class _Source:
             names = []
             for sub in ("", "*/"):
                 for kind in ("annotations", "annotations_vehicle", "annotations_traffic"):
-                    names += [
-                        p.relative_to(path).as_posix() for p in path.glob(f"{sub}{kind}/*.xml")
-                    ]
-                names += [
-                    p.relative_to(path).as_posix() for p in path.glob(f"{sub}split_ids/*/*.txt")
-                ]
+                    names += [p.relative_to(path).as_posix() for p in path.glob(f"{sub}{kind}/*.xml")]
+                names += [p.relative_to(path).as_posix() for p in path.glob(f"{sub}split_ids/*/*.txt")]
         else:
-            raise DataFormatError(
-                f"{path}: no such file or folder (expected the JAAD zip or folder)"
-            )
-        roots = sorted(
-            {n[: -len(m.group(0))] for n in names if (m := _ANNOTATION_NAME.search(n)) is not None}
-        )
+            raise DataFormatError(f"{path}: no such file or folder (expected the JAAD zip or folder)")
+        roots = sorted({n[: -len(m.group(0))] for n in names if (m := _ANNOTATION_NAME.search(n)) is not None})
         if not roots:
             raise DataFormatError(
                 f"{path}: no JAAD annotations found (expected annotations/video_NNNN.xml, as in the "
@@ -119,9 +111,7 @@ def _load_video(source: _Source, video_id: str) -> JaadVideo:
     if meta.video_id != video_id:
         raise DataFormatError(f"{where}: <name> is {meta.video_id!r}, expected {video_id!r}")
     action = read_vehicle(source.read(veh), source.describe(veh), meta.n_frames)
-    road, (crossing, sign, stop, light) = read_traffic(
-        source.read(tra), source.describe(tra), meta.n_frames
-    )
+    road, (crossing, sign, stop, light) = read_traffic(source.read(tra), source.describe(tra), meta.n_frames)
     track_labels = np.asarray(columns.track_labels, dtype=np.int8)
     # CVAT marks boxes of objects that left the view as outside (JAAD 2.0 has none: no copies then)
     keep = ~columns.outside if columns.outside.any() else slice(None)
@@ -202,9 +192,7 @@ def load_jaad(
     """
     source = _Source(Path(path))
     try:
-        present = sorted(
-            n[len("annotations/") : -len(".xml")] for n in source.names if _VIDEO_FILE.fullmatch(n)
-        )
+        present = sorted(n[len("annotations/") : -len(".xml")] for n in source.names if _VIDEO_FILE.fullmatch(n))
         if videos is None:
             wanted = present
         else:
@@ -221,9 +209,9 @@ def load_jaad(
         fingerprint = ""
         if cache:
             fingerprint = source.fingerprint(files)
-            key = hashlib.sha256(
-                f"{Path(path).resolve()}\0{','.join(wanted)}\0{LOADER_VERSION}".encode()
-            ).hexdigest()[:24]
+            key = hashlib.sha256(f"{Path(path).resolve()}\0{','.join(wanted)}\0{LOADER_VERSION}".encode()).hexdigest()[
+                :24
+            ]
             cache_file = Path(cache_dir or default_cache_dir()) / f"jaad-{key}.npz"
             cached = read_cache(cache_file, fingerprint, str(path))
             if cached is not None:

@@ -84,9 +84,7 @@ def parse(data: bytes, where: str) -> _Element:
         tag = re.match(rb"</?([A-Za-z_][\w.-]*)", data[start:]) if start >= 0 else None
         near = f" near <{tag.group(1).decode()}>" if tag else ""
         message = _POSITION_SUFFIX.sub("", str(error.msg or error))
-        raise DataFormatError(
-            f"{where}: malformed XML{near}: {message} (line {line}, column {column})"
-        ) from None
+        raise DataFormatError(f"{where}: malformed XML{near}: {message} (line {line}, column {column})") from None
     except (etree.LxmlError, ValueError) as error:
         raise DataFormatError(f"{where}: cannot parse XML ({error})") from None
     info = root.getroottree().docinfo
@@ -186,8 +184,7 @@ def _tracks(root: _Element, where: str) -> tuple[list[str], list[int], list[int]
         label = track.get("label")
         if label is None or label not in LABEL_CODES:
             raise DataFormatError(
-                f"{where}: <track> #{t_index} has label {label!r}; expected one of "
-                f"{sorted(LABEL_CODES)}"
+                f"{where}: <track> #{t_index} has label {label!r}; expected one of {sorted(LABEL_CODES)}"
             )
         track_boxes = list(track.iterchildren("box"))
         if not track_boxes:
@@ -195,8 +192,7 @@ def _tracks(root: _Element, where: str) -> tuple[list[str], list[int], list[int]
         id_node = track_boxes[0].find("attribute[@name='id']")
         if id_node is None or not (id_node.text or "").strip():
             raise DataFormatError(
-                f"{where}: first <box> of <track label={label!r}> #{t_index} has no "
-                '<attribute name="id">'
+                f'{where}: first <box> of <track label={label!r}> #{t_index} has no <attribute name="id">'
             )
         ids.append(id_node.text.strip())
         labels.append(LABEL_CODES[label])
@@ -218,20 +214,16 @@ def _diagnose_boxes(root: _Element, ids: list[str], where: str) -> NoReturn:
                 try:
                     row.append(float(text))
                 except ValueError:
-                    raise DataFormatError(
-                        f"{where}: {element} attribute {name!r} is not a number: {text!r}"
-                    ) from None
+                    raise DataFormatError(f"{where}: {element} attribute {name!r} is not a number: {text!r}") from None
             if row[0] != int(row[0]) or not all(v in (0.0, 1.0) for v in row[1:4]):
                 raise DataFormatError(
-                    f"{where}: {element}: frame must be an integer and keyframe/occluded/outside "
-                    "0 or 1"
+                    f"{where}: {element}: frame must be an integer and keyframe/occluded/outside 0 or 1"
                 )
             node = box.find("attribute[@name='occlusion']")
             value = (node.text or "").strip() if node is not None else None
             if value is None or value not in OCCLUSION_CODES:
                 raise DataFormatError(
-                    f'{where}: {element} has <attribute name="occlusion"> {value!r}; expected '
-                    "none, part or full"
+                    f'{where}: {element} has <attribute name="occlusion"> {value!r}; expected none, part or full'
                 )
     raise DataFormatError(f"{where}: inconsistent <box> elements")  # pragma: no cover
 
@@ -353,14 +345,11 @@ def read_annotation(data: bytes, where: str) -> tuple[AnnotationMeta, BoxColumns
 _FRAME_IDS = _xpath(".//frame/@id")
 _COUNT_FRAMES = _xpath("count(.//frame)")
 _FRAME_VALUES = {
-    name: _xpath(f".//frame/@{name}")
-    for name in ("action", "ped_crossing", "ped_sign", "stop_sign", "traffic_light")
+    name: _xpath(f".//frame/@{name}") for name in ("action", "ped_crossing", "ped_sign", "stop_sign", "traffic_light")
 }
 
 
-def _frame_table(
-    root: _Element, where: str, n_frames: int, attributes: Sequence[str]
-) -> list[list[str]]:
+def _frame_table(root: _Element, where: str, n_frames: int, attributes: Sequence[str]) -> list[list[str]]:
     """Values of ``attributes`` for frames 0..n_frames-1, in order; every frame exactly once."""
     table: list[list[str] | None] = [None] * n_frames
     for node in root.iter("frame"):
@@ -381,28 +370,20 @@ def _frame_table(
         table[index] = row
     missing = [i for i, row in enumerate(table) if row is None]
     if missing:
-        raise DataFormatError(
-            f"{where}: no <frame> for {len(missing)} of {n_frames} frames (first id {missing[0]})"
-        )
+        raise DataFormatError(f"{where}: no <frame> for {len(missing)} of {n_frames} frames (first id {missing[0]})")
     return table  # type: ignore[return-value]
 
 
-def _codes(
-    values: Sequence[str], mapping: dict[str, int], where: str, what: str
-) -> NDArray[np.int8]:
+def _codes(values: Sequence[str], mapping: dict[str, int], where: str, what: str) -> NDArray[np.int8]:
     out = _code_array(list(values), mapping, strip=False)
     bad = np.flatnonzero(out < 0)
     if bad.size:
         i = int(bad[0])
-        raise DataFormatError(
-            f'{where}: <frame id="{i}"> has {what}={values[i]!r}; expected one of {sorted(mapping)}'
-        )
+        raise DataFormatError(f'{where}: <frame id="{i}"> has {what}={values[i]!r}; expected one of {sorted(mapping)}')
     return out
 
 
-def _frame_columns(
-    root: _Element, where: str, n_frames: int, attributes: Sequence[str]
-) -> list[list[str]]:
+def _frame_columns(root: _Element, where: str, n_frames: int, attributes: Sequence[str]) -> list[list[str]]:
     """Columns of ``attributes`` in frame order; the per-element table names any fault."""
     columns = [_FRAME_VALUES[name](root) for name in attributes]
     if int(_COUNT_FRAMES(root)) == n_frames and all(len(c) == n_frames for c in columns):
@@ -432,8 +413,6 @@ def read_traffic(
     road = _text(root, "road_type", where, required=False)
     names = ("ped_crossing", "ped_sign", "stop_sign", "traffic_light")
     columns = _frame_columns(root, where, n_frames, names)
-    crossing, sign, stop = (
-        _codes(columns[j], {"0": 0, "1": 1}, where, names[j]).astype(bool) for j in range(3)
-    )
+    crossing, sign, stop = (_codes(columns[j], {"0": 0, "1": 1}, where, names[j]).astype(bool) for j in range(3))
     light = _codes(columns[3], LIGHT_CODES, where, "traffic_light")
     return road, (crossing, sign, stop, light)

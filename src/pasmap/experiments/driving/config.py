@@ -62,7 +62,13 @@ class DrivingConfig:
     validation_fraction: float = 0.3
     taus: tuple[float, ...] = (0.13, 0.2, 0.3)
     n_actions: int = 10
-    best_candidates: tuple[tuple[str, int], ...] = (("kmeans", 10), ("kmeans", 20), ("gmm", 10), ("gmm", 20), ("mlp", 0))
+    best_candidates: tuple[tuple[str, int], ...] = (
+        ("kmeans", 10),
+        ("kmeans", 20),
+        ("gmm", 10),
+        ("gmm", 20),
+        ("mlp", 0),
+    )
     max_duration_s: float = 20.0
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     loop: ClosedLoopConfig = field(default_factory=ClosedLoopConfig)
@@ -74,8 +80,11 @@ class DrivingConfig:
     def __post_init__(self) -> None:
         if self.n_trials < 10:
             raise PasmapError(f"--trials must be at least 10, got {self.n_trials}")
-        if not (0 < self.train_fraction < 1 and 0 < self.validation_fraction < 1
-                and self.train_fraction + self.validation_fraction < 1):
+        if not (
+            0 < self.train_fraction < 1
+            and 0 < self.validation_fraction < 1
+            and self.train_fraction + self.validation_fraction < 1
+        ):
             raise PasmapError("train and validation fractions must lie in (0, 1) and leave test trials")
         if not self.taus or any(not 0 < t < 0.9 for t in self.taus) or len(set(self.taus)) != len(self.taus):
             raise PasmapError(f"taus must be distinct values in (0, 0.9), got {self.taus}")
@@ -90,5 +99,11 @@ class DrivingConfig:
 
 def quick_config(seed: int = 0) -> DrivingConfig:
     """A small run for smoke tests."""
-    return DrivingConfig(n_trials=40, seed=seed, taus=(0.15, 0.3), best_candidates=(("kmeans", 10), ("gmm", 5)),
-                         n_actions=5, n_bootstrap=200)
+    return DrivingConfig(
+        n_trials=40,
+        seed=seed,
+        taus=(0.15, 0.3),
+        best_candidates=(("kmeans", 10), ("gmm", 5)),
+        n_actions=5,
+        n_bootstrap=200,
+    )

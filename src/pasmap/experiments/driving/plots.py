@@ -32,22 +32,42 @@ def write_safety_efficiency(path: Path, table: dict[str, Any]) -> Path:
         xs = [100.0 * p["near_miss_rate"] for p in points]
         ys = [p["time_lost_s_mean"] for p in points]
         label = policy if policy != "best" else f"best ({table['best_model']['chosen']})"
-        ax.plot(xs, ys, marker=marker, color=colour, label=label, lw=1.2, ms=6, alpha=0.85,
-                ls="-" if len(points) > 1 else "none")
+        ax.plot(
+            xs,
+            ys,
+            marker=marker,
+            color=colour,
+            label=label,
+            lw=1.2,
+            ms=6,
+            alpha=0.85,
+            ls="-" if len(points) > 1 else "none",
+        )
         for p, x, y in zip(points, xs, ys, strict=True):
             if len(points) > 1:
-                ax.annotate(f"{p['tau']:g}", (x, y), textcoords="offset points", xytext=(4, 3), fontsize=7, color=colour)
+                ax.annotate(
+                    f"{p['tau']:g}", (x, y), textcoords="offset points", xytext=(4, 3), fontsize=7, color=colour
+                )
             if p["chosen"]:
                 ax.plot([x], [y], marker="o", ms=13, mfc="none", mec=colour, lw=1.5)
             if p["collision_rate"] > 0:
-                ax.annotate(f"{100 * p['collision_rate']:.0f}% coll.", (x, y), textcoords="offset points",
-                            xytext=(4, -10), fontsize=7, color="tab:red")
+                ax.annotate(
+                    f"{100 * p['collision_rate']:.0f}% coll.",
+                    (x, y),
+                    textcoords="offset points",
+                    xytext=(4, -10),
+                    fontsize=7,
+                    color="tab:red",
+                )
     highest = max((100.0 * p["near_miss_rate"] for pts in table["curves_test"].values() for p in pts), default=0.0)
     ax.set_xlim(-0.5, max(5.0, 1.15 * highest))
     ax.set_xlabel("near-miss rate on test trials [%]")
     ax.set_ylabel("mean time lost against the oracle [s]")
-    ax.set_title(f"Safety against efficiency as tau varies (seed {table['seed']}, {table['n_test_trials']} test trials;\n"
-                 "numbers: tau; ringed: tau chosen on validation)", fontsize=9)
+    ax.set_title(
+        f"Safety against efficiency as tau varies (seed {table['seed']}, {table['n_test_trials']} test trials;\n"
+        "numbers: tau; ringed: tau chosen on validation)",
+        fontsize=9,
+    )
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()

@@ -31,12 +31,23 @@ __all__ = ["MapPolicy", "OraclePolicy", "frame_from_sensors"]
 def frame_from_sensors(sensors: EgoSensors) -> SensorFrame:
     """The mapper's frame for one step of the ego's sensors (tracked cars with speed, acceleration and its deviation)."""
     agents = tuple(
-        TrackedAgent(v.track_id, AgentKind.VEHICLE, v.x_m, v.y_m, v.heading_rad, v.length_m, v.width_m,
-                     v.speed_mps, v.accel_mps2, v.speed_sigma_mps)
+        TrackedAgent(
+            v.track_id,
+            AgentKind.VEHICLE,
+            v.x_m,
+            v.y_m,
+            v.heading_rad,
+            v.length_m,
+            v.width_m,
+            v.speed_mps,
+            v.accel_mps2,
+            v.speed_sigma_mps,
+        )
         for v in sensors.vehicles
     )
-    return SensorFrame(sensors.time_s, sensors.x_m, sensors.y_m, sensors.heading_rad, sensors.ranges_m, agents,
-                       sensors.crosswalk)
+    return SensorFrame(
+        sensors.time_s, sensors.x_m, sensors.y_m, sensors.heading_rad, sensors.ranges_m, agents, sensors.crosswalk
+    )
 
 
 @dataclass
@@ -62,8 +73,9 @@ class MapPolicy:
         Keep every step's :class:`StepRecord` in ``records`` (replays).
     """
 
-    def __init__(self, model: PeopleAsSensors, mapper_config: MapperConfig, planner_config: PlannerConfig,
-                 record: bool = False) -> None:
+    def __init__(
+        self, model: PeopleAsSensors, mapper_config: MapperConfig, planner_config: PlannerConfig, record: bool = False
+    ) -> None:
         if planner_config.hidden_rule != "map":
             mapper_config = replace(mapper_config, max_drivers=0)
         self.mapper = OcclusionMapper(model, mapper_config)
@@ -86,7 +98,9 @@ class MapPolicy:
             from pasmap.planning.risk import risk_sources_from_estimate
 
             cfg = self.planner.config
-            sources = risk_sources_from_estimate(estimate, cfg.hidden_rule, cfg.risk_threshold, boxes, cfg.vehicle_margin_m)
+            sources = risk_sources_from_estimate(
+                estimate, cfg.hidden_rule, cfg.risk_threshold, boxes, cfg.vehicle_margin_m
+            )
             self.records.append(StepRecord(plan, estimate, np.concatenate([sources, np.reshape(seen, (-1, 2))])))
         return plan.accel_mps2
 
@@ -115,9 +129,9 @@ class OraclePolicy:
             sources = np.zeros((0, 2))
         else:
             sources = np.array([truth.pedestrian_xy_m], dtype=float)
-        plan = self.planner.plan_sources(sources, 0.0,
-                                         (sensors.x_m, sensors.y_m, sensors.heading_rad),
-                                         sensors.speed_mps, sensors.cruise_speed_mps)
+        plan = self.planner.plan_sources(
+            sources, 0.0, (sensors.x_m, sensors.y_m, sensors.heading_rad), sensors.speed_mps, sensors.cruise_speed_mps
+        )
         if self.record:
             self.records.append(StepRecord(plan, None, sources))
         return plan.accel_mps2

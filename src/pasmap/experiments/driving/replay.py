@@ -37,8 +37,10 @@ def closed_loop_extra(model_dir: Path) -> dict[str, Any]:
     """The driving study's record saved with a model; raises naming ``--closed-loop`` if absent."""
     extra = read_estimator(model_dir, "PeopleAsSensors").extra
     if "policy" not in extra or "tau" not in extra:
-        raise PasmapError(f"--closed-loop: {model_dir} was not saved by `pasmap reproduce driving` "
-                          "(use one of its models/<policy> folders)")
+        raise PasmapError(
+            f"--closed-loop: {model_dir} was not saved by `pasmap reproduce driving` "
+            "(use one of its models/<policy> folders)"
+        )
     return extra
 
 
@@ -51,8 +53,10 @@ def _steps(trial: ClosedLoopTrial, policy: MapPolicy, tau: float) -> list[Replay
         estimate = record.estimate
         assert estimate is not None
         x = float(trial.ego_x_m[k])
-        boxes = [Box(car, float(xs[k]), trial.car_y_m[car], 0.0, trial.ego_length_m, trial.ego_width_m, "vehicle")
-                 for car, xs in trial.car_x_m.items()]
+        boxes = [
+            Box(car, float(xs[k]), trial.car_y_m[car], 0.0, trial.ego_length_m, trial.ego_width_m, "vehicle")
+            for car, xs in trial.car_x_m.items()
+        ]
         if trial.pedestrian_present[k]:
             px, py = trial.pedestrian_xy_m[k]
             d = 2 * trial.pedestrian_radius_m
@@ -70,19 +74,34 @@ def _steps(trial: ClosedLoopTrial, policy: MapPolicy, tau: float) -> list[Replay
         res = estimate.geometry.resolution_m
         boxes += [Box(f"risk{i}", float(cx), float(cy), 0.0, res, res, "risk_cell") for i, (cx, cy) in enumerate(cells)]
         limit = "none" if math.isinf(plan.safe_speed_mps) else f"{plan.safe_speed_mps:.1f} m/s"
-        texts = (f"speed {trial.ego_speed_mps[k]:.1f} m/s (limit {limit})", f"accel {trial.ego_accel_mps2[k]:+.1f} m/s^2",
-                 f"stop point: {stop_text}", f"risk cells (p >= {tau:g}): {record.plan.n_sources}")
-        steps.append(ReplayStep(
-            time_s=float(trial.time_s[k]),
-            ego=Box("ego", x, trial.ego_y_m, 0.0, trial.ego_length_m, trial.ego_width_m, "ego"),
-            geometry=estimate.geometry, standard=estimate.standard, fused=estimate.probability,
-            boxes=tuple(boxes) + statics, texts=texts,
-        ))
+        texts = (
+            f"speed {trial.ego_speed_mps[k]:.1f} m/s (limit {limit})",
+            f"accel {trial.ego_accel_mps2[k]:+.1f} m/s^2",
+            f"stop point: {stop_text}",
+            f"risk cells (p >= {tau:g}): {record.plan.n_sources}",
+        )
+        steps.append(
+            ReplayStep(
+                time_s=float(trial.time_s[k]),
+                ego=Box("ego", x, trial.ego_y_m, 0.0, trial.ego_length_m, trial.ego_width_m, "ego"),
+                geometry=estimate.geometry,
+                standard=estimate.standard,
+                fused=estimate.probability,
+                boxes=tuple(boxes) + statics,
+                texts=texts,
+            )
+        )
     return steps
 
 
-def replay_closed_loop(model_dir: Path, out_dir: Path, seed_value: int | None = None, trial: int | None = None,
-                       n_trials: int | None = None, gif_frames: int = 60) -> dict[str, Any]:
+def replay_closed_loop(
+    model_dir: Path,
+    out_dir: Path,
+    seed_value: int | None = None,
+    trial: int | None = None,
+    n_trials: int | None = None,
+    gif_frames: int = 60,
+) -> dict[str, Any]:
     """Drive one trial with the saved policy; write ``replay.mcap``, ``replay.gif`` and ``replay.json``."""
     extra = closed_loop_extra(model_dir)
     model = PeopleAsSensors.load(model_dir)
@@ -99,17 +118,24 @@ def replay_closed_loop(model_dir: Path, out_dir: Path, seed_value: int | None = 
     if not 0 <= trial < n:
         raise PasmapError(f"--trial {trial} is outside the study's {n} trials")
     tau = float(extra["tau"])
-    policy = MapPolicy(model, mapper_config_for(MappingConfig()), PlannerConfig(hidden_rule="map", risk_threshold=tau),
-                       record=True)
+    policy = MapPolicy(
+        model, mapper_config_for(MappingConfig()), PlannerConfig(hidden_rule="map", risk_threshold=tau), record=True
+    )
     started = time.perf_counter()
     driven = simulate_closed_loop(study, setups[trial], policy)
     elapsed = time.perf_counter() - started
     steps = _steps(driven, policy, tau)
     write_replay_mcap(out / "replay.mcap", steps)
     write_replay_gif(out / "replay.gif", steps, max_frames=gif_frames)
-    summary = {"episode_id": driven.episode_id, "policy": extra["policy"], "tau": tau, "seed": seed,
-               "behaviour": driven.behaviour, "frames": len(steps),
-               "steps_per_second": driven.time_s.size / elapsed if elapsed > 0 else None,
-               "metrics": trial_metrics(driven, study.max_duration_s)}
+    summary = {
+        "episode_id": driven.episode_id,
+        "policy": extra["policy"],
+        "tau": tau,
+        "seed": seed,
+        "behaviour": driven.behaviour,
+        "frames": len(steps),
+        "steps_per_second": driven.time_s.size / elapsed if elapsed > 0 else None,
+        "metrics": trial_metrics(driven, study.max_duration_s),
+    }
     write_json(out / "replay.json", summary)
     return summary

@@ -39,18 +39,31 @@ def results_table(table: dict[str, Any]) -> str:
         if name == "best":
             label += f" ({table['best_model']['chosen']})"
         tau = "n/a" if m["tau"] is None else f"{m['tau']:g}"
-        rows.append([
-            label, tau,
-            f"{m['collision_count']} ({_ci(m['collision_rate'], m['collision_rate_ci95'], '.1f', True)})",
-            f"{m['near_miss_count']} ({_ci(m['near_miss_rate'], m['near_miss_rate_ci95'], '.1f', True)})",
-            _ci(m["time_lost_s_mean"], m["time_lost_s_ci95"]),
-            _ci(m["hard_brake_rate"], m["hard_brake_rate_ci95"], ".1f", True),
-            f"{m['peak_jerk_mps3_mean']:.1f}",
-            str(m["timeout_count"]),
-        ])
+        rows.append(
+            [
+                label,
+                tau,
+                f"{m['collision_count']} ({_ci(m['collision_rate'], m['collision_rate_ci95'], '.1f', True)})",
+                f"{m['near_miss_count']} ({_ci(m['near_miss_rate'], m['near_miss_rate_ci95'], '.1f', True)})",
+                _ci(m["time_lost_s_mean"], m["time_lost_s_ci95"]),
+                _ci(m["hard_brake_rate"], m["hard_brake_rate_ci95"], ".1f", True),
+                f"{m['peak_jerk_mps3_mean']:.1f}",
+                str(m["timeout_count"]),
+            ]
+        )
     return markdown_table(
-        ["Policy", "tau", "collisions (rate [95% CI])", "near misses (rate [95% CI])", "time lost vs oracle [s]",
-         "hard-brake share", "mean peak jerk [m/s^3]", "timeouts"], rows)
+        [
+            "Policy",
+            "tau",
+            "collisions (rate [95% CI])",
+            "near misses (rate [95% CI])",
+            "time lost vs oracle [s]",
+            "hard-brake share",
+            "mean peak jerk [m/s^3]",
+            "timeouts",
+        ],
+        rows,
+    )
 
 
 def paired_table(table: dict[str, Any]) -> str:
@@ -59,8 +72,13 @@ def paired_table(table: dict[str, Any]) -> str:
     for name, d in table["paired_time_lost"].items():
         a, b = name.split("-")
         lo, hi = d["ci95"]
-        rows.append([f"{a} - {b}", f"{d['time_lost_s_mean']:+.2f} [{lo:+.2f}, {hi:+.2f}]",
-                     f"{d['near_miss_count_difference']:+d}"])
+        rows.append(
+            [
+                f"{a} - {b}",
+                f"{d['time_lost_s_mean']:+.2f} [{lo:+.2f}, {hi:+.2f}]",
+                f"{d['near_miss_count_difference']:+d}",
+            ]
+        )
     return markdown_table(["Difference", "time lost [s]", "near misses (count difference)"], rows)
 
 
@@ -87,12 +105,24 @@ def driving_markdown(table: dict[str, Any]) -> str:
     rows = []
     for policy, sel in table["tau_selection"].items():
         for g in sel["validation_grid"]:
-            rows.append([policy, f"{g['tau']:g}", str(g["collisions"]), f"{g['near_miss_rate'] * 100:.1f}%",
-                         f"{g['mean_time_to_pass_s']:.2f}", "**chosen**" if g["tau"] == sel["tau"] else ""])
+            rows.append(
+                [
+                    policy,
+                    f"{g['tau']:g}",
+                    str(g["collisions"]),
+                    f"{g['near_miss_rate'] * 100:.1f}%",
+                    f"{g['mean_time_to_pass_s']:.2f}",
+                    "**chosen**" if g["tau"] == sel["tau"] else "",
+                ]
+            )
     text += markdown_table(["Policy", "tau", "collisions", "near-miss rate", "mean time to pass [s]", ""], rows)
     text += "\n## Best sensor model (validation frame AP, open loop)\n\n"
     best = table["best_model"]
-    text += markdown_table(["Candidate", "validation frame AP", ""],
-                           [[c["name"], f"{c['validation_frame_ap']:.3f}", "**chosen**" if c["name"] == best["chosen"] else ""]
-                            for c in best["candidates"]])
+    text += markdown_table(
+        ["Candidate", "validation frame AP", ""],
+        [
+            [c["name"], f"{c['validation_frame_ap']:.3f}", "**chosen**" if c["name"] == best["chosen"] else ""]
+            for c in best["candidates"]
+        ],
+    )
     return text

@@ -67,20 +67,34 @@ def study_of(config: DrivingConfig) -> StudyConfig:
 
 def mapper_config_for(mapping: MappingConfig) -> MapperConfig:
     """The online mapper: filtered, log-odds sum, every tracked car a sensor (its defaults)."""
-    return MapperConfig(lidar=mapping.lidar, inverse_sensor_model=mapping.inverse_sensor_model,
-                        driver_grid=mapping.grid, window=mapping.window)
+    return MapperConfig(
+        lidar=mapping.lidar,
+        inverse_sensor_model=mapping.inverse_sensor_model,
+        driver_grid=mapping.grid,
+        window=mapping.window,
+    )
 
 
-def make_policy(policy: str, tau: float | None, models: dict[str, PeopleAsSensors], mapper: MapperConfig,
-                planner: PlannerConfig, record: bool = False) -> EgoPolicy:
+def make_policy(
+    policy: str,
+    tau: float | None,
+    models: dict[str, PeopleAsSensors],
+    mapper: MapperConfig,
+    planner: PlannerConfig,
+    record: bool = False,
+) -> EgoPolicy:
     """The ego policy ``policy`` at risk threshold ``tau`` (None for the policies without one)."""
     if policy == "oracle":
         return OraclePolicy(planner, record=record)
     if policy == "ignore_occlusions":
         return MapPolicy(models["people_as_sensors"], mapper, replace(planner, hidden_rule="free"), record=record)
     if policy == "phantom":
-        return MapPolicy(models["people_as_sensors"], mapper,
-                         replace(planner, hidden_rule="phantom", risk_threshold=PHANTOM_TAU), record=record)
+        return MapPolicy(
+            models["people_as_sensors"],
+            mapper,
+            replace(planner, hidden_rule="phantom", risk_threshold=PHANTOM_TAU),
+            record=record,
+        )
     if policy in MAP_POLICIES:
         if tau is None:
             raise PasmapError(f"policy {policy} needs a risk threshold")
@@ -160,17 +174,26 @@ def _frame_ap(model: PeopleAsSensors, frames: list[EpisodeFrames], mapping: Mapp
             continue
         with threadpool_limits(limits=1):
             prob = model.posterior(f.features[steps], f.cell_states[steps], mapping.inverse_sensor_model)
-        record = trial_evidence(f.episode_id, f.group, f.time_s[steps], f.truth[steps],
-                                f.cell_states[steps] == CellState.UNKNOWN, f.vehicle_cells[steps],
-                                f.pedestrian_hidden_each[steps], f.pedestrian_seen_each[steps], {"m": prob})
+        record = trial_evidence(
+            f.episode_id,
+            f.group,
+            f.time_s[steps],
+            f.truth[steps],
+            f.cell_states[steps] == CellState.UNKNOWN,
+            f.vehicle_cells[steps],
+            f.pedestrian_hidden_each[steps],
+            f.pedestrian_seen_each[steps],
+            {"m": prob},
+        )
         h = score_histograms(record.frame_score["m"], record.frame_positive)
         hist = h if hist is None else hist + h
     return float(average_precision_from_histograms(hist)) if hist is not None else float("nan")
 
 
 def _calibrated(seed: int, n_actions: int, feature_set: str) -> ImputationConfig:
-    return ImputationConfig(n_actions=n_actions, fuse_cells="hidden", hidden_prior="base_rate",
-                            feature_set=feature_set, random_state=seed)  # type: ignore[arg-type]
+    return ImputationConfig(
+        n_actions=n_actions, fuse_cells="hidden", hidden_prior="base_rate", feature_set=feature_set, random_state=seed
+    )  # type: ignore[arg-type]
 
 
 # --- selection and summaries ------------------------------------------------------------------
@@ -185,8 +208,9 @@ def _rate(rows: list[dict[str, Any]], key: str) -> float:
     return sum(bool(r[key]) for r in rows) / len(rows) if rows else float("nan")
 
 
-def choose_tau(rows: list[dict[str, Any]], policy: str, taus: tuple[float, ...], trials: list[int],
-               reference_near_miss: float) -> tuple[float, str, list[dict[str, Any]]]:
+def choose_tau(
+    rows: list[dict[str, Any]], policy: str, taus: tuple[float, ...], trials: list[int], reference_near_miss: float
+) -> tuple[float, str, list[dict[str, Any]]]:
     """tau of ``policy`` on the validation ``trials``: fastest with no collision and a near-miss rate <= the reference.
 
     Without such a tau: the fewest collisions, then near misses, then the fastest ("fallback").
@@ -195,13 +219,22 @@ def choose_tau(rows: list[dict[str, Any]], policy: str, taus: tuple[float, ...],
     grid = []
     for tau in taus:
         mine = _rows_of(rows, policy, tau, trials)
-        grid.append({"tau": tau, "collisions": sum(r["collision"] for r in mine), "near_miss_rate": _rate(mine, "near_miss"),
-                     "mean_time_to_pass_s": float(np.mean([r["time_to_pass_s"] for r in mine]))})
+        grid.append(
+            {
+                "tau": tau,
+                "collisions": sum(r["collision"] for r in mine),
+                "near_miss_rate": _rate(mine, "near_miss"),
+                "mean_time_to_pass_s": float(np.mean([r["time_to_pass_s"] for r in mine])),
+            }
+        )
     eligible = [g for g in grid if g["collisions"] == 0 and g["near_miss_rate"] <= reference_near_miss + 1e-12]
     if eligible:
         best = min(eligible, key=lambda g: (round(g["mean_time_to_pass_s"], 9), g["tau"]))
         return float(best["tau"]), "fastest with no collision and near misses <= phantom", grid
-    best = min(grid, key=lambda g: (g["collisions"], round(g["near_miss_rate"], 12), round(g["mean_time_to_pass_s"], 9), g["tau"]))
+    best = min(
+        grid,
+        key=lambda g: (g["collisions"], round(g["near_miss_rate"], 12), round(g["mean_time_to_pass_s"], 9), g["tau"]),
+    )
     return float(best["tau"]), "fallback: no tau met the rule; fewest collisions, then near misses, then fastest", grid
 
 
@@ -209,8 +242,12 @@ def summarise(rows: list[dict[str, Any]], reference: list[dict[str, Any]], n_boo
     """Rates with Wilson intervals, mean time lost against the reference with a bootstrap interval."""
     n = len(rows)
     out: dict[str, Any] = {"n_trials": n}
-    for key, name in (("collision", "collision"), ("near_miss", "near_miss"), ("hard_brake", "hard_brake"),
-                      ("timed_out", "timeout")):
+    for key, name in (
+        ("collision", "collision"),
+        ("near_miss", "near_miss"),
+        ("hard_brake", "hard_brake"),
+        ("timed_out", "timeout"),
+    ):
         k = sum(bool(r[key]) for r in rows)
         lo, hi = wilson_interval(k, n)
         out[f"{name}_count"] = k
@@ -243,8 +280,11 @@ def run(config: DrivingConfig, out_dir: Path, progress: bool = True) -> dict[str
     mapping = MappingConfig()
     fit_episodes = [episodes[i] for i in split["train"] + split["validation"]]
     chunks = [fit_episodes[i : i + 8] for i in range(0, len(fit_episodes), 8)]
-    frames = [f for chunk in run_tasks(_map_chunk, chunks, mapping, desc="mapping train/validation (open loop)", **engine)
-              for f in chunk]  # type: ignore[arg-type]
+    frames = [
+        f
+        for chunk in run_tasks(_map_chunk, chunks, mapping, desc="mapping train/validation (open loop)", **engine)
+        for f in chunk
+    ]  # type: ignore[arg-type]
     n_train = len(split["train"])
     stacked = _stack(frames[:n_train])
     validation_frames = frames[n_train:]
@@ -252,8 +292,10 @@ def run(config: DrivingConfig, out_dir: Path, progress: bool = True) -> dict[str
     timings["map_open_loop_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    models = {"map_prior": _fit(_calibrated(config.seed, config.n_actions, "distance_only"), stacked),
-              "people_as_sensors": _fit(_calibrated(config.seed, config.n_actions, "all"), stacked)}
+    models = {
+        "map_prior": _fit(_calibrated(config.seed, config.n_actions, "distance_only"), stacked),
+        "people_as_sensors": _fit(_calibrated(config.seed, config.n_actions, "all"), stacked),
+    }
     candidates: list[dict[str, Any]] = []
     for family, k in config.best_candidates:
         spec = ModelSpec(family, mapping.window.window_s, k, config.seed)
@@ -261,8 +303,15 @@ def run(config: DrivingConfig, out_dir: Path, progress: bool = True) -> dict[str
             model = models["people_as_sensors"]
         else:
             model = _fit(estimator_config(spec), stacked)
-        candidates.append({"family": family, "k": k, "name": spec.name,
-                           "validation_frame_ap": _frame_ap(model, validation_frames, mapping), "model": model})
+        candidates.append(
+            {
+                "family": family,
+                "k": k,
+                "name": spec.name,
+                "validation_frame_ap": _frame_ap(model, validation_frames, mapping),
+                "model": model,
+            }
+        )
     chosen = max(candidates, key=lambda c: (round(c["validation_frame_ap"], 12), -c["k"]))
     models["best"] = chosen["model"]
     best_is_pas = chosen["model"] is models["people_as_sensors"]
@@ -276,7 +325,10 @@ def run(config: DrivingConfig, out_dir: Path, progress: bool = True) -> dict[str
     shared = _LoopShared(study, models, mapper, config.planner, loop, tuple(settings))
     setups = trial_setups(study, config.seed)
     driven = sorted(split["validation"] + split["test"])
-    tasks = [[setups[i] for i in driven[j : j + config.trials_per_task]] for j in range(0, len(driven), config.trials_per_task)]
+    tasks = [
+        [setups[i] for i in driven[j : j + config.trials_per_task]]
+        for j in range(0, len(driven), config.trials_per_task)
+    ]
     rows = [r for chunk in run_tasks(_drive_chunk, tasks, shared, desc="closed-loop trials", **engine) for r in chunk]  # type: ignore[arg-type]
     if best_is_pas:
         rows += [{**r, "policy": "best"} for r in rows if r["policy"] == "people_as_sensors"]
@@ -299,8 +351,14 @@ def run(config: DrivingConfig, out_dir: Path, progress: bool = True) -> dict[str
     return table
 
 
-def build_table(config: DrivingConfig, rows: list[dict[str, Any]], split: dict[str, list[int]],
-                candidates: list[dict[str, Any]], chosen: dict[str, Any], best_is_pas: bool) -> dict[str, Any]:
+def build_table(
+    config: DrivingConfig,
+    rows: list[dict[str, Any]],
+    split: dict[str, list[int]],
+    candidates: list[dict[str, Any]],
+    chosen: dict[str, Any],
+    best_is_pas: bool,
+) -> dict[str, Any]:
     """The results as plain data (``driving.json``): choices on validation, scores on test."""
     val, test = split["validation"], split["test"]
     phantom_val = _rows_of(rows, "phantom", PHANTOM_TAU, val)
@@ -332,13 +390,36 @@ def build_table(config: DrivingConfig, rows: list[dict[str, Any]], split: dict[s
         for grid_tau in grid_taus:
             mine = _rows_of(rows, policy, grid_tau, test)
             s = summarise(mine, ref_test, config.n_bootstrap, config.seed)
-            curves[policy].append({"tau": grid_tau, "near_miss_rate": s["near_miss_rate"], "collision_rate": s["collision_rate"],
-                                   "time_lost_s_mean": s["time_lost_s_mean"], "chosen": grid_tau == taus[policy]})
+            curves[policy].append(
+                {
+                    "tau": grid_tau,
+                    "near_miss_rate": s["near_miss_rate"],
+                    "collision_rate": s["collision_rate"],
+                    "time_lost_s_mean": s["time_lost_s_mean"],
+                    "chosen": grid_tau == taus[policy],
+                }
+            )
     with_ped = [i for i, r in zip(test, ref_test, strict=True) if r["behaviour"] != "none"]
-    sanity = {p: sum(r["collision"] for r in _rows_of(rows, p, taus[p], test)) for p in ("oracle", "ignore_occlusions", "phantom")}
-    sanity_val = {p: sum(r["collision"] for r in _rows_of(rows, p, taus[p], val)) for p in ("oracle", "ignore_occlusions", "phantom")}
-    keep = ("trial", "behaviour", "collision", "near_miss", "hard_brake", "timed_out", "min_distance_m", "min_ttc_s",
-            "time_to_pass_s", "peak_jerk_mps3")
+    sanity = {
+        p: sum(r["collision"] for r in _rows_of(rows, p, taus[p], test))
+        for p in ("oracle", "ignore_occlusions", "phantom")
+    }
+    sanity_val = {
+        p: sum(r["collision"] for r in _rows_of(rows, p, taus[p], val))
+        for p in ("oracle", "ignore_occlusions", "phantom")
+    }
+    keep = (
+        "trial",
+        "behaviour",
+        "collision",
+        "near_miss",
+        "hard_brake",
+        "timed_out",
+        "min_distance_m",
+        "min_ttc_s",
+        "time_to_pass_s",
+        "peak_jerk_mps3",
+    )
     return {
         "seed": config.seed,
         "n_trials": config.n_trials,
@@ -349,9 +430,12 @@ def build_table(config: DrivingConfig, rows: list[dict[str, Any]], split: dict[s
         "split": split,
         "reference": REFERENCE,
         "phantom_validation_near_miss_rate": reference_nm,
-        "best_model": {"chosen": chosen["name"], "same_as_people_as_sensors": best_is_pas,
-                       "criterion": "validation frame AP (open loop, pedestrian layer)",
-                       "candidates": [{k: c[k] for k in ("family", "k", "name", "validation_frame_ap")} for c in candidates]},
+        "best_model": {
+            "chosen": chosen["name"],
+            "same_as_people_as_sensors": best_is_pas,
+            "criterion": "validation frame AP (open loop, pedestrian layer)",
+            "candidates": [{k: c[k] for k in ("family", "k", "name", "validation_frame_ap")} for c in candidates],
+        },
         "tau_selection": selection,
         "policies": policies,
         "paired_time_lost": paired,

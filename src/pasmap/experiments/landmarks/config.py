@@ -116,8 +116,7 @@ class LandmarkConfig:
             raise PasmapError("candidate_C must be positive")
         if self.selection_criterion not in SELECTION_CRITERIA:
             raise PasmapError(
-                f"selection_criterion must be one of {SELECTION_CRITERIA}, got "
-                f"{self.selection_criterion!r}"
+                f"selection_criterion must be one of {SELECTION_CRITERIA}, got {self.selection_criterion!r}"
             )
         if self.samples not in SAMPLE_SELECTIONS:
             raise PasmapError(f"samples must be one of {SAMPLE_SELECTIONS}, got {self.samples!r}")
@@ -238,9 +237,7 @@ def extract_samples(dataset: JaadDataset, config: LandmarkConfig) -> LandmarkSam
         ).astype(float)
         parts.append((np.full(frame.shape, index), frame, video.action[frame], xz, context))
     if not parts:
-        raise PasmapError(
-            f"{dataset.source}: no occluded {'/'.join(config.labels)} box in the grid"
-        )
+        raise PasmapError(f"{dataset.source}: no occluded {'/'.join(config.labels)} box in the grid")
     cols = list(zip(*parts, strict=True))
     xz_m = np.concatenate(cols[3])
     cov = position_covariance(xz_m, config.relative_sigma, config.isotropic_sigma_m)

@@ -79,9 +79,7 @@ def _likelihood_at_truth_cells(
     return table[which, :, samples.action]
 
 
-def score(
-    model: LogitDriverModel, spec: ModelSpec, samples: LandmarkSamples, config: LandmarkConfig
-) -> Scores:
+def score(model: LogitDriverModel, spec: ModelSpec, samples: LandmarkSamples, config: LandmarkConfig) -> Scores:
     posterior = posterior_over_cells(_likelihood_at_truth_cells(model, spec, samples, config))
     soft_w, hard_w = samples.soft_truth, samples.hard_truth
     return Scores(
@@ -256,9 +254,7 @@ class SplitResult:
     scores: dict[str, Scores]
 
 
-def run_split(
-    train: LandmarkSamples, test: LandmarkSamples, config: LandmarkConfig, seed: int
-) -> SplitResult:
+def run_split(train: LandmarkSamples, test: LandmarkSamples, config: LandmarkConfig, seed: int) -> SplitResult:
     if np.unique(train.action).size < 2:
         raise PasmapError("the training videos hold fewer than two different actions")
     base_spec = ModelSpec(config.baseline_degree, config.baseline_C, "none")
@@ -293,9 +289,7 @@ def _posterior_for(
     def proba(points: NDArray[np.float64]) -> NDArray[np.float64]:
         if context_row is None:
             return model.predict_proba(points)
-        return model.predict_proba(
-            np.hstack([points, np.repeat(context_row[None], len(points), 0)])
-        )
+        return model.predict_proba(np.hstack([points, np.repeat(context_row[None], len(points), 0)]))
 
     lik = cell_likelihoods(proba, config.grid(), config.subcell_per_axis)
     return posterior_over_cells(lik[:, action])
@@ -327,12 +321,8 @@ def figure_data(result: SplitResult, config: LandmarkConfig) -> FigureData:
         z_edges_m=tuple(grid.z_edges_m),
         stopped={
             "uniform prior": np.full(grid.n_cells, 1.0 / grid.n_cells),
-            "people as sensors: linear logit (paper)": _posterior_for(
-                result.baseline, None, stopped, config
-            ),
-            "extended logit (CV-selected)": _posterior_for(
-                result.extended, ext_ctx, stopped, config
-            ),
+            "people as sensors: linear logit (paper)": _posterior_for(result.baseline, None, stopped, config),
+            "extended logit (CV-selected)": _posterior_for(result.extended, ext_ctx, stopped, config),
         },
         example_xz_m=example_xz,
         by_action=tuple(

@@ -66,9 +66,7 @@ def draw_posterior(
     x_edges, z_edges = np.asarray(x_edges_m, float), np.asarray(z_edges_m, float)
     values = np.asarray(posterior, float).reshape(z_edges.size - 1, x_edges.size - 1)
     top = vmax if vmax is not None else max(float(values.max()), 1e-9)
-    mesh = ax.pcolormesh(
-        x_edges, z_edges, values, cmap="Greys", vmin=0.0, vmax=top, edgecolors="0.7", linewidth=0.5
-    )
+    mesh = ax.pcolormesh(x_edges, z_edges, values, cmap="Greys", vmin=0.0, vmax=top, edgecolors="0.7", linewidth=0.5)
     xc = 0.5 * (x_edges[:-1] + x_edges[1:])
     zc = 0.5 * (z_edges[:-1] + z_edges[1:])
     for iz, z in enumerate(zc):
@@ -86,9 +84,7 @@ def draw_posterior(
     ax.add_patch(Rectangle((-0.9, -5.0), 1.8, 4.5, color=_OCCLUDER, zorder=3))
     ax.add_patch(Rectangle((-0.9, -12.0), 1.8, 4.5, color=_EGO, zorder=3))
     if pedestrian_xz is not None:
-        ax.add_patch(
-            Circle(tuple(np.asarray(pedestrian_xz, float)), 0.6, color=_PEDESTRIAN, zorder=4)
-        )
+        ax.add_patch(Circle(tuple(np.asarray(pedestrian_xz, float)), 0.6, color=_PEDESTRIAN, zorder=4))
     ax.set_xlim(x_edges[0] - 1, x_edges[-1] + 1)
     ax.set_ylim(-13, z_edges[-1] + 1)
     ax.set_aspect("equal")
@@ -123,9 +119,7 @@ def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
     vmax = max(float(p.max()) for _, p in panels)
     fig, axes = plt.subplots(1, len(panels), figsize=(11, 5.0), layout="constrained")
     meshes = [
-        draw_posterior(
-            ax, posterior, *edges, pedestrian_xz=data.example_xz_m, vmax=vmax, title=title
-        )
+        draw_posterior(ax, posterior, *edges, pedestrian_xz=data.example_xz_m, vmax=vmax, title=title)
         for ax, (title, posterior) in zip(np.atleast_1d(axes), panels, strict=True)
     ]
     for ax in list(np.atleast_1d(axes))[1:]:
@@ -142,16 +136,12 @@ def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
     plt.close(fig)
 
     n = len(data.by_action)
-    fig, axes = plt.subplots(
-        2, n, figsize=(3.0 * n + 1.0, 8.2), layout="constrained", squeeze=False
-    )
+    fig, axes = plt.subplots(2, n, figsize=(3.0 * n + 1.0, 8.2), layout="constrained", squeeze=False)
     vmax = max(max(float(a.max()), float(b.max())) for _, a, b in data.by_action)
     meshes = []
     for col, (name, linear, extended) in enumerate(data.by_action):
         label = name.replace("_", " ")
-        meshes.append(
-            draw_posterior(axes[0, col], linear, *edges, vmax=vmax, title=f"{label}: linear")
-        )
+        meshes.append(draw_posterior(axes[0, col], linear, *edges, vmax=vmax, title=f"{label}: linear"))
         draw_posterior(axes[1, col], extended, *edges, vmax=vmax, title=f"{label}: extended")
     for ax in axes[:, 1:].ravel():
         ax.set_ylabel("")  # one Z label per row

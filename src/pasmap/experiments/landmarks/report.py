@@ -18,17 +18,12 @@ __all__ = ["config_record", "markdown", "table2"]
 def _mean_range(per_split: list[dict], key: str) -> dict:
     """Mean over splits of a per-action point-mass range (NaN where an action has no sample)."""
     return {
-        name: {
-            bound: float(np.mean([s[key][name][bound] for s in per_split]))
-            for bound in ("min_cell", "max_cell")
-        }
+        name: {bound: float(np.mean([s[key][name][bound] for s in per_split])) for bound in ("min_cell", "max_cell")}
         for name in ACTIONS
     }
 
 
-def table2(
-    results: list[SplitResult], counts: list, config: LandmarkConfig, *, separate_test: bool
-) -> dict:
+def table2(results: list[SplitResult], counts: list, config: LandmarkConfig, *, separate_test: bool) -> dict:
     per_split = []
     for result, (n_tr, n_te, v_tr, v_te) in zip(results, counts, strict=True):
         entry: dict[str, Any] = {"seed": result.seed}
@@ -41,9 +36,7 @@ def table2(
         entry["point_mass_range_hard"] = point_mass_range(result.test, hard=True)
         entry["extended_model"] = asdict(result.extended_spec)
         entry["cv_table"] = result.cv_table
-        entry.update(
-            n_train_samples=n_tr, n_test_samples=n_te, n_train_videos=v_tr, n_test_videos=v_te
-        )
+        entry.update(n_train_samples=n_tr, n_test_samples=n_te, n_train_videos=v_tr, n_test_videos=v_te)
         per_split.append(entry)
 
     def mean(key: str, kind: str) -> dict:
@@ -66,9 +59,7 @@ def table2(
         "point_mass_range": _mean_range(per_split, "point_mass_range"),
         "point_mass_range_hard": _mean_range(per_split, "point_mass_range_hard"),
         "paper": {
-            name: dict(
-                zip(("uniform_prior", "people_as_sensors", "improvement_ratio"), v, strict=True)
-            )
+            name: dict(zip(("uniform_prior", "people_as_sensors", "improvement_ratio"), v, strict=True))
             for name, v in PAPER_TABLE2.items()
         },
         "n_train_samples": int(round(np.mean([c[0] for c in counts]))),
@@ -166,10 +157,7 @@ def markdown(table: dict) -> str:
             f"{_fmt(soft['max_cell'])} | {_fmt(hard['min_cell'])} | {_fmt(hard['max_cell'])} | "
             f"{table['actions'][name]['n_test_samples']} |"
         )
-    models = ", ".join(
-        f"degree {m['degree']}, C={m['C']:g}, context {m['context']}"
-        for m in ext["selected_models"]
-    )
+    models = ", ".join(f"degree {m['degree']}, C={m['C']:g}, context {m['context']}" for m in ext["selected_models"])
     lines += [
         "",
         f"Extended models selected per split ({table['selection_criterion']}): {models}.",

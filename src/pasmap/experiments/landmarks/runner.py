@@ -90,9 +90,7 @@ def _run_landmarks(
     else:
         runs = []
         for k in range(config.n_splits):
-            train, test, n_tr, n_te = _video_split(
-                samples, len(train_data), config.train_fraction, config.seed + k
-            )
+            train, test, n_tr, n_te = _video_split(samples, len(train_data), config.train_fraction, config.seed + k)
             runs.append((train, test, n_tr, n_te, config.seed + k))
     for train, test, n_tr, n_te, seed in tqdm(
         runs, desc="landmark splits", unit="split", disable=not progress, file=sys.stderr
@@ -111,8 +109,11 @@ def _run_landmarks(
     from pasmap.experiments.landmarks import plots
 
     n_train, n_test, n_train_videos, n_test_videos = counts[0]
-    note = (f"JAAD, split seed {runs[0][4]}: fitted on {n_train_videos} videos ({n_train:,} samples), "
-            f"test {n_test_videos} videos ({n_test:,} samples)" + (f"; first of {len(runs)} splits" if len(runs) > 1 else ""))
+    note = (
+        f"JAAD, split seed {runs[0][4]}: fitted on {n_train_videos} videos ({n_train:,} samples), "
+        f"test {n_test_videos} videos ({n_test:,} samples)"
+        + (f"; first of {len(runs)} splits" if len(runs) > 1 else "")
+    )
     plots.draw_all(figure_data(results[0], config), out_dir, note=note)
     return table
 
