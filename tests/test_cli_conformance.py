@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 from pasmap import __version__
 from pasmap.cli import build_parser, main
 from pasmap.experiments.argtypes import MAX_SEED, MAX_TRIALS
+from pasmap.experiments.choices import PLOT_STUDIES
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -39,6 +40,7 @@ COMMANDS: dict[str, tuple[list[str], list[str]]] = {
     "data fetch": (["data", "fetch", "jaad"], []),
     "fit occupancy": (["fit", "occupancy"], ["--out", "{new}"]),
     "replay": (["replay"], ["--model", "{model}", "--out", "{new}"]),
+    **{f"plot {study}": (["plot", study], ["--from", "{root}"]) for study in PLOT_STUDIES},
 }
 
 #: Options whose bad values are not a value (flags) or cannot be bad (help).
@@ -120,7 +122,14 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
         ["", "::::", "tcp://", "http://host:8786", "127.0.0.1:port", "tcp://127.0.0.1:{closed_port}"],
     ),
     ("reproduce driving", "--workers", ["0", "-1", "100000", "two"]),
+    (
+        "reproduce occupancy",
+        "--scheduler",
+        ["", "::::", "tcp://", "http://host:8786", "127.0.0.1:port", "tcp://127.0.0.1:{closed_port}"],
+    ),
     ("data fetch", "dataset", [["data", "fetch", "pets"]]),
+    *[(f"plot {study}", "--from", ["{missing}", "{file}", ""]) for study in PLOT_STUDIES],
+    *[(f"plot {study}", "--out", OUTPUT_BAD) for study in PLOT_STUDIES],
     ("data fetch", "--timeout", ["0", "-1", "nan", "inf", "soon"]),
     ("data fetch", "--dest", OUTPUT_BAD),
     ("fit occupancy", "--trials", TRIALS_BAD),
@@ -388,14 +397,14 @@ def test_scheduler_gone_after_the_check_is_one_line(sandbox, capsys, monkeypatch
     import dask
     import distributed  # noqa: F401  (its config defaults, before dask.config.set changes one)
 
-    from pasmap.experiments import sensor_models, sweep
+    from pasmap.experiments import engine, sensor_models
 
     address = f"tcp://127.0.0.1:{_closed_port()}"
     monkeypatch.setattr(sensor_models, "check_scheduler", lambda scheduler: None)
     monkeypatch.setattr(
         sensor_models,
         "run",
-        lambda config, out, progress=True: sweep.run_tasks(abs, [1], None, scheduler=config.scheduler, progress=False),
+        lambda config, out, progress=True: engine.run_tasks(abs, [1], None, scheduler=config.scheduler, progress=False),
     )
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
         code, output = _run(["reproduce", "sensor-models", "--quick", "--scheduler", address, "--no-progress"], capsys)

@@ -133,7 +133,7 @@ def test_no_progress_says_what_it_hides():
     without = {"replay", "data fetch"}
     for command, parser in _leaves(build_parser()).items():
         (action,) = [a for a in parser._actions if "--no-progress" in a.option_strings]
-        if command in without:
+        if command in without or command.startswith("plot "):
             assert "no progress bar" in action.help, command
         else:
             assert action.help.startswith("hide the progress bars ("), command
@@ -156,8 +156,9 @@ def test_names_offered_by_the_parser_are_the_experiments_own():
     from pasmap.datasets import fetch
     from pasmap.experiments import dut, dut_best, fit_occupancy, online, sensor_models
     from pasmap.experiments.landmarks import config as landmarks
+    from pasmap.variants import FAMILIES
 
-    assert choices.SENSOR_MODEL_FAMILIES == sensor_models.FAMILIES
+    assert choices.SENSOR_MODEL_FAMILIES == FAMILIES
     assert choices.SENSOR_MODEL_REFERENCE == sensor_models.REFERENCE
     assert choices.SENSOR_MODEL_TARGETS == sensor_models.TARGETS
     assert choices.LANDMARK_SELECTION_CRITERIA == landmarks.SELECTION_CRITERIA

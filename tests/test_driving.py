@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import pasmap.sim.closed_loop as closed_loop
-from pasmap.experiments.driving.metrics import paired_difference, trial_metrics, wilson_interval
+from pasmap.evaluation.bootstrap import paired_difference, wilson_interval
+from pasmap.experiments.driving.metrics import trial_metrics
 from pasmap.experiments.driving.runner import make_policy, mapper_config_for
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.pipeline import GridSpec, MappingConfig, driver_grid

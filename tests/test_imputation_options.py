@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from pasmap.actionlets import ActionletEncoder
-from pasmap.imputation import ImputationConfig, PeopleAsSensors, tune_by_grouped_cv
+from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, InverseSensorModel
+from pasmap.selection import tune_by_grouped_cv
 from pasmap.sensor_models import EmpiricalCellModel
 
 
@@ -138,7 +139,7 @@ def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monke
     Episodes of one group are interleaved (a, b, a, c, b, c), so folds by position or by episode
     would put a group on both sides; the episode id rides in the last feature column.
     """
-    from pasmap import imputation
+    from pasmap import selection
 
     groups = ["a", "b", "a", "c", "b", "c"]
     episodes = [_data(seed, n=40) for seed in range(len(groups))]
@@ -161,7 +162,7 @@ def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monke
             predicted.append((int(features[0, -1]), self.trained_on_))
             return super().posterior(features, *args, **kwargs)
 
-    monkeypatch.setattr(imputation, "PeopleAsSensors", Recording)
+    monkeypatch.setattr(selection, "PeopleAsSensors", Recording)
     sigmas = (0.0, 1.0)
     config = ImputationConfig(n_actions=2, hidden_prior="base_rate", fuse_cells="hidden")
     result = tune_by_grouped_cv(

@@ -10,6 +10,7 @@ from pasmap.cli import build_parser
 from pasmap.experiments import sensor_models as sm
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, InverseSensorModel
+from pasmap.selection import select_sensor_model_by_grouped_cv
 
 KEYS = {
     "pedestrian_cell_auroc",
@@ -82,7 +83,7 @@ def test_grouped_selection_prefers_the_model_that_reads_braking():
         ),
         "gmm": ImputationConfig(n_actions=4, sensor_model="gmm", fuse_cells="hidden", hidden_prior="base_rate"),
     }
-    choice = sm.select_sensor_model_by_grouped_cv(
+    choice = select_sensor_model_by_grouped_cv(
         feats, truth, states, valid, groups, candidates, InverseSensorModel(), n_folds=3
     )
     assert choice.best == "gmm" and choice.log_loss["gmm"] < choice.log_loss["distance_only"]
@@ -98,7 +99,7 @@ def test_grouped_selection_prefers_the_model_that_reads_braking():
             x, y, np.concatenate([valid[i] for i in train]), cell_states=np.concatenate([states[i] for i in train])
         )
 
-    again = sm.select_sensor_model_by_grouped_cv(
+    again = select_sensor_model_by_grouped_cv(
         feats,
         truth,
         states,
@@ -127,7 +128,7 @@ def test_grouped_selection_skips_a_candidate_that_cannot_be_fitted():
         "too_many_actionlets": ImputationConfig(n_actions=100, fuse_cells="hidden", hidden_prior="base_rate"),
         "kmeans": ImputationConfig(n_actions=2, fuse_cells="hidden", hidden_prior="base_rate"),
     }
-    choice = sm.select_sensor_model_by_grouped_cv(
+    choice = select_sensor_model_by_grouped_cv(
         feats, truth, states, valid, ["a", "b", "c", "d"], candidates, InverseSensorModel(), n_folds=2
     )
     assert choice.best == "kmeans" and choice.log_loss["too_many_actionlets"] == float("inf")

@@ -1,4 +1,4 @@
-"""Command-line interface: ``pasmap reproduce ...``, ``pasmap fit``, ``pasmap replay``, ``pasmap data``.
+"""Command-line interface: ``pasmap reproduce ...``, ``pasmap fit``, ``pasmap replay``, ``pasmap plot``, ``pasmap data``.
 
 Every command's options are declared here, one function per command (``_occupancy_command`` ...),
 with names and limits from :mod:`pasmap.experiments.choices` and :mod:`pasmap.experiments.argtypes`
@@ -137,6 +137,15 @@ def _workers(parser: argparse.ArgumentParser, what: str) -> None:
     )
 
 
+def _scheduler(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="address of a running Dask scheduler, tcp://host:port, to run the tasks on "
+        "(default: local processes; 'synchronous' runs them one by one in this process)",
+    )
+
+
 def _cars(parser: argparse.ArgumentParser, default: int | None, what: str = "") -> None:
     cars = argtypes.int_in_range(0, argtypes.MAX_CARS)
     parser.add_argument(
@@ -181,7 +190,8 @@ def _occupancy_command(reproduce: Subcommands) -> None:
         default=None,
         help="fix the number of actionlets instead of choosing it on validation trials",
     )
-    _workers(parser, "processes that map trials")
+    _scheduler(parser)
+    _workers(parser, "local processes that map trials")
     _no_progress(parser, "simulation, mapping, k search, tuning")
     _runs(parser, _runner("pasmap.experiments.occupancy"))
 
@@ -320,13 +330,8 @@ def _sensor_models_command(reproduce: Subcommands) -> None:
     )
     _seed(parser, "the simulation, the trial split and the model fits")
     _out(parser, "results/sensor_models")
-    parser.add_argument(
-        "--scheduler",
-        default=None,
-        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
-        "'synchronous' runs without Dask)",
-    )
-    _workers(parser, "local Dask worker processes")
+    _scheduler(parser)
+    _workers(parser, "local worker processes")
     parser.add_argument("--quick", action="store_true", help="a small run for a first look (60 trials, small grid)")
     parser.add_argument(
         "--families",
@@ -365,13 +370,8 @@ def _driving_command(reproduce: Subcommands) -> None:
     )
     _seed(parser, "the simulation, the trial split and the model fits")
     _out(parser, "results/driving")
-    parser.add_argument(
-        "--scheduler",
-        default=None,
-        help="address of a running Dask scheduler, tcp://host:port (default: a local cluster; "
-        "'synchronous' runs without Dask)",
-    )
-    _workers(parser, "local Dask worker processes")
+    _scheduler(parser)
+    _workers(parser, "local worker processes")
     parser.add_argument(
         "--quick", action="store_true", help="a small run for a first look (fewer trials, two risk thresholds)"
     )
@@ -449,6 +449,33 @@ def _replay_command(commands: Subcommands) -> None:
     _runs(parser, _runner("pasmap.experiments.replay"))
 
 
+def _plot_command(plot: Subcommands) -> None:
+    for study, module in choices.PLOT_STUDIES.items():
+        folder = f"results/{module}"
+        parser = _command(
+            plot,
+            study,
+            f"redraw the figures of reproduce {study} from its saved results",
+            f"Redraw every figure of `pasmap reproduce {study}` from the files it saved (no refit, no "
+            "simulation): the figures' data are read from --from and the PNGs written to --out.",
+        )
+        parser.add_argument(
+            "--from",
+            dest="source",
+            type=argtypes.input_dir,
+            default=folder,
+            help=f"results folder of a finished `pasmap reproduce {study}` run",
+        )
+        parser.add_argument(
+            "--out",
+            type=argtypes.output_dir,
+            default=None,
+            help="folder the figures are written to (created if missing; default: the --from folder)",
+        )
+        _no_progress(parser, None)
+        _runs(parser, _runner("pasmap.experiments.plotting"))
+
+
 def _fetch_command(data: Subcommands) -> None:
     parser = _command(
         data,
@@ -507,6 +534,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _fit_occupancy_command(fit.add_subparsers(dest="fit_command", required=True, metavar="MODEL"))
     _replay_command(commands)
+    plot = commands.add_parser(
+        "plot",
+        help="redraw a study's figures from its saved results",
+        description="Redraw a study's figures from its saved results.",
+        formatter_class=_HelpFormatter,
+    )
+    _plot_command(plot.add_subparsers(dest="study", required=True, metavar="STUDY"))
     data = commands.add_parser(
         "data", help="dataset utilities", description="Dataset utilities.", formatter_class=_HelpFormatter
     )

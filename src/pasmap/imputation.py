@@ -8,8 +8,8 @@ threshold 0.6) and expose the documented alternatives.
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,6 @@ from pasmap.errors import PasmapError
 from pasmap.fusion import fuse_log_likelihood_ratio
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
-from pasmap.metrics import image_similarity_batch
 from pasmap.model_io import config_from_json, read_estimator, write_estimator
 from pasmap.sensor_models.empirical import EmpiricalCellModel
 from pasmap.sensor_models.gmm import GaussianActionletModel
@@ -34,12 +33,9 @@ __all__ = [
     "NotFittedError",
     "PeopleAsSensors",
     "TooFewMapsError",
-    "TuningResult",
-    "lowest_psi_threshold",
     "PRIOR_CLAMP_CANDIDATES",
     "hidden_log_loss_by_clamp",
     "select_features",
-    "tune_by_grouped_cv",
     "tune_prior_clamp",
     "with_prior_clamp",
 ]
@@ -509,41 +505,6 @@ def tune_prior_clamp(
     return float(min(mean, key=lambda low: (round(mean[low], 12), -low))), mean
 
 
-#: Decision thresholds searched by :func:`tune_by_grouped_cv` (above the standard grid's 0.1 for
-#: seen-free cells and below its 0.9 for hits, so only imputed cells can change class).
-DEFAULT_THRESHOLDS = tuple(round(0.15 + 0.05 * i, 2) for i in range(15))
-
-
-@dataclass(frozen=True)
-class TuningResult:
-    """Options chosen on training episodes by :func:`tune_by_grouped_cv`.
-
-    Attributes
-    ----------
-    spatial_sigma_cells : float
-        Chosen strength sharing (lowest held-out Brier score of hidden cells).
-    threshold : float
-        Chosen decision threshold (lowest held-out mean psi over frames).
-    brier_by_sigma : dict of float to float
-    psi_by_threshold : dict of float to float
-    n_folds : int
-        Inner folds used (0 when there were too few groups and the defaults were kept).
-    prior_clamp_low : float or None
-        Chosen lower bound of the base-rate prior (lowest held-out log-loss of hidden cells at
-        the chosen sigma); None when no candidates were searched.
-    log_loss_by_clamp : dict of float to float
-        Held-out mean log-loss of hidden cells per candidate bound, at the chosen sigma.
-    """
-
-    spatial_sigma_cells: float
-    threshold: float
-    brier_by_sigma: dict[float, float] = field(default_factory=dict)
-    psi_by_threshold: dict[float, float] = field(default_factory=dict)
-    n_folds: int = 0
-    prior_clamp_low: float | None = None
-    log_loss_by_clamp: dict[float, float] = field(default_factory=dict)
-
-
 def with_prior_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsSensors:
     """The fitted ``estimator`` predicting with lower prior bound ``low`` (itself when None)."""
     if low is None:
@@ -551,132 +512,3 @@ def with_prior_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsS
     other = copy.copy(estimator)
     other.config = replace(estimator.config, prior_clamp=(float(low), estimator.config.prior_clamp[1]))
     return other
-
-
-def tune_by_grouped_cv(
-    features: Sequence[NDArray[np.float64]],
-    truth: Sequence[NDArray[np.bool_]],
-    cell_states: Sequence[NDArray[np.int8]],
-    valid: Sequence[NDArray[np.bool_]],
-    groups: Sequence[str],
-    config: ImputationConfig,
-    model: InverseSensorModel,
-    sigmas: Sequence[float] = (0.0, 1.0, 2.0),
-    thresholds: Sequence[float] = DEFAULT_THRESHOLDS,
-    n_folds: int = 4,
-    encoder_cache: dict[tuple[int, ...], ActionletEncoder] | None = None,
-    prior_clamps: Sequence[float] = (),
-) -> TuningResult:
-    """Choose ``spatial_sigma_cells``, the prior clamp and the decision threshold on training episodes only.
-
-    Inner cross-validation grouped by ``groups`` (clip, session or subject; never by frame):
-    groups are sorted and dealt round-robin into ``n_folds`` folds; each fold is predicted by an
-    estimator fitted on the others. With ``prior_clamps`` (and ``hidden_prior = "base_rate"``),
-    each sigma first takes the lower prior bound with the lowest held-out log-loss of hidden valid
-    cells (ties to the larger bound). The sigma with the lowest held-out Brier score of hidden
-    valid cells (at its bound) is kept, then the threshold with the lowest held-out psi (mean over
-    frames, valid cells only) of that sigma's maps. Ties go to the smaller sigma and the threshold
-    nearest 0.6.
-
-    Parameters
-    ----------
-    features, truth, cell_states, valid : sequence over training episodes
-        Per episode (scored steps only): features (n, n_features), truth (n, rows, cols) bool,
-        :class:`~pasmap.lidar.CellState` codes (n, rows, cols), cells with ground truth
-        (n, rows, cols) bool.
-    groups : sequence of str
-        Group of each episode.
-    config : ImputationConfig
-        The estimator's other options (its ``spatial_sigma_cells`` is replaced).
-    model : InverseSensorModel
-        Standard-grid probabilities.
-    sigmas, thresholds : sequence of float
-        Candidates.
-    n_folds : int
-        Inner folds (fewer when there are fewer groups).
-    encoder_cache : dict, optional
-        Fitted encoders keyed by the sorted tuple of training-episode indices; reused across
-        calls that pass the *same* feature sequence (for example several ego placements).
-    prior_clamps : sequence of float
-        Candidate lower bounds of the base-rate prior; empty: ``config``'s bound is kept.
-
-    Returns
-    -------
-    TuningResult
-        With ``n_folds = 0`` (and ``config``'s sigma, threshold 0.6) when fewer than 2 groups.
-    """
-    unique = sorted(set(groups))
-    folds = min(n_folds, len(unique))
-    if folds < 2:
-        return TuningResult(config.spatial_sigma_cells, 0.6)
-    clamps = tuple(float(c) for c in prior_clamps) if config.hidden_prior == "base_rate" else ()
-    fold_of_group = {g: i % folds for i, g in enumerate(unique)}
-    fold = np.array([fold_of_group[g] for g in groups])
-    options = clamps or (None,)
-    brier_sum = {s: dict.fromkeys(options, 0.0) for s in sigmas}
-    loss_sum = {s: dict.fromkeys(clamps, 0.0) for s in sigmas}
-    brier_count = 0
-    fitted: dict[tuple[int, float], PeopleAsSensors] = {}  # (fold, sigma) -> estimator (small tables)
-    for k in range(folds):
-        train = tuple(int(i) for i in np.flatnonzero(fold != k))
-        test = np.flatnonzero(fold == k)
-        x = np.concatenate([features[i] for i in train])
-        y = np.concatenate([truth[i] for i in train])
-        m = np.concatenate([valid[i] for i in train])
-        s = np.concatenate([cell_states[i] for i in train])
-        encoder = encoder_cache.get(train) if encoder_cache is not None else None
-        if encoder is None:
-            encoder = ActionletEncoder(
-                n_actions=config.n_actions, group_weighting=config.group_weighting, random_state=config.random_state
-            ).fit(select_features(x, config.feature_set))
-            if encoder_cache is not None:
-                encoder_cache[train] = encoder
-        for sigma in sigmas:
-            estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(
-                x, y, m, encoder, cell_states=s
-            )
-            fitted[(k, sigma)] = estimator
-            for i in test.tolist():
-                hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]
-                for low in options:
-                    post = with_prior_clamp(estimator, low).posterior(features[i], cell_states[i], model)
-                    brier_sum[sigma][low] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
-                if clamps:
-                    sums, _ = hidden_log_loss_by_clamp(
-                        estimator, [features[i]], [truth[i]], [cell_states[i]], [valid[i]], model, clamps
-                    )
-                    for low, value in sums.items():
-                        loss_sum[sigma][low] += value
-                if sigma == sigmas[0]:
-                    brier_count += int(hidden.sum())
-    count = max(brier_count, 1)
-    chosen_low: dict[float, float | None] = {}
-    for sigma in sigmas:
-        if clamps:
-            loss = {low: loss_sum[sigma][low] / count for low in clamps}
-            chosen_low[sigma] = min(loss, key=lambda low: (round(loss[low], 12), -low))
-        else:
-            chosen_low[sigma] = None
-    brier = {float(s): brier_sum[s][chosen_low[s]] / count for s in sigmas}
-    best_sigma = min(sigmas, key=lambda s: (round(brier[float(s)], 12), s))
-    best_low = chosen_low[best_sigma]
-    # psi per threshold of the chosen (sigma, bound), from the same held-out fits.
-    psi_sum = dict.fromkeys(thresholds, 0.0)
-    n_frames = 0
-    for k in range(folds):
-        estimator = with_prior_clamp(fitted[(k, best_sigma)], best_low)
-        for i in np.flatnonzero(fold == k).tolist():
-            post = estimator.posterior(features[i], cell_states[i], model)
-            for threshold in thresholds:
-                psi_sum[threshold] += float(image_similarity_batch(post >= threshold, truth[i], valid[i]).sum())
-            n_frames += int(post.shape[0])
-    psi_by_threshold = {float(t): psi_sum[t] / max(n_frames, 1) for t in thresholds}
-    log_loss = {low: loss_sum[best_sigma][low] / count for low in clamps}
-    return TuningResult(
-        float(best_sigma), lowest_psi_threshold(psi_by_threshold), brier, psi_by_threshold, folds, best_low, log_loss
-    )
-
-
-def lowest_psi_threshold(psi_by_threshold: Mapping[float, float]) -> float:
-    """The decision threshold with the lowest held-out mean psi; ties go to the one nearest 0.6."""
-    return float(min(psi_by_threshold, key=lambda t: (round(psi_by_threshold[t], 12), abs(t - 0.6))))

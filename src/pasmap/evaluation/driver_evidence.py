@@ -40,6 +40,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 
+from pasmap.evaluation.bootstrap import multinomial_counts, percentile_interval
+from pasmap.evaluation.histograms import auroc_from_histograms, average_precision_from_histograms
 from pasmap.evaluation.warning_rules import CEILING_THRESHOLD, CEILINGS, ORACLE, RULES
 from pasmap.evaluation.warning_thresholds import (
     DEFAULT_CONFIDENCE,
@@ -121,42 +123,6 @@ def score_histograms(probability: ArrayLike, label: ArrayLike) -> NDArray[np.int
     out[0] = np.bincount(bins[~y], minlength=LOGIT_BINS)
     out[1] = np.bincount(bins[y], minlength=LOGIT_BINS)
     return out
-
-
-def average_precision_from_histograms(histograms: ArrayLike) -> NDArray[np.float64]:
-    """Average precision from score histograms, scikit-learn's definition with bins as thresholds.
-
-    Parameters
-    ----------
-    histograms : array_like of shape (..., 2, n_bins)
-        Negative and positive counts per bin (higher bin = higher score).
-
-    Returns
-    -------
-    ndarray of shape (...)
-        NaN where there is no positive.
-    """
-    h = np.asarray(histograms, dtype=float)
-    neg = h[..., 0, ::-1]
-    pos = h[..., 1, ::-1]
-    tp = np.cumsum(pos, axis=-1)
-    fp = np.cumsum(neg, axis=-1)
-    n_pos = tp[..., -1:]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        precision = np.where(tp + fp > 0, tp / np.maximum(tp + fp, 1e-300), 0.0)
-        ap = np.sum(pos / np.where(n_pos > 0, n_pos, 1.0) * precision, axis=-1)
-    return np.where(n_pos[..., 0] > 0, ap, np.nan)
-
-
-def auroc_from_histograms(histograms: ArrayLike) -> NDArray[np.float64]:
-    """AUROC from score histograms (ties within a bin count one half), shape (...)."""
-    h = np.asarray(histograms, dtype=float)
-    neg, pos = h[..., 0, :], h[..., 1, :]
-    below = np.cumsum(neg, axis=-1) - neg
-    wins = np.sum(pos * below, axis=-1) + 0.5 * np.sum(pos * neg, axis=-1)
-    n = pos.sum(axis=-1) * neg.sum(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, wins / np.where(n > 0, n, 1.0), np.nan)
 
 
 @dataclass(frozen=True)
@@ -424,17 +390,14 @@ def lead_time_curve(
     return leads, false
 
 
-def _bootstrap_weights(n: int, n_boot: int, seed: int) -> NDArray[np.float64]:
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 7001]))
-    return rng.multinomial(n, np.full(n, 1.0 / n), size=n_boot).astype(float) if n else np.zeros((n_boot, 0))
+#: Random stream of the driver-evidence bootstrap (:mod:`pasmap.evaluation.bootstrap`).
+_BOOTSTRAP_STREAM = 7001
 
 
 def _interval(estimate: float, samples: NDArray[np.float64]) -> list[float]:
-    finite = samples[np.isfinite(samples)]
-    if finite.size == 0 or not np.isfinite(estimate):
+    if not np.isfinite(estimate):
         return [float(estimate), float("nan"), float("nan")]
-    lo, hi = np.percentile(finite, [2.5, 97.5])
-    return [float(estimate), float(lo), float(hi)]
+    return [float(estimate), *percentile_interval(samples)]
 
 
 def _cell_histograms(trials: Sequence[TrialEvidence], method: str) -> NDArray[np.int64] | None:
@@ -490,7 +453,7 @@ def driver_evidence_block(
     if reference not in methods:
         raise ValueError(f"reference {reference!r} is not among the methods {list(methods)}")
     n = len(trials)
-    weights = _bootstrap_weights(n, n_boot, seed)
+    weights = multinomial_counts(n, n_boot, seed, _BOOTSTRAP_STREAM)
     negative = np.array([not t.has_hidden_pedestrian for t in trials], dtype=bool)
     eligible = np.array([t.t_lidar is not None for t in trials], dtype=bool)
     seen_first = np.array([t.seen_before_hidden for t in trials], dtype=bool) & eligible

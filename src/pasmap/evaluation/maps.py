@@ -10,6 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from pasmap.evaluation.histograms import auroc_from_histograms
+
 __all__ = [
     "HistogramAuroc",
     "TrialScores",
@@ -109,12 +111,7 @@ class HistogramAuroc:
     @property
     def auroc(self) -> float:
         """Probability that a random occupied cell scores above a random free one (ties count 1/2)."""
-        n_pos, n_neg = self.positive.sum(), self.negative.sum()
-        if n_pos == 0 or n_neg == 0:
-            return float("nan")
-        negatives_below = np.cumsum(self.negative) - self.negative
-        wins = np.sum(self.positive * negatives_below) + 0.5 * np.sum(self.positive * self.negative)
-        return float(wins / (n_pos * n_neg))
+        return float(auroc_from_histograms(np.stack([self.negative, self.positive])))
 
     @property
     def brier(self) -> float:

@@ -19,6 +19,7 @@ __all__ = [
     "LANDMARK_SAMPLE_SELECTIONS",
     "LANDMARK_SELECTION_CRITERIA",
     "ONLINE_DEFAULTS",
+    "PLOT_STUDIES",
     "SENSOR_MODEL_FAMILIES",
     "SENSOR_MODEL_REFERENCE",
     "SENSOR_MODEL_TARGETS",
@@ -65,3 +66,13 @@ FETCH_TIMEOUT_S = 10.0
 #: ``reproduce driving --trials`` defaults (``driving.config.DrivingConfig.n_trials`` and ``quick_config``).
 DRIVING_DEFAULT_TRIALS = 150
 DRIVING_QUICK_TRIALS = 40
+
+#: ``pasmap plot STUDY``: the studies whose figures can be redrawn from saved results, with the
+#: module that redraws them (``pasmap.experiments.<module>.plots.redraw``).
+PLOT_STUDIES: dict[str, str] = {
+    "occupancy": "occupancy",
+    "dut": "dut",
+    "sensor-models": "sensor_models",
+    "landmarks": "landmarks",
+    "driving": "driving",
+}

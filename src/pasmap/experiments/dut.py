@@ -54,22 +54,18 @@ from pasmap.experiments.dut_best import (
 from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary, score_interaction
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, report_written, write_json
-from pasmap.experiments.sensor_models import (
+from pasmap.geometry import world_from_body_points
+from pasmap.imputation import PRIOR_CLAMP_CANDIDATES, ImputationConfig, PeopleAsSensors, select_features
+from pasmap.lidar import CellState
+from pasmap.pipeline import EpisodeFrames, GridSpec, MappingConfig, map_episode
+from pasmap.selection import (
+    DEFAULT_THRESHOLDS,
     SensorModelChoice,
     StackedFits,
     select_sensor_model_by_grouped_cv,
-)
-from pasmap.geometry import world_from_body_points
-from pasmap.imputation import (
-    DEFAULT_THRESHOLDS,
-    PRIOR_CLAMP_CANDIDATES,
-    ImputationConfig,
-    PeopleAsSensors,
-    select_features,
     tune_by_grouped_cv,
 )
-from pasmap.lidar import CellState
-from pasmap.pipeline import EpisodeFrames, GridSpec, MappingConfig, map_episode
+from pasmap.splits import grouped_folds
 from pasmap.trajectory import Episode
 
 __all__ = ["DutExperimentConfig", "Placement", "PreparedInteraction", "run", "run_from_args"]
@@ -463,7 +459,7 @@ def _choose_best(
 ) -> dict[str, Any]:
     """Choose this fold's sensor model on its training interactions and add it to ``models``.
 
-    :func:`~pasmap.experiments.sensor_models.select_sensor_model_by_grouped_cv` sees only the
+    :func:`~pasmap.selection.select_sensor_model_by_grouped_cv` sees only the
     interactions ``train`` (the held-out group is never among them): inner folds by group, the
     lowest held-out log-loss of hidden scored cells wins, and its threshold is the one with the
     lowest held-out psi. The winner is fitted on all of ``train`` as :data:`BEST`. Its
@@ -569,23 +565,21 @@ def _fold_warning(
     """Warning thresholds of one outer fold from out-of-fold scores of its training interactions.
 
     The training groups are dealt into ``inner_folds`` folds (sorted, round robin, as in
-    :func:`pasmap.imputation.tune_by_grouped_cv`); each is scored by models with the outer fold's
+    :func:`pasmap.selection.tune_by_grouped_cv`); each is scored by models with the outer fold's
     options fitted on the others. A model never scores interactions it was fitted on. Fits found
     in ``fitted`` (the best-model selection's, on the same inner folds) are reused.
     """
     ism = config.mapping.inverse_sensor_model
     if fitted is None:
         fitted = _stacked_fits(data)
-    unique = sorted({groups[i] for i in train})
-    n_folds = min(config.inner_folds, len(unique))
+    inner_fold, n_folds = grouped_folds([groups[i] for i in train], config.inner_folds)
     names = ["standard_grid", *options, *RULES]
     if n_folds < 2:
         return dict.fromkeys(names, 0.0)
-    fold_of = {g: k % n_folds for k, g in enumerate(unique)}
     oof: list[TrialEvidence] = []
     for k in range(n_folds):
-        inner_train = tuple(i for i in train if fold_of[groups[i]] != k)
-        inner_test = [i for i in train if fold_of[groups[i]] == k]
+        inner_train = tuple(i for i, f in zip(train, inner_fold, strict=True) if f != k)
+        inner_test = [i for i, f in zip(train, inner_fold, strict=True) if f == k]
         n_maps = sum(data[i].steps.size for i in inner_train)
         inner_models = {name: fitted(opts, inner_train) for name, opts in options.items() if n_maps >= opts.n_actions}
         for i in inner_test:

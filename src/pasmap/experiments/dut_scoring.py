@@ -14,11 +14,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pasmap.evaluation import HistogramAuroc
+from pasmap.evaluation.bootstrap import counts_from_indices, percentile_interval, resample_indices
+from pasmap.evaluation.histograms import auroc_from_histograms
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 
 __all__ = ["InteractionScores", "bootstrap_summary", "score_interaction", "summary"]
 
+#: Random stream of the interaction bootstrap (:mod:`pasmap.evaluation.bootstrap`).
+_BOOTSTRAP_STREAM = 4
 PSI_KEYS = ("avg", "t0", "t_half", "t_end")
 
 
@@ -75,16 +79,6 @@ def score_interaction(
     return InteractionScores(psi, auroc.positive, auroc.negative, auroc.brier_sum, int(hidden.sum()))
 
 
-def _auroc_from_histograms(positive: NDArray[np.float64], negative: NDArray[np.float64]) -> NDArray[np.float64]:
-    """AUROC of each row of binned histograms (ties in a bin count one half)."""
-    n_pos = positive.sum(axis=1)
-    n_neg = negative.sum(axis=1)
-    below = np.cumsum(negative, axis=1) - negative
-    wins = np.sum(positive * below, axis=1) + 0.5 * np.sum(positive * negative, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where((n_pos > 0) & (n_neg > 0), wins / (n_pos * n_neg), np.nan)
-
-
 def _statistics(scores: Sequence[InteractionScores], weights: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
     """Every statistic for each row of interaction ``weights`` (resample counts), shape (B,)."""
     psi_sum = np.array([s.psi.sum() for s in scores])
@@ -107,7 +101,7 @@ def _statistics(scores: Sequence[InteractionScores], weights: NDArray[np.float64
     auroc = np.empty(weights.shape[0])
     for start in range(0, weights.shape[0], 100):
         w = weights[start : start + 100]
-        auroc[start : start + 100] = _auroc_from_histograms(w @ positive, w @ negative)
+        auroc[start : start + 100] = auroc_from_histograms(np.stack([w @ negative, w @ positive], axis=-2))
     out["auroc_hidden"] = auroc
     return out
 
@@ -137,19 +131,12 @@ def bootstrap_summary(
     """
     names = list(by_method)
     n = len(by_method[names[0]])
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 4]))
-    picks = rng.integers(0, n, size=(n_bootstrap, n))
-    weights = np.zeros((n_bootstrap, n))
-    np.add.at(weights, (np.repeat(np.arange(n_bootstrap), n), picks.ravel()), 1.0)
+    weights = counts_from_indices(resample_indices(n, n_bootstrap, seed, _BOOTSTRAP_STREAM), n)
     point = {name: summary(by_method[name]) for name in names}
     boot = {name: _statistics(by_method[name], weights) for name in names}
 
     def interval(values: NDArray[np.float64]) -> list[float]:
-        finite = values[np.isfinite(values)]
-        if finite.size == 0:
-            return [float("nan"), float("nan")]
-        lo, hi = np.percentile(finite, [2.5, 97.5])
-        return [float(lo), float(hi)]
+        return list(percentile_interval(values))
 
     result: dict[str, dict[str, object]] = {}
     for name in names:

@@ -21,12 +21,14 @@ from tqdm import tqdm
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import calibrate_thresholds
 from pasmap.experiments.io import report_written
-from pasmap.experiments.occupancy import VARIANTS, check_k, check_split, split_by_trial
 from pasmap.experiments.online import evaluate_trial, fit_model, study_config
+from pasmap.experiments.simstudy import check_simulated_k, check_simulated_split
 from pasmap.imputation import PeopleAsSensors
 from pasmap.online import MapperConfig
 from pasmap.pipeline import MappingConfig, map_episode
-from pasmap.sim import StudyConfig, simulate_study
+from pasmap.sim import simulate_study
+from pasmap.splits import split_by_trial
+from pasmap.variants import VARIANTS
 
 __all__ = ["fit_and_save", "mapper_config_of", "run_from_args"]
 
@@ -97,8 +99,8 @@ def fit_and_save(
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap fit occupancy``: checks everything it can, then fits."""
     # Test trials too: they are what ``pasmap replay`` shows by default.
-    sizes = check_split(args.trials, TRAIN_FRACTION, VALIDATION_FRACTION, args.seed)
-    check_k(args.k, sizes["train"], StudyConfig(n_trials=args.trials))
+    sizes = check_simulated_split(args.trials, TRAIN_FRACTION, VALIDATION_FRACTION, args.seed)
+    check_simulated_k(args.k, sizes["train"], args.trials)
     _, extra = fit_and_save(args.trials, args.seed, args.model, args.k, args.out, progress=not args.no_progress)
     print(f"warning thresholds {extra['warning_threshold']}")
     report_written(args.out)

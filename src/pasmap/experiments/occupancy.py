@@ -8,11 +8,8 @@ people-as-sensors model on the training trials and score both maps on the test t
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import sys
 import time
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -32,60 +29,39 @@ from pasmap.evaluation.driver_evidence import (
     trial_evidence,
 )
 from pasmap.evaluation.warning_rules import CEILINGS, RULES, rule_frame_scores
+from pasmap.experiments.engine import check_scheduler, chunked, iter_tasks
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, markdown_table, report_written, write_json
-from pasmap.experiments.occupancy_scoring import (
+from pasmap.experiments.scoring import (
     HistogramSums,
     TrialResult,
     score_frames,
 )
+from pasmap.experiments.simstudy import check_simulated_k, check_simulated_split
 from pasmap.imputation import (
     PRIOR_CLAMP_CANDIDATES,
     ImputationConfig,
     PeopleAsSensors,
     TooFewMapsError,
     select_features,
-    tune_by_grouped_cv,
     tune_prior_clamp,
     with_prior_clamp,
 )
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
+from pasmap.selection import tune_by_grouped_cv
 from pasmap.sim import StudyConfig, reaction_onset_steps, simulate_study
+from pasmap.splits import split_by_trial, trial_folds
 from pasmap.trajectory import Episode
+from pasmap.variants import VARIANTS, target_of
 
-__all__ = ["OccupancyExperimentConfig", "check_k", "check_split", "run", "run_from_args"]
+__all__ = ["OccupancyExperimentConfig", "run", "run_from_args"]
 
 #: Table I of the paper (image similarity, lower is better).
 PAPER_TABLE1 = {
     "standard_grid": {"avg": 1.085, "t0": 1.863, "t_half": 1.071, "t_end": 0.377},
     "people_as_sensors": {"avg": 0.169, "t0": 0.218, "t_half": 0.068, "t_end": 0.289},
-}
-
-#: Imputation variants scored besides the paper's recipe (name -> options).
-VARIANTS: dict[str, dict[str, str]] = {
-    "people_as_sensors": {"fuse_cells": "all", "hidden_prior": "unknown"},
-    "people_as_sensors_hidden_only": {"fuse_cells": "hidden", "hidden_prior": "unknown"},
-    "people_as_sensors_calibrated": {"fuse_cells": "hidden", "hidden_prior": "base_rate"},
-    # Ablations: actionlets from the distance to the crosswalk alone (where the car is, not how
-    # it moves). What these reach is map knowledge; what the full model adds is the driver.
-    "people_as_sensors_distance_only": {"fuse_cells": "all", "hidden_prior": "unknown", "feature_set": "distance_only"},
-    "people_as_sensors_calibrated_distance_only": {
-        "fuse_cells": "hidden",
-        "hidden_prior": "base_rate",
-        "feature_set": "distance_only",
-    },
-    # The pedestrian layer: the same calibrated model fitted on where pedestrians are (static
-    # obstacles removed from the truth), so that its posterior over pedestrian cells is about
-    # pedestrians, not about a facade that may or may not stand there in this trial's street.
-    "pedestrian_layer_calibrated": {"fuse_cells": "hidden", "hidden_prior": "base_rate", "target": "pedestrians"},
-    "pedestrian_layer_calibrated_distance_only": {
-        "fuse_cells": "hidden",
-        "hidden_prior": "base_rate",
-        "feature_set": "distance_only",
-        "target": "pedestrians",
-    },
 }
 
 #: Variants whose pooling strength and decision threshold are chosen by grouped cross-validation
@@ -120,7 +96,10 @@ class OccupancyExperimentConfig:
     validation_stride : int
         Score every n-th validation step during the k search (speed).
     workers : int
-        Processes used to map trials (results do not depend on it).
+        Local processes that map and score trials (results do not depend on it).
+    scheduler : str or None
+        A Dask scheduler address to run those tasks on instead, or ``"synchronous"``
+        (:mod:`pasmap.experiments.engine`; results do not depend on it).
     max_false_warning_share : float
         Target false-warning share: a warning threshold is the lowest whose one-sided
         Clopper-Pearson upper bound (``warning_confidence``) of the share of calibration trials
@@ -152,6 +131,7 @@ class OccupancyExperimentConfig:
     threshold: float = 0.6
     validation_stride: int = 3
     workers: int = 2
+    scheduler: str | None = None
     max_false_warning_share: float = 0.1
     warning_confidence: float = 0.95
     threshold_folds: int = 5
@@ -187,29 +167,7 @@ def quick_config(seed: int = 0) -> OccupancyExperimentConfig:
     return OccupancyExperimentConfig(n_trials=60, seed=seed, k_candidates=(4, 10), validation_stride=4)
 
 
-def split_by_trial(
-    groups: list[str], train_fraction: float, validation_fraction: float, seed: int
-) -> dict[str, list[int]]:
-    """Split trial indices into train / validation / test, separately within each group (subject).
-
-    Every group is represented in every split whenever it has at least three trials.
-    """
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 2024]))
-    split: dict[str, list[int]] = {"train": [], "validation": [], "test": []}
-    for group in sorted(set(groups)):
-        members = np.array([i for i, g in enumerate(groups) if g == group])
-        members = members[rng.permutation(members.size)]
-        n_train = max(1, round(train_fraction * members.size))
-        n_val = max(1, round(validation_fraction * members.size))
-        split["train"] += members[:n_train].tolist()
-        split["validation"] += members[n_train : n_train + n_val].tolist()
-        split["test"] += members[n_train + n_val :].tolist()
-    return {name: sorted(indices) for name, indices in split.items()}
-
-
 # --- worker functions (module level so that they can run in other processes) ---------------------
-
-_WORKER_STATE: dict[str, Any] = {}
 
 #: The driver-evidence reference: where the car is, not how it moves (the map prior).
 REFERENCE = "people_as_sensors_calibrated_distance_only"
@@ -225,20 +183,19 @@ LOSO_VARIANTS = (
 )
 
 
-def _init_worker(
-    mapping: MappingConfig,
-    models: dict[str, PeopleAsSensors] | None,
-    threshold: float,
-    thresholds: dict[str, float] | None = None,
-    loso_models: dict[str, dict[str, PeopleAsSensors]] | None = None,
-) -> None:
-    _WORKER_STATE.update(
-        mapping=mapping, models=models, threshold=threshold, thresholds=thresholds or {}, loso_models=loso_models or {}
-    )
+@dataclass(frozen=True)
+class _ScoringShared:
+    """What every worker that maps or scores trials reads (sent once per worker)."""
+
+    mapping: MappingConfig
+    models: dict[str, PeopleAsSensors] = field(default_factory=dict)
+    threshold: float = 0.6
+    thresholds: dict[str, float] = field(default_factory=dict)
+    loso_models: dict[str, dict[str, PeopleAsSensors]] = field(default_factory=dict)
 
 
-def _map_only(episode: Episode) -> EpisodeFrames:
-    return map_episode(episode, _WORKER_STATE["mapping"])
+def _map_only(episode: Episode, shared: _ScoringShared) -> EpisodeFrames:
+    return map_episode(episode, shared.mapping)
 
 
 @dataclass(frozen=True)
@@ -247,51 +204,19 @@ class _ChunkResult:
     sums: HistogramSums
 
 
-def _score_chunk(items: list[tuple[Episode, int | None]]) -> _ChunkResult:
+def _score_chunk(items: list[tuple[Episode, int | None]], shared: _ScoringShared) -> _ChunkResult:
     """Map and score a chunk of test trials (with their reaction onsets); histograms come back summed."""
-    mapping: MappingConfig = _WORKER_STATE["mapping"]
     sums = HistogramSums()
     trials = []
     for episode, onset in items:
-        frames = map_episode(episode, mapping)
-        trials.append(score_frames(
-            frames, episode.labels.get("pedestrian", "unknown"), _WORKER_STATE["models"], mapping,
-            _WORKER_STATE["threshold"], _WORKER_STATE["thresholds"],
-            _WORKER_STATE["loso_models"].get(episode.group), sums, oracle=True, onset_step=onset,
-        ))  # fmt: skip
+        frames = map_episode(episode, shared.mapping)
+        trials.append(
+            score_frames(
+                frames, episode.labels.get("pedestrian", "unknown"), shared.models, shared.mapping, shared.threshold,
+                shared.thresholds, shared.loso_models.get(episode.group), sums, oracle=True, onset_step=onset,
+            )
+        )  # fmt: skip
     return _ChunkResult(trials, sums)
-
-
-def _parallel_map(
-    func: Any,
-    items: list[Any],
-    config: OccupancyExperimentConfig,
-    desc: str,
-    models: dict[str, PeopleAsSensors] | None,
-    progress: bool,
-    thresholds: dict[str, float] | None = None,
-    loso_models: dict[str, dict[str, PeopleAsSensors]] | None = None,
-    unit: str = "trial",
-    sizes: list[int] | None = None,
-) -> Iterator[Any]:
-    """Results of ``func`` over ``items`` in order, as they come (so callers can reduce them)."""
-    init_args = (config.mapping, models, config.threshold, thresholds, loso_models)
-    bar = tqdm(total=sum(sizes) if sizes else len(items), desc=desc, unit=unit, disable=not progress, file=sys.stderr)
-    if config.workers == 1 or len(items) < 4:
-        _init_worker(*init_args)
-        for index, item in enumerate(items):
-            yield func(item)
-            bar.update(sizes[index] if sizes else 1)
-    else:
-        # "spawn", not fork: forking after k-means has started OpenMP/BLAS threads can deadlock.
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(
-            max_workers=config.workers, mp_context=context, initializer=_init_worker, initargs=init_args
-        ) as pool:
-            for index, result in enumerate(pool.map(func, items, chunksize=1 if sizes else 4)):
-                yield result
-                bar.update(sizes[index] if sizes else 1)
-    bar.close()
 
 
 # --- the experiment ---------------------------------------------------------------------------
@@ -472,10 +397,6 @@ def _tune(
     return thresholds, report
 
 
-def _target_of(name: str) -> str:
-    return str(VARIANTS[name].get("target", "occupancy"))
-
-
 def _tune_clamps(
     config: OccupancyExperimentConfig, models: dict[str, PeopleAsSensors], validation: _Training
 ) -> dict[str, Any]:
@@ -490,7 +411,7 @@ def _tune_clamps(
     for name, model in models.items():
         if model.config.hidden_prior != "base_rate":
             continue
-        truth = validation.pedestrian_truth if _target_of(name) == "pedestrians" else validation.truth
+        truth = validation.pedestrian_truth if target_of(name) == "pedestrians" else validation.truth
         low, loss = tune_prior_clamp(
             model,
             [validation.features[r] for r in rows],
@@ -591,7 +512,7 @@ def _refit(
     out = {}
     for name, model in models.items():
         options = model.config
-        truth = data.pedestrian_truth if _target_of(name) == "pedestrians" else data.truth
+        truth = data.pedestrian_truth if target_of(name) == "pedestrians" else data.truth
         key = (options.feature_set, options.n_actions, options.group_weighting, options.random_state)
         if key not in encoders:
             encoders[key] = ActionletEncoder(
@@ -624,16 +545,6 @@ def _pool_evidence(
         probabilities,
         extra.rules,
     )
-
-
-def trial_folds(groups: tuple[str, ...], n_folds: int, seed_value: int) -> NDArray[np.int64]:
-    """Fold of each trial: each subject's trials shuffled and dealt round robin (folds by trial within subject)."""
-    rng = np.random.default_rng(np.random.SeedSequence([seed_value, 2031]))
-    fold = np.zeros(len(groups), dtype=np.int64)
-    for group in sorted(set(groups)):
-        members = np.array([i for i, g in enumerate(groups) if g == group])
-        fold[members[rng.permutation(members.size)]] = np.arange(members.size) % n_folds
-    return fold
 
 
 def _out_of_fold_evidence(
@@ -687,10 +598,6 @@ def _loso_out_of_fold_evidence(
     return out
 
 
-def _chunks(items: list[Any], size: int) -> list[list[Any]]:
-    return [items[i : i + size] for i in range(0, len(items), size)]
-
-
 def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True) -> dict[str, Any]:
     """Run the whole experiment and write every result file into ``out_dir``; returns table1."""
     out = ensure_out_dir(out_dir)
@@ -708,16 +615,10 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     t = lap("simulate_s", t)
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
 
-    fit_frames = list(
-        _parallel_map(
-            _map_only,
-            [episodes[i] for i in split["train"] + split["validation"]],
-            config,
-            "mapping train/val",
-            None,
-            progress,
-        )
-    )
+    engine: dict[str, Any] = {"scheduler": config.scheduler, "workers": config.workers, "progress": progress}
+    fit_episodes = [episodes[i] for i in split["train"] + split["validation"]]
+    fit_frames = list(iter_tasks(_map_only, fit_episodes, _ScoringShared(config.mapping), desc="mapping train/val",
+                                 unit="trial", **engine))  # fmt: skip
     # The training and validation maps are kept once, stacked; their per-trial frames are let go.
     pool = _stack_training(fit_frames)
     del fit_frames
@@ -758,20 +659,12 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
 
     test_episodes = [episodes[i] for i in split["test"]]
     onsets = reaction_onset_steps(study, config.seed, test_episodes, split["test"])
-    chunks = _chunks(list(zip(test_episodes, onsets, strict=True)), 8)
+    chunks = chunked(list(zip(test_episodes, onsets, strict=True)), 8)
     sums = HistogramSums()
     results: list[TrialResult] = []
-    for chunk in _parallel_map(
-        _score_chunk,
-        chunks,
-        config,
-        "mapping test",
-        models,
-        progress,
-        thresholds,
-        loso_models,
-        sizes=[len(c) for c in chunks],
-    ):
+    shared = _ScoringShared(config.mapping, models, config.threshold, thresholds, loso_models)
+    sizes = [len(c) for c in chunks]
+    for chunk in iter_tasks(_score_chunk, chunks, shared, desc="mapping test", unit="trial", sizes=sizes, **engine):
         sums.add(chunk.sums)  # reduced as it arrives: memory stays flat in the number of trials
         results.extend(chunk.trials)
     t = lap("map_and_score_test_s", t)
@@ -1064,66 +957,19 @@ def table1_markdown(table: dict[str, Any]) -> str:
 # --- command line -----------------------------------------------------------------------------
 
 
-def check_split(
-    n_trials: int, train_fraction: float, validation_fraction: float, seed_value: int = 0
-) -> dict[str, int]:
-    """Split sizes of ``n_trials`` simulated trials, before simulating; raises if a part would be empty.
-
-    Trial ``i`` is driven by subject ``i % n_subjects`` (:class:`pasmap.sim.StudyConfig`), so the
-    split's sizes are known from the trial count alone.
-
-    Raises
-    ------
-    PasmapError
-        Starting with ``--trials``, with the least trial count that would do.
-    """
-    n_subjects = StudyConfig(n_trials=n_trials).n_subjects
-
-    def sizes(count: int) -> dict[str, int]:
-        groups = [str(i % n_subjects) for i in range(count)]
-        split = split_by_trial(groups, train_fraction, validation_fraction, seed_value)
-        return {name: len(indices) for name, indices in split.items()}
-
-    found = sizes(n_trials)
-    if min(found.values()) < 1:
-        least = next(n for n in range(n_trials, n_trials + 10 * n_subjects) if min(sizes(n).values()) > 0)
-        raise PasmapError(
-            f"--trials {n_trials}: too few trials for a train / validation / test split "
-            f"({found['train']} / {found['validation']} / {found['test']} trials over {n_subjects} subjects); "
-            f"use at least {least}"
-        )
-    return found
-
-
-def check_k(n_actions: int | None, n_train_trials: int, study: StudyConfig | None = None) -> None:
-    """Refuse a fixed k that cannot fit: more actionlets than the training trials can have maps.
-
-    Raises
-    ------
-    PasmapError
-        Starting with ``--k``.
-    """
-    study = study or StudyConfig()
-    most_maps = n_train_trials * (int(np.ceil(study.max_duration_s / study.dt_s)) + 1)
-    if n_actions is not None and n_actions > most_maps:
-        raise PasmapError(
-            f"--k {n_actions}: more actionlets than training maps; the {n_train_trials} training "
-            f"trials have at most {most_maps:,} maps"
-        )
-
-
 def _check_split(config: OccupancyExperimentConfig) -> dict[str, int]:
-    return check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
+    return check_simulated_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
 
 
 def _check_k(config: OccupancyExperimentConfig, n_train_trials: int) -> None:
-    check_k(config.n_actions, n_train_trials, StudyConfig(n_trials=config.n_trials))
+    check_simulated_k(config.n_actions, n_train_trials, config.n_trials)
 
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce occupancy``: checks everything it can, then runs."""
     config = quick_config(args.seed) if args.quick else OccupancyExperimentConfig(seed=args.seed)
-    overrides: dict[str, Any] = {"workers": args.workers}
+    check_scheduler(args.scheduler)
+    overrides: dict[str, Any] = {"workers": args.workers, "scheduler": args.scheduler}
     if args.trials is not None:
         overrides["n_trials"] = args.trials
     if args.k is not None:

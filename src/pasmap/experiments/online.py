@@ -31,8 +31,8 @@ from pasmap.evaluation.driver_evidence import (
 from pasmap.experiments.argtypes import int_in_range
 from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import ensure_out_dir, report_written, write_json
-from pasmap.experiments.occupancy import VARIANTS, check_k, check_split, split_by_trial
-from pasmap.experiments.occupancy_scoring import evidence_of_frames
+from pasmap.experiments.scoring import evidence_of_frames
+from pasmap.experiments.simstudy import check_simulated_k, check_simulated_split
 from pasmap.geometry import world_from_body_points
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState
@@ -40,7 +40,9 @@ from pasmap.online import MapEstimate, MapperConfig, OcclusionMapper, frames_fro
 from pasmap.online.resample import sample_world
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
+from pasmap.splits import split_by_trial
 from pasmap.trajectory import Episode
+from pasmap.variants import VARIANTS
 
 __all__ = [
     "METHODS",
@@ -81,7 +83,7 @@ class OnlineExperimentConfig:
     train_fraction, validation_fraction : float
         Shares of trials that fit the model and fix the warning thresholds; the rest are tests.
     variant : str
-        Imputation options (a name of :data:`pasmap.experiments.occupancy.VARIANTS`).
+        Imputation options (a name of :data:`pasmap.variants.VARIANTS`).
     n_actions : int
         Actionlets k.
     lead_cars, left_lane_cars : int
@@ -286,8 +288,8 @@ def run_from_args(args: argparse.Namespace) -> int:
         lead_cars=args.lead_cars,
         left_lane_cars=args.left_lane_cars,
     )
-    sizes = check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
-    check_k(config.n_actions, sizes["train"], StudyConfig(n_trials=config.n_trials))
+    sizes = check_simulated_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
+    check_simulated_k(config.n_actions, sizes["train"], config.n_trials)
     table = run(config, args.out, progress=not args.no_progress)
     block = table["driver_evidence"]
     for name, m in block["methods"].items():

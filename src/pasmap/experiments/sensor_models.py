@@ -20,7 +20,7 @@ estimate (``EpisodeFrames.distance_m``/``speed_mps``/``accel_mps2``); every mode
 same steps (those with a full 0.5 s window; a longer window is padded with the first estimate, as
 a tracker that has just acquired the car would). The grid model x history x k x seed is fitted on
 the training trials and scored on the validation trials as Dask tasks
-(:func:`pasmap.experiments.sweep.run_tasks`); each family keeps its configuration with the best
+(:func:`pasmap.experiments.engine.run_tasks`); each family keeps its configuration with the best
 validation frame AP, warning thresholds are fixed on the validation trials, and only then are the
 test trials mapped and scored, once, with the driver-evidence measures of
 :mod:`pasmap.evaluation.driver_evidence`.
@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -53,72 +52,31 @@ from pasmap.evaluation.driver_evidence import (
     threshold_rule,
     trial_evidence,
 )
+from pasmap.experiments.engine import check_scheduler, chunked, run_tasks
 from pasmap.experiments.io import ensure_out_dir, markdown_table, report_written, write_json
-from pasmap.experiments.occupancy import check_split, split_by_trial
-from pasmap.experiments.sweep import check_scheduler, run_tasks
-from pasmap.imputation import ImputationConfig, PeopleAsSensors, lowest_psi_threshold
+from pasmap.experiments.simstudy import check_simulated_split
+from pasmap.imputation import PeopleAsSensors
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
+from pasmap.splits import split_by_trial
 from pasmap.trajectory import Episode
+from pasmap.variants import FAMILIES, PAPER, ModelSpec, estimator_config
 
 __all__ = [
-    "FAMILIES",
-    "ModelSpec",
-    "SensorModelChoice",
-    "StackedFits",
     "SensorModelsConfig",
-    "estimator_config",
     "quick_config",
     "run",
     "run_from_args",
-    "select_sensor_model_by_grouped_cv",
 ]
 
-#: Families compared; ``distance_only`` is the reference, ``kmeans_paper`` the paper's recipe.
-FAMILIES = ("distance_only", "kmeans", "gmm", "mlp", "approach", "approach_mlp")
+#: The reference family: where the car is, not how it moves.
 REFERENCE = "distance_only"
-PAPER = "kmeans_paper"
 #: What the models learn: the pedestrian layer or occupancy by anything.
 TARGETS = ("pedestrians", "occupancy")
 #: Reliability-diagram bins of pedestrian-cell probabilities.
 N_RELIABILITY_BINS = 10
-
-
-@dataclass(frozen=True)
-class ModelSpec:
-    """One point of the grid: a family, its history [s], its k (0 when it has none) and a seed."""
-
-    family: str
-    history_s: float
-    k: int
-    seed: int
-
-    @property
-    def name(self) -> str:
-        """A readable key, e.g. ``gmm_h1.0_k20_s0``."""
-        return f"{self.family}_h{self.history_s:g}_k{self.k}_s{self.seed}"
-
-
-def estimator_config(spec: ModelSpec) -> ImputationConfig:
-    """The estimator options of a grid point (calibrated; the paper's recipe for ``kmeans_paper``)."""
-    if spec.family == PAPER:
-        return ImputationConfig(n_actions=spec.k, random_state=spec.seed)
-    calibrated = {"fuse_cells": "hidden", "hidden_prior": "base_rate", "random_state": spec.seed}
-    if spec.family == "distance_only":
-        return ImputationConfig(n_actions=spec.k, feature_set="distance_only", **calibrated)  # type: ignore[arg-type]
-    if spec.family == "kmeans":
-        return ImputationConfig(n_actions=spec.k, **calibrated)  # type: ignore[arg-type]
-    if spec.family == "gmm":
-        return ImputationConfig(n_actions=spec.k, sensor_model="gmm", **calibrated)  # type: ignore[arg-type]
-    if spec.family == "mlp":
-        return ImputationConfig(sensor_model="mlp", **calibrated)  # type: ignore[arg-type]
-    if spec.family == "approach":
-        return ImputationConfig(n_actions=spec.k, feature_set="approach", **calibrated)  # type: ignore[arg-type]
-    if spec.family == "approach_mlp":
-        return ImputationConfig(sensor_model="mlp", feature_set="approach", **calibrated)  # type: ignore[arg-type]
-    raise PasmapError(f"unknown sensor-model family {spec.family!r}")
 
 
 @dataclass(frozen=True)
@@ -399,10 +357,6 @@ def _score_chunk(
     return out
 
 
-def _chunks(items: list[Any], size: int) -> list[list[Any]]:
-    return [items[i : i + size] for i in range(0, len(items), size)]
-
-
 def _select(results: list[ValidationResult]) -> tuple[dict[str, ModelSpec], list[dict[str, Any]]]:
     """Per family the (history, k) with the best validation frame AP averaged over seeds."""
     rows: dict[tuple[str, float, int], list[ValidationResult]] = {}
@@ -445,7 +399,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
     frames = [
         f
         for chunk in run_tasks(
-            _map_chunk, _chunks(fit_episodes, config.test_chunk), config.mapping, desc="mapping train/val", **engine
+            _map_chunk, chunked(fit_episodes, config.test_chunk), config.mapping, desc="mapping train/val", **engine
         )
         for f in chunk
     ]
@@ -512,7 +466,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
         r
         for chunk in run_tasks(
             _score_chunk,
-            _chunks(test_episodes, config.test_chunk),
+            chunked(test_episodes, config.test_chunk),
             test_shared,
             desc="mapping and scoring test",
             **engine,
@@ -681,7 +635,7 @@ def run_from_args(args: argparse.Namespace) -> int:
     if args.families is not None:
         overrides["families"] = tuple(args.families)
     config = replace(config, **overrides)  # its __post_init__ checks the values
-    check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
+    check_simulated_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
     check_scheduler(config.scheduler)
     table = run(config, args.out, progress=not args.no_progress)
     print(sensor_models_markdown(table))
@@ -690,162 +644,3 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 
 # --- choosing a sensor model on training clips (DUT) ----------------------------------------
-
-
-#: Fits one candidate on the training episodes with the given indices (into the lists passed to
-#: :func:`select_sensor_model_by_grouped_cv`); a caller may cache the fits.
-FitModel = Callable[[ImputationConfig, tuple[int, ...]], PeopleAsSensors]
-
-
-@dataclass(frozen=True)
-class SensorModelChoice:
-    """A sensor model chosen on training episodes by :func:`select_sensor_model_by_grouped_cv`.
-
-    Attributes
-    ----------
-    best : str
-        The candidate with the lowest held-out log-loss.
-    log_loss : dict of str to float
-        Held-out mean log-loss of hidden valid cells per candidate (infinite for a candidate that
-        could not be fitted on some inner fold, for example without occupied training cells).
-    threshold : float
-        Decision threshold of ``best`` with the lowest held-out mean psi (0.6 without thresholds).
-    psi_by_threshold : dict of float to float
-        Held-out mean psi of ``best`` per threshold.
-    n_folds : int
-        Inner folds used.
-    """
-
-    best: str
-    log_loss: dict[str, float]
-    threshold: float = 0.6
-    psi_by_threshold: dict[float, float] = field(default_factory=dict)
-    n_folds: int = 0
-
-
-def select_sensor_model_by_grouped_cv(
-    features: list[NDArray[np.float64]],
-    truth: list[NDArray[np.bool_]],
-    cell_states: list[NDArray[np.int8]],
-    valid: list[NDArray[np.bool_]],
-    groups: list[str],
-    candidates: dict[str, ImputationConfig],
-    inverse_sensor_model: Any,
-    n_folds: int = 4,
-    thresholds: Sequence[float] = (),
-    fit: FitModel | None = None,
-) -> SensorModelChoice:
-    """Choose a sensor model on training episodes only: held-out log-loss of hidden valid cells.
-
-    For real data (``pasmap reproduce dut`` calls it in each leave-one-clip-out fold on that
-    fold's training clips): groups (clips or sessions) are sorted and dealt round-robin into
-    ``n_folds`` inner folds, as :func:`pasmap.imputation.tune_by_grouped_cv` does; each candidate
-    is fitted on the other folds and scored by the mean log-loss (a proper scoring rule: it
-    rewards calibration as well as ranking) of its posterior on the held-out hidden cells with
-    ground truth. The winner's decision threshold is then the one with the lowest held-out mean
-    psi (ties: nearest 0.6), from the same held-out posteriors.
-
-    Parameters
-    ----------
-    features, truth, cell_states, valid : list over training episodes
-        Per episode: features (n, n_features), truth (n, rows, cols) bool, cell states, valid mask.
-    groups : list of str
-        Group of each episode.
-    candidates : dict of str to ImputationConfig
-        Named estimator options (for example ``{"kmeans": ..., "gmm": ..., "mlp": ...}``).
-    inverse_sensor_model : InverseSensorModel
-    n_folds : int
-    thresholds : sequence of float, optional
-        Decision thresholds for the winner's psi; none: ``threshold`` is 0.6.
-    fit : callable, optional
-        ``fit(options, train)`` returns the estimator fitted on the episodes ``train`` (sorted
-        indices into the lists above); by default it is fitted here. A caller passes its own to
-        share the fits (``pasmap reproduce dut`` reuses them for its warning thresholds).
-
-    Returns
-    -------
-    SensorModelChoice
-
-    Raises
-    ------
-    PasmapError
-        With fewer than two groups, or when no candidate could be fitted on every inner fold.
-    """
-    unique = sorted(set(groups))
-    folds = min(n_folds, len(unique))
-    if folds < 2:
-        raise PasmapError("select_sensor_model_by_grouped_cv needs at least two groups")
-    fit_model = fit if fit is not None else StackedFits(features, truth, cell_states, valid)
-    fold_of = {g: i % folds for i, g in enumerate(unique)}
-    fold = np.array([fold_of[g] for g in groups])
-    loss = dict.fromkeys(candidates, 0.0)
-    held_out: dict[str, dict[int, NDArray[np.float64]]] = {name: {} for name in candidates}
-    count = 0
-    for k in range(folds):
-        train = tuple(int(i) for i in np.flatnonzero(fold != k))
-        fitted = {}
-        for name, options in candidates.items():
-            try:
-                fitted[name] = fit_model(options, train)
-            except (ValueError, PasmapError):  # e.g. no occupied training cell: not a candidate here
-                loss[name] = float("inf")
-        for i in np.flatnonzero(fold == k).tolist():
-            hidden = (cell_states[i] == CellState.UNKNOWN) & valid[i]
-            count += int(hidden.sum())
-            label = truth[i][hidden]
-            for name, model in fitted.items():
-                post = model.posterior(features[i], cell_states[i], inverse_sensor_model)
-                p = np.clip(post[hidden], 1e-9, 1 - 1e-9)
-                loss[name] += float(-np.sum(np.where(label, np.log(p), np.log1p(-p))))
-                if thresholds:
-                    held_out[name][i] = post
-    scores = {name: value / max(count, 1) for name, value in loss.items()}
-    if all(np.isinf(v) for v in scores.values()):
-        raise PasmapError(f"no sensor model among {list(candidates)} could be fitted on every inner fold")
-    best = min(candidates, key=lambda name: scores[name])
-    if not thresholds:
-        return SensorModelChoice(best, scores, n_folds=folds)
-    n_frames = sum(post.shape[0] for post in held_out[best].values())
-    psi = {
-        float(t): sum(
-            float(image_similarity_batch(post >= t, truth[i], valid[i]).sum()) for i, post in held_out[best].items()
-        )
-        / max(n_frames, 1)
-        for t in thresholds
-    }
-    return SensorModelChoice(best, scores, lowest_psi_threshold(psi), psi, folds)
-
-
-class StackedFits:
-    """Estimators fitted on subsets of a list of episodes, stacked once per subset and cached.
-
-    ``fits(options, indices)`` is ``PeopleAsSensors(options).fit`` on the episodes ``indices``
-    (their arrays concatenated in that order). The last subset's stack is kept, so every option
-    fitted on one inner fold shares it, and each (options, indices) fit is made once: a fit is
-    deterministic, so a cached one is the very model a new fit would give. Usable as the ``fit``
-    of :func:`select_sensor_model_by_grouped_cv`.
-    """
-
-    def __init__(
-        self,
-        features: Sequence[NDArray[np.float64]],
-        truth: Sequence[NDArray[np.bool_]],
-        cell_states: Sequence[NDArray[np.int8]],
-        valid: Sequence[NDArray[np.bool_]],
-    ) -> None:
-        self._arrays = (features, truth, valid, cell_states)
-        self._stack: tuple[tuple[int, ...], tuple[NDArray[Any], ...]] | None = None
-        self._models: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] = {}
-
-    def __call__(self, options: ImputationConfig, indices: tuple[int, ...]) -> PeopleAsSensors:
-        key = (options, indices)
-        if key not in self._models:
-            if self._stack is None or self._stack[0] != indices:
-                self._stack = (indices, tuple(np.concatenate([arrays[i] for i in indices]) for arrays in self._arrays))
-            x, y, m, s = self._stack[1]
-            self._models[key] = PeopleAsSensors(options).fit(x, y, m, cell_states=s)
-        return self._models[key]
-
-    def __len__(self) -> int:
-        """Fits made so far (each (options, indices) once)."""
-        return len(self._models)

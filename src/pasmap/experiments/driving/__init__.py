@@ -18,15 +18,15 @@ __all__ = ["run_from_args"]
 
 def run_from_args(args: argparse.Namespace) -> int:
     """Entry point of ``pasmap reproduce driving``."""
-    from pasmap.experiments.occupancy import check_split
-    from pasmap.experiments.sweep import check_scheduler
+    from pasmap.experiments.engine import check_scheduler
+    from pasmap.experiments.simstudy import check_simulated_split
 
     config = quick_config(args.seed) if args.quick else DrivingConfig(seed=args.seed)
     overrides: dict[str, Any] = {"scheduler": args.scheduler, "workers": args.workers}
     if args.trials is not None:
         overrides["n_trials"] = args.trials
     config = replace(config, **overrides)
-    check_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
+    check_simulated_split(config.n_trials, config.train_fraction, config.validation_fraction, config.seed)
     check_scheduler(config.scheduler)
     from pasmap.experiments.driving import report, runner
     from pasmap.experiments.io import report_written

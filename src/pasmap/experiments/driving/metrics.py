@@ -21,7 +21,6 @@ paired bootstrap intervals of differences between two policies on the same trial
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -33,10 +32,7 @@ __all__ = [
     "HARD_BRAKE_MPS2",
     "NEAR_MISS_DISTANCE_M",
     "NEAR_MISS_TTC_S",
-    "bootstrap_mean_interval",
-    "paired_difference",
     "trial_metrics",
-    "wilson_interval",
 ]
 
 #: Near-miss rule: TTC at or below this [s] ...
@@ -104,34 +100,3 @@ def trial_metrics(trial: ClosedLoopTrial, timeout_s: float) -> dict[str, Any]:
         "peak_jerk_mps3": float(jerk.max()) if jerk.size else 0.0,
         "peak_brake_mps2": float(max(-accel.min(), 0.0)) if accel.size else 0.0,
     }
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion (95% by default); (nan, nan) for n = 0."""
-    if n == 0:
-        return math.nan, math.nan
-    p = successes / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def bootstrap_mean_interval(values: Sequence[float], n_boot: int, seed: int) -> tuple[float, float, float]:
-    """Mean and its 95% percentile-bootstrap interval over the values (resampled with replacement)."""
-    x = np.asarray(values, dtype=float)
-    if x.size == 0:
-        return math.nan, math.nan, math.nan
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 17]))
-    idx = rng.integers(0, x.size, size=(n_boot, x.size))
-    means = x[idx].mean(axis=1)
-    lo, hi = np.percentile(means, [2.5, 97.5])
-    return float(x.mean()), float(lo), float(hi)
-
-
-def paired_difference(a: Sequence[float], b: Sequence[float], n_boot: int, seed: int) -> tuple[float, float, float]:
-    """Mean of ``a - b`` over the same trials and its 95% paired-bootstrap interval."""
-    x, y = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if x.shape != y.shape:
-        raise ValueError(f"paired values need the same trials, got {x.shape} and {y.shape}")
-    return bootstrap_mean_interval(x - y, n_boot, seed)

@@ -6,7 +6,7 @@
    for ``best``). ``best`` is the candidate with the highest frame AP on the validation trials
    (open loop), as ``reproduce sensor-models`` chooses.
 3. Closed loop, validation and test trials: every policy drives every trial (paired), the map
-   policies once per tau. The tasks run on the task engine of :mod:`pasmap.experiments.sweep`.
+   policies once per tau. The tasks run on the task engine of :mod:`pasmap.experiments.engine`.
 4. tau per map policy, on validation trials only: the fastest setting with no collision and a
    near-miss rate no higher than ``phantom``'s; then the test trials are scored at that tau.
 """
@@ -22,23 +22,17 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from pasmap.errors import PasmapError
+from pasmap.evaluation.bootstrap import mean_interval, paired_difference, wilson_interval
 from pasmap.evaluation.driver_evidence import (
     average_precision_from_histograms,
     score_histograms,
     trial_evidence,
 )
 from pasmap.experiments.driving.config import MAP_POLICIES, PHANTOM_TAU, REFERENCE, DrivingConfig
-from pasmap.experiments.driving.metrics import (
-    bootstrap_mean_interval,
-    paired_difference,
-    trial_metrics,
-    wilson_interval,
-)
+from pasmap.experiments.driving.metrics import trial_metrics
 from pasmap.experiments.driving.policies import MapPolicy, OraclePolicy
+from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.io import ensure_out_dir, write_json
-from pasmap.experiments.occupancy import split_by_trial
-from pasmap.experiments.sensor_models import ModelSpec, estimator_config
-from pasmap.experiments.sweep import run_tasks
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState
 from pasmap.online import MapperConfig
@@ -52,7 +46,9 @@ from pasmap.sim.closed_loop import (
     simulate_closed_loop,
     trial_setups,
 )
+from pasmap.splits import split_by_trial
 from pasmap.trajectory import Episode
+from pasmap.variants import ModelSpec, estimator_config
 
 __all__ = ["PAIRED", "make_policy", "policy_settings", "run", "study_of"]
 
@@ -254,7 +250,7 @@ def summarise(rows: list[dict[str, Any]], reference: list[dict[str, Any]], n_boo
         out[f"{name}_rate"] = k / n if n else float("nan")
         out[f"{name}_rate_ci95"] = [lo, hi]
     lost = [r["time_to_pass_s"] - q["time_to_pass_s"] for r, q in zip(rows, reference, strict=True)]
-    mean, lo, hi = bootstrap_mean_interval(lost, n_boot, seed)
+    mean, lo, hi = mean_interval(lost, n_boot, seed)
     out["time_lost_s_mean"], out["time_lost_s_ci95"] = mean, [lo, hi]
     out["time_to_pass_s_mean"] = float(np.mean([r["time_to_pass_s"] for r in rows]))
     out["peak_jerk_mps3_mean"] = float(np.mean([r["peak_jerk_mps3"] for r in rows]))

@@ -1,4 +1,4 @@
-"""The Dask sweep engine: a LocalCluster with two workers returns exactly the serial results."""
+"""The task engine: local processes and a Dask cluster return exactly the serial results, in task order."""
 
 from __future__ import annotations
 
@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 from pasmap.evaluation.driver_evidence import dense_histogram
+from pasmap.experiments import engine
 from pasmap.experiments import sensor_models as sm
-from pasmap.experiments.sweep import SYNCHRONOUS, run_tasks
+from pasmap.experiments.engine import SYNCHRONOUS, run_tasks
 from pasmap.pipeline import MappingConfig
 from pasmap.sim import StudyConfig, simulate_study
+from pasmap.variants import ModelSpec
 
 
 @pytest.fixture(scope="module")
@@ -27,10 +29,16 @@ def shared():
 
 
 SPECS = [
-    sm.ModelSpec("distance_only", 0.5, 2, 0),
-    sm.ModelSpec("kmeans", 1.0, 3, 0),
-    sm.ModelSpec("gmm", 2.0, 3, 1),
+    ModelSpec("distance_only", 0.5, 2, 0),
+    ModelSpec("kmeans", 1.0, 3, 0),
+    ModelSpec("gmm", 2.0, 3, 1),
+    ModelSpec("kmeans", 0.5, 2, 1),
 ]
+
+
+def _power(task: int, shared: dict[str, int]) -> tuple[int, int]:
+    """A cheap task whose result names its input, so that order and sharing are visible."""
+    return task, task ** shared["exponent"]
 
 
 def _summary(result: sm.ValidationResult):
@@ -49,6 +57,31 @@ def test_local_cluster_with_two_workers_equals_serial(shared):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         remote = run_tasks(sm._validate, SPECS, shared, scheduler=cluster.scheduler_address, progress=False)
     assert [_summary(r) for r in remote] == [_summary(r) for r in serial]
+
+
+def test_local_processes_equal_serial(shared):
+    assert len(SPECS) >= engine.INLINE_BELOW  # so the process pool, not the inline loop, runs them
+    serial = run_tasks(sm._validate, SPECS, shared, scheduler=SYNCHRONOUS, progress=False)
+    local = run_tasks(sm._validate, SPECS, shared, workers=2, progress=False)
+    assert [_summary(r) for r in local] == [_summary(r) for r in serial]
+
+
+def test_iter_tasks_yields_in_task_order_on_every_engine():
+    distributed = pytest.importorskip("distributed")
+    tasks = list(range(9, -1, -1))
+    expected = [(t, t**3) for t in tasks]
+    shared = {"exponent": 3}
+    assert list(engine.iter_tasks(_power, tasks, shared, scheduler=SYNCHRONOUS, progress=False)) == expected
+    assert list(engine.iter_tasks(_power, tasks, shared, workers=2, progress=False)) == expected
+    assert list(engine.iter_tasks(_power, tasks, shared, workers=1, progress=False)) == expected
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        remote = engine.iter_tasks(_power, tasks, shared, scheduler=cluster.scheduler_address, progress=False)
+        assert list(remote) == expected
+
+
+def test_workers_below_one_is_refused():
+    with pytest.raises(ValueError, match="workers must be at least 1"):
+        run_tasks(_power, [1], {"exponent": 2}, workers=0, progress=False)
 
 
 def test_results_come_back_in_task_order_and_are_deterministic(shared):

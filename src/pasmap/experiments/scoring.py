@@ -1,4 +1,4 @@
-"""Scoring of simulated test trials for ``pasmap reproduce occupancy``, trial by trial.
+"""Scoring of simulated trials, trial by trial: shared by the occupancy and online studies and ``pasmap replay``.
 
 Each trial gives a small record (psi per frame and method, which frames pay psi's empty-class
 penalty, and its driver-evidence record) and a few histograms that are summed right away, so that

@@ -1,0 +1,225 @@
+"""The one task engine: independent tasks on local processes or a Dask cluster, results in task order.
+
+Every study that fans out (mapping and scoring trials, the sensor-model sweep, the DUT folds,
+closed-loop driving) hands this module a list of tasks ``func(task, shared)``: ``shared`` is sent
+once to every worker and each task's result comes back in the order of the tasks, whatever order
+they finish in, so the outcome does not depend on the engine:
+
+* ``scheduler=None`` (the default): ``workers`` local processes (``spawn``, so no worker inherits
+  threads that k-means has started); with ``workers=1`` or fewer tasks than ``INLINE_BELOW``,
+  the tasks run in this process;
+* ``scheduler="synchronous"``: a plain loop in this process, the reference;
+* ``scheduler="tcp://host:8786"`` (any address): the same tasks on a running Dask cluster
+  (``distributed``), whose workers must have pasmap installed; ``shared`` is scattered once
+  (``Client.scatter(..., broadcast=True)``).
+
+:func:`iter_tasks` yields the results as they come, in task order, so that a caller can reduce
+them without holding all of them (sums of histograms); :func:`run_tasks` returns the list.
+:func:`check_scheduler` checks an address before any work (its form, then that something listens
+there), so that a typo does not surface only after the simulation.
+
+Every task runs with BLAS and OpenMP limited to one thread (``threadpoolctl``), so that sums are
+taken in the same order on every engine and results are bit-identical to the serial run.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import socket
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any, TypeVar
+from urllib.parse import urlsplit
+
+from threadpoolctl import threadpool_limits
+from tqdm import tqdm
+
+from pasmap.errors import PasmapError
+
+__all__ = ["INLINE_BELOW", "SYNCHRONOUS", "check_scheduler", "chunked", "iter_tasks", "run_tasks"]
+
+#: ``scheduler`` value that runs the tasks in this process, one after the other.
+SYNCHRONOUS = "synchronous"
+#: Dask address schemes reached over TCP (``ucx`` is accepted but not probed).
+_TCP_SCHEMES = ("tcp", "tls", "ws", "wss")
+
+#: With fewer tasks than this, local work runs in this process (starting processes costs more).
+INLINE_BELOW = 4
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any) -> R:
+    with threadpool_limits(limits=1):
+        return func(task, shared)
+
+
+# What a local worker process was given once, at its start (module level: workers import it).
+_WORKER_SHARED: dict[str, Any] = {}
+
+
+def _init_worker(shared: Any) -> None:
+    _WORKER_SHARED["shared"] = shared
+
+
+def _in_worker(call: tuple[Callable[[T, Any], R], T]) -> R:
+    func, task = call
+    return _single_threaded(func, task, _WORKER_SHARED["shared"])
+
+
+def chunked(items: Sequence[T], size: int) -> list[list[T]]:
+    """``items`` cut into consecutive lists of ``size`` (the last may be shorter): one task each."""
+    return [list(items[i : i + size]) for i in range(0, len(items), size)]
+
+
+def check_scheduler(scheduler: str | None, timeout_s: float = 5.0) -> None:
+    """Check a ``scheduler`` value before any work: None, ``"synchronous"`` or a reachable address.
+
+    An address is ``[scheme://]host:port`` (scheme ``tcp`` by default; ``tls``, ``ws``, ``wss``,
+    ``ucx``); for the TCP schemes a connection to ``host:port`` is opened and closed again (at
+    most ``timeout_s`` seconds), which finds a wrong host or port without starting Dask.
+
+    Raises
+    ------
+    PasmapError
+        Starting with ``--scheduler``: a malformed address, or nothing listening there.
+    """
+    if scheduler is None or scheduler == SYNCHRONOUS:
+        return
+    usage = f"expected {SYNCHRONOUS!r} or a Dask scheduler address such as tcp://127.0.0.1:8786"
+    scheme, sep, rest = scheduler.partition("://")
+    if not sep:
+        scheme, rest = "tcp", scheduler
+    if scheme not in (*_TCP_SCHEMES, "ucx"):
+        raise PasmapError(f"--scheduler {scheduler!r}: unknown scheme {scheme!r}; {usage}")
+    try:
+        parts = urlsplit(f"//{rest}")
+        host, port = parts.hostname, parts.port
+    except ValueError as error:  # a port that is not a number in [0, 65535]
+        raise PasmapError(f"--scheduler {scheduler!r}: {error}; {usage}") from None
+    if not host or port is None or port == 0 or parts.path or parts.query or parts.fragment or parts.username:
+        raise PasmapError(f"--scheduler {scheduler!r}: not a host:port address; {usage}")
+    if scheme == "ucx":
+        return
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as error:
+        reason = error.strerror or str(error) or type(error).__name__
+        raise PasmapError(f"--scheduler {scheduler}: cannot connect to {host}:{port} ({reason})") from None
+
+
+def iter_tasks(
+    func: Callable[[T, Any], R],
+    tasks: Sequence[T],
+    shared: Any,
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    progress: bool = True,
+    desc: str = "tasks",
+    unit: str = "task",
+    sizes: Sequence[int] | None = None,
+) -> Iterator[R]:
+    """``func(task, shared)`` for each task, yielded in task order as the results come.
+
+    Parameters
+    ----------
+    func : callable
+        A module-level function (workers import it by name).
+    tasks : sequence
+        Picklable task descriptions.
+    shared : object
+        Picklable data every task reads (sent once per worker).
+    scheduler : str, optional
+        None (local processes), ``"synchronous"`` or the address of a running Dask scheduler.
+    workers : int
+        Local worker processes (ignored with a scheduler).
+    progress : bool
+        Show a tqdm bar on stderr.
+    desc, unit : str
+        Label and unit of the bar.
+    sizes : sequence of int, optional
+        What each task counts for on the bar (for example the trials in a chunk); 1 each by default.
+
+    Yields
+    ------
+    object
+        One result per task, in task order.
+
+    Raises
+    ------
+    ValueError
+        With ``workers < 1``.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    steps = list(sizes) if sizes is not None else [1] * len(tasks)
+    bar = tqdm(total=sum(steps), desc=desc, unit=unit, disable=not progress, file=sys.stderr)
+    try:
+        local_inline = scheduler is None and (workers == 1 or len(tasks) < INLINE_BELOW)
+        if scheduler == SYNCHRONOUS or local_inline or not tasks:
+            for index, task in enumerate(tasks):
+                yield _single_threaded(func, task, shared)
+                bar.update(steps[index])
+        elif scheduler is None:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(
+                max_workers=workers, mp_context=context, initializer=_init_worker, initargs=(shared,)
+            ) as pool:
+                for index, result in enumerate(pool.map(_in_worker, [(func, task) for task in tasks])):
+                    yield result
+                    bar.update(steps[index])
+        else:
+            yield from _dask_tasks(func, tasks, shared, scheduler, bar, steps)
+    finally:
+        bar.close()
+
+
+def run_tasks(
+    func: Callable[[T, Any], R],
+    tasks: Sequence[T],
+    shared: Any,
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    progress: bool = True,
+    desc: str = "tasks",
+    unit: str = "task",
+    sizes: Sequence[int] | None = None,
+) -> list[R]:
+    """``[func(task, shared) for task in tasks]`` on the chosen engine (see :func:`iter_tasks`)."""
+    return list(
+        iter_tasks(
+            func, tasks, shared, scheduler=scheduler, workers=workers, progress=progress, desc=desc, unit=unit,
+            sizes=sizes,
+        )
+    )  # fmt: skip
+
+
+def _dask_tasks(
+    func: Callable[[T, Any], R], tasks: Sequence[T], shared: Any, scheduler: str, bar: Any, steps: list[int]
+) -> Iterator[R]:
+    """The tasks on the Dask cluster at ``scheduler``, yielded in task order."""
+    from distributed import Client, as_completed
+
+    try:
+        client = Client(scheduler)
+    except OSError as error:  # distributed's "Timed out trying to connect to ..."
+        raise PasmapError(f"--scheduler {scheduler}: {error}") from None
+    try:
+        shared_future = client.scatter(shared, broadcast=True, hash=False)
+        futures = [client.submit(_single_threaded, func, task, shared_future, pure=False) for task in tasks]
+        position = {future.key: i for i, future in enumerate(futures)}
+        done: dict[int, Any] = {}
+        following = 0
+        for future in as_completed(futures):
+            done[position[future.key]] = future.result()
+            future.release()
+            while following in done:
+                yield done.pop(following)
+                bar.update(steps[following])
+                following += 1
+    finally:
+        client.close()
