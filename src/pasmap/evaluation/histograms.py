@@ -45,7 +45,8 @@ def auroc_from_histograms(histograms: ArrayLike) -> NDArray[np.float64]:
     ----------
     histograms : array_like of shape (..., 2, n_bins)
         Negative and positive counts per bin (higher bin = higher score). Integer counts are
-        summed in integer arithmetic (exact for any count); others as float.
+        summed exactly in integer arithmetic (as Python integers where int64 could overflow:
+        more than about 3e9 positives times negatives); others as float.
 
     Returns
     -------
@@ -56,9 +57,15 @@ def auroc_from_histograms(histograms: ArrayLike) -> NDArray[np.float64]:
     h = np.asarray(histograms)
     if not np.issubdtype(h.dtype, np.integer):
         h = h.astype(float)
+    elif h.size and int(h[..., 1, :].sum(axis=-1).max()) * int(h[..., 0, :].sum(axis=-1).max()) >= 2**62:
+        h = h.astype(object)  # exact big integers: the products below would overflow int64
     neg, pos = h[..., 0, :], h[..., 1, :]
     below = np.cumsum(neg, axis=-1) - neg
     wins = np.sum(pos * below, axis=-1) + 0.5 * np.sum(pos * neg, axis=-1)
     n = pos.sum(axis=-1) * neg.sum(axis=-1)
+    if h.dtype == object:
+        pairs = zip(np.asarray(wins, dtype=object).ravel(), np.asarray(n, dtype=object).ravel(), strict=True)
+        ratios = [w / d if d > 0 else np.nan for w, d in pairs]
+        return np.asarray(ratios, dtype=float).reshape(np.shape(n))
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(n > 0, wins / np.where(n > 0, n, 1.0), np.nan)
+        return np.where(n > 0, wins / np.where(n > 0, n, 1), np.nan)
