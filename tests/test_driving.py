@@ -16,7 +16,8 @@ from pasmap.pipeline import GridSpec, MappingConfig, driver_grid
 from pasmap.planning import PlannerConfig
 from pasmap.raycast import first_hit_distances, segments_from_rectangles, sweep_segment_distances
 from pasmap.sim import SceneConfig, SceneVariation, StudyConfig
-from pasmap.sim.closed_loop import _OnlineTrack, simulate_closed_loop, trial_setups
+from pasmap.sim.closed_loop import simulate_closed_loop, trial_setups
+from pasmap.sim.closed_loop_tracker import OnlineTrack
 from pasmap.sim.scene import draw_scene
 from pasmap.tracking import TrackerConfig, estimate_track, measure_positions, track_rng
 
@@ -58,7 +59,7 @@ def test_online_tracker_equals_the_batch_filter():
     t = np.arange(120) / 30.0
     xy = np.column_stack([4.0 * t + 0.4 * t**2, np.full(t.size, -1.75)])
     batch = estimate_track(t, measure_positions(xy, config, track_rng(config, "trial_0007")), config)
-    online = _OnlineTrack(config, "trial_0007")
+    online = OnlineTrack(config, "trial_0007")
     reports = [online.measure(float(tt), float(x), float(y)) for tt, (x, y) in zip(t, xy, strict=True)]
     assert reports[0] is None
     got = np.array(reports[1:])
