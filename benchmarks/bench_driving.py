@@ -18,8 +18,7 @@ import time
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from pasmap.experiments.driving.policies import MapPolicy, frame_from_sensors
-from pasmap.experiments.driving.runner import mapper_config_for
+from pasmap.experiments.driving.policies import MapPolicy, frame_from_sensors, mapper_config_for
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.online import OcclusionMapper
 from pasmap.pipeline import MappingConfig, map_episode

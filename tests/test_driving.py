@@ -10,7 +10,7 @@ import pytest
 import pasmap.sim.closed_loop as closed_loop
 from pasmap.evaluation.bootstrap import paired_difference, wilson_interval
 from pasmap.experiments.driving.metrics import trial_metrics
-from pasmap.experiments.driving.runner import make_policy, mapper_config_for
+from pasmap.experiments.driving.policies import make_policy, mapper_config_for
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.pipeline import GridSpec, MappingConfig, driver_grid
 from pasmap.planning import PlannerConfig

@@ -1,8 +1,9 @@
 """``pasmap reproduce driving``: a closed-loop ego plans its speed on the maps; safety and time per policy.
 
 ``config`` (parameters), ``policies`` (mapper + planner wired to the simulator), ``metrics``
-(per-trial measures, intervals), ``runner`` (the study), ``report`` and ``plots`` (from saved
-results), ``replay`` (``pasmap replay --closed-loop``).
+(per-trial measures), ``fitting`` (the open loop: sensor models, ``best`` chosen on validation),
+``runner`` (the study), ``report`` (``driving.json`` from the closed-loop rows, ``driving.md``),
+``plots`` (the figure, from ``driving.json`` only), ``replay`` (``pasmap replay --closed-loop``).
 """
 
 from __future__ import annotations
@@ -13,7 +14,16 @@ from typing import Any
 
 from pasmap.experiments.driving.config import DrivingConfig, quick_config
 
-__all__ = ["run_from_args"]
+__all__ = ["DrivingConfig", "quick_config", "run", "run_from_args"]
+
+
+def __getattr__(name: str) -> Any:
+    """``run`` (:func:`pasmap.experiments.driving.runner.run`), imported when first asked for."""
+    if name == "run":
+        from pasmap.experiments.driving.runner import run
+
+        return run
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def run_from_args(args: argparse.Namespace) -> int:

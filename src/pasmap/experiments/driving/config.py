@@ -8,7 +8,7 @@ from pasmap.errors import PasmapError
 from pasmap.planning import PlannerConfig
 from pasmap.sim.closed_loop import ClosedLoopConfig
 
-__all__ = ["MAP_POLICIES", "POLICIES", "REFERENCE", "DrivingConfig", "quick_config"]
+__all__ = ["MAP_POLICIES", "PAIRED", "PHANTOM_TAU", "POLICIES", "REFERENCE", "DrivingConfig", "quick_config"]
 
 #: Every policy, in report order. ``oracle`` reads the truth; the rest only the ego's sensors.
 POLICIES = ("oracle", "ignore_occlusions", "phantom", "map_prior", "people_as_sensors", "best")
@@ -18,6 +18,8 @@ MAP_POLICIES = ("map_prior", "people_as_sensors", "best")
 REFERENCE = "oracle"
 #: The phantom baseline's tau: hidden cells (0.5) count (any tau <= 0.5 gives the same policy).
 PHANTOM_TAU = 0.5
+#: Paired time-lost differences reported (policy minus policy).
+PAIRED = (("people_as_sensors", "phantom"), ("people_as_sensors", "map_prior"), ("best", "map_prior"))
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,23 @@
-"""``fig_safety_efficiency.png``: time lost against near-miss rate per policy as tau varies (from saved results)."""
+"""The driving study's figure, drawn from its saved results (``driving.json``) only.
+
+``fig_safety_efficiency.png``: time lost against near-miss rate per policy as tau varies.
+:func:`redraw` is what ``pasmap plot driving`` and the study's run both call.
+"""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
-__all__ = ["write_safety_efficiency"]
+from pasmap.errors import PasmapError
+
+__all__ = ["FIGURES", "RESULTS", "redraw", "write_safety_efficiency"]
+
+#: The results file every figure is drawn from.
+RESULTS = "driving.json"
+#: The figures :func:`redraw` writes.
+FIGURES = ("fig_safety_efficiency.png",)
 
 _STYLE = {
     "oracle": ("black", "*"),
@@ -74,3 +86,33 @@ def write_safety_efficiency(path: Path, table: dict[str, Any]) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def redraw(results_dir: Path, out_dir: Path) -> list[Path]:
+    """Draw every figure of ``pasmap reproduce driving`` from ``results_dir/driving.json`` into ``out_dir``.
+
+    Parameters
+    ----------
+    results_dir : Path
+        The folder a ``pasmap reproduce driving`` run wrote.
+    out_dir : Path
+        An existing folder the PNGs are written to (may be ``results_dir``).
+
+    Returns
+    -------
+    list of Path
+        The figures written.
+
+    Raises
+    ------
+    PasmapError
+        When ``driving.json`` is missing or not JSON.
+    """
+    path = Path(results_dir) / RESULTS
+    if not path.is_file():
+        raise PasmapError(f"{path} is missing; `pasmap reproduce driving --out {results_dir}` writes it")
+    try:
+        table = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as error:
+        raise PasmapError(f"{path} cannot be read as JSON: {error}") from error
+    return [write_safety_efficiency(Path(out_dir) / FIGURES[0], table)]

@@ -19,13 +19,23 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pasmap.errors import PasmapError
+from pasmap.experiments.driving.config import MAP_POLICIES, PHANTOM_TAU, DrivingConfig
 from pasmap.imputation import PeopleAsSensors
 from pasmap.online import MapEstimate, MapperConfig, OcclusionMapper, SensorFrame, TrackedAgent
+from pasmap.pipeline import MappingConfig
 from pasmap.planning import PlannerConfig, SpeedPlan, SpeedPlanner
-from pasmap.sim.closed_loop import EgoSensors, GroundTruth
+from pasmap.sim.closed_loop import EgoPolicy, EgoSensors, GroundTruth
 from pasmap.trajectory import AgentKind
 
-__all__ = ["MapPolicy", "OraclePolicy", "frame_from_sensors"]
+__all__ = [
+    "MapPolicy",
+    "OraclePolicy",
+    "frame_from_sensors",
+    "make_policy",
+    "mapper_config_for",
+    "policy_settings",
+]
 
 
 def frame_from_sensors(sensors: EgoSensors) -> SensorFrame:
@@ -135,3 +145,50 @@ class OraclePolicy:
         if self.record:
             self.records.append(StepRecord(plan, None, sources))
         return plan.accel_mps2
+
+
+def mapper_config_for(mapping: MappingConfig) -> MapperConfig:
+    """The online mapper: filtered, log-odds sum, every tracked car a sensor (its defaults)."""
+    return MapperConfig(
+        lidar=mapping.lidar,
+        inverse_sensor_model=mapping.inverse_sensor_model,
+        driver_grid=mapping.grid,
+        window=mapping.window,
+    )
+
+
+def make_policy(
+    policy: str,
+    tau: float | None,
+    models: dict[str, PeopleAsSensors],
+    mapper: MapperConfig,
+    planner: PlannerConfig,
+    record: bool = False,
+) -> EgoPolicy:
+    """The ego policy ``policy`` at risk threshold ``tau`` (None for the policies without one)."""
+    if policy == "oracle":
+        return OraclePolicy(planner, record=record)
+    if policy == "ignore_occlusions":
+        return MapPolicy(models["people_as_sensors"], mapper, replace(planner, hidden_rule="free"), record=record)
+    if policy == "phantom":
+        return MapPolicy(
+            models["people_as_sensors"],
+            mapper,
+            replace(planner, hidden_rule="phantom", risk_threshold=PHANTOM_TAU),
+            record=record,
+        )
+    if policy in MAP_POLICIES:
+        if tau is None:
+            raise PasmapError(f"policy {policy} needs a risk threshold")
+        return MapPolicy(models[policy], mapper, replace(planner, hidden_rule="map", risk_threshold=tau), record=record)
+    raise PasmapError(f"unknown policy {policy!r}")
+
+
+def policy_settings(config: DrivingConfig, best_is_people_as_sensors: bool) -> list[tuple[str, float | None]]:
+    """Every (policy, tau) that drives each closed-loop trial (``best`` is not rerun when it is ``people_as_sensors``)."""
+    settings: list[tuple[str, float | None]] = [("oracle", None), ("ignore_occlusions", None), ("phantom", PHANTOM_TAU)]
+    for policy in MAP_POLICIES:
+        if policy == "best" and best_is_people_as_sensors:
+            continue
+        settings += [(policy, tau) for tau in config.taus]
+    return settings

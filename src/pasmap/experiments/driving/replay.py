@@ -16,8 +16,7 @@ from typing import Any
 
 from pasmap.errors import PasmapError
 from pasmap.experiments.driving.metrics import trial_metrics
-from pasmap.experiments.driving.policies import MapPolicy
-from pasmap.experiments.driving.runner import mapper_config_for
+from pasmap.experiments.driving.policies import MapPolicy, mapper_config_for
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.export import Box, ReplayStep, write_replay_gif, write_replay_mcap
 from pasmap.imputation import PeopleAsSensors
