@@ -344,3 +344,49 @@ def test_nearest_run_is_deterministic(tmp_path: Path) -> None:
     assert first == second
     for name in ("table2.json", "config.json", "table2.md"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+# ---------------------------------------------------------------------------------------------
+# The figures, redrawn from the figure data a run saves.
+
+FIGURES = ("fig8_landmark_posterior.png", "landmark_posteriors_by_action.png")
+
+
+def test_redraw_gives_the_run_s_figures_byte_for_byte(tmp_path: Path) -> None:
+    from pasmap.experiments.landmarks import plots
+
+    data = load_jaad(make_tree(tmp_path / "data", 6, seed=9))
+    out = tmp_path / "out"
+    run_landmarks(data, LandmarkConfig(seed=2, n_splits=1, train_fraction=0.5, **SMALL), out, progress=False)
+    assert {"figure_data.json", "figure_data.npz", *FIGURES} <= {p.name for p in out.iterdir()}
+    with np.load(out / "figure_data.npz", allow_pickle=False) as npz:
+        assert npz["stopped"].shape == (3, 15) and npz["by_action_linear"].shape == (len(ACTIONS), 15)
+        np.testing.assert_allclose(npz["stopped"][0], 1 / 15)  # the uniform prior's panel
+        np.testing.assert_allclose(npz["by_action_extended"].sum(axis=1), 1.0)  # each a posterior over cells
+    record = json.loads((out / "figure_data.json").read_text())
+    assert record["actions"] == list(ACTIONS) and "split seed 2" in record["note"]
+    redrawn = tmp_path / "redrawn"
+    redrawn.mkdir()
+    assert [p.name for p in plots.redraw(out, redrawn)] == list(FIGURES)
+    for name in FIGURES:
+        assert (redrawn / name).read_bytes() == (out / name).read_bytes(), name
+    # the CLI: pasmap plot landmarks
+    assert main(["plot", "landmarks", "--from", str(out), "--out", str(tmp_path / "cli")]) == 0
+    for name in FIGURES:
+        assert (tmp_path / "cli" / name).read_bytes() == (out / name).read_bytes(), name
+
+
+def test_redraw_without_figure_data_names_the_file_and_the_command(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pasmap.experiments.landmarks import plots
+
+    with pytest.raises(PasmapError, match=r"figure_data\.json is missing; `pasmap reproduce landmarks"):
+        plots.redraw(tmp_path, tmp_path)
+    (tmp_path / "figure_data.json").write_text("{}")
+    with pytest.raises(PasmapError, match=r"figure_data\.npz is missing"):
+        plots.redraw(tmp_path, tmp_path)
+    capsys.readouterr()
+    assert main(["plot", "landmarks", "--from", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pasmap: error:") and "figure_data" in err and err.count("\n") == 1

@@ -23,6 +23,7 @@ __all__ = [
     "check_split",
     "grouped_folds",
     "leave_one_group_out",
+    "split_by_group",
     "split_by_trial",
     "trial_folds",
 ]
@@ -67,6 +68,42 @@ def split_by_trial(
         split["validation"] += members[n_train : n_train + n_val].tolist()
         split["test"] += members[n_train + n_val :].tolist()
     return {name: sorted(indices) for name, indices in split.items()}
+
+
+def split_by_group(n_groups: int, train_fraction: float, seed: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Split groups ``0 .. n_groups - 1`` at random: ``round(train_fraction * n_groups)`` (at least one) train.
+
+    The groups are shuffled by ``np.random.default_rng(seed)`` (the seed itself, without a stream
+    of its own: ``reproduce landmarks`` draws split ``k`` with seed ``seed + k``); the first of
+    them train, the rest are scored. Every trial of a group goes where its group goes.
+
+    Parameters
+    ----------
+    n_groups : int
+        Groups (e.g. JAAD videos), numbered from 0.
+    train_fraction : float
+        Share of the groups that train.
+    seed : int
+        Seed of the shuffle.
+
+    Returns
+    -------
+    train, test : ndarray of int64
+        Sorted group numbers of each side.
+
+    Raises
+    ------
+    PasmapError
+        When no group is left to score.
+    """
+    order = np.random.default_rng(seed).permutation(n_groups)
+    n_train = max(1, int(round(train_fraction * n_groups)))
+    if n_train >= n_groups:
+        raise PasmapError(
+            f"train_fraction {train_fraction} of {n_groups} groups leaves none to score; "
+            "a split into train and test needs at least two groups"
+        )
+    return np.sort(order[:n_train]).astype(np.int64), np.sort(order[n_train:]).astype(np.int64)
 
 
 def check_split(

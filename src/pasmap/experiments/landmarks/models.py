@@ -295,8 +295,8 @@ def _posterior_for(
     return posterior_over_cells(lik[:, action])
 
 
-def figure_data(result: SplitResult, config: LandmarkConfig) -> FigureData:
-    """The posteriors the figures draw, from one split's models.
+def figure_data(result: SplitResult, config: LandmarkConfig, note: str = "") -> FigureData:
+    """The posteriors the figures draw, from one split's models (``note``: the data and split, for the titles).
 
     Fig. 8: a stopped camera car; the example pedestrian is the stopped test sample whose linear
     model score is the median (a typical case), and the extended model sees that sample's traffic
@@ -334,4 +334,5 @@ def figure_data(result: SplitResult, config: LandmarkConfig) -> FigureData:
             for code, name in enumerate(ACTIONS)
         ),
         samples=config.samples,
+        note=note,
     )

@@ -3,7 +3,8 @@
 Bird's-eye view in the camera car's frame: X lateral [m] to the right, Z forward [m]. The camera car
 (the observed driver, blue) stands at the grid's near edge with the ego car (orange) behind it; the
 15 cells ahead of the camera car are the region the ego car cannot see; everything else is white.
-The functions take plain arrays (:class:`~pasmap.experiments.landmarks.results.FigureData`).
+The functions take plain arrays (:class:`~pasmap.experiments.landmarks.results.FigureData`);
+:func:`redraw` reads them from a results folder (what ``pasmap plot landmarks`` and the run both call).
 """
 
 from __future__ import annotations
@@ -23,9 +24,9 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
 from numpy.typing import ArrayLike  # noqa: E402
 
-from pasmap.experiments.landmarks.results import FigureData  # noqa: E402
+from pasmap.experiments.landmarks.results import FigureData, read_figure_data  # noqa: E402
 
-__all__ = ["draw_all", "draw_posterior"]
+__all__ = ["draw_all", "draw_posterior", "redraw"]
 
 _EGO = "#f28e2b"
 _OCCLUDER = "#4e79a7"
@@ -104,10 +105,10 @@ def _legend(fig: Figure, *, pedestrian: bool) -> None:
     fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
 
 
-def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
+def draw_all(data: FigureData, out_dir: Path) -> list[Path]:
     """Write ``fig8_landmark_posterior.png`` and ``landmark_posteriors_by_action.png``.
 
-    ``note`` (which data and split the models come from) is added under each title.
+    ``data.note`` (which data and split the models come from) is added under each title.
 
     Returns
     -------
@@ -115,6 +116,7 @@ def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
         The two files.
     """
     edges = (data.x_edges_m, data.z_edges_m)
+    note = data.note
     panels = list(data.stopped.items())
     vmax = max(float(p.max()) for _, p in panels)
     fig, axes = plt.subplots(1, len(panels), figsize=(11, 5.0), layout="constrained")
@@ -156,3 +158,26 @@ def draw_all(data: FigureData, out_dir: Path, note: str = "") -> list[Path]:
     fig.savefig(second, dpi=100, metadata=_PNG)
     plt.close(fig)
     return [first, second]
+
+
+def redraw(results_dir: Path, out_dir: Path) -> list[Path]:
+    """Draw both figures of ``pasmap reproduce landmarks`` from the figure data saved in ``results_dir``.
+
+    Parameters
+    ----------
+    results_dir : Path
+        The folder a ``pasmap reproduce landmarks`` run wrote (``figure_data.json``, ``figure_data.npz``).
+    out_dir : Path
+        An existing folder the PNGs are written to (may be ``results_dir``).
+
+    Returns
+    -------
+    list of Path
+        The two figures.
+
+    Raises
+    ------
+    PasmapError
+        When a figure-data file is missing or damaged.
+    """
+    return draw_all(read_figure_data(Path(results_dir)), Path(out_dir))

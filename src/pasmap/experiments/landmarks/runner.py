@@ -3,7 +3,8 @@
 ``pasmap reproduce landmarks --jaad PATH [--test-jaad PATH] [--samples boxes|nearest] [--seed S]
 [--out DIR]``: with one data path, repeated random splits by video; with a separate test path, train
 on all of the first and test on all of the second. Writes ``table2.json``, ``table2.md``,
-``config.json`` and the two figures.
+``config.json``, the figure data (``figure_data.json``, ``figure_data.npz``) and the two figures
+drawn from it (:func:`pasmap.experiments.landmarks.plots.redraw`, as ``pasmap plot landmarks``).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from pasmap.experiments.landmarks.config import (
 )
 from pasmap.experiments.landmarks.models import SplitResult, figure_data, run_split
 from pasmap.experiments.landmarks.report import config_record, markdown, table2
+from pasmap.experiments.landmarks.results import write_figure_data
+from pasmap.splits import split_by_group
 
 __all__ = ["run_from_args", "run_landmarks"]
 
@@ -32,15 +35,10 @@ __all__ = ["run_from_args", "run_landmarks"]
 def _video_split(
     samples: LandmarkSamples, n_videos: int, fraction: float, seed: int
 ) -> tuple[LandmarkSamples, LandmarkSamples, int, int]:
-    """Split the samples by video: ``fraction`` of the videos (at least one) train."""
-    rng = np.random.default_rng(seed)
-    order = rng.permutation(n_videos)
-    n_train = max(1, int(round(fraction * n_videos)))
-    if n_train >= n_videos:
-        raise PasmapError("need at least two videos to split into train and test")
-    train_videos = np.sort(order[:n_train])
+    """Split the samples by video (:func:`pasmap.splits.split_by_group`): ``fraction`` of the videos train."""
+    train_videos, test_videos = split_by_group(n_videos, fraction, seed)
     is_train = np.isin(samples.video, train_videos)
-    return samples.subset(is_train), samples.subset(~is_train), n_train, n_videos - n_train
+    return samples.subset(is_train), samples.subset(~is_train), train_videos.size, test_videos.size
 
 
 def run_landmarks(
@@ -114,7 +112,8 @@ def _run_landmarks(
         f"test {n_test_videos} videos ({n_test:,} samples)"
         + (f"; first of {len(runs)} splits" if len(runs) > 1 else "")
     )
-    plots.draw_all(figure_data(results[0], config), out_dir, note=note)
+    write_figure_data(figure_data(results[0], config, note), out_dir)
+    plots.redraw(out_dir, out_dir)
     return table
 
 
