@@ -11,6 +11,8 @@ from pasmap.cli import main
 from pasmap.errors import PasmapError
 from pasmap.experiments.driving import DrivingConfig, plots, run
 
+pytestmark = pytest.mark.slow  # a whole (tiny) study: about a minute of CPU
+
 #: The smallest study the config allows that leaves validation and test trials (3 per subject).
 TINY = DrivingConfig(
     n_trials=15,

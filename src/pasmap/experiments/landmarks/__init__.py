@@ -2,7 +2,8 @@
 
 One module per job, each importing only those above it in this list (no circle):
 
-- :mod:`~pasmap.experiments.landmarks.results`: shared result types and constants (the plots' input);
+- :mod:`~pasmap.experiments.landmarks.results`: shared result types and constants, and the figure
+  data's files (the plots' input);
 - :mod:`~pasmap.experiments.landmarks.config`: :class:`LandmarkConfig` and the samples;
 - :mod:`~pasmap.experiments.landmarks.models`: driver models, posteriors, scores, summaries;
 - :mod:`~pasmap.experiments.landmarks.report`: ``table2.json`` content and Markdown;
