@@ -185,6 +185,8 @@ def sandbox(tmp_path, monkeypatch, saved_model):
     from pasmap.experiments.driving import replay as driving_replay
     from pasmap.experiments.driving import runner as driving
     from pasmap.experiments.landmarks import runner as landmarks
+    from pasmap.experiments.online import runner as online_runner
+    from pasmap.experiments.sensor_models import runner as sensor_models_runner
 
     def work_started(*_args, **_kwargs):
         raise AssertionError("validation did not stop the command before work started")
@@ -194,8 +196,10 @@ def sandbox(tmp_path, monkeypatch, saved_model):
         (landmarks, ["load_jaad", "run_landmarks"]),
         (dut, ["run"]),
         (fetch, ["fetch_jaad"]),
-        (online, ["run", "simulate_study"]),
-        (sensor_models, ["run", "simulate_study", "run_tasks"]),
+        (online, ["run"]),
+        (online_runner, ["run", "simulate_study"]),
+        (sensor_models, ["run"]),
+        (sensor_models_runner, ["run", "simulate_study", "run_tasks"]),
         (fit_occupancy, ["fit_and_save", "simulate_study"]),
         (replay, ["replay", "_dut_episode", "simulate_study"]),
         (driving, ["run", "simulate_study", "run_tasks"]),

@@ -7,8 +7,9 @@ import pytest
 
 from pasmap.evaluation.driver_evidence import dense_histogram
 from pasmap.experiments import engine
-from pasmap.experiments import sensor_models as sm
 from pasmap.experiments.engine import SYNCHRONOUS, run_tasks
+from pasmap.experiments.sensor_models import config as sm_config
+from pasmap.experiments.sensor_models import fitting, trials
 from pasmap.pipeline import MappingConfig
 from pasmap.sim import StudyConfig, simulate_study
 from pasmap.variants import ModelSpec
@@ -18,10 +19,10 @@ from pasmap.variants import ModelSpec
 def shared():
     episodes = simulate_study(StudyConfig(n_trials=8), seed=3)
     mapping = MappingConfig()
-    frames = sm._map_chunk(episodes, mapping)
-    return sm._Shared(
-        train=[sm._trial_data(f, 6) for f in frames[:5]],
-        validation=[sm._trial_data(f, 4) for f in frames[5:]],
+    frames = trials.map_chunk(episodes, mapping)
+    return fitting.SweepShared(
+        train=[trials.trial_data(f, 6) for f in frames[:5]],
+        validation=[trials.trial_data(f, 4) for f in frames[5:]],
         mapping=mapping,
         n_window_samples=10,
         threshold=0.6,
@@ -41,7 +42,7 @@ def _power(task: int, shared: dict[str, int]) -> tuple[int, int]:
     return task, task ** shared["exponent"]
 
 
-def _summary(result: sm.ValidationResult):
+def _summary(result: fitting.ValidationResult):
     return (
         result.spec,
         [t.frame_score["m"].tolist() for t in result.trials],
@@ -53,16 +54,16 @@ def _summary(result: sm.ValidationResult):
 
 def test_local_cluster_with_two_workers_equals_serial(shared):
     distributed = pytest.importorskip("distributed")
-    serial = run_tasks(sm._validate, SPECS, shared, scheduler=SYNCHRONOUS, progress=False)
+    serial = run_tasks(fitting.validate, SPECS, shared, scheduler=SYNCHRONOUS, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        remote = run_tasks(sm._validate, SPECS, shared, scheduler=cluster.scheduler_address, progress=False)
+        remote = run_tasks(fitting.validate, SPECS, shared, scheduler=cluster.scheduler_address, progress=False)
     assert [_summary(r) for r in remote] == [_summary(r) for r in serial]
 
 
 def test_local_processes_equal_serial(shared):
     assert len(SPECS) >= engine.INLINE_BELOW  # so the process pool, not the inline loop, runs them
-    serial = run_tasks(sm._validate, SPECS, shared, scheduler=SYNCHRONOUS, progress=False)
-    local = run_tasks(sm._validate, SPECS, shared, workers=2, progress=False)
+    serial = run_tasks(fitting.validate, SPECS, shared, scheduler=SYNCHRONOUS, progress=False)
+    local = run_tasks(fitting.validate, SPECS, shared, workers=2, progress=False)
     assert [_summary(r) for r in local] == [_summary(r) for r in serial]
 
 
@@ -85,23 +86,23 @@ def test_workers_below_one_is_refused():
 
 
 def test_results_come_back_in_task_order_and_are_deterministic(shared):
-    once = run_tasks(sm._validate, SPECS[::-1], shared, scheduler=SYNCHRONOUS, progress=False)
-    again = run_tasks(sm._validate, SPECS[::-1], shared, scheduler=SYNCHRONOUS, progress=False)
+    once = run_tasks(fitting.validate, SPECS[::-1], shared, scheduler=SYNCHRONOUS, progress=False)
+    again = run_tasks(fitting.validate, SPECS[::-1], shared, scheduler=SYNCHRONOUS, progress=False)
     assert [r.spec for r in once] == SPECS[::-1]
     assert [_summary(r) for r in once] == [_summary(r) for r in again]
 
 
 def test_history_changes_the_features_but_not_the_scored_steps(shared):
     trial = shared.train[0]
-    short = sm._features(trial, 0.5, 10)
-    long = sm._features(trial, 3.0, 10)
+    short = trials.features(trial, 0.5, 10)
+    long = trials.features(trial, 3.0, 10)
     assert short.shape == long.shape
     np.testing.assert_array_equal(short[:, 0], long[:, 0])  # same distance column
     assert not np.array_equal(short[:, 1:], long[:, 1:])
 
 
 def test_grid_covers_model_history_k_and_seed():
-    config = sm.SensorModelsConfig(histories_s=(0.5, 1.0), kmeans_k=(2, 5), gmm_k=(3,), model_seeds=(0, 1))
+    config = sm_config.SensorModelsConfig(histories_s=(0.5, 1.0), kmeans_k=(2, 5), gmm_k=(3,), model_seeds=(0, 1))
     grid = config.grid()
     assert {s.family for s in grid} == {"distance_only", "kmeans", "gmm", "mlp", "approach", "approach_mlp"}
     assert len(grid) == 2 * (2 + 2 * (2 + 1 + 1 + 2 + 1))

@@ -5,9 +5,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
-from pasmap.cli import build_parser
+from pasmap.cli import build_parser, main
+from pasmap.errors import PasmapError
 from pasmap.experiments import sensor_models as sm
+from pasmap.experiments.sensor_models import plots
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.selection import select_sensor_model_by_grouped_cv
@@ -56,6 +59,35 @@ def test_tiny_run_writes_the_driver_evidence_block(tmp_path):
     assert table["best"] in {"kmeans", "gmm"} and saved["best"] == table["best"]
     for name in ("sensor_models.md", "fig_sensor_models.png", "fig_sensor_models_reliability.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+    # ``pasmap plot sensor-models`` redraws the very same PNGs from the saved JSON alone.
+    results = tmp_path.parent / f"{tmp_path.name}_results_only"
+    results.mkdir()
+    (results / "sensor_models.json").write_bytes((tmp_path / "sensor_models.json").read_bytes())
+    redrawn = tmp_path.parent / f"{tmp_path.name}_redrawn"
+    assert main(["plot", "sensor-models", "--from", str(results), "--out", str(redrawn)]) == 0
+    for name in ("fig_sensor_models.png", "fig_sensor_models_reliability.png"):
+        assert (redrawn / name).read_bytes() == (tmp_path / name).read_bytes(), name
+
+
+def test_redraw_without_results_names_the_file_and_the_command(tmp_path):
+    with pytest.raises(PasmapError, match=r"sensor_models\.json is missing; 'pasmap reproduce sensor-models"):
+        plots.redraw(tmp_path, tmp_path)
+
+
+def test_figures_list_models_in_the_study_order_whatever_the_json_order():
+    # sensor_models.json sorts its keys; the figures keep the order the study scores the models in.
+    names = ["mlp", "kmeans_paper", "gmm", "approach", "kmeans", "zz_other", "approach_mlp", "distance_only"]
+    assert plots._ordered(names) == [
+        "distance_only",
+        "kmeans",
+        "gmm",
+        "mlp",
+        "approach",
+        "approach_mlp",
+        "kmeans_paper",
+        "zz_other",
+    ]
 
 
 def test_cli_registers_the_command():

@@ -25,7 +25,7 @@ __all__ = [
     "SENSOR_MODEL_TARGETS",
 ]
 
-#: ``reproduce sensor-models --families``: the families compared (``pasmap.experiments.sensor_models.FAMILIES``).
+#: ``reproduce sensor-models --families``: the families compared (``pasmap.variants.FAMILIES``).
 SENSOR_MODEL_FAMILIES: tuple[str, ...] = ("distance_only", "kmeans", "gmm", "mlp", "approach", "approach_mlp")
 #: The family every comparison needs (``sensor_models.REFERENCE``).
 SENSOR_MODEL_REFERENCE = "distance_only"

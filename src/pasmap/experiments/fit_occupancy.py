@@ -21,7 +21,7 @@ from tqdm import tqdm
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import calibrate_thresholds
 from pasmap.experiments.io import report_written
-from pasmap.experiments.online import evaluate_trial, fit_model, study_config
+from pasmap.experiments.online_trials import evaluate_trial, fit_model, study_config
 from pasmap.experiments.simstudy import check_simulated_k, check_simulated_split
 from pasmap.imputation import PeopleAsSensors
 from pasmap.online import MapperConfig
@@ -30,28 +30,12 @@ from pasmap.sim import simulate_study
 from pasmap.splits import split_by_trial
 from pasmap.variants import VARIANTS
 
-__all__ = ["fit_and_save", "mapper_config_of", "run_from_args"]
+__all__ = ["fit_and_save", "run_from_args"]
 
 #: Shares of the simulated trials that fit the model and fix the warning thresholds.
 TRAIN_FRACTION, VALIDATION_FRACTION = 0.2, 0.1
 #: Short names accepted by ``--model`` (and every full variant name).
 MODEL_KINDS = {"paper": "people_as_sensors", "calibrated": "people_as_sensors_calibrated", **{k: k for k in VARIANTS}}
-
-
-def mapper_config_of(extra: dict[str, Any], base: MapperConfig | None = None) -> MapperConfig:
-    """A MapperConfig with the driver grid and window the model was fitted with (from its ``extra``)."""
-    from dataclasses import replace
-
-    from pasmap.actionlets import WindowSpec
-    from pasmap.pipeline import GridSpec
-
-    config = base or MapperConfig()
-    mapping = extra.get("mapping", {})
-    if "grid" in mapping:
-        config = replace(config, driver_grid=GridSpec(**mapping["grid"]))
-    if "window" in mapping:
-        config = replace(config, window=WindowSpec(**mapping["window"]))
-    return config
 
 
 def fit_and_save(

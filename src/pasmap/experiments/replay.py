@@ -15,18 +15,14 @@ import numpy as np
 
 from pasmap.errors import PasmapError
 from pasmap.evaluation.driver_evidence import driver_evidence_block, eligible_for_lead_time
-from pasmap.experiments.fit_occupancy import mapper_config_of
 from pasmap.experiments.io import ensure_out_dir, report_written, write_json
-from pasmap.experiments.online import (
-    driver_frame_probability,
-    study_config,
-    with_world_cell_states,
-)
+from pasmap.experiments.online_trials import mapper_config_of, study_config
 from pasmap.experiments.scoring import evidence_of_frames
 from pasmap.export import Box, ReplayStep, write_replay_gif, write_replay_mcap
 from pasmap.imputation import PeopleAsSensors
 from pasmap.model_io import read_estimator
 from pasmap.online import MapEstimate, OcclusionMapper, SensorFrame, frames_from_episode
+from pasmap.online.driver_cells import driver_frame_probability, with_world_cell_states
 from pasmap.pipeline import GridSpec, MappingConfig, map_episode
 from pasmap.sim import simulate_study
 from pasmap.trajectory import Episode

@@ -1,10 +1,14 @@
 """Figures of ``pasmap reproduce sensor-models``: differences to the reference, reliability. Headless (Agg).
 
-Plots take the plain result table (``sensor_models.json``'s content), nothing else.
+Both figures are drawn from ``sensor_models.json`` alone (:func:`redraw`), by the run and by
+``pasmap plot sensor-models``. The JSON keeps its keys sorted; the figures list the models in the
+order the study scores them (the families of :data:`pasmap.variants.FAMILIES`, then the paper's
+recipe).
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -15,13 +19,75 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-__all__ = ["write_figures"]
+from pasmap.errors import PasmapError  # noqa: E402
+from pasmap.variants import FAMILIES, PAPER  # noqa: E402
+
+__all__ = ["FIGURES", "RESULTS", "redraw", "write_figures"]
+
+#: The results file every figure is drawn from.
+RESULTS = "sensor_models.json"
+#: The figures, in the order they are written.
+FIGURES = ("fig_sensor_models.png", "fig_sensor_models_reliability.png")
+#: Where a model name goes in the figures: the study's order, unknown names last.
+_ORDER = (*FAMILIES, PAPER)
 
 
-def write_figures(out: Path, table: dict[str, Any]) -> None:
-    """Write ``fig_sensor_models.png`` and ``fig_sensor_models_reliability.png`` into ``out``."""
-    _differences(out / "fig_sensor_models.png", table)
-    _reliability(out / "fig_sensor_models_reliability.png", table)
+def redraw(results_dir: Path, out_dir: Path) -> list[Path]:
+    """Draw every figure of the study from ``results_dir``'s ``sensor_models.json`` into ``out_dir``.
+
+    Parameters
+    ----------
+    results_dir : Path
+        A results folder of ``pasmap reproduce sensor-models``.
+    out_dir : Path
+        Where the PNGs go (an existing folder; may be ``results_dir``).
+
+    Returns
+    -------
+    list of Path
+        The figures written.
+
+    Raises
+    ------
+    PasmapError
+        When ``sensor_models.json`` is missing or unreadable.
+    """
+    path = Path(results_dir) / RESULTS
+    try:
+        table = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise PasmapError(
+            f"{path} is missing; 'pasmap reproduce sensor-models --out {results_dir}' writes it"
+        ) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise PasmapError(f"{path}: cannot read the results ({error})") from None
+    return write_figures(Path(out_dir), table)
+
+
+def write_figures(out: Path, table: dict[str, Any]) -> list[Path]:
+    """Write ``fig_sensor_models.png`` and ``fig_sensor_models_reliability.png`` into ``out``.
+
+    Parameters
+    ----------
+    out : Path
+        An existing folder.
+    table : dict
+        The content of ``sensor_models.json``.
+
+    Returns
+    -------
+    list of Path
+        The two figures.
+    """
+    paths = [out / name for name in FIGURES]
+    _differences(paths[0], table)
+    _reliability(paths[1], table)
+    return paths
+
+
+def _ordered(names: list[str]) -> list[str]:
+    """Model names in the study's order (families, then the paper's recipe), others after by name."""
+    return sorted(names, key=lambda n: (_ORDER.index(n), "") if n in _ORDER else (len(_ORDER), n))
 
 
 def _run_note(table: dict[str, Any]) -> str:
@@ -37,7 +103,7 @@ def _run_note(table: dict[str, Any]) -> str:
 
 def _differences(path: Path, table: dict[str, Any]) -> None:
     block = table["driver_evidence"]
-    names = list(block["paired_vs_reference"])
+    names = _ordered(list(block["paired_vs_reference"]))
     fig, axes = plt.subplots(1, 3, figsize=(12, 0.45 * len(names) + 2.2), layout="constrained", sharey=True)
     for ax, key, label in zip(
         axes,
@@ -68,8 +134,8 @@ def _differences(path: Path, table: dict[str, Any]) -> None:
 def _reliability(path: Path, table: dict[str, Any]) -> None:
     fig, ax = plt.subplots(figsize=(5.6, 4.8))
     ax.plot([0, 1], [0, 1], color="0.6", lw=0.8, ls="--")
-    for name, rel in table["reliability_validation"].items():
-        count, positive, prob_sum = (np.asarray(r, dtype=float) for r in rel)
+    for name in _ordered(list(table["reliability_validation"])):
+        count, positive, prob_sum = (np.asarray(r, dtype=float) for r in table["reliability_validation"][name])
         keep = count > 0
         ax.plot(prob_sum[keep] / count[keep], positive[keep] / count[keep], marker="o", ms=3, label=name)
     ax.set_xlabel("predicted p(occupied), pedestrian cells (binned)")
