@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ast
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -112,3 +114,41 @@ def test_study_config_adds_traffic_only_when_cars_are_asked_for():
     busy, several = study_config(30, lead_cars=2, left_lane_cars=1)
     assert several is True and busy.n_trials == 30
     assert (busy.traffic.n_lead_cars, busy.traffic.n_left_lane_cars) == (2, 1)
+
+
+#: Study packages: none imports another, and the shared modules and commands import none at module level.
+STUDIES = ("occupancy", "dut", "sensor_models", "landmarks", "online", "driving")
+
+
+def _pasmap_imports(path, top_level_only):
+    tree = ast.parse(path.read_text())
+    nodes = tree.body if top_level_only else list(ast.walk(tree))
+    found = set()
+    for node in nodes:
+        if isinstance(node, ast.ImportFrom) and node.module:
+            found.add(node.module)
+            found.update(f"{node.module}.{alias.name}" for alias in node.names)
+        elif isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+    return {m for m in found if m.startswith("pasmap.experiments.")}
+
+
+def _study_of(module):
+    parts = module.split(".")
+    return parts[2] if len(parts) > 2 and parts[2] in STUDIES else None
+
+
+def test_online_sensor_models_and_the_commands_import_no_other_study():
+    experiments = Path(__file__).resolve().parents[1] / "src" / "pasmap" / "experiments"
+    for study in ("online", "sensor_models"):
+        for path in (experiments / study).glob("*.py"):
+            others = {_study_of(m) for m in _pasmap_imports(path, top_level_only=False)} - {None, study}
+            assert not others, f"{path.name} of {study} imports {others}"
+    for name in ("online_trials.py", "fit_occupancy.py", "replay.py"):
+        path = experiments / name
+        studies = {_study_of(m) for m in _pasmap_imports(path, top_level_only=True)} - {None}
+        assert not studies, f"{name} imports {studies} at module level"
+    # The one dispatch of a command to a study is replay --closed-loop, inside its functions.
+    assert {_study_of(m) for m in _pasmap_imports(experiments / "replay.py", top_level_only=False)} - {None} == {
+        "driving"
+    }
