@@ -73,6 +73,9 @@ def test_tiny_run_writes_the_driver_evidence_block(tmp_path):
 def test_redraw_without_results_names_the_file_and_the_command(tmp_path):
     with pytest.raises(PasmapError, match=r"sensor_models\.json is missing; 'pasmap reproduce sensor-models"):
         plots.redraw(tmp_path, tmp_path)
+    (tmp_path / "sensor_models.json").write_text('{"best": "gmm"}')
+    with pytest.raises(PasmapError, match="lacks driver_evidence, reliability_validation"):
+        plots.redraw(tmp_path, tmp_path)
 
 
 def test_figures_list_models_in_the_study_order_whatever_the_json_order():

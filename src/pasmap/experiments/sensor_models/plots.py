@@ -28,6 +28,8 @@ __all__ = ["FIGURES", "RESULTS", "redraw", "write_figures"]
 RESULTS = "sensor_models.json"
 #: The figures, in the order they are written.
 FIGURES = ("fig_sensor_models.png", "fig_sensor_models_reliability.png")
+#: Entries of the results file the figures read.
+_NEEDED = ("driver_evidence", "best", "reliability_validation")
 #: Where a model name goes in the figures: the study's order, unknown names last.
 _ORDER = (*FAMILIES, PAPER)
 
@@ -50,7 +52,7 @@ def redraw(results_dir: Path, out_dir: Path) -> list[Path]:
     Raises
     ------
     PasmapError
-        When ``sensor_models.json`` is missing or unreadable.
+        When ``sensor_models.json`` is missing, unreadable or lacks what the figures read.
     """
     path = Path(results_dir) / RESULTS
     try:
@@ -61,6 +63,11 @@ def redraw(results_dir: Path, out_dir: Path) -> list[Path]:
         ) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
         raise PasmapError(f"{path}: cannot read the results ({error})") from None
+    missing = [key for key in _NEEDED if not isinstance(table, dict) or key not in table]
+    if missing:
+        raise PasmapError(
+            f"{path} lacks {', '.join(missing)}; is it a results file of 'pasmap reproduce sensor-models'?"
+        )
     return write_figures(Path(out_dir), table)
 
 
