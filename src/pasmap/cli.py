@@ -285,6 +285,8 @@ def _dut_command(reproduce: Subcommands) -> None:
         f"skip it (default: {','.join(choices.DUT_BEST_CANDIDATES)}; the MLP takes most of "
         f"the run time)",
     )
+    _scheduler(parser)
+    _workers(parser, "local processes that run the outer folds")
     _no_progress(parser, "mapping the interactions, the leave-one-clip-out folds")
     _runs(parser, _runner("pasmap.experiments.dut"))
 

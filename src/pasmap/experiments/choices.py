@@ -39,7 +39,7 @@ LANDMARK_SAMPLE_SELECTIONS: tuple[str, ...] = ("boxes", "nearest")
 
 #: ``reproduce dut --placements``: the ego placements, the main one first (``dut._default_placements``).
 DUT_PLACEMENTS: tuple[str, ...] = ("behind_10m", "behind_8m", "behind_12m", "adjacent_lane")
-#: ``reproduce dut --best-candidates`` (``dut_best.BEST_CANDIDATES``).
+#: ``reproduce dut --best-candidates`` (``dut.config.BEST_CANDIDATES``).
 DUT_BEST_CANDIDATES: tuple[str, ...] = ("kmeans", "gmm", "mlp")
 #: Most bootstrap resamples ``reproduce dut --bootstrap`` accepts (``dut.MAX_BOOTSTRAP``).
 DUT_MAX_BOOTSTRAP = 100_000

@@ -1,8 +1,8 @@
-"""The best driver sensor model on DUT: its candidates, the results block and its markdown.
+"""The best driver sensor model on DUT: the results block, its markdown and ``--best-candidates``.
 
 ``pasmap reproduce dut`` chooses a sensor model in every leave-one-clip-out fold on that fold's
-training clips (:func:`pasmap.experiments.dut.evaluate_split` with ``best_model``); this module
-holds what is reported about the choice, so that the runner keeps to fitting and scoring.
+training clips (:func:`pasmap.experiments.dut.folds.evaluate_fold` with ``best_model``); this
+module holds what is reported about the choice.
 """
 
 from __future__ import annotations
@@ -12,23 +12,11 @@ from typing import Any, cast
 
 from pasmap.evaluation.driver_evidence import TrialEvidence, driver_evidence_block
 from pasmap.experiments.argtypes import name_list
-from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary
+from pasmap.experiments.dut.config import BEST, BEST_CANDIDATES, BEST_DISTANCE_ONLY
+from pasmap.experiments.dut.scoring import InteractionScores, bootstrap_summary
 from pasmap.experiments.io import markdown_table
 
-__all__ = ["BEST", "BEST_CANDIDATES", "BEST_DISTANCE_ONLY", "best_block", "best_candidates_from_arg", "best_markdown"]
-
-#: The best sensor model, chosen per leave-one-clip-out fold on its training clips (main placement).
-BEST = "best_sensor_model"
-#: The same family fitted on the distance feature only: do speed and acceleration add?
-BEST_DISTANCE_ONLY = "best_sensor_model_distance_only"
-#: Candidates of the selection: name -> options on top of the calibrated ones. ``kmeans`` takes the
-#: strength sharing its fold chose for ``people_as_sensors_calibrated``; ``mlp`` the run's
-#: ``mlp_max_pairs``.
-BEST_CANDIDATES: dict[str, dict[str, Any]] = {
-    "kmeans": {},  # the paper's hard actionlets, counted per cell
-    "gmm": {"sensor_model": "gmm"},  # soft actionlets: Gaussian-mixture responsibilities
-    "mlp": {"sensor_model": "mlp"},  # a learned per-cell classifier as a likelihood ratio
-}
+__all__ = ["best_block", "best_candidates_from_arg", "best_markdown"]
 
 
 def best_block(

@@ -1,0 +1,104 @@
+"""``pasmap reproduce dut``: load the clips, map every placement, run the outer folds, write the results.
+
+1. Load the crosswalk clips and infer the crossing band from pedestrian crossings (and, for the
+   record, without each clip).
+2. Per ego placement: one episode per observed driver with a virtual ego behind it, mapped with
+   the shared Case 1 pipeline and cut to its scored steps (:mod:`~pasmap.experiments.dut.prepare`).
+3. The outer folds (:mod:`~pasmap.experiments.dut.folds`) of every placement and split as tasks
+   of the task engine (:mod:`~pasmap.experiments.dut.fold_tasks`): leave one clip out everywhere,
+   leave one session out on the main placement, where each clip fold also scores the feature
+   ablations, the driver evidence and the best sensor model chosen on its training clips.
+4. The table and its Markdown (:mod:`~pasmap.experiments.dut.report`), the figure data and the
+   figures drawn from it (:mod:`~pasmap.experiments.dut.figure_data`, :mod:`~pasmap.experiments.dut.plots`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from threadpoolctl import threadpool_limits
+
+from pasmap.datasets.dut import infer_dut_crosswalk, load_dut
+from pasmap.datasets.dut_interactions import interactions_from_dut
+from pasmap.errors import PasmapError
+from pasmap.experiments.dut import plots, report
+from pasmap.experiments.dut.config import DutExperimentConfig, config_dict
+from pasmap.experiments.dut.figure_data import FIG5_METHODS, pick_examples, write_figure_data
+from pasmap.experiments.dut.fold_tasks import FoldInputs, run_folds, split_jobs
+from pasmap.experiments.dut.prepare import PreparedInteraction, crosswalk_per_fold, prepare
+from pasmap.experiments.io import ensure_out_dir, write_json
+
+__all__ = ["run"]
+
+
+def run(
+    config: DutExperimentConfig,
+    dut_path: Path,
+    out_dir: Path,
+    progress: bool = True,
+    *,
+    workers: int = 2,
+    scheduler: str | None = None,
+) -> dict[str, Any]:
+    """Run the whole study and write ``dut_table.json``, ``dut_table.md``, ``config.json``, the figures and their data.
+
+    The outer folds run on the task engine (``workers`` local processes, or the Dask cluster at
+    ``scheduler``, or ``"synchronous"``); the results do not depend on either, and neither is
+    written to ``config.json``. BLAS/OpenMP pools are limited to one thread here and in every
+    task: the fits are small, and oversubscribed k-means threads were 10-40x slower than one.
+    """
+    with threadpool_limits(limits=1):
+        return _run(config, dut_path, out_dir, progress, workers, scheduler)
+
+
+def _run(
+    config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: bool, workers: int, scheduler: str | None
+) -> dict[str, Any]:
+    out = ensure_out_dir(out_dir)
+    started = time.perf_counter()
+    clips = load_dut(dut_path, clips=config.clips, scene="intersection")
+    by_name = {c.name: c for c in clips}
+    estimate = infer_dut_crosswalk(clips)
+    per_fold = crosswalk_per_fold(clips, estimate)
+    data: dict[str, list[PreparedInteraction]] = {}
+    for placement in config.placements:
+        inter = replace(config.interactions, ego_behind_m=placement.behind_m, ego_left_m=placement.left_m)
+        episodes = interactions_from_dut(clips, estimate.crosswalk, inter)
+        if len(episodes) < 2:
+            raise PasmapError(f"{dut_path}: found {len(episodes)} observed-driver interaction(s); need at least 2")
+        data[placement.name] = prepare(episodes, by_name, config, progress, f"mapping ({placement.name})")
+    main, *others = config.placements
+    main_data = data[main.name]
+    examples = pick_examples(main_data, window_s=config.mapping.window.window_s)
+    main_options = {
+        "feature_ablations": True,
+        "best_model": bool(config.best_candidates),
+        "evidence": True,
+        "examples": tuple(examples),
+    }
+    jobs = split_jobs(main_data, main.name, "clip", **main_options)
+    with_sessions = len({d.group("session") for d in main_data}) >= 2
+    if with_sessions:
+        jobs += split_jobs(main_data, main.name, "session")
+    for placement in others:
+        jobs += split_jobs(data[placement.name], placement.name, "clip")
+    splits = run_folds(jobs, FoldInputs(config, data), scheduler=scheduler, workers=workers, progress=progress)
+    clip_split = splits[(main.name, "clip")]
+    summary = report.summarise(clip_split, config)
+    placements = {main.name: report.placement_entry(main, main_data, summary)}
+    for placement in others:
+        p_summary = report.summarise(splits[(placement.name, "clip")], config)
+        placements[placement.name] = report.placement_entry(placement, data[placement.name], p_summary)
+    session_split = splits[(main.name, "session")] if with_sessions else None
+    table = report.results_table(config, main_data, summary, clip_split, session_split, placements, estimate, per_fold)
+    maps = {key: {name: m[name] for name in FIG5_METHODS} for key, m in clip_split.maps.items()}
+    write_figure_data(out, dut_path, clips, estimate, main_data, examples, maps)
+    plots.redraw(out, out)
+    write_json(out / "dut_table.json", table)
+    (out / "dut_table.md").write_text(report.dut_markdown(table), encoding="utf-8")
+    write_json(out / "config.json", {"experiment": "dut", "dut": str(dut_path), **config_dict(config)})
+    table["_run_time_s"] = round(time.perf_counter() - started, 1)  # not written: files stay reproducible
+    return table
