@@ -81,6 +81,12 @@ BAD: list[tuple[str, str, list[str | list[str]]]] = [
     ("reproduce dut", "--placements", ["nowhere", ",", "behind_10m,behind_10m"]),
     ("reproduce dut", "--best-candidates", ["svm", ",", "kmeans,kmeans", ""]),
     ("reproduce dut", "--out", OUTPUT_BAD),
+    ("reproduce dut", "--workers", ["0", "-1", "100000", "two"]),
+    (
+        "reproduce dut",
+        "--scheduler",
+        ["", "::::", "tcp://", "http://host:8786", "127.0.0.1:port", "tcp://127.0.0.1:{closed_port}"],
+    ),
     ("reproduce online", "--trials", TRIALS_BAD),
     ("reproduce online", "--seed", SEED_BAD),
     ("reproduce online", "--k", ["0", "-3", "x", "100000", ["--trials", "11", "--k", "2000"]]),
@@ -344,6 +350,7 @@ def test_python_dash_m_pasmap():
 def test_commands_say_where_they_wrote(sandbox, capsys, monkeypatch):
     """One line, ``pasmap: results written to ABS (entries)``, naming what this run wrote, not what was there."""
     from pasmap.experiments import dut, occupancy
+    from pasmap.experiments.dut import report as dut_report
 
     def writes(out: Path) -> None:
         out.mkdir(parents=True, exist_ok=True)
@@ -359,8 +366,10 @@ def test_commands_say_where_they_wrote(sandbox, capsys, monkeypatch):
     captured = capsys.readouterr()
     assert captured.err == f"pasmap: results written to {sandbox / 'there'} (figures/, table.json)\n"
     assert captured.out == "TABLE\n"
-    monkeypatch.setattr(dut, "run", lambda config, data, out, progress=True: writes(Path(out)) or {"_run_time_s": 1.0})
-    monkeypatch.setattr(dut, "dut_markdown", lambda table: "TABLE")
+    monkeypatch.setattr(
+        dut, "run", lambda config, data, out, progress=True, **engine: writes(Path(out)) or {"_run_time_s": 1.0}
+    )
+    monkeypatch.setattr(dut_report, "dut_markdown", lambda table: "TABLE")
     assert main(["reproduce", "dut", "--dut", "data.zip", "--out", "here", "--no-progress"]) == 0
     assert capsys.readouterr().err == f"pasmap: results written to {sandbox / 'here'} (figures/, table.json)\n"
 
@@ -424,6 +433,7 @@ INT_RANGES = [
     ("reproduce landmarks", "--n-splits", 1, None),
     ("reproduce dut", "--seed", 0, MAX_SEED),
     ("reproduce dut", "--bootstrap", 10, 100_000),
+    ("reproduce dut", "--workers", 1, os.cpu_count() or 1),
     ("reproduce online", "--trials", 11, MAX_TRIALS),
     ("reproduce online", "--seed", 0, MAX_SEED),
     ("reproduce online", "--k", 1, None),

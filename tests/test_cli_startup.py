@@ -154,7 +154,8 @@ def test_argument_errors_are_one_line_in_the_cli_style():
 def test_names_offered_by_the_parser_are_the_experiments_own():
     """choices.py repeats names so the parser need not import the experiments; they must agree."""
     from pasmap.datasets import fetch
-    from pasmap.experiments import dut, dut_best, fit_occupancy, online, sensor_models
+    from pasmap.experiments import fit_occupancy, online, sensor_models
+    from pasmap.experiments.dut import config as dut
     from pasmap.experiments.landmarks import config as landmarks
     from pasmap.variants import FAMILIES
 
@@ -163,8 +164,8 @@ def test_names_offered_by_the_parser_are_the_experiments_own():
     assert choices.SENSOR_MODEL_TARGETS == sensor_models.TARGETS
     assert choices.LANDMARK_SELECTION_CRITERIA == landmarks.SELECTION_CRITERIA
     assert choices.LANDMARK_SAMPLE_SELECTIONS == landmarks.SAMPLE_SELECTIONS
-    assert choices.DUT_PLACEMENTS == tuple(p.name for p in dut._default_placements())
-    assert choices.DUT_BEST_CANDIDATES == tuple(dut_best.BEST_CANDIDATES)
+    assert choices.DUT_PLACEMENTS == tuple(p.name for p in dut.default_placements())
+    assert choices.DUT_BEST_CANDIDATES == tuple(dut.BEST_CANDIDATES)
     assert choices.DUT_MAX_BOOTSTRAP == dut.MAX_BOOTSTRAP
     assert choices.FIT_MODEL_KINDS == tuple(sorted(fit_occupancy.MODEL_KINDS))
     assert choices.FETCH_TIMEOUT_S == fetch._TIMEOUT_S

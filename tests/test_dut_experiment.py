@@ -1,4 +1,5 @@
-"""Smoke test of ``pasmap reproduce dut`` on the synthetic fixture: files, JSON schema, determinism."""
+"""Smoke test of ``pasmap reproduce dut`` on the synthetic fixture: files, JSON schema, determinism
+on any engine, figures redrawn from the saved results."""
 
 from __future__ import annotations
 
@@ -9,15 +10,19 @@ import numpy as np
 import pytest
 
 from pasmap.cli import main
-from pasmap.experiments.dut_scoring import InteractionScores, bootstrap_summary
+from pasmap.errors import PasmapError
+from pasmap.experiments import engine
+from pasmap.experiments.dut import plots
+from pasmap.experiments.dut.scoring import InteractionScores, bootstrap_summary
 
 FIXTURE = Path(__file__).parent / "fixtures" / "dut"
-FILES = ("dut_table.json", "dut_table.md", "config.json", "dut_crossing.png", "dut_fig5_examples.png")
+FIGURES = ("dut_crossing.png", "dut_fig5_examples.png")
+FILES = ("dut_table.json", "dut_table.md", "config.json", *FIGURES, "dut_figure_data.npz")
 METHODS = ("standard_grid", "people_as_sensors", "people_as_sensors_calibrated")
 PSI_KEYS = ("avg", "t0", "t_half", "t_end")
 
 
-def _run(out: Path) -> int:
+def _run(out: Path, *engine_options: str) -> int:
     return main(
         [
             "reproduce",
@@ -33,15 +38,19 @@ def _run(out: Path) -> int:
             "--placements",
             "behind_10m,adjacent_lane",
             "--no-progress",
+            *engine_options,
         ]
     )
 
 
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The same run in this process, fold after fold, and on two worker processes."""
     first, second = tmp_path_factory.mktemp("dut_a"), tmp_path_factory.mktemp("dut_b")
-    assert _run(first) == 0
-    assert _run(second) == 0
+    assert _run(first, "--scheduler", "synchronous") == 0
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(engine, "INLINE_BELOW", 1)  # the fixture's few fold tasks would otherwise run inline
+        assert _run(second, "--workers", "2") == 0
     return first, second
 
 
@@ -115,10 +124,25 @@ def test_best_sensor_model_is_reported_like_every_method(two_runs: tuple[Path, P
     assert "Best sensor model, chosen on training clips" in (out / "dut_table.md").read_text()
 
 
-def test_same_seed_gives_identical_files(two_runs: tuple[Path, Path]) -> None:
+def test_same_seed_gives_identical_files_on_any_engine(two_runs: tuple[Path, Path]) -> None:
     first, second = two_runs
     for name in FILES:  # config.json names the data path, not --out, so it matches too
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
+
+
+def test_figures_are_redrawn_from_the_results_alone(two_runs: tuple[Path, Path], tmp_path: Path) -> None:
+    first, _ = two_runs
+    results = tmp_path / "results"
+    results.mkdir()
+    for name in FILES:  # the results without the dataset: the figures come from the saved files only
+        if name not in FIGURES:
+            (results / name).write_bytes((first / name).read_bytes())
+    assert main(["plot", "dut", "--from", str(results), "--out", str(tmp_path / "again")]) == 0
+    for name in FIGURES:
+        assert (tmp_path / "again" / name).read_bytes() == (first / name).read_bytes(), name
+    (results / "dut_figure_data.npz").unlink()
+    with pytest.raises(PasmapError, match="dut_figure_data.npz.*pasmap reproduce dut"):
+        plots.redraw(results, tmp_path / "none")
 
 
 def test_bad_input_is_a_one_line_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

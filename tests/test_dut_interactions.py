@@ -14,7 +14,7 @@ from pasmap.datasets.dut_interactions import (
     interactions_from_dut,
     virtual_ego_track,
 )
-from pasmap.experiments.dut import tracked_mask
+from pasmap.experiments.dut.prepare import tracked_mask
 from pasmap.pipeline import GridSpec, MappingConfig, map_episode
 from pasmap.trajectory import AgentKind, Crosswalk, Track
 

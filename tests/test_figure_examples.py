@@ -280,7 +280,7 @@ def test_peak_deceleration_histogram_axis_ends_with_its_data(tmp_path, monkeypat
 def test_dut_examples_skip_the_warm_up():
     from types import SimpleNamespace
 
-    from pasmap.experiments.dut_plots import pick_examples
+    from pasmap.experiments.dut.figure_data import pick_examples
 
     episode, frames, t = _warm_up_trial()
     steps = np.flatnonzero(frames.valid_step)

@@ -12,6 +12,7 @@ caption.
 from __future__ import annotations
 
 import io
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -204,5 +205,15 @@ def write_figure_data(
     for row, (k, step) in enumerate(examples):
         arrays.update(_example_data(data[k], step, maps[(k, step)], f"example{row}"))
     path = out / FIGURE_DATA
-    np.savez_compressed(path, **arrays)  # type: ignore[arg-type]
+    _write_npz(path, arrays)
     return path
+
+
+def _write_npz(path: Path, arrays: Arrays) -> None:
+    """``np.savez_compressed`` with a fixed member date, so that the same run writes the same bytes."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, array in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with archive.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)

@@ -43,7 +43,10 @@ def run(
     workers: int = 2,
     scheduler: str | None = None,
 ) -> dict[str, Any]:
-    """Run the whole study and write ``dut_table.json``, ``dut_table.md``, ``config.json``, the figures and their data.
+    """Run the whole study and write its tables, config, figures, figure data and timings into ``out_dir``.
+
+    Files: ``dut_table.json``, ``dut_table.md``, ``config.json``, ``dut_crossing.png``,
+    ``dut_fig5_examples.png``, ``dut_figure_data.npz`` and ``timings.json`` (wall time of each stage [s]).
 
     The outer folds run on the task engine (``workers`` local processes, or the Dask cluster at
     ``scheduler``, or ``"synchronous"``); the results do not depend on either, and neither is
@@ -58,11 +61,19 @@ def _run(
     config: DutExperimentConfig, dut_path: Path, out_dir: Path, progress: bool, workers: int, scheduler: str | None
 ) -> dict[str, Any]:
     out = ensure_out_dir(out_dir)
-    started = time.perf_counter()
+    started = lap = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    def done(name: str) -> None:
+        nonlocal lap
+        now = time.perf_counter()
+        timings[name], lap = now - lap, now
+
     clips = load_dut(dut_path, clips=config.clips, scene="intersection")
     by_name = {c.name: c for c in clips}
     estimate = infer_dut_crosswalk(clips)
     per_fold = crosswalk_per_fold(clips, estimate)
+    done("load_s")
     data: dict[str, list[PreparedInteraction]] = {}
     for placement in config.placements:
         inter = replace(config.interactions, ego_behind_m=placement.behind_m, ego_left_m=placement.left_m)
@@ -70,6 +81,7 @@ def _run(
         if len(episodes) < 2:
             raise PasmapError(f"{dut_path}: found {len(episodes)} observed-driver interaction(s); need at least 2")
         data[placement.name] = prepare(episodes, by_name, config, progress, f"mapping ({placement.name})")
+    done("mapping_s")
     main, *others = config.placements
     main_data = data[main.name]
     examples = pick_examples(main_data, window_s=config.mapping.window.window_s)
@@ -86,6 +98,7 @@ def _run(
     for placement in others:
         jobs += split_jobs(data[placement.name], placement.name, "clip")
     splits = run_folds(jobs, FoldInputs(config, data), scheduler=scheduler, workers=workers, progress=progress)
+    done("folds_s")
     clip_split = splits[(main.name, "clip")]
     summary = report.summarise(clip_split, config)
     placements = {main.name: report.placement_entry(main, main_data, summary)}
@@ -94,11 +107,15 @@ def _run(
         placements[placement.name] = report.placement_entry(placement, data[placement.name], p_summary)
     session_split = splits[(main.name, "session")] if with_sessions else None
     table = report.results_table(config, main_data, summary, clip_split, session_split, placements, estimate, per_fold)
+    done("report_s")
     maps = {key: {name: m[name] for name in FIG5_METHODS} for key, m in clip_split.maps.items()}
     write_figure_data(out, dut_path, clips, estimate, main_data, examples, maps)
     plots.redraw(out, out)
+    done("figures_s")
     write_json(out / "dut_table.json", table)
     (out / "dut_table.md").write_text(report.dut_markdown(table), encoding="utf-8")
     write_json(out / "config.json", {"experiment": "dut", "dut": str(dut_path), **config_dict(config)})
+    timings["total_s"] = time.perf_counter() - started
+    write_json(out / "timings.json", {k: round(v, 3) for k, v in timings.items()})  # wall times differ run to run
     table["_run_time_s"] = round(time.perf_counter() - started, 1)  # not written: files stay reproducible
     return table
