@@ -70,7 +70,7 @@ def pick_examples(
 
 def _background_png(dut_path: Path, clip: DutClip) -> bytes:
     """The clip's top-view background as stored in the dataset (empty when it has none or it is unreadable)."""
-    import matplotlib.pyplot as plt
+    from PIL import Image  # matplotlib's own PNG reader; the figure decodes the same bytes
 
     try:
         with DutSource(dut_path) as source:
@@ -78,7 +78,8 @@ def _background_png(dut_path: Path, clip: DutClip) -> bytes:
             if not source.exists(member):
                 return b""
             raw = source.read_bytes(member)
-        plt.imread(io.BytesIO(raw), format="png")  # what the figure will decode
+        with Image.open(io.BytesIO(raw)) as image:
+            image.load()
     except (DataFormatError, OSError, ValueError, SyntaxError):
         return b""
     return raw
