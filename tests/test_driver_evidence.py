@@ -15,7 +15,6 @@ from pasmap.evaluation.driver_evidence import (
     average_precision_from_histograms,
     bin_scores,
     calibrate_thresholds,
-    driver_evidence_block,
     eligible_for_lead_time,
     frame_labels,
     frame_scores,
@@ -24,6 +23,7 @@ from pasmap.evaluation.driver_evidence import (
     score_histograms,
     warning_threshold,
 )
+from pasmap.evaluation.evidence_block import driver_evidence_block
 
 
 def _centres(bins):

@@ -8,10 +8,9 @@ import pytest
 from pasmap.imputation import (
     ImputationConfig,
     PeopleAsSensors,
-    tune_prior_clamp,
 )
 from pasmap.lidar import CellState, InverseSensorModel
-from pasmap.selection import tune_by_grouped_cv
+from pasmap.selection import tune_by_grouped_cv, tune_prior_clamp
 
 
 def _data(rng: np.random.Generator, n: int, rate: float):

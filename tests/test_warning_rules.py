@@ -5,11 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pasmap.evaluation.driver_evidence import (
-    TrialEvidence,
-    calibrate_threshold_choices,
-    driver_evidence_block,
-)
+from pasmap.evaluation.driver_evidence import TrialEvidence, calibrate_threshold_choices
+from pasmap.evaluation.evidence_block import driver_evidence_block
 from pasmap.evaluation.warning_rules import (
     extra_frame_scores,
     mean_deceleration_mps2,

@@ -8,7 +8,6 @@ threshold 0.6) and expose the documented alternatives.
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -33,10 +32,7 @@ __all__ = [
     "NotFittedError",
     "PeopleAsSensors",
     "TooFewMapsError",
-    "PRIOR_CLAMP_CANDIDATES",
-    "hidden_log_loss_by_clamp",
     "select_features",
-    "tune_prior_clamp",
     "with_prior_clamp",
 ]
 
@@ -436,73 +432,6 @@ def _hidden_counts(
         n_counted += counted.sum(axis=0)
         n_occupied += (occupied[rows] & counted).sum(axis=0)
     return n_counted.reshape(-1), n_occupied.reshape(-1)
-
-
-#: Lower bounds of the ``base_rate`` prior searched by :func:`tune_prior_clamp` (from OctoMap's
-#: 0.12, a bound on repeated sensor updates, down to 1e-4, below a pedestrian cell's base rate).
-PRIOR_CLAMP_CANDIDATES = (1e-4, 3e-4, 1e-3, 3e-3, 0.01, 0.03, 0.12)
-
-
-def hidden_log_loss_by_clamp(
-    estimator: PeopleAsSensors,
-    features: Sequence[NDArray[np.float64]],
-    truth: Sequence[NDArray[np.bool_]],
-    cell_states: Sequence[NDArray[Any]],
-    valid: Sequence[NDArray[np.bool_]] | None,
-    model: InverseSensorModel,
-    candidates: Sequence[float] = PRIOR_CLAMP_CANDIDATES,
-) -> tuple[dict[float, float], int]:
-    """Summed log-loss [nats] of hidden (valid) cells for each lower prior bound, and the cell count.
-
-    The clamp only moves the prior of hidden cells, so the fitted ``estimator`` is not refitted:
-    its posterior log-odds on a hidden cell are ``logit(clip(rate, low, high)) + llr``.
-    """
-    if estimator.config.hidden_prior != "base_rate":
-        raise ValueError("the prior clamp applies to hidden_prior = 'base_rate' only")
-    high = estimator.config.prior_clamp[1]
-    sums = dict.fromkeys((float(c) for c in candidates), 0.0)
-    count = 0
-    for index, x in enumerate(features):
-        states = np.asarray(cell_states[index])
-        hidden = states == CellState.UNKNOWN
-        if valid is not None:
-            hidden &= np.asarray(valid[index], dtype=bool)
-        if not hidden.any():
-            continue
-        n = states.shape[0]
-        llr = estimator.log_likelihood_ratio(x).reshape(n, *estimator.grid_shape_)[hidden]
-        rate = np.broadcast_to(estimator.hidden_rate_.reshape(estimator.grid_shape_), states.shape)[hidden]
-        y = np.asarray(truth[index], dtype=bool)[hidden]
-        for low in sums:
-            if not 0 < low < high:
-                raise ValueError(f"prior clamp candidate {low} must lie in (0, {high})")
-            logit = log_odds_from_probability(np.clip(rate, low, high)) + llr
-            # -log p(y) = log(1 + exp(-logit)) for y = 1, log(1 + exp(logit)) for y = 0
-            sums[low] += float(np.logaddexp(0.0, np.where(y, -logit, logit)).sum())
-        count += int(hidden.sum())
-    return sums, count
-
-
-def tune_prior_clamp(
-    estimator: PeopleAsSensors,
-    features: Sequence[NDArray[np.float64]],
-    truth: Sequence[NDArray[np.bool_]],
-    cell_states: Sequence[NDArray[Any]],
-    valid: Sequence[NDArray[np.bool_]] | None,
-    model: InverseSensorModel,
-    candidates: Sequence[float] = PRIOR_CLAMP_CANDIDATES,
-) -> tuple[float, dict[float, float]]:
-    """The lower prior bound with the lowest mean log-loss of held-out hidden cells.
-
-    ``features`` ... are episodes the estimator was **not** fitted on (validation trials). Ties go
-    to the larger bound. Returns the bound and the mean log-loss of each candidate (NaN without
-    any hidden cell: the estimator's own bound is then kept).
-    """
-    sums, count = hidden_log_loss_by_clamp(estimator, features, truth, cell_states, valid, model, candidates)
-    if count == 0:
-        return float(estimator.config.prior_clamp[0]), dict.fromkeys(sums, float("nan"))
-    mean = {low: total / count for low, total in sums.items()}
-    return float(min(mean, key=lambda low: (round(mean[low], 12), -low))), mean
 
 
 def with_prior_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsSensors:

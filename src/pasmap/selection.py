@@ -8,6 +8,8 @@ way and none ever looks at a test trial:
 * :func:`select_sensor_model_by_grouped_cv`: one sensor model among named candidates;
 * both with folds by group (:func:`pasmap.splits.grouped_folds`) and the same threshold rule
   (:func:`psi_by_threshold` of the held-out maps, then :func:`lowest_psi_threshold`);
+* :func:`tune_prior_clamp`: the base-rate prior's lower bound of a fitted estimator, by held-out
+  log-loss of hidden cells (the estimator is not refitted: the bound only moves its prior);
 * :class:`StackedFits`: fits on subsets of a list of episodes, stacked once and cached, shared by
   a selection and whatever else needs the same inner fits.
 """
@@ -26,25 +28,95 @@ from pasmap.errors import PasmapError
 from pasmap.imputation import (
     ImputationConfig,
     PeopleAsSensors,
-    hidden_log_loss_by_clamp,
     select_features,
     with_prior_clamp,
 )
 from pasmap.lidar import CellState, InverseSensorModel
+from pasmap.logodds import log_odds_from_probability
 from pasmap.metrics import image_similarity_batch
 from pasmap.splits import grouped_folds
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
+    "PRIOR_CLAMP_CANDIDATES",
     "FitModel",
     "SensorModelChoice",
     "StackedFits",
     "TuningResult",
     "lowest_psi_threshold",
+    "hidden_log_loss_by_clamp",
     "psi_by_threshold",
     "select_sensor_model_by_grouped_cv",
     "tune_by_grouped_cv",
+    "tune_prior_clamp",
 ]
+
+#: Lower bounds of the ``base_rate`` prior searched by :func:`tune_prior_clamp` (from OctoMap's
+#: 0.12, a bound on repeated sensor updates, down to 1e-4, below a pedestrian cell's base rate).
+PRIOR_CLAMP_CANDIDATES = (1e-4, 3e-4, 1e-3, 3e-3, 0.01, 0.03, 0.12)
+
+
+def hidden_log_loss_by_clamp(
+    estimator: PeopleAsSensors,
+    features: Sequence[NDArray[np.float64]],
+    truth: Sequence[NDArray[np.bool_]],
+    cell_states: Sequence[NDArray[Any]],
+    valid: Sequence[NDArray[np.bool_]] | None,
+    model: InverseSensorModel,
+    candidates: Sequence[float] = PRIOR_CLAMP_CANDIDATES,
+) -> tuple[dict[float, float], int]:
+    """Summed log-loss [nats] of hidden (valid) cells for each lower prior bound, and the cell count.
+
+    The clamp only moves the prior of hidden cells, so the fitted ``estimator`` is not refitted:
+    its posterior log-odds on a hidden cell are ``logit(clip(rate, low, high)) + llr``.
+    """
+    if estimator.config.hidden_prior != "base_rate":
+        raise ValueError("the prior clamp applies to hidden_prior = 'base_rate' only")
+    high = estimator.config.prior_clamp[1]
+    sums = dict.fromkeys((float(c) for c in candidates), 0.0)
+    count = 0
+    for index, x in enumerate(features):
+        states = np.asarray(cell_states[index])
+        hidden = states == CellState.UNKNOWN
+        if valid is not None:
+            hidden &= np.asarray(valid[index], dtype=bool)
+        if not hidden.any():
+            continue
+        n = states.shape[0]
+        llr = estimator.log_likelihood_ratio(x).reshape(n, *estimator.grid_shape_)[hidden]
+        rate = np.broadcast_to(estimator.hidden_rate_.reshape(estimator.grid_shape_), states.shape)[hidden]
+        y = np.asarray(truth[index], dtype=bool)[hidden]
+        for low in sums:
+            if not 0 < low < high:
+                raise ValueError(f"prior clamp candidate {low} must lie in (0, {high})")
+            logit = log_odds_from_probability(np.clip(rate, low, high)) + llr
+            # -log p(y) = log(1 + exp(-logit)) for y = 1, log(1 + exp(logit)) for y = 0
+            sums[low] += float(np.logaddexp(0.0, np.where(y, -logit, logit)).sum())
+        count += int(hidden.sum())
+    return sums, count
+
+
+def tune_prior_clamp(
+    estimator: PeopleAsSensors,
+    features: Sequence[NDArray[np.float64]],
+    truth: Sequence[NDArray[np.bool_]],
+    cell_states: Sequence[NDArray[Any]],
+    valid: Sequence[NDArray[np.bool_]] | None,
+    model: InverseSensorModel,
+    candidates: Sequence[float] = PRIOR_CLAMP_CANDIDATES,
+) -> tuple[float, dict[float, float]]:
+    """The lower prior bound with the lowest mean log-loss of held-out hidden cells.
+
+    ``features`` ... are episodes the estimator was **not** fitted on (validation trials). Ties go
+    to the larger bound. Returns the bound and the mean log-loss of each candidate (NaN without
+    any hidden cell: the estimator's own bound is then kept).
+    """
+    sums, count = hidden_log_loss_by_clamp(estimator, features, truth, cell_states, valid, model, candidates)
+    if count == 0:
+        return float(estimator.config.prior_clamp[0]), dict.fromkeys(sums, float("nan"))
+    mean = {low: total / count for low, total in sums.items()}
+    return float(min(mean, key=lambda low: (round(mean[low], 12), -low))), mean
+
 
 #: Decision thresholds searched by :func:`tune_by_grouped_cv` (above the standard grid's 0.1 for
 #: seen-free cells and below its 0.9 for hits, so only imputed cells can change class).

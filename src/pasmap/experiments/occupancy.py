@@ -21,13 +21,8 @@ from tqdm import tqdm
 from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.evaluation import TrialScores, summarise_psi
-from pasmap.evaluation.driver_evidence import (
-    TrialEvidence,
-    calibrate_threshold_choices,
-    choice_record,
-    driver_evidence_block,
-    trial_evidence,
-)
+from pasmap.evaluation.driver_evidence import TrialEvidence, calibrate_threshold_choices, choice_record, trial_evidence
+from pasmap.evaluation.evidence_block import driver_evidence_block
 from pasmap.evaluation.warning_rules import CEILINGS, RULES, rule_frame_scores
 from pasmap.experiments.engine import check_scheduler, chunked, iter_tasks
 from pasmap.experiments.evidence_report import driver_evidence_markdown
@@ -39,18 +34,16 @@ from pasmap.experiments.scoring import (
 )
 from pasmap.experiments.simstudy import check_simulated_k, check_simulated_split
 from pasmap.imputation import (
-    PRIOR_CLAMP_CANDIDATES,
     ImputationConfig,
     PeopleAsSensors,
     TooFewMapsError,
     select_features,
-    tune_prior_clamp,
     with_prior_clamp,
 )
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
-from pasmap.selection import tune_by_grouped_cv
+from pasmap.selection import PRIOR_CLAMP_CANDIDATES, tune_by_grouped_cv, tune_prior_clamp
 from pasmap.sim import StudyConfig, reaction_onset_steps, simulate_study
 from pasmap.splits import split_by_trial, trial_folds
 from pasmap.trajectory import Episode

@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 
 from pasmap.errors import PasmapError
-from pasmap.evaluation.driver_evidence import driver_evidence_block, eligible_for_lead_time
+from pasmap.evaluation.driver_evidence import eligible_for_lead_time
+from pasmap.evaluation.evidence_block import driver_evidence_block
 from pasmap.experiments.io import ensure_out_dir, report_written, write_json
 from pasmap.experiments.online_trials import mapper_config_of, study_config
 from pasmap.experiments.scoring import evidence_of_frames

@@ -10,7 +10,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any, cast
 
-from pasmap.evaluation.driver_evidence import TrialEvidence, driver_evidence_block
+from pasmap.evaluation.driver_evidence import TrialEvidence
+from pasmap.evaluation.evidence_block import driver_evidence_block
 from pasmap.experiments.argtypes import name_list
 from pasmap.experiments.dut.config import BEST, BEST_CANDIDATES, BEST_DISTANCE_ONLY
 from pasmap.experiments.dut.scoring import InteractionScores, bootstrap_summary

@@ -7,9 +7,9 @@ from typing import Any
 
 from pasmap.datasets.dut_interactions import DutInteractionConfig
 from pasmap.errors import PasmapError
-from pasmap.imputation import PRIOR_CLAMP_CANDIDATES, ImputationConfig
+from pasmap.imputation import ImputationConfig
 from pasmap.pipeline import GridSpec, MappingConfig
-from pasmap.selection import DEFAULT_THRESHOLDS
+from pasmap.selection import DEFAULT_THRESHOLDS, PRIOR_CLAMP_CANDIDATES
 
 __all__ = [
     "BEST",

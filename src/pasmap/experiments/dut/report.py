@@ -13,7 +13,8 @@ from typing import Any
 import numpy as np
 
 from pasmap.datasets.crosswalk import CrosswalkEstimate
-from pasmap.evaluation.driver_evidence import driver_evidence_block, threshold_rule
+from pasmap.evaluation.driver_evidence import threshold_rule
+from pasmap.evaluation.evidence_block import driver_evidence_block
 from pasmap.experiments.dut.best import best_block, best_markdown
 from pasmap.experiments.dut.config import (
     BEST,

@@ -16,7 +16,8 @@ import numpy as np
 from tqdm import tqdm
 
 from pasmap.errors import PasmapError
-from pasmap.evaluation.driver_evidence import TrialEvidence, calibrate_thresholds, driver_evidence_block
+from pasmap.evaluation.driver_evidence import TrialEvidence, calibrate_thresholds
+from pasmap.evaluation.evidence_block import driver_evidence_block
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.online.config import METHODS, REFERENCE, OnlineExperimentConfig
 from pasmap.experiments.online.report import online_markdown

@@ -16,7 +16,8 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from pasmap.evaluation.driver_evidence import calibrate_thresholds, driver_evidence_block, threshold_rule
+from pasmap.evaluation.driver_evidence import calibrate_thresholds, threshold_rule
+from pasmap.evaluation.evidence_block import driver_evidence_block
 from pasmap.experiments.engine import chunked, run_tasks
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.sensor_models.config import REFERENCE, WARNING_TARGET, SensorModelsConfig
