@@ -14,6 +14,7 @@ import time
 from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,12 +29,16 @@ from pasmap.trajectory import Episode
 
 __all__ = [
     "brake_reaction_time_s",
+    "draw_peak_deceleration",
+    "draw_speed_profiles",
     "histogram_bins",
     "main",
+    "peak_deceleration_data",
     "plot_peak_deceleration",
     "plot_population_checks",
     "plot_speed_profiles",
     "speed_drop_at_crosswalk_mps",
+    "speed_profile_data",
     "summarise_study",
 ]
 
@@ -171,6 +176,99 @@ def speed_drop_at_crosswalk_mps(ep: Episode) -> float:
     return float(ep.observed.speed_mps[0] - ep.observed.speed_mps[k])
 
 
+def speed_profile_data(episodes: Sequence[Episode], max_per_subject: int = 25) -> dict[str, Any]:
+    """What :func:`draw_speed_profiles` draws: per pedestrian behaviour, the drawn trials' speed
+    against the front bumper's distance to the crosswalk's near edge (concatenated, with offsets),
+    their subjects, the crosswalk widths and the count of each driver response.
+
+    At most ``max_per_subject`` trials per subject and panel are kept.
+    """
+    panels = []
+    for behaviour in BEHAVIOURS:
+        eps = [ep for ep in episodes if ep.labels.get("pedestrian") == behaviour]
+        drawn: Counter[str] = Counter()
+        xs, speeds, subjects = [], [], []
+        for ep in eps:
+            if drawn[ep.group] >= max_per_subject:
+                continue
+            drawn[ep.group] += 1
+            cw = ep.crosswalk
+            near = cw.center_xy_m[0] - cw.width_m / 2
+            front = ep.observed.xy_m[:, 0] + ep.observed.length_m / 2
+            xs.append(front - near)
+            speeds.append(ep.observed.speed_mps)
+            subjects.append(int(ep.labels.get("subject", "0")))
+        widths = [ep.crosswalk.width_m for ep in eps]
+        counts = Counter(ep.labels["driver_response"] for ep in eps)
+        panels.append(
+            {
+                "behaviour": behaviour,
+                "n_trials": len(eps),
+                "distance_m": np.concatenate(xs) if xs else np.zeros(0),
+                "speed_mps": np.concatenate(speeds) if speeds else np.zeros(0),
+                "offsets": np.cumsum([0, *(x.size for x in xs)]).astype(np.int64),
+                "subject": np.array(subjects, dtype=np.int64),
+                "crosswalk_width_m": [float(min(widths)), float(max(widths))] if eps else None,
+                "response_counts": {r: int(counts[r]) for r in RESPONSES if counts[r]},
+            }
+        )
+    subjects_all = sorted({int(ep.labels.get("subject", "0")) for ep in episodes})
+    return {"panels": panels, "subjects": subjects_all, "max_per_subject": int(max_per_subject)}
+
+
+def draw_speed_profiles(data: dict[str, Any], path: str | Path, note: str = "") -> Path:
+    """Draw :func:`speed_profile_data`'s ``data`` into the PNG ``path`` (see :func:`plot_speed_profiles`)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    max_per_subject = data["max_per_subject"]
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True, sharey=True)
+    for ax, panel in zip(axes.ravel(), data["panels"], strict=True):
+        offsets = panel["offsets"]
+        for i, k in enumerate(panel["subject"].tolist()):
+            rows = slice(int(offsets[i]), int(offsets[i + 1]))
+            ax.plot(
+                panel["distance_m"][rows],
+                panel["speed_mps"][rows],
+                lw=0.6,
+                alpha=0.55,
+                color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)],
+            )
+        n = panel["n_trials"]
+        if panel["crosswalk_width_m"] is not None:
+            narrow, wide = panel["crosswalk_width_m"]
+            ax.axvspan(0.0, narrow, color="0.82", zorder=0)
+            ax.axvspan(narrow, wide, color="0.92", zorder=0)
+        counts = panel["response_counts"]
+        text = ", ".join(f"{r} {counts[r] / max(n, 1):.0%}" for r in RESPONSES if counts.get(r))
+        ax.set_title(f"pedestrian: {panel['behaviour']}  (n={n})\n{text}", fontsize=9)
+        ax.axhspan(4.47, 6.71, color="tab:blue", alpha=0.06, zorder=0)
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("front bumper - crosswalk near edge [m]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("speed [m/s]")
+    handles = [
+        plt.Line2D([], [], color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)], label=f"subject {k}")
+        for k in data["subjects"]
+    ]
+    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.suptitle(
+        "Speed of the human-driven car by pedestrian behaviour\n(instructed 10-15 mph shaded blue; "
+        "crosswalk band grey: narrowest band dark, up to the widest light)"
+        + (f"\n{note}; at most {max_per_subject} trials per subject and panel drawn" if note else ""),
+        fontsize=10,
+    )
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def plot_speed_profiles(
     episodes: Sequence[Episode], path: str | Path, max_per_subject: int = 25, note: str = ""
 ) -> Path:
@@ -192,60 +290,7 @@ def plot_speed_profiles(
     -------
     Path
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True, sharey=True)
-    for ax, behaviour in zip(axes.ravel(), BEHAVIOURS, strict=True):
-        eps = [ep for ep in episodes if ep.labels.get("pedestrian") == behaviour]
-        drawn: Counter[str] = Counter()
-        for ep in eps:
-            if drawn[ep.group] >= max_per_subject:
-                continue
-            drawn[ep.group] += 1
-            cw = ep.crosswalk
-            near = cw.center_xy_m[0] - cw.width_m / 2
-            front = ep.observed.xy_m[:, 0] + ep.observed.length_m / 2
-            k = int(ep.labels.get("subject", "0"))
-            ax.plot(
-                front - near,
-                ep.observed.speed_mps,
-                lw=0.6,
-                alpha=0.55,
-                color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)],
-            )
-        if eps:
-            widths = [ep.crosswalk.width_m for ep in eps]
-            ax.axvspan(0.0, min(widths), color="0.82", zorder=0)
-            ax.axvspan(min(widths), max(widths), color="0.92", zorder=0)
-        counts = Counter(ep.labels["driver_response"] for ep in eps)
-        text = ", ".join(f"{r} {counts[r] / max(len(eps), 1):.0%}" for r in RESPONSES if counts[r])
-        ax.set_title(f"pedestrian: {behaviour}  (n={len(eps)})\n{text}", fontsize=9)
-        ax.axhspan(4.47, 6.71, color="tab:blue", alpha=0.06, zorder=0)
-        ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("front bumper - crosswalk near edge [m]")
-    for ax in axes[:, 0]:
-        ax.set_ylabel("speed [m/s]")
-    subjects = sorted({int(ep.labels.get("subject", "0")) for ep in episodes})
-    handles = [
-        plt.Line2D([], [], color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)], label=f"subject {k}") for k in subjects
-    ]
-    fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
-    fig.suptitle(
-        "Speed of the human-driven car by pedestrian behaviour\n(instructed 10-15 mph shaded blue; "
-        "crosswalk band grey: narrowest band dark, up to the widest light)"
-        + (f"\n{note}; at most {max_per_subject} trials per subject and panel drawn" if note else ""),
-        fontsize=10,
-    )
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return draw_speed_profiles(speed_profile_data(episodes, max_per_subject), path, note)
 
 
 def histogram_bins(values: np.ndarray, n_bins: int = 30) -> np.ndarray:
@@ -255,24 +300,28 @@ def histogram_bins(values: np.ndarray, n_bins: int = 30) -> np.ndarray:
     return np.linspace(0.0, top, n_bins + 1)
 
 
-def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: str = "") -> Path:
-    """Per-trial peak of the 0.5 s mean deceleration, trials with vs without a pedestrian.
+def peak_deceleration_data(episodes: Sequence[Episode]) -> dict[str, Any]:
+    """What :func:`draw_peak_deceleration` draws: each trial's peak 0.5 s mean deceleration, whether
+    it has a pedestrian, and the peaks of the trials without one by what made the driver slow."""
+    peaks = np.array([peak_deceleration_mps2(ep.time_s, ep.observed.speed_mps) for ep in episodes])
+    has_ped = np.array([ep.labels.get("pedestrian") != "none" for ep in episodes])
+    groups: dict[str, list[float]] = {"neither": [], "caution": [], "distraction": [], "both": []}
+    for ep, p in zip(episodes, peaks, strict=True):
+        if ep.labels.get("pedestrian") != "none":
+            continue
+        caution = ep.labels.get("driver_caution") == "yes"
+        distracted = ep.labels.get("driver_distraction_s", "none") != "none"
+        key = "both" if caution and distracted else "caution" if caution else "distraction" if distracted else "neither"
+        groups[key].append(p)
+    return {
+        "peak_mps2": peaks,
+        "has_pedestrian": has_ped,
+        "no_pedestrian_by_cause": {k: np.asarray(v, dtype=float) for k, v in groups.items()},
+    }
 
-    Left: empirical CDFs of the peak for the two groups, with the share above 1 m/s^2 in the
-    legend. Right: histogram of the peak in trials without a pedestrian, stacked by what made the
-    driver slow (crosswalk caution, a distraction, both, neither).
 
-    Parameters
-    ----------
-    episodes : sequence of Episode
-        Simulated trials (labels "pedestrian", "driver_caution", "driver_distraction_s").
-    path : str or Path
-        Output PNG.
-
-    Returns
-    -------
-    Path
-    """
+def draw_peak_deceleration(data: dict[str, Any], path: str | Path, note: str = "") -> Path:
+    """Draw :func:`peak_deceleration_data`'s ``data`` into the PNG ``path`` (see :func:`plot_peak_deceleration`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -280,8 +329,7 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: 
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    peaks = np.array([peak_deceleration_mps2(ep.time_s, ep.observed.speed_mps) for ep in episodes])
-    has_ped = np.array([ep.labels.get("pedestrian") != "none" for ep in episodes])
+    peaks, has_ped = data["peak_mps2"], data["has_pedestrian"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.9))
     ax = axes[0]
     for mask, label, colour in (
@@ -309,14 +357,7 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: 
     )
     ax.legend(fontsize=8, loc="lower right")
     ax = axes[1]
-    groups: dict[str, list[float]] = {"neither": [], "caution": [], "distraction": [], "both": []}
-    for ep, p in zip(episodes, peaks, strict=True):
-        if ep.labels.get("pedestrian") != "none":
-            continue
-        caution = ep.labels.get("driver_caution") == "yes"
-        distracted = ep.labels.get("driver_distraction_s", "none") != "none"
-        key = "both" if caution and distracted else "caution" if caution else "distraction" if distracted else "neither"
-        groups[key].append(p)
+    groups = data["no_pedestrian_by_cause"]
     bins = histogram_bins(np.concatenate([np.asarray(v, dtype=float) for v in groups.values()]))
     ax.hist(
         [groups[k] for k in groups],
@@ -344,6 +385,27 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: 
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: str = "") -> Path:
+    """Per-trial peak of the 0.5 s mean deceleration, trials with vs without a pedestrian.
+
+    Left: empirical CDFs of the peak for the two groups, with the share above 1 m/s^2 in the
+    legend. Right: histogram of the peak in trials without a pedestrian, stacked by what made the
+    driver slow (crosswalk caution, a distraction, both, neither).
+
+    Parameters
+    ----------
+    episodes : sequence of Episode
+        Simulated trials (labels "pedestrian", "driver_caution", "driver_distraction_s").
+    path : str or Path
+        Output PNG.
+
+    Returns
+    -------
+    Path
+    """
+    return draw_peak_deceleration(peak_deceleration_data(episodes), path, note)
 
 
 def plot_population_checks(episodes: Sequence[Episode], path: str | Path, note: str = "") -> Path:

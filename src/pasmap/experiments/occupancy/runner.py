@@ -1,0 +1,92 @@
+"""The protocol of ``pasmap reproduce occupancy``, one step a line: simulate, split, map the training and
+validation trials, choose and fit, leave one subject out, fix the warning thresholds, map and score
+the test trials, write the tables and the figures."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pasmap.experiments.io import ensure_out_dir, write_json
+from pasmap.experiments.occupancy import figure_data, report
+from pasmap.experiments.occupancy.config import LOSO_VARIANTS, OccupancyExperimentConfig, config_dict
+from pasmap.experiments.occupancy.fitting import choose_and_fit, fit_loso_models
+from pasmap.experiments.occupancy.tasks import ScoringShared, map_trials, score_test_trials
+from pasmap.experiments.occupancy.thresholds import loso_warning_thresholds, warning_thresholds
+from pasmap.experiments.occupancy.training import stack_pool
+from pasmap.sim import StudyConfig, simulate_study
+from pasmap.splits import split_by_trial
+from pasmap.variants import VARIANTS
+
+__all__ = ["run"]
+
+
+class _Laps:
+    """Wall time of each step, in seconds (``timings.json``; kept apart, it differs run to run)."""
+
+    def __init__(self) -> None:
+        self.started = self.since = time.perf_counter()
+        self.timings: dict[str, float] = {}
+
+    def __call__(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[name] = round(now - self.since, 3)
+        self.since = now
+
+    def total(self) -> dict[str, float]:
+        return {**self.timings, "total_s": round(time.perf_counter() - self.started, 3)}
+
+
+def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True) -> dict[str, Any]:
+    """Run the whole experiment and write every result file into ``out_dir``; returns table1."""
+    out = ensure_out_dir(out_dir)
+    lap = _Laps()
+    engine: dict[str, Any] = {"scheduler": config.scheduler, "workers": config.workers, "progress": progress}
+    methods = ["standard_grid", *VARIANTS]
+    loso_methods = ["standard_grid", *LOSO_VARIANTS]
+
+    study = StudyConfig(n_trials=config.n_trials)
+    episodes = simulate_study(study, seed=config.seed, progress=progress)
+    lap("simulate_s")
+    split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
+    # The training and validation maps are kept once, stacked (the pool); per-trial frames are let go.
+    pool = stack_pool(map_trials([episodes[i] for i in split["train"] + split["validation"]], config.mapping, engine))
+    is_train = np.arange(len(pool.groups)) < len(split["train"])
+    training, validation = pool.subset(is_train), pool.subset(~is_train)
+    lap("map_train_validation_s")
+
+    chosen = choose_and_fit(config, training, validation, tuple(VARIANTS), progress)
+    lap("fit_and_tune_s")
+    loso_models, loso_tuning = fit_loso_models(config, training, validation, progress)
+    lap("loso_fit_and_tune_s")
+    warning, choices = warning_thresholds(config, pool, chosen.models, methods, progress)
+    lap("warning_thresholds_s")
+    loso_warning, loso_choices = loso_warning_thresholds(config, pool, loso_models, loso_methods, progress)
+    n_training_maps = training.features.shape[0]
+    del training, validation, pool
+    lap("loso_warning_thresholds_s")
+
+    shared = ScoringShared(config.mapping, chosen.models, config.threshold, chosen.psi_thresholds, loso_models)
+    results, sums = score_test_trials(study, config.seed, episodes, split["test"], shared, engine)
+    lap("map_and_score_test_s")
+
+    table = report.table1(
+        config, chosen.k, chosen.k_search, split, results, sums, n_training_maps,
+        chosen.tuning, chosen.clamps, loso_tuning,
+    )  # fmt: skip
+    report.add_driver_evidence(
+        table, config, results, methods, warning, choices, loso_methods, loso_warning, loso_choices
+    )
+    lap("driver_evidence_s")
+    figure_data.write_figures(out, config, chosen.models, episodes, split, results, methods, warning)
+    lap("figures_s")
+
+    timings = lap.total()
+    write_json(out / "table1.json", table)
+    (out / "table1.md").write_text(report.table1_markdown(table), encoding="utf-8")
+    write_json(out / "config.json", {"experiment": "occupancy", **config_dict(config)})
+    write_json(out / "timings.json", timings)
+    return table

@@ -1,0 +1,94 @@
+"""The training and validation maps of every trial, stacked once (the pool the fits read)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pasmap.evaluation.warning_rules import rule_frame_scores
+from pasmap.pipeline import EpisodeFrames
+
+__all__ = ["TrainingPool", "TrialExtra", "stack_pool"]
+
+
+class TrialExtra(NamedTuple):
+    """Per-trial, per-scored-step records the driver-evidence scores need (small)."""
+
+    episode_id: str
+    time_s: NDArray[np.float64]
+    hidden_each: NDArray[np.bool_]
+    seen_each: NDArray[np.bool_]
+    rules: dict[str, NDArray[np.float64]]
+
+
+class TrainingPool(NamedTuple):
+    """Maps of every trial's scored steps, stacked once.
+
+    Rows ``offsets[i]:offsets[i + 1]`` are trial ``i``'s steps with a full feature window, in
+    order; ``groups[i]`` is its subject. Per-trial views are slices, so tuning and the
+    leave-one-subject-out folds need no second copy of the maps. ``covered`` (static obstacles
+    and vehicles) and ``extras`` let a trial be scored for driver evidence.
+    """
+
+    features: NDArray[np.float64]
+    truth: NDArray[np.bool_]
+    states: NDArray[np.int8]
+    pedestrian_truth: NDArray[np.bool_]
+    offsets: NDArray[np.int64]
+    groups: tuple[str, ...]
+    covered: NDArray[np.bool_]
+    extras: tuple[TrialExtra, ...]
+
+    def trial_rows(self, index: int, stride: int = 1) -> slice:
+        """Rows of trial ``index`` (every ``stride``-th scored step): a slice, so indexing gives views."""
+        return slice(int(self.offsets[index]), int(self.offsets[index + 1]), stride)
+
+    def subset(self, keep: NDArray[np.bool_], stride: int = 1) -> TrainingPool:
+        """The trials where ``keep`` is True, every ``stride``-th of their rows (a copy)."""
+        parts = [np.arange(self.offsets[i], self.offsets[i + 1])[::stride] for i in np.flatnonzero(keep)]
+        rows = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        sizes = [p.size for p in parts]
+        return TrainingPool(
+            self.features[rows], self.truth[rows], self.states[rows], self.pedestrian_truth[rows],
+            np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+            tuple(g for g, k in zip(self.groups, keep, strict=True) if k), self.covered[rows],
+            tuple(e for e, k in zip(self.extras, keep, strict=True) if k) if stride == 1 else (),
+        )  # fmt: skip
+
+    def everything(self) -> NDArray[np.bool_]:
+        """A mask keeping every trial."""
+        return np.ones(len(self.groups), dtype=bool)
+
+
+def stack_pool(frames: list[EpisodeFrames], stride: int = 1) -> TrainingPool:
+    feats, truth, states, peds, covered, extras = [], [], [], [], [], []
+    for f in frames:
+        steps = np.flatnonzero(f.valid_step)[::stride]
+        feats.append(f.features[steps])
+        truth.append(f.truth[steps])
+        states.append(f.cell_states[steps])
+        peds.append(f.truth[steps] & ~f.vehicle_cells[steps])
+        covered.append(f.vehicle_cells[steps])
+        rules = rule_frame_scores(f.time_s, f.speed_mps, f.accel_mps2, f.valid_step)
+        extras.append(
+            TrialExtra(
+                f.episode_id,
+                f.time_s[steps],
+                f.pedestrian_hidden_each[steps],
+                f.pedestrian_seen_each[steps],
+                {n: r[steps] for n, r in rules.items()},
+            )
+        )
+    offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
+    return TrainingPool(
+        np.concatenate(feats),
+        np.concatenate(truth),
+        np.concatenate(states),
+        np.concatenate(peds),
+        offsets,
+        tuple(f.group for f in frames),
+        np.concatenate(covered),
+        tuple(extras),
+    )
