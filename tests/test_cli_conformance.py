@@ -185,12 +185,14 @@ def sandbox(tmp_path, monkeypatch, saved_model):
     from pasmap.experiments.driving import replay as driving_replay
     from pasmap.experiments.driving import runner as driving
     from pasmap.experiments.landmarks import runner as landmarks
+    from pasmap.experiments.occupancy import runner as occupancy_runner
 
     def work_started(*_args, **_kwargs):
         raise AssertionError("validation did not stop the command before work started")
 
     for module, names in [
-        (occupancy, ["run", "simulate_study"]),
+        (occupancy, ["run"]),
+        (occupancy_runner, ["run", "simulate_study"]),
         (landmarks, ["load_jaad", "run_landmarks"]),
         (dut, ["run"]),
         (fetch, ["fetch_jaad"]),

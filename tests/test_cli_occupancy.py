@@ -182,3 +182,39 @@ def test_bad_arguments(capsys, tmp_path):
     assert "positive integer" in capsys.readouterr().err
     assert main(["reproduce", "occupancy", "--trials", "5", "--out", str(tmp_path), "--no-progress"]) == 2
     assert "at least 10" in capsys.readouterr().err
+
+
+def test_redraw_gives_the_run_s_figures_byte_for_byte(quick_run, tmp_path, monkeypatch, capsys):
+    """``pasmap plot occupancy`` draws every PNG of the run from its saved files alone: no model is
+    asked for a posterior, no trial is mapped, and every PNG has the run's bytes."""
+    import pasmap.imputation
+    import pasmap.pipeline
+    from pasmap.experiments.occupancy import figure_data
+
+    def no_computing(*_args, **_kwargs):
+        raise AssertionError("a figure was computed, not drawn from saved results")
+
+    monkeypatch.setattr(pasmap.imputation.PeopleAsSensors, "posterior", no_computing)
+    monkeypatch.setattr(pasmap.pipeline, "map_episode", no_computing)
+    monkeypatch.setattr(figure_data, "map_episode", no_computing)
+    monkeypatch.setattr(figure_data, "collect", no_computing)
+    drawn = tmp_path / "redrawn"
+    assert main(["plot", "occupancy", "--from", str(quick_run), "--out", str(drawn)]) == 0
+    capsys.readouterr()
+    run_pngs = sorted(p.name for p in quick_run.glob("*.png"))
+    assert run_pngs == sorted(p.name for p in drawn.glob("*.png"))
+    assert len(run_pngs) == 6
+    for name in run_pngs:
+        assert (drawn / name).read_bytes() == (quick_run / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("missing", ["figure_data.json", "figure_data.npz"])
+def test_redraw_names_the_missing_file_and_the_command_that_writes_it(quick_run, tmp_path, capsys, missing):
+    import shutil
+
+    source = tmp_path / "results"
+    shutil.copytree(quick_run, source)
+    (source / missing).unlink()
+    assert main(["plot", "occupancy", "--from", str(source), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert missing in err and "pasmap reproduce occupancy" in err

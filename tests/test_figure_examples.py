@@ -11,7 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pasmap.experiments.occupancy_plots import actionlet_tick_labels, example_step
+from pasmap.experiments.occupancy.figure_data import example_step
+from pasmap.experiments.occupancy.plots import actionlet_tick_labels
 from pasmap.experiments.settled_steps import SettledRule, settled_steps
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState
@@ -175,7 +176,8 @@ def test_actionlet_labels_are_distinct_where_centroids_round_alike():
 def test_fig4_tick_labels_are_unique():
     import matplotlib.pyplot as plt
 
-    from pasmap.experiments.occupancy_plots import fig4_figure
+    from pasmap.experiments.occupancy.figure_data import fig4_data
+    from pasmap.experiments.occupancy.plots import fig4_figure
     from pasmap.imputation import ImputationConfig, PeopleAsSensors
     from pasmap.pipeline import MappingConfig, map_episode
     from pasmap.sim import StudyConfig, simulate_study
@@ -189,7 +191,7 @@ def test_fig4_tick_labels_are_unique():
     truth = rng.random((distances.size, *frames.geometry.shape)) < 0.1
     model = PeopleAsSensors(ImputationConfig(n_actions=12)).fit(features, truth)
     step = int(np.flatnonzero(frames.truth.any(axis=(1, 2)) & frames.valid_step)[0])
-    fig = fig4_figure({"driver slows down": (episode, frames, step)}, model)
+    fig = fig4_figure(fig4_data({"driver slows down": (episode, frames, step)}, model))
     try:
         bars = fig.axes[1]
         labels = [t.get_text() for t in bars.get_xticklabels()]
@@ -225,10 +227,11 @@ def _evidence(n_trials: int = 12):
 def test_lead_time_figure_gives_each_method_its_panel_and_widens_the_low_false_region():
     import matplotlib.pyplot as plt
 
-    from pasmap.experiments.occupancy_plots import lead_time_figure
+    from pasmap.experiments.occupancy.figure_data import lead_time_data
+    from pasmap.experiments.occupancy.plots import lead_time_figure
 
     methods = ["a", "b", "c"]
-    fig = lead_time_figure(_evidence(), methods, {m: 0.7 for m in methods}, 0.1, "seed 0")
+    fig = lead_time_figure(lead_time_data(_evidence(), methods, {m: 0.7 for m in methods}, 0.1), "seed 0")
     try:
         visible = [ax for ax in fig.axes if ax.get_visible()]
         assert len(visible) == 3

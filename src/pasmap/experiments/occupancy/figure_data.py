@@ -44,7 +44,6 @@ __all__ = [
     "pick_example",
     "run_note",
     "save",
-    "write_figures",
 ]
 
 JSON_NAME = "figure_data.json"
@@ -58,23 +57,6 @@ EXAMPLES = (
 )
 
 Example = tuple[Episode, EpisodeFrames, int]
-
-
-def write_figures(
-    out: Path,
-    config: OccupancyExperimentConfig,
-    models: dict[str, PeopleAsSensors],
-    episodes: list[Episode],
-    split: dict[str, list[int]],
-    results: list[TrialResult],
-    methods: list[str],
-    warning: dict[str, float],
-) -> list[Path]:
-    """Save the figure data into ``out`` and draw every figure from the saved files."""
-    save(out, collect(config, models, episodes, split, results, methods, warning))
-    from pasmap.experiments.occupancy import plots
-
-    return plots.redraw(out, out)
 
 
 def collect(

@@ -17,11 +17,14 @@ from pasmap.experiments.occupancy.fitting import choose_and_fit, fit_loso_models
 from pasmap.experiments.occupancy.tasks import ScoringShared, map_trials, score_test_trials
 from pasmap.experiments.occupancy.thresholds import loso_warning_thresholds, warning_thresholds
 from pasmap.experiments.occupancy.training import stack_pool
+from pasmap.experiments.scoring import TrialResult
+from pasmap.imputation import PeopleAsSensors
 from pasmap.sim import StudyConfig, simulate_study
 from pasmap.splits import split_by_trial
+from pasmap.trajectory import Episode
 from pasmap.variants import VARIANTS
 
-__all__ = ["run"]
+__all__ = ["run", "write_figures"]
 
 
 class _Laps:
@@ -38,6 +41,23 @@ class _Laps:
 
     def total(self) -> dict[str, float]:
         return {**self.timings, "total_s": round(time.perf_counter() - self.started, 3)}
+
+
+def write_figures(
+    out: Path,
+    config: OccupancyExperimentConfig,
+    models: dict[str, PeopleAsSensors],
+    episodes: list[Episode],
+    split: dict[str, list[int]],
+    results: list[TrialResult],
+    methods: list[str],
+    warning: dict[str, float],
+) -> list[Path]:
+    """Save what the figures show into ``out``, then draw every figure from the saved files."""
+    figure_data.save(out, figure_data.collect(config, models, episodes, split, results, methods, warning))
+    from pasmap.experiments.occupancy import plots  # matplotlib: only once there is something to draw
+
+    return plots.redraw(out, out)
 
 
 def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True) -> dict[str, Any]:
@@ -81,7 +101,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         table, config, results, methods, warning, choices, loso_methods, loso_warning, loso_choices
     )
     lap("driver_evidence_s")
-    figure_data.write_figures(out, config, chosen.models, episodes, split, results, methods, warning)
+    write_figures(out, config, chosen.models, episodes, split, results, methods, warning)
     lap("figures_s")
 
     timings = lap.total()
