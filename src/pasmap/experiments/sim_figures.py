@@ -176,13 +176,21 @@ def speed_drop_at_crosswalk_mps(ep: Episode) -> float:
     return float(ep.observed.speed_mps[0] - ep.observed.speed_mps[k])
 
 
-def speed_profile_data(episodes: Sequence[Episode], max_per_subject: int = 25) -> dict[str, Any]:
-    """What :func:`draw_speed_profiles` draws: per pedestrian behaviour, the drawn trials' speed
-    against the front bumper's distance to the crosswalk's near edge (concatenated, with offsets),
-    their subjects, the crosswalk widths and the count of each driver response.
+def _pyplot_and_folder(path: str | Path) -> tuple[Any, Path]:
+    """matplotlib's pyplot (Agg, imported only when drawing) and ``path``, its folder made."""
+    import matplotlib
 
-    At most ``max_per_subject`` trials per subject and panel are kept.
-    """
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return plt, Path(path)
+
+
+def speed_profile_data(episodes: Sequence[Episode], max_per_subject: int = 25) -> dict[str, Any]:
+    """What :func:`draw_speed_profiles` draws: per pedestrian behaviour, the speed of at most
+    ``max_per_subject`` trials per subject against the front bumper's distance to the crosswalk's
+    near edge (concatenated, with offsets), their subjects, the crosswalk widths, response counts."""
     panels = []
     for behaviour in BEHAVIOURS:
         eps = [ep for ep in episodes if ep.labels.get("pedestrian") == behaviour]
@@ -192,10 +200,8 @@ def speed_profile_data(episodes: Sequence[Episode], max_per_subject: int = 25) -
             if drawn[ep.group] >= max_per_subject:
                 continue
             drawn[ep.group] += 1
-            cw = ep.crosswalk
-            near = cw.center_xy_m[0] - cw.width_m / 2
-            front = ep.observed.xy_m[:, 0] + ep.observed.length_m / 2
-            xs.append(front - near)
+            near = ep.crosswalk.center_xy_m[0] - ep.crosswalk.width_m / 2
+            xs.append(ep.observed.xy_m[:, 0] + ep.observed.length_m / 2 - near)  # front bumper - near edge
             speeds.append(ep.observed.speed_mps)
             subjects.append(int(ep.labels.get("subject", "0")))
         widths = [ep.crosswalk.width_m for ep in eps]
@@ -208,7 +214,7 @@ def speed_profile_data(episodes: Sequence[Episode], max_per_subject: int = 25) -
                 "speed_mps": np.concatenate(speeds) if speeds else np.zeros(0),
                 "offsets": np.cumsum([0, *(x.size for x in xs)]).astype(np.int64),
                 "subject": np.array(subjects, dtype=np.int64),
-                "crosswalk_width_m": [float(min(widths)), float(max(widths))] if eps else None,
+                "crosswalk_width_m": [float(min(widths)), float(max(widths))] if eps else [],
                 "response_counts": {r: int(counts[r]) for r in RESPONSES if counts[r]},
             }
         )
@@ -218,28 +224,15 @@ def speed_profile_data(episodes: Sequence[Episode], max_per_subject: int = 25) -
 
 def draw_speed_profiles(data: dict[str, Any], path: str | Path, note: str = "") -> Path:
     """Draw :func:`speed_profile_data`'s ``data`` into the PNG ``path`` (see :func:`plot_speed_profiles`)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    max_per_subject = data["max_per_subject"]
+    plt, path = _pyplot_and_folder(path)
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True, sharey=True)
     for ax, panel in zip(axes.ravel(), data["panels"], strict=True):
         offsets = panel["offsets"]
         for i, k in enumerate(panel["subject"].tolist()):
-            rows = slice(int(offsets[i]), int(offsets[i + 1]))
-            ax.plot(
-                panel["distance_m"][rows],
-                panel["speed_mps"][rows],
-                lw=0.6,
-                alpha=0.55,
-                color=_SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)],
-            )
+            rows, colour = slice(int(offsets[i]), int(offsets[i + 1])), _SUBJECT_COLOURS[k % len(_SUBJECT_COLOURS)]
+            ax.plot(panel["distance_m"][rows], panel["speed_mps"][rows], lw=0.6, alpha=0.55, color=colour)
         n = panel["n_trials"]
-        if panel["crosswalk_width_m"] is not None:
+        if panel["crosswalk_width_m"]:
             narrow, wide = panel["crosswalk_width_m"]
             ax.axvspan(0.0, narrow, color="0.82", zorder=0)
             ax.axvspan(narrow, wide, color="0.92", zorder=0)
@@ -260,7 +253,7 @@ def draw_speed_profiles(data: dict[str, Any], path: str | Path, note: str = "") 
     fig.suptitle(
         "Speed of the human-driven car by pedestrian behaviour\n(instructed 10-15 mph shaded blue; "
         "crosswalk band grey: narrowest band dark, up to the widest light)"
-        + (f"\n{note}; at most {max_per_subject} trials per subject and panel drawn" if note else ""),
+        + (f"\n{note}; at most {data['max_per_subject']} trials per subject and panel drawn" if note else ""),
         fontsize=10,
     )
     fig.tight_layout(rect=(0, 0.04, 1, 1))
@@ -274,21 +267,9 @@ def plot_speed_profiles(
 ) -> Path:
     """The observed car's speed against its distance to the crosswalk, per pedestrian behaviour.
 
-    One panel per behaviour ("none", "cross", "wait", "stand"), one thin line per trial, coloured
-    by subject; the crosswalk band is shaded.
-
-    Parameters
-    ----------
-    episodes : sequence of Episode
-        Simulated trials (labels "pedestrian" and "subject").
-    path : str or Path
-        Output PNG.
-    max_per_subject : int
-        Trials drawn per subject and panel (keeps the figure legible and small).
-
-    Returns
-    -------
-    Path
+    One panel per behaviour ("none", "cross", "wait", "stand"), one thin line per trial (at most
+    ``max_per_subject`` per subject and panel), coloured by subject; the crosswalk band shaded.
+    Writes and returns the PNG ``path`` (:func:`speed_profile_data`, :func:`draw_speed_profiles`).
     """
     return draw_speed_profiles(speed_profile_data(episodes, max_per_subject), path, note)
 
@@ -313,22 +294,13 @@ def peak_deceleration_data(episodes: Sequence[Episode]) -> dict[str, Any]:
         distracted = ep.labels.get("driver_distraction_s", "none") != "none"
         key = "both" if caution and distracted else "caution" if caution else "distraction" if distracted else "neither"
         groups[key].append(p)
-    return {
-        "peak_mps2": peaks,
-        "has_pedestrian": has_ped,
-        "no_pedestrian_by_cause": {k: np.asarray(v, dtype=float) for k, v in groups.items()},
-    }
+    by_cause = {k: np.asarray(v, dtype=float) for k, v in groups.items()}
+    return {"peak_mps2": peaks, "has_pedestrian": has_ped, "no_pedestrian_by_cause": by_cause}
 
 
 def draw_peak_deceleration(data: dict[str, Any], path: str | Path, note: str = "") -> Path:
     """Draw :func:`peak_deceleration_data`'s ``data`` into the PNG ``path`` (see :func:`plot_peak_deceleration`)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    plt, path = _pyplot_and_folder(path)
     peaks, has_ped = data["peak_mps2"], data["has_pedestrian"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.9))
     ax = axes[0]
@@ -392,18 +364,7 @@ def plot_peak_deceleration(episodes: Sequence[Episode], path: str | Path, note: 
 
     Left: empirical CDFs of the peak for the two groups, with the share above 1 m/s^2 in the
     legend. Right: histogram of the peak in trials without a pedestrian, stacked by what made the
-    driver slow (crosswalk caution, a distraction, both, neither).
-
-    Parameters
-    ----------
-    episodes : sequence of Episode
-        Simulated trials (labels "pedestrian", "driver_caution", "driver_distraction_s").
-    path : str or Path
-        Output PNG.
-
-    Returns
-    -------
-    Path
+    driver slow (crosswalk caution, a distraction, both, neither). Writes and returns ``path``.
     """
     return draw_peak_deceleration(peak_deceleration_data(episodes), path, note)
 
@@ -427,13 +388,7 @@ def plot_population_checks(episodes: Sequence[Episode], path: str | Path, note: 
     -------
     Path
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    plt, path = _pyplot_and_folder(path)
     v0 = np.array([ep.observed.speed_mps[0] for ep in episodes])
     yields = [ep for ep in episodes if ep.labels["driver_response"] == "yield"]
     peak = np.array([-_accel(ep).min() for ep in yields])
