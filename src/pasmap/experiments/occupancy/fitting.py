@@ -19,6 +19,7 @@ from pasmap.experiments.occupancy.training import TrainingPool
 from pasmap.imputation import PeopleAsSensors, tune_prior_clamp, with_prior_clamp
 from pasmap.metrics import image_similarity_batch
 from pasmap.selection import tune_by_grouped_cv
+from pasmap.splits import leave_one_group_out
 from pasmap.variants import VARIANTS, target_of
 
 __all__ = ["Chosen", "choose_and_fit", "fit_loso_models", "fit_variant", "search_k", "tune", "tune_clamps"]
@@ -151,6 +152,9 @@ def tune_clamps(
 
 
 class Chosen(NamedTuple):
+    """What :func:`choose_and_fit` chose: k (and its search), the fitted variants by name, the
+    psi thresholds and the pooling tuned by grouped CV, and the prior clamps (JSON records)."""
+
     k: int
     k_search: list[dict[str, float]]
     models: dict[str, PeopleAsSensors]
@@ -192,13 +196,12 @@ def fit_loso_models(
     """
     out: dict[str, dict[str, PeopleAsSensors]] = {}
     report: dict[str, Any] = {}
-    train_groups, val_groups = np.array(training.groups), np.array(validation.groups)
-    for subject in tqdm(
-        sorted(set(training.groups)), desc="leave one subject out", disable=not progress, file=sys.stderr
-    ):
+    val_groups = np.array(validation.groups)
+    folds = list(leave_one_group_out(training.groups))
+    for subject, keep in tqdm(folds, desc="leave one subject out", disable=not progress, file=sys.stderr):
         chosen = choose_and_fit(
             config,
-            training.subset(train_groups != subject),
+            training.subset(keep),
             validation.subset(val_groups != subject),
             LOSO_VARIANTS,
             False,

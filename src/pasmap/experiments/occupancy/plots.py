@@ -250,7 +250,7 @@ def fig4_figure(data: dict[str, Any], note: str = "") -> Any:
 
 
 def fig6_figure(data: dict[str, Any], note: str = "") -> Any:
-    """Fig. 6 as a Figure: psi over normalised time: all methods (left), and the people-as-sensors curves alone (right).
+    """Fig. 6: psi over normalised time, all methods (left) and the people-as-sensors curves alone (right).
 
     The standard grid peaks an order of magnitude above the others, so on one linear axis the
     others would lie flat on zero; the right panel has their own scale.

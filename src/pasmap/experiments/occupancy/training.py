@@ -63,6 +63,11 @@ class TrainingPool(NamedTuple):
 
 
 def stack_pool(frames: list[EpisodeFrames], stride: int = 1) -> TrainingPool:
+    """Stack the scored steps (every ``stride``-th step with a full feature window) of ``frames``.
+
+    Besides the maps, each trial keeps what scoring it for driver evidence needs (its times,
+    hidden and seen pedestrians, the warning rules' frame scores).
+    """
     feats, truth, states, peds, covered, extras = [], [], [], [], [], []
     for f in frames:
         steps = np.flatnonzero(f.valid_step)[::stride]
