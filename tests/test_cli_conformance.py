@@ -191,6 +191,7 @@ def sandbox(tmp_path, monkeypatch, saved_model):
     from pasmap.experiments.driving import replay as driving_replay
     from pasmap.experiments.driving import runner as driving
     from pasmap.experiments.landmarks import runner as landmarks
+    from pasmap.experiments.occupancy import runner as occupancy_runner
     from pasmap.experiments.online import runner as online_runner
     from pasmap.experiments.sensor_models import runner as sensor_models_runner
 
@@ -198,7 +199,8 @@ def sandbox(tmp_path, monkeypatch, saved_model):
         raise AssertionError("validation did not stop the command before work started")
 
     for module, names in [
-        (occupancy, ["run", "simulate_study"]),
+        (occupancy, ["run"]),
+        (occupancy_runner, ["run", "simulate_study"]),
         (landmarks, ["load_jaad", "run_landmarks"]),
         (dut, ["run"]),
         (fetch, ["fetch_jaad"]),
