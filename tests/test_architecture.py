@@ -23,6 +23,8 @@ LAYERS = [
     {"export"},
     {"sim", "datasets"},
     {"experiments"},
+    {"cli_options"},
+    {"cli_commands"},
     {"cli"},
     {"__main__"},
 ]
@@ -174,3 +176,104 @@ def test_no_import_cycle_anywhere():
     graph = {name: _import_targets(path, known) for name, path in paths.items()}
     cycles = _cycles(graph)
     assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+# --- the house of experiments: thin studies that never import each other ---------------------------
+
+EXPERIMENTS = PACKAGE / "experiments"
+
+#: Modules allowed past the 500-line budget, with the reason (keep this short: split a module rather
+#: than list it).
+LONG_MODULES: dict[str, str] = {}
+
+#: Top-level experiment modules that dispatch a command to a study (like ``cli``): they may import a
+#: study, lazily, inside the function that runs the command.
+COMMAND_MODULES = {"plotting", "replay"}
+
+
+def study_packages(experiments: Path) -> set[str]:
+    """The study packages: every package directly under ``experiments``."""
+    return {p.parent.name for p in experiments.glob("*/__init__.py")}
+
+
+def study_import_problems(experiments: Path) -> list[str]:
+    """Imports that break the rooms of ``experiments``: a study importing another study, or a shared
+    module importing a study (command modules may, but only inside a function)."""
+    studies = study_packages(experiments)
+    top = experiments.parent.name
+    prefix = f"{top}.{experiments.name}."
+    problems = []
+    for path in sorted(experiments.rglob("*.py")):
+        rel = path.relative_to(experiments)
+        here = rel.parts[0].removesuffix(".py")
+        tree = ast.parse(path.read_text())
+        top_level = {id(node) for node in tree.body}
+        package = [top, experiments.name, *rel.parts[:-1]]
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:  # relative: resolve against this file's package
+                    anchor = package[: len(package) - (node.level - 1)]
+                    base = ".".join([*anchor, base] if base else anchor)
+                names = [base] + [f"{base}.{alias.name}" for alias in node.names]
+            elif isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            else:
+                continue
+            targets = {n[len(prefix) :].split(".")[0] for n in names if n.startswith(prefix)}
+            for target in sorted(targets & studies - {here}):
+                if here in COMMAND_MODULES and here not in studies and id(node) not in top_level:
+                    continue  # a command dispatching to a study when it runs
+                kind = "study" if here in studies else "shared module"
+                problems.append(f"{rel} ({kind}) imports the study {target}")
+    return problems
+
+
+def test_studies_never_import_each_other():
+    problems = study_import_problems(EXPERIMENTS)
+    assert not problems, "imports across the studies' rooms:\n" + "\n".join(problems)
+
+
+def test_the_study_check_fails_on_a_study_importing_another(tmp_path):
+    """A throw-away tree: study ``alpha`` imports study ``beta``, shared ``io`` imports ``beta``."""
+    experiments = tmp_path / "pasmap" / "experiments"
+    for study in ("alpha", "beta"):
+        (experiments / study).mkdir(parents=True)
+        (experiments / study / "__init__.py").write_text('"""A study."""\n')
+    (experiments / "__init__.py").write_text("")
+    (experiments / "alpha" / "runner.py").write_text("from pasmap.experiments.beta import config\n")
+    (experiments / "beta" / "runner.py").write_text("from pasmap.experiments import io\nfrom . import config\n")
+    (experiments / "beta" / "config.py").write_text("from ..alpha import runner\n")
+    (experiments / "io.py").write_text("def f():\n    import pasmap.experiments.beta.runner\n")
+    (experiments / "plotting.py").write_text("def run():\n    from pasmap.experiments.alpha import runner\n")
+    problems = study_import_problems(experiments)
+    assert problems == [
+        "alpha/runner.py (study) imports the study beta",
+        "beta/config.py (study) imports the study alpha",
+        "io.py (shared module) imports the study beta",
+    ]
+    (experiments / "plotting.py").write_text("from pasmap.experiments.alpha import runner\n")
+    assert "plotting.py (shared module) imports the study alpha" in study_import_problems(experiments)
+
+
+def long_modules(package: Path, limit: int = 500) -> dict[str, int]:
+    """Modules of ``package`` longer than ``limit`` lines, by path relative to ``package``."""
+    found = {}
+    for path in sorted(package.rglob("*.py")):
+        n = len(path.read_text().splitlines())
+        if n > limit:
+            found[str(path.relative_to(package))] = n
+    return found
+
+
+def test_no_module_over_500_lines_unless_listed_with_a_reason():
+    unlisted = {path: n for path, n in long_modules(PACKAGE).items() if path not in LONG_MODULES}
+    assert not unlisted, f"modules over 500 lines (split them, or list them with a reason): {unlisted}"
+    assert all(reason.strip() for reason in LONG_MODULES.values())
+
+
+def test_the_length_check_sees_a_long_module(tmp_path):
+    (tmp_path / "short.py").write_text("x = 1\n" * 500)
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "long.py").write_text("x = 1\n" * 501)
+    assert long_modules(tmp_path) == {"sub/long.py": 501}

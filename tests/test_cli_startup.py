@@ -85,6 +85,8 @@ def test_the_parser_imports_no_heavy_package(argv):
         and m
         not in {
             "pasmap.cli",
+            "pasmap.cli_commands",
+            "pasmap.cli_options",
             "pasmap.errors",
             "pasmap.experiments",
             "pasmap.experiments.argtypes",
