@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
-from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
+from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states, scan_cell_states_batch
 from pasmap.pipeline import MappingConfig, driver_grid
 from pasmap.raycast import cast_rays, segments_from_rectangles
 from pasmap.sim import StudyConfig, simulate_study
@@ -87,3 +87,29 @@ def test_inverse_sensor_model_arrays_are_read_only_and_right():
     np.testing.assert_allclose(model.log_odds, np.log(model.probabilities / (1 - model.probabilities)))
     assert not model.probabilities.flags.writeable and not model.log_odds.flags.writeable
     assert model == InverseSensorModel(0.8, 0.2, 0.5) and hash(model) == hash(InverseSensorModel(0.8, 0.2, 0.5))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([8, 90, 360, 1440]))
+def test_batched_scans_match_the_plain_sweep_scan_by_scan(seed, n_beams):
+    """Scans of different obstacle counts (NaN rows) in one call, each equal to the plain sweep."""
+    rng = np.random.default_rng(seed)
+    geometry = GridGeometry((float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5))), 1.0, (7, 9))
+    lidar = Lidar(n_beams=n_beams, max_range_m=float(rng.uniform(5, 50)))
+    n_scans = int(rng.integers(1, 6))
+    origins = rng.uniform(-15, 15, (n_scans, 2))
+    poses = np.column_stack([rng.uniform(-10, 10, (n_scans, 2)), rng.uniform(-np.pi, np.pi, n_scans)])
+    corners = rng.uniform(-15, 15, (n_scans, 3, 1, 2)) + rng.uniform(-2, 2, (n_scans, 3, 4, 2))
+    segments = np.stack([segments_from_rectangles(c) for c in corners])
+    discs = np.column_stack([rng.uniform(-15, 15, (2 * n_scans, 2)), rng.uniform(0.1, 1.0, 2 * n_scans)])
+    discs = discs.reshape(n_scans, 2, 3)
+    segments[rng.random(segments.shape[:2]) < 0.3] = np.nan  # absent obstacles
+    discs[rng.random(discs.shape[:2]) < 0.4] = np.nan
+    centers = np.stack([world_from_body_points(geometry.cell_centers_xy_m(), *p) for p in poses])
+    expected = [
+        scan_reference(o, geometry, tuple(p), s[np.isfinite(s).all(axis=(1, 2))], d[np.isfinite(d).all(axis=1)], lidar)
+        for o, p, s, d in zip(origins, poses, segments, discs, strict=True)
+    ]
+    for given_centers in (None, centers):
+        got = scan_cell_states_batch(origins, geometry, poses, segments, discs, lidar, given_centers)
+        np.testing.assert_array_equal(got, np.stack(expected))

@@ -639,6 +639,10 @@ def _fail(message: str) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit status (2 for a user error, 130 for Ctrl-C)."""
+    # OpenMP threads (k-means) sleep instead of spinning while they wait: the same threads and
+    # results, many times faster when other processes share the cores. Read when OpenMP loads,
+    # which is after this (the experiment modules are imported when a command runs).
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     args = build_parser().parse_args(argv)
     outputs: list[_OutputFolder] = []
     try:

@@ -16,9 +16,17 @@ from numpy.typing import ArrayLike, NDArray
 from pasmap.geometry import world_from_body_points, wrap_angle
 from pasmap.grid import GridGeometry
 from pasmap.logodds import log_odds_from_probability
-from pasmap.raycast import first_hit_distances
+from pasmap.raycast import first_hit_distances, first_hit_distances_batch
 
-__all__ = ["CellState", "InverseSensorModel", "Lidar", "Scan", "scan_cell_states", "standard_grid"]
+__all__ = [
+    "CellState",
+    "InverseSensorModel",
+    "Lidar",
+    "Scan",
+    "scan_cell_states",
+    "scan_cell_states_batch",
+    "standard_grid",
+]
 
 
 @dataclass(frozen=True)
@@ -219,6 +227,144 @@ def scan_cell_states(
         ij, inside = geometry.ij_from_xy(ends_grid)
         ij = ij[inside]
         states[ij[:, 0], ij[:, 1]] = CellState.OCCUPIED
+    return states
+
+
+#: Upper bound on beams x obstacles x scans held at once by :func:`scan_cell_states_batch`.
+_BATCH_ELEMENTS = 1_000_000
+
+
+def scan_cell_states_batch(
+    origins_xy_m: ArrayLike,
+    geometry: GridGeometry,
+    grid_poses: ArrayLike,
+    segments_xy_m: ArrayLike,
+    discs_xyr_m: ArrayLike,
+    lidar: Lidar,
+    cell_centers_world_xy_m: NDArray[np.float64] | None = None,
+) -> NDArray[np.int8]:
+    """:func:`scan_cell_states` of T scans at once (the same codes, bit for bit).
+
+    Parameters
+    ----------
+    origins_xy_m : array_like of shape (T, 2)
+        Lidar position of each scan in the world [m].
+    geometry : GridGeometry
+    grid_poses : array_like of shape (T, 3)
+        ``(x_m, y_m, heading_rad)`` of the grid frame in the world, per scan.
+    segments_xy_m : array_like of shape (T, S, 2, 2)
+        Obstacle segments of each scan; rows of NaN stand for none, so scans may have fewer.
+    discs_xyr_m : array_like of shape (T, D, 3)
+        Obstacle discs of each scan, NaN rows likewise.
+    lidar : Lidar
+    cell_centers_world_xy_m : ndarray of shape (T, rows, cols, 2), optional
+        Precomputed world positions of the cell centres.
+
+    Returns
+    -------
+    ndarray of shape (T, rows, cols), int8
+        :class:`CellState` codes.
+    """
+    origins = np.asarray(origins_xy_m, dtype=float).reshape(-1, 2)
+    poses = np.asarray(grid_poses, dtype=float).reshape(-1, 3)
+    segments = np.asarray(segments_xy_m, dtype=float).reshape(origins.shape[0], -1, 2, 2)
+    discs = np.asarray(discs_xyr_m, dtype=float).reshape(origins.shape[0], -1, 3)
+    n = origins.shape[0]
+    states = np.empty((n, *geometry.shape), dtype=np.int8)
+    if n == 0:
+        return states
+    x_m, y_m, heading_rad = poses[:, 0], poses[:, 1], poses[:, 2]
+    x0, x1, y0, y1 = geometry.extent_m
+    box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    corners = world_from_body_points(box[None], x_m[:, None], y_m[:, None], heading_rad[:, None])
+    first, count = _beam_windows(origins, corners, lidar)
+    per_beam = max(1, segments.shape[1] + discs.shape[1])
+    start = 0
+    while start < n:
+        # As many scans as keep (scans x beams x obstacles) within the bound (at least one).
+        stop = start + 1
+        while stop < n and (stop + 1 - start) * int(count[start : stop + 1].max()) * per_beam <= _BATCH_ELEMENTS:
+            stop += 1
+        rows = slice(start, stop)
+        centers = None if cell_centers_world_xy_m is None else cell_centers_world_xy_m[rows]
+        states[rows] = _scan_block(
+            origins[rows], geometry, poses[rows], segments[rows], discs[rows], lidar, centers, first[rows], count[rows]
+        )
+        start = stop
+    return states
+
+
+def _beam_windows(
+    origins: NDArray[np.float64], corners_world: NDArray[np.float64], lidar: Lidar
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """:func:`_beam_window` of each scan as (first beam, number of beams); all beams start at 0."""
+    rel = corners_world - origins[:, None, :]
+    centre = rel.sum(axis=1) / rel.shape[1]
+    centre_bearing = np.arctan2(centre[:, 1], centre[:, 0])
+    offsets = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - centre_bearing[:, None])
+    lo, hi = offsets.min(axis=1), offsets.max(axis=1)
+    step = lidar.angular_step_rad
+    first = np.floor((centre_bearing + lo + np.pi) / step).astype(np.int64) - 1
+    last = np.ceil((centre_bearing + hi + np.pi) / step).astype(np.int64) + 1
+    whole = hi - lo >= np.pi * 0.999
+    return np.where(whole, 0, first % lidar.n_beams), np.where(whole, lidar.n_beams, last - first + 1)
+
+
+def _scan_block(
+    origins: NDArray[np.float64],
+    geometry: GridGeometry,
+    poses: NDArray[np.float64],
+    segments: NDArray[np.float64],
+    discs: NDArray[np.float64],
+    lidar: Lidar,
+    cell_centers_world_xy_m: NDArray[np.float64] | None,
+    first: NDArray[np.int64],
+    count: NDArray[np.int64],
+) -> NDArray[np.int8]:
+    """The body of :func:`scan_cell_states` with a leading scan axis (same arithmetic)."""
+    n = origins.shape[0]
+    x_m, y_m = poses[:, 0, None, None], poses[:, 1, None, None]
+    cos_h, sin_h = np.cos(poses[:, 2])[:, None, None], np.sin(poses[:, 2])[:, None, None]
+    ox, oy = origins[:, 0, None, None], origins[:, 1, None, None]
+    if cell_centers_world_xy_m is None:
+        centers = _body_cell_centers(geometry)
+        px, py = centers[..., 0], centers[..., 1]
+        rel_x = (cos_h * px - sin_h * py + x_m) - ox
+        rel_y = (sin_h * px + cos_h * py + y_m) - oy
+    else:
+        rel_x = cell_centers_world_xy_m[..., 0] - ox
+        rel_y = cell_centers_world_xy_m[..., 1] - oy
+    width = int(count.max())
+    offset = np.arange(width)
+    in_window = offset[None, :] < count[:, None]
+    beams = (first[:, None] + offset[None, :]) % lidar.n_beams
+    angles = _beam_angles(lidar.n_beams)[beams]
+    dx, dy = np.cos(angles), np.sin(angles)
+    ranges = first_hit_distances_batch(origins, dx, dy, segments, discs)
+    hit = (ranges <= lidar.max_range_m) & in_window
+    ranges = np.where(hit, ranges, float(lidar.max_range_m))
+
+    r_cell = np.hypot(rel_x, rel_y)
+    bearing = np.arctan2(rel_y, rel_x)
+    beam_index = np.rint((bearing + np.pi) / lidar.angular_step_rad).astype(np.int64) % lidar.n_beams
+    local = (beam_index - first[:, None, None]) % lidar.n_beams
+    cast = local < count[:, None, None]
+    picked = np.take_along_axis(ranges, np.where(cast, local, 0).reshape(n, -1), axis=1).reshape(local.shape)
+    r_beam = np.where(cast, picked, 0.0)
+    states = np.where(r_cell < r_beam, np.int8(CellState.FREE), np.int8(CellState.UNKNOWN))
+
+    scan, beam = np.nonzero(hit)
+    if scan.size:
+        r_hit = ranges[scan, beam]
+        px0, py0 = poses[scan, 0], poses[scan, 1]
+        off_x = (origins[scan, 0] + r_hit * dx[scan, beam]) - px0
+        off_y = (origins[scan, 1] + r_hit * dy[scan, beam]) - py0
+        c, s = cos_h[scan, 0, 0], sin_h[scan, 0, 0]
+        ends_grid = np.empty((r_hit.size, 2))
+        ends_grid[:, 0] = c * off_x + s * off_y
+        ends_grid[:, 1] = -s * off_x + c * off_y
+        ij, inside = geometry.ij_from_xy(ends_grid)
+        states[scan[inside], ij[inside, 0], ij[inside, 1]] = CellState.OCCUPIED
     return states
 
 

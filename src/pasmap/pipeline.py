@@ -19,7 +19,7 @@ from pasmap.actionlets import WindowSpec, acceleration_mps2, window_features
 from pasmap.approach import approach_features, model_inputs
 from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
-from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states
+from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states_batch
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
 from pasmap.raycast import cast_rays, segments_from_rectangles
 from pasmap.tracking import (
@@ -29,7 +29,7 @@ from pasmap.tracking import (
     settled_since,
     track_rng,
 )
-from pasmap.trajectory import AgentKind, Episode
+from pasmap.trajectory import AgentKind, Episode, Track
 
 __all__ = ["EpisodeFrames", "GridSpec", "MappingConfig", "driver_grid", "map_episode"]
 
@@ -245,26 +245,30 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     if config.truth_includes_vehicles:
         truth |= covered_vehicles
 
-    # The ego's scan, step by step (each step casts only the beams that can reach the grid).
+    # The ego's scan: every step's obstacles (absent ones as NaN rows, which never hit), all
+    # steps cast together; each step casts only the beams that can reach the grid.
     static_corners = np.array([r.corners_xy_m() for r in statics]).reshape(-1, 4, 2)
     static_seg = segments_from_rectangles(static_corners)
     centers_world = world_from_body_points(centers_body[None], px[..., None], py[..., None], ph[..., None])
-    states = np.empty((n_steps, *geometry.shape), dtype=np.int8)
+    segments = np.concatenate(
+        [np.broadcast_to(static_seg, (n_steps, *static_seg.shape)), _vehicle_segments(vehicles)], axis=1
+    )
+    discs = np.full((n_steps, len(pedestrians), 3), np.nan)
+    for j, p in enumerate(pedestrians):
+        discs[p.present, j, 0] = p.xy_m[p.present, 0]
+        discs[p.present, j, 1] = p.xy_m[p.present, 1]
+        discs[p.present, j, 2] = p.width_m / 2.0
+    states = scan_cell_states_batch(ego.xy_m, geometry, poses, segments, discs, config.lidar, centers_world)
     seen_each = np.zeros((n_steps, len(pedestrians)), dtype=bool)
     present = (
         np.any(np.stack([p.present for p in pedestrians]), axis=0) if pedestrians else np.zeros(n_steps, dtype=bool)
     )
-    for step in range(n_steps):
-        pose = (float(poses[step, 0]), float(poses[step, 1]), float(poses[step, 2]))
-        corners = [t.footprint(step).corners_xy_m() for t in vehicles if t.present[step]]
-        seg = np.concatenate([static_seg, segments_from_rectangles(np.array(corners).reshape(-1, 4, 2))])
-        alive = [j for j, p in enumerate(pedestrians) if p.present[step]]
-        discs = np.array(
-            [[pedestrians[j].xy_m[step, 0], pedestrians[j].xy_m[step, 1], pedestrians[j].width_m / 2.0] for j in alive]
-        ).reshape(-1, 3)
-        states[step] = scan_cell_states(ego.xy_m[step], geometry, pose, seg, discs, config.lidar, centers_world[step])
-        if discs.shape[0]:
-            seen_each[step, alive] = pedestrians_seen_by_lidar(ego.xy_m[step], discs, seg, config.lidar)
+    alive_each = np.stack([p.present for p in pedestrians], axis=1) if pedestrians else seen_each
+    for step in np.flatnonzero(present).tolist():
+        alive = np.flatnonzero(alive_each[step])
+        seen_each[step, alive] = pedestrians_seen_by_lidar(
+            ego.xy_m[step], discs[step, alive], segments[step], config.lidar
+        )
     hidden_each = np.zeros_like(seen_each)
     if pedestrians:
         open_cells = (states == CellState.UNKNOWN) & ~vehicle_cells
@@ -308,6 +312,24 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
         pedestrian_seen_each=seen_each,
         pedestrian_hidden_each=hidden_each,
     )
+
+
+def _vehicle_segments(vehicles: list[Track]) -> NDArray[np.float64]:
+    """Edges of every vehicle's footprint at every step, shape (T, 4 V, 2, 2); NaN where absent.
+
+    The corners are :meth:`pasmap.trajectory.Track.footprint`'s, computed for all steps at once.
+    """
+    parts = []
+    for vehicle in vehicles:
+        hl, hw = vehicle.length_m / 2.0, vehicle.width_m / 2.0
+        body = np.array([[hl, hw], [-hl, hw], [-hl, -hw], [hl, -hw]])
+        xy = np.asarray(vehicle.xy_m, dtype=float)
+        heading = np.asarray(vehicle.heading_rad, dtype=float)
+        corners = world_from_body_points(body[None], xy[:, 0, None], xy[:, 1, None], heading[:, None])
+        seg = np.stack([corners, np.roll(corners, -1, axis=1)], axis=2)
+        seg[~np.asarray(vehicle.present, dtype=bool)] = np.nan
+        parts.append(seg)
+    return np.concatenate(parts, axis=1)
 
 
 def pedestrians_seen_by_lidar(

@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "cast_rays",
     "first_hit_distances",
+    "first_hit_distances_batch",
     "ray_step_reference",
     "segments_from_rectangles",
     "sweep_segment_distances",
@@ -123,6 +124,68 @@ def first_hit_distances(
         t_hit = np.where(c2[None, :] <= 0, 0.0, t_near)
         ok = (disc >= 0) & (t_hit >= 0)
         best = np.minimum(best, np.where(ok, t_hit, np.inf).min(axis=1))
+    return best
+
+
+def first_hit_distances_batch(
+    origins_xy_m: NDArray[np.float64],
+    dx: NDArray[np.float64],
+    dy: NDArray[np.float64],
+    segments_xy_m: NDArray[np.float64],
+    discs_xyr_m: NDArray[np.float64],
+) -> FloatArray:
+    """:func:`first_hit_distances` of T scans at once, the same distances bit for bit.
+
+    Parameters
+    ----------
+    origins_xy_m : ndarray of shape (T, 2)
+    dx, dy : ndarray of shape (T, B)
+        Unit directions of each scan's beams.
+    segments_xy_m : ndarray of shape (T, S, 2, 2)
+        Each scan's segments; rows of NaN stand for none (scans with fewer segments).
+    discs_xyr_m : ndarray of shape (T, D, 3)
+        Each scan's discs, NaN rows likewise.
+
+    Returns
+    -------
+    ndarray of shape (T, B)
+        Distance to the first obstacle, inf where none.
+    """
+    best = np.full(dx.shape, np.inf)
+    ox, oy = origins_xy_m[:, 0, None], origins_xy_m[:, 1, None]
+    seg = segments_xy_m
+    if seg.shape[1]:
+        # The arithmetic of first_hit_distances with a leading scan axis (NaN rows never hit).
+        qx = (seg[:, :, 0, 0] - ox)[:, None, :]
+        qy = (seg[:, :, 0, 1] - oy)[:, None, :]
+        sx = (seg[:, :, 1, 0] - seg[:, :, 0, 0])[:, None, :]
+        sy = (seg[:, :, 1, 1] - seg[:, :, 0, 1])[:, None, :]
+        dx_col, dy_col = dx[:, :, None], dy[:, :, None]
+        denom = dx_col * sy - dy_col * sx
+        q_cross_s = qx * sy - qy * sx
+        q_cross_d = qx * dy_col - qy * dx_col
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.divide(q_cross_s, denom)
+            u = np.divide(q_cross_d, denom, out=q_cross_d)
+        ok = t >= 0
+        ok &= u >= 0
+        ok &= u <= 1
+        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
+    discs = discs_xyr_m
+    if discs.shape[1]:
+        cx = (discs[:, :, 0] - ox)[:, None, :]
+        cy = (discs[:, :, 1] - oy)[:, None, :]
+        r = discs[:, :, 2][:, None, :]
+        proj = dx[:, :, None] * cx + dy[:, :, None] * cy
+        c2 = cx * cx + cy * cy - r * r
+        disc = proj * proj - c2
+        with np.errstate(invalid="ignore"):
+            root = np.sqrt(disc)
+        t_near = proj - root
+        with np.errstate(invalid="ignore"):
+            t_hit = np.where(c2 <= 0, 0.0, t_near)
+            ok = (disc >= 0) & (t_hit >= 0)
+        best = np.minimum(best, np.where(ok, t_hit, np.inf).min(axis=2))
     return best
 
 

@@ -1,0 +1,351 @@
+"""Where the time of ``pasmap reproduce occupancy`` goes, stage by stage.
+
+    python benchmarks/bench_pipeline.py [--trials N] [--seed S] [--workers 1] [--save out.json]
+    python benchmarks/bench_pipeline.py ... --compare before.json     # run, then before vs now
+    python benchmarks/bench_pipeline.py --compare before.json after.json   # two saved runs, no run
+
+Runs the study in-process through the command line (``pasmap reproduce occupancy``) under
+cProfile and prints two tables:
+
+1. The runner's own wall-clock laps (``timings.json``), with their share of the run.
+2. Profiled stages, attributed by FUNCTION NAME (``STAGES`` below; the only place to update
+   when the code moves). *Phases* say where in the run the time goes (the outermost phase on
+   the call stack wins, so they add up to the run); *work* stages say what library work it is
+   (raycasting, k-means, posteriors...), with the phases that spend it. A function reached from
+   several phases is split by its callers' cumulative times (one call level at a time, as gprof
+   does), exact when a call costs the same from everywhere.
+
+cProfile adds overhead to every Python call (per-step and per-cell loops pay the most), so the
+profiled seconds exceed the laps of a plain run; ``--no-profile`` runs without it (laps only).
+With ``--workers 2`` the mapping and scoring of trials run in other processes that the profiler
+does not see: profile with ``--workers 1``. Absolute times depend on what else runs on the
+machine: the load average is printed before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import cProfile
+import io
+import json
+import os
+import pstats
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+#: Stage -> function names (``name`` or ``module:name``; ``module`` matches a file's stem or any
+#: folder of its path). Phases: where in the run (outermost wins, they add up). Work: what it is.
+STAGES: dict[str, dict[str, list[str]]] = {
+    "phases": {
+        "simulate": ["simulate_study"],
+        "map train/validation trials": ["occupancy:_map_only", "occupancy:_stack_training"],
+        "k search + fits + tuning (split by trial)": ["occupancy:_choose_and_fit"],
+        "leave-one-subject-out fits + tuning": ["occupancy:_loso_models"],
+        "out-of-fold warning thresholds": ["occupancy:_out_of_fold_evidence", "calibrate_threshold_choices"],
+        "leave-one-subject-out warning thresholds": ["occupancy:_loso_out_of_fold_evidence"],
+        "map + score test trials": ["occupancy:_score_chunk"],
+        "tables + driver evidence (bootstrap)": ["driver_evidence_block", "occupancy:_table"],
+        "figures": ["write_figures", "write_lead_time_figure"],
+    },
+    "work": {
+        "lidar raycasting (standard grid)": ["lidar:scan_cell_states"],
+        "lidar: pedestrians seen": ["pipeline:pedestrians_seen_by_lidar"],
+        "tracker": ["tracking:estimate_track", "tracking:measure_positions"],
+        "map_episode, rest (truth rasters, features)": ["pipeline:map_episode"],
+        "k-means (actionlets)": ["actionlets:fit"],
+        "sensor-model counts + base rate": ["empirical:fit", "imputation:_hidden_counts"],
+        "posterior (fusion)": ["imputation:posterior"],
+        "clamp log-loss": ["imputation:hidden_log_loss_by_clamp"],
+        "image similarity psi": ["metrics:image_similarity_batch"],
+        "per-trial evidence records": ["driver_evidence:trial_evidence", "occupancy_scoring:evidence_of_frames"],
+        "matplotlib": ["matplotlib:savefig", "matplotlib:draw_wrapper"],
+    },
+    "steps": {
+        "k search": ["search_k"],
+        "grouped-CV tuning (pooling, threshold)": ["tune_by_grouped_cv"],
+        "prior clamp on validation trials": ["tune_prior_clamp"],
+        "refits for warning thresholds": ["occupancy:_refit"],
+        "out-of-fold evidence of pool trials": ["occupancy:_pool_evidence"],
+        "score test trials (after mapping)": ["score_frames"],
+        "map_episode (all of it)": ["pipeline:map_episode"],
+    },
+}
+#: Work stages whose time is also inside another work stage (printed indented, not double counted).
+NESTED_WORK = {
+    "lidar raycasting (standard grid)": "map_episode, rest (truth rasters, features)",
+    "lidar: pedestrians seen": "map_episode, rest (truth rasters, features)",
+    "tracker": "map_episode, rest (truth rasters, features)",
+}
+
+Key = tuple[str, int, str]
+
+
+def _matches(key: Key, pattern: str) -> bool:
+    filename, _, function = key
+    module, _, name = pattern.rpartition(":")
+    if function != name and function != name.rpartition(".")[2]:
+        return False
+    if not module:
+        return True
+    parts = Path(filename).with_suffix("").parts
+    return module in parts
+
+
+def _keys(stats: dict[Key, Any], patterns: list[str]) -> set[Key]:
+    return {key for key in stats if any(_matches(key, p) for p in patterns)}
+
+
+def _outside_time(stats: dict[Key, Any], members: set[Key]) -> dict[Key, float]:
+    """Cumulative time of each caller -> member edge whose caller is not itself a member."""
+    edges: dict[Key, float] = {}
+    for key in members:
+        for caller, (_, _, _, cumulative) in stats[key][4].items():
+            if caller not in members:
+                edges[caller] = edges.get(caller, 0.0) + cumulative
+    return edges
+
+
+def attribute(stats: dict[Key, Any]) -> dict[str, Any]:
+    """Seconds per phase and per work stage (with its split over phases) from raw pstats."""
+    phase_keys = {name: _keys(stats, p) for name, p in STAGES["phases"].items()}
+    owner = {key: name for name, keys in phase_keys.items() for key in keys}
+    memo: dict[Key, dict[str, float]] = {}
+    on_stack: set[Key] = set()
+
+    def share(key: Key) -> dict[str, float]:
+        """Fraction of ``key``'s time under each phase (outermost wins; call cycles are cut)."""
+        if key in memo:
+            return memo[key]
+        on_stack.add(key)
+        callers = {c: v[3] for c, v in stats[key][4].items() if c not in on_stack} if key in stats else {}
+        total = sum(callers.values())
+        out: dict[str, float] = {}
+        for caller, cumulative in callers.items():
+            if total > 0:
+                for phase, fraction in share(caller).items():
+                    out[phase] = out.get(phase, 0.0) + fraction * cumulative / total
+        if key in owner:  # what no outer phase claims is this phase's own
+            out[owner[key]] = out.get(owner[key], 0.0) + max(0.0, 1.0 - sum(out.values()))
+        on_stack.discard(key)
+        memo[key] = out
+        return out
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
+    phases: dict[str, float] = dict.fromkeys(STAGES["phases"], 0.0)
+    for name, keys in phase_keys.items():
+        for caller, seconds in _outside_time(stats, keys).items():
+            if caller not in owner:  # a phase called from another phase counts under the outer one
+                phases[name] += seconds * max(0.0, 1.0 - sum(share(caller).values()))
+    total = sum(entry[2] for entry in stats.values())  # every function's own time: the whole run
+    phases["other (outside the phases: imports, CLI, file writes)"] = max(0.0, total - sum(phases.values()))
+    unmatched = [n for n, k in phase_keys.items() if not k]
+    split: dict[str, dict[str, dict[str, Any]]] = {"work": {}, "steps": {}}
+    for kind, table in split.items():
+        for name, patterns in STAGES[kind].items():
+            keys = _keys(stats, patterns)
+            if not keys:
+                unmatched.append(name)
+            by_phase: dict[str, float] = {}
+            seconds = 0.0
+            for caller, edge in _outside_time(stats, keys).items():
+                seconds += edge
+                for phase, fraction in share(caller).items():
+                    by_phase[phase] = by_phase.get(phase, 0.0) + edge * fraction
+            table[name] = {"seconds": seconds, "by_phase": by_phase}
+    work = split["work"]
+    for inner, outer in NESTED_WORK.items():  # the outer stage keeps only its own rest
+        if inner in work and outer in work:
+            work[outer]["seconds"] -= work[inner]["seconds"]
+            for phase, value in work[inner]["by_phase"].items():
+                work[outer]["by_phase"][phase] = work[outer]["by_phase"].get(phase, 0.0) - value
+    return {"phases": phases, "work": work, "steps": split["steps"], "unmatched": unmatched, "total_s": total}
+
+
+def _load() -> str:
+    return ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=Path(__file__).parent,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def run_study(trials: int | None, seed: int, workers: int, quick: bool, profile: bool) -> dict[str, Any]:
+    """Run ``pasmap reproduce occupancy`` in this process; laps, profile attribution and wall time."""
+    from pasmap.cli import main as pasmap_main
+
+    load_before = _load()
+    with tempfile.TemporaryDirectory() as out:
+        argv = ["reproduce", "occupancy", "--seed", str(seed), "--workers", str(workers), "--out", out]
+        argv += ["--no-progress", *(["--quick"] if quick else []), *(["--trials", str(trials)] if trials else [])]
+        profiler = cProfile.Profile() if profile else None
+        start = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            if profiler is not None:
+                profiler.enable()
+            code = pasmap_main(argv)
+            if profiler is not None:
+                profiler.disable()
+        wall = time.perf_counter() - start
+        if code != 0:
+            raise SystemExit(f"pasmap {' '.join(argv)} failed with exit status {code}")
+        laps = json.loads((Path(out) / "timings.json").read_text(encoding="utf-8"))
+    result: dict[str, Any] = {
+        "meta": {
+            "trials": trials,
+            "quick": quick,
+            "seed": seed,
+            "workers": workers,
+            "profiled": profile,
+            "commit": _commit(),
+            "cpus": os.cpu_count(),
+            "load_before": load_before,
+            "load_after": _load(),
+            "date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
+        },
+        "wall_s": wall,
+        "laps": laps,
+    }
+    if profiler is not None:
+        stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
+        result["profile"] = attribute(stats)
+    return result
+
+
+def _row(cells: list[str], widths: list[int]) -> str:
+    last = len(cells) - 1 if len(cells) > 3 else len(cells)  # a fourth column is text
+    return "  ".join(
+        c.rjust(w) if 0 < i < last else c.ljust(w) for i, (c, w) in enumerate(zip(cells, widths, strict=True))
+    ).rstrip()
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    lines = [_row(header, widths), _row(["-" * w for w in widths], widths)]
+    return "\n".join(lines + [_row(r, widths) for r in rows])
+
+
+def _share(seconds: float, total: float) -> str:
+    return f"{100 * seconds / total:.1f}%" if total > 0 else "-"
+
+
+def report(result: dict[str, Any]) -> str:
+    """The two tables of one run."""
+    meta = result["meta"]
+    size = "--quick" if meta["quick"] else f"--trials {meta['trials'] or 1440}"
+    text = [
+        f"pasmap reproduce occupancy {size} --seed {meta['seed']} --workers {meta['workers']} "
+        f"(commit {meta['commit']}, {meta['cpus']} CPUs, load {meta['load_before']} before, "
+        f"{meta['load_after']} after; {'under cProfile' if meta['profiled'] else 'no profiler'})",
+        f"wall time {result['wall_s']:.1f} s",
+        "",
+        "1. Runner laps (timings.json, wall clock)",
+    ]
+    laps = dict(result["laps"])
+    total = float(laps.pop("total_s", sum(laps.values())))
+    rows = [[name.removesuffix("_s"), f"{s:.1f}", _share(s, total)] for name, s in laps.items()]
+    text.append(_table(["lap", "seconds", "share"], [*rows, ["total", f"{total:.1f}", "100%"]]))
+    if "profile" in result:
+        prof = result["profile"]
+        total = prof["total_s"]
+        text += ["", "2a. Profiled phases (where; outermost phase wins; cProfile seconds)"]
+        rows = [[n, f"{s:.1f}", _share(s, total)] for n, s in prof["phases"].items()]
+        text.append(_table(["phase", "seconds", "share"], [*rows, ["total", f"{total:.1f}", "100%"]]))
+        for kind, title in (
+            ("work", "2b. Profiled work (what; share of the run; the phases that spend most of it)"),
+            ("steps", "2c. Runner steps found in several phases (overlap the work above)"),
+        ):
+            text += ["", title]
+            rows = []
+            for name, entry in prof.get(kind, {}).items():
+                where = sorted(entry["by_phase"].items(), key=lambda kv: -kv[1])[:3]
+                label = ("  " if kind == "work" and name in NESTED_WORK else "") + name
+                spent = ", ".join(f"{p} {s:.1f}" for p, s in where if s >= 0.05)
+                rows.append([label, f"{entry['seconds']:.1f}", _share(entry["seconds"], total), spent])
+            text.append(_table([kind, "seconds", "share", "where (seconds)"], rows))
+        if prof["unmatched"]:
+            text.append(f"\nWARNING: no function matched stage(s) {prof['unmatched']}: update STAGES")
+        text.append(
+            "\ncProfile overhead inflates Python-heavy stages (per-step and per-cell loops) more than "
+            "numpy- or C-heavy ones; compare the laps of a --no-profile run for wall-clock shares."
+        )
+    return "\n".join(text)
+
+
+def compare(before: dict[str, Any], after: dict[str, Any]) -> str:
+    """Before vs after: the laps, and the profiled phases and work where both have them."""
+
+    def block(title: str, a: dict[str, float], b: dict[str, float]) -> str:
+        rows = []
+        for name in list(dict.fromkeys([*a, *b])):
+            x, y = a.get(name), b.get(name)
+            ratio = f"{x / y:.2f}x" if x and y else "-"
+            rows.append(
+                [name, "-" if x is None else f"{x:.1f}", "-" if y is None else f"{y:.1f}", ratio,
+                 "-" if x is None or y is None else f"{y - x:+.1f}"]
+            )  # fmt: skip
+        return title + "\n" + _table(["stage", "before s", "after s", "speed-up", "change s"], rows)
+
+    text = [
+        f"before: commit {before['meta']['commit']}, load {before['meta']['load_before']}, "
+        f"wall {before['wall_s']:.1f} s, {'profiled' if before['meta']['profiled'] else 'no profiler'}",
+        f"after:  commit {after['meta']['commit']}, load {after['meta']['load_before']}, "
+        f"wall {after['wall_s']:.1f} s, {'profiled' if after['meta']['profiled'] else 'no profiler'}",
+    ]
+    for key in ("trials", "quick", "seed", "workers"):
+        if before["meta"][key] != after["meta"][key]:
+            text.append(f"WARNING: {key} differs ({before['meta'][key]} vs {after['meta'][key]}): not comparable")
+    text += ["", block("Runner laps", before["laps"], after["laps"])]
+    if "profile" in before and "profile" in after:
+        text += ["", block("Profiled phases", before["profile"]["phases"], after["profile"]["phases"])]
+        a = {n: e["seconds"] for n, e in before["profile"]["work"].items()}
+        b = {n: e["seconds"] for n, e in after["profile"]["work"].items()}
+        text += ["", block("Profiled work", a, b)]
+        a = {n: e["seconds"] for n, e in before["profile"].get("steps", {}).items()}
+        b = {n: e["seconds"] for n, e in after["profile"].get("steps", {}).items()}
+        text += ["", block("Runner steps", a, b)]
+    return "\n".join(text)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trials", type=int, default=None, help="trials (default: the study's 1,440)")
+    parser.add_argument("--quick", action="store_true", help="the 60-trial --quick configuration")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1, help="1 (default) lets the profiler see everything")
+    parser.add_argument("--no-profile", action="store_true", help="laps only, without the profiler's overhead")
+    parser.add_argument("--save", type=Path, help="write this run's numbers as JSON")
+    parser.add_argument("--compare", type=Path, nargs="+", metavar="JSON", help="BEFORE [AFTER] saved by --save")
+    args = parser.parse_args()
+    if args.compare and len(args.compare) > 2:
+        parser.error("--compare takes one or two files")
+    if args.compare and len(args.compare) == 2:
+        before, after = (json.loads(p.read_text(encoding="utf-8")) for p in args.compare)
+        print(compare(before, after))
+        return 0
+    if args.workers > 1 and not args.no_profile:
+        print("note: with --workers > 1 the profiler sees only the main process", file=sys.stderr)
+    result = run_study(args.trials, args.seed, args.workers, args.quick, not args.no_profile)
+    print(report(result))
+    if args.save:
+        args.save.write_text(json.dumps(result, indent=1), encoding="utf-8")
+    if args.compare:
+        print("\n" + compare(json.loads(args.compare[0].read_text(encoding="utf-8")), result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
