@@ -19,7 +19,9 @@ cProfile adds overhead to every Python call (per-step and per-cell loops pay the
 profiled seconds exceed the laps of a plain run; ``--no-profile`` runs without it (laps only).
 With ``--workers 2`` the mapping and scoring of trials run in other processes that the profiler
 does not see: profile with ``--workers 1``. Absolute times depend on what else runs on the
-machine: the load average is printed before and after.
+machine: the load average is printed before and after, and ``--timer cpu`` profiles with this
+process's CPU time (its threads summed), which moves much less than wall time when other
+processes share the cores.
 """
 
 from __future__ import annotations
@@ -183,7 +185,9 @@ def _commit() -> str:
         return "unknown"
 
 
-def run_study(trials: int | None, seed: int, workers: int, quick: bool, profile: bool) -> dict[str, Any]:
+def run_study(
+    trials: int | None, seed: int, workers: int, quick: bool, profile: bool, timer: str = "wall"
+) -> dict[str, Any]:
     """Run ``pasmap reproduce occupancy`` in this process; laps, profile attribution and wall time."""
     from pasmap.cli import main as pasmap_main
 
@@ -191,15 +195,16 @@ def run_study(trials: int | None, seed: int, workers: int, quick: bool, profile:
     with tempfile.TemporaryDirectory() as out:
         argv = ["reproduce", "occupancy", "--seed", str(seed), "--workers", str(workers), "--out", out]
         argv += ["--no-progress", *(["--quick"] if quick else []), *(["--trials", str(trials)] if trials else [])]
-        profiler = cProfile.Profile() if profile else None
-        start = time.perf_counter()
+        clock = time.process_time if timer == "cpu" else time.perf_counter
+        profiler = cProfile.Profile(clock) if profile else None
+        start, cpu_start = time.perf_counter(), time.process_time()
         with contextlib.redirect_stdout(io.StringIO()):
             if profiler is not None:
                 profiler.enable()
             code = pasmap_main(argv)
             if profiler is not None:
                 profiler.disable()
-        wall = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         if code != 0:
             raise SystemExit(f"pasmap {' '.join(argv)} failed with exit status {code}")
         laps = json.loads((Path(out) / "timings.json").read_text(encoding="utf-8"))
@@ -210,6 +215,7 @@ def run_study(trials: int | None, seed: int, workers: int, quick: bool, profile:
             "seed": seed,
             "workers": workers,
             "profiled": profile,
+            "timer": timer,
             "commit": _commit(),
             "cpus": os.cpu_count(),
             "load_before": load_before,
@@ -217,6 +223,7 @@ def run_study(trials: int | None, seed: int, workers: int, quick: bool, profile:
             "date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         },
         "wall_s": wall,
+        "cpu_s": cpu,
         "laps": laps,
     }
     if profiler is not None:
@@ -250,7 +257,8 @@ def report(result: dict[str, Any]) -> str:
         f"pasmap reproduce occupancy {size} --seed {meta['seed']} --workers {meta['workers']} "
         f"(commit {meta['commit']}, {meta['cpus']} CPUs, load {meta['load_before']} before, "
         f"{meta['load_after']} after; {'under cProfile' if meta['profiled'] else 'no profiler'})",
-        f"wall time {result['wall_s']:.1f} s",
+        f"wall time {result['wall_s']:.1f} s, CPU time of this process {result.get('cpu_s', float('nan')):.1f} s "
+        "(its threads summed; worker processes not included)",
         "",
         "1. Runner laps (timings.json, wall clock)",
     ]
@@ -261,7 +269,8 @@ def report(result: dict[str, Any]) -> str:
     if "profile" in result:
         prof = result["profile"]
         total = prof["total_s"]
-        text += ["", "2a. Profiled phases (where; outermost phase wins; cProfile seconds)"]
+        clock = "CPU" if meta.get("timer") == "cpu" else "wall"
+        text += ["", f"2a. Profiled phases (where; outermost phase wins; cProfile {clock} seconds)"]
         rows = [[n, f"{s:.1f}", _share(s, total)] for n, s in prof["phases"].items()]
         text.append(_table(["phase", "seconds", "share"], [*rows, ["total", f"{total:.1f}", "100%"]]))
         for kind, title in (
@@ -300,14 +309,16 @@ def compare(before: dict[str, Any], after: dict[str, Any]) -> str:
         return title + "\n" + _table(["stage", "before s", "after s", "speed-up", "change s"], rows)
 
     text = [
-        f"before: commit {before['meta']['commit']}, load {before['meta']['load_before']}, "
-        f"wall {before['wall_s']:.1f} s, {'profiled' if before['meta']['profiled'] else 'no profiler'}",
-        f"after:  commit {after['meta']['commit']}, load {after['meta']['load_before']}, "
-        f"wall {after['wall_s']:.1f} s, {'profiled' if after['meta']['profiled'] else 'no profiler'}",
+        f"{label}: commit {r['meta']['commit']}, load {r['meta']['load_before']} (before the run), "
+        f"wall {r['wall_s']:.1f} s, CPU {r.get('cpu_s', float('nan')):.1f} s, "
+        f"{'profiled (' + r['meta'].get('timer', 'wall') + ' clock)' if r['meta']['profiled'] else 'no profiler'}"
+        for label, r in (("before", before), ("after ", after))
     ]
-    for key in ("trials", "quick", "seed", "workers"):
-        if before["meta"][key] != after["meta"][key]:
-            text.append(f"WARNING: {key} differs ({before['meta'][key]} vs {after['meta'][key]}): not comparable")
+    for key in ("trials", "quick", "seed", "workers", "timer"):
+        if before["meta"].get(key) != after["meta"].get(key):
+            text.append(
+                f"WARNING: {key} differs ({before['meta'].get(key)} vs {after['meta'].get(key)}): not comparable"
+            )
     text += ["", block("Runner laps", before["laps"], after["laps"])]
     if "profile" in before and "profile" in after:
         text += ["", block("Profiled phases", before["profile"]["phases"], after["profile"]["phases"])]
@@ -327,6 +338,12 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--workers", type=int, default=1, help="1 (default) lets the profiler see everything")
     parser.add_argument("--no-profile", action="store_true", help="laps only, without the profiler's overhead")
+    parser.add_argument(
+        "--timer",
+        choices=("wall", "cpu"),
+        default="wall",
+        help="profiler clock: wall (default) or this process's CPU time (steadier on a shared machine)",
+    )
     parser.add_argument("--save", type=Path, help="write this run's numbers as JSON")
     parser.add_argument("--compare", type=Path, nargs="+", metavar="JSON", help="BEFORE [AFTER] saved by --save")
     args = parser.parse_args()
@@ -338,7 +355,7 @@ def main() -> int:
         return 0
     if args.workers > 1 and not args.no_profile:
         print("note: with --workers > 1 the profiler sees only the main process", file=sys.stderr)
-    result = run_study(args.trials, args.seed, args.workers, args.quick, not args.no_profile)
+    result = run_study(args.trials, args.seed, args.workers, args.quick, not args.no_profile, args.timer)
     print(report(result))
     if args.save:
         args.save.write_text(json.dumps(result, indent=1), encoding="utf-8")

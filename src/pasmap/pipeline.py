@@ -21,7 +21,7 @@ from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states_batch
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
-from pasmap.raycast import cast_rays, segments_from_rectangles
+from pasmap.raycast import first_hit_distances, segments_from_rectangles
 from pasmap.tracking import (
     TrackerConfig,
     estimate_track,
@@ -361,8 +361,14 @@ def pedestrians_seen_by_lidar(
         hi = int(np.ceil((centre + half + np.pi) / step))
         beams.append(np.arange(lo, hi + 1) % lidar.n_beams)
     angles = lidar.angles_rad()[np.unique(np.concatenate(beams))]
-    with_peds, _ = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, discs)
-    without, _ = cast_rays(origin, angles, lidar.max_range_m, segments_xy_m, np.zeros((0, 3)))
+    # cast_rays with and without the pedestrians, sharing the segments' distances: the first hit
+    # with them is the nearer of the segments' and the discs' (the same minimum, bit for bit).
+    dx, dy = np.cos(angles), np.sin(angles)
+    to_segment = first_hit_distances(origin, dx, dy, segments_xy_m, np.zeros((0, 3)))
+    to_any = np.minimum(to_segment, first_hit_distances(origin, dx, dy, np.zeros((0, 2, 2)), discs))
+    max_range = float(lidar.max_range_m)
+    with_peds = np.where(to_any <= max_range, to_any, max_range)
+    without = np.where(to_segment <= max_range, to_segment, max_range)
     on_pedestrian = with_peds < without - 1e-9
     if on_pedestrian.any():
         a = angles[on_pedestrian]

@@ -223,10 +223,28 @@ class ConstantAccelerationFilter:
                 )
                 self._cache[key] = (_transition(key), q)
             kf.F, kf.Q = self._cache[key]
-            kf.predict()
-            kf.update(z)
+            _predict_update(kf, z)
         self._last_time_s = float(time_s)
         return kf.x.copy(), float(np.sqrt(max(kf.P[1, 1], kf.P[4, 4])))
+
+
+_EYE6 = np.eye(6)
+
+
+def _predict_update(kf: KalmanFilter, z: NDArray[np.float64]) -> None:
+    """``kf.predict()`` then ``kf.update(z)``: filterpy's arithmetic, the same products in the same
+    order (so the same bits), without its bookkeeping (priors, posteriors, deep copies), which
+    costs more than the products on a 6-state filter run once per step.
+    """
+    f, h, r = kf.F, kf.H, kf.R
+    x = np.dot(f, kf.x)
+    p = np.dot(np.dot(f, kf.P), f.T) + kf.Q  # filterpy multiplies by alpha_sq = 1 first: exact
+    y = z - np.dot(h, x)
+    pht = np.dot(p, h.T)
+    gain = np.dot(pht, np.linalg.inv(np.dot(h, pht) + r))
+    kf.x = x + np.dot(gain, y)
+    i_kh = _EYE6 - np.dot(gain, h)
+    kf.P = np.dot(np.dot(i_kh, p), i_kh.T) + np.dot(np.dot(gain, r), gain.T)
 
 
 def along_track(state: NDArray[np.float64]) -> tuple[float, float]:
@@ -278,12 +296,14 @@ def estimate_track(time_s: ArrayLike, measured_xy_m: ArrayLike, config: TrackerC
         states[step], sigma[step] = tracker.update(float(t[step]), z[step])
     xy = states[:, [0, 3]]
     velocity = states[:, [1, 4]]
-    speed_accel = np.array([along_track(s) for s in states])
+    # along_track of every state at once (the same arithmetic)
+    speed = np.hypot(states[:, 1], states[:, 4])
+    accel = (states[:, 2] * states[:, 1] + states[:, 5] * states[:, 4]) / np.maximum(speed, 1e-6)
     return TrackEstimate(
         xy_m=xy,
         velocity_xy_mps=velocity,
-        speed_mps=speed_accel[:, 0],
-        accel_mps2=speed_accel[:, 1],
+        speed_mps=speed,
+        accel_mps2=accel,
         speed_sigma_mps=sigma,
     )
 
