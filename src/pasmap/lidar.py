@@ -310,6 +310,59 @@ def _beam_windows(
     return np.where(whole, 0, first % lidar.n_beams), np.where(whole, lidar.n_beams, last - first + 1)
 
 
+#: Segments nearer the lidar than this [m] are always cast (their bearings are ill-conditioned).
+_NEAR_SEGMENT_M = 1.0
+
+
+def _segments_in_reach(
+    origins: NDArray[np.float64],
+    segments: NDArray[np.float64],
+    first: NDArray[np.int64],
+    count: NDArray[np.int64],
+    lidar: Lidar,
+) -> NDArray[np.float64]:
+    """Each scan's segments that a beam of its window can hit within range, the rest dropped.
+
+    A segment is dropped when the beams that span it, widened by two beams on each side, miss
+    the scan's window, or when all of it lies farther than the range (plus 1 m): such a segment
+    cannot be a beam's first hit within range (the margins dwarf rounding), so the ranges that
+    :func:`scan_cell_states` uses are unchanged. Kept segments are moved to the front (their
+    order does not matter to a minimum) and the array is cut to the most kept by a scan.
+    """
+    if segments.shape[1] == 0:
+        return segments
+    n_beams, step = lidar.n_beams, lidar.angular_step_rad
+    qx = segments[:, :, 0, 0] - origins[:, 0, None]
+    qy = segments[:, :, 0, 1] - origins[:, 1, None]
+    ex = segments[:, :, 1, 0] - origins[:, 0, None]
+    ey = segments[:, :, 1, 1] - origins[:, 1, None]
+    sx, sy = ex - qx, ey - qy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = np.clip(-(qx * sx + qy * sy) / (sx * sx + sy * sy), 0.0, 1.0)
+        along = np.where(np.isfinite(along), along, 0.0)  # a point-like segment: its start
+        nearest_m = np.hypot(qx + along * sx, qy + along * sy)
+        a0 = np.arctan2(qy, qx)
+        delta = np.mod(np.arctan2(ey, ex) - a0 + np.pi, 2.0 * np.pi) - np.pi
+        k_lo = np.floor((np.minimum(a0, a0 + delta) + np.pi) / step) - 2
+        span = np.ceil(np.abs(delta) / step) + 5
+    k_lo = np.where(np.isfinite(k_lo), k_lo, 0).astype(np.int64)
+    span = np.where(np.isfinite(span), span, n_beams).astype(np.int64)
+    window_first, window_count = first[:, None], count[:, None]
+    overlap = (
+        (window_count >= n_beams)
+        | (span >= n_beams)
+        | (np.mod(k_lo - window_first, n_beams) < window_count)
+        | (np.mod(window_first - k_lo, n_beams) < span)
+    )
+    finite = np.isfinite(segments).all(axis=(2, 3))
+    keep = finite & ((nearest_m < _NEAR_SEGMENT_M) | (overlap & (nearest_m <= lidar.max_range_m + 1.0)))
+    width = int(keep.sum(axis=1).max())
+    order = np.argsort(~keep, axis=1, kind="stable")[:, :width]
+    out = np.take_along_axis(segments, order[:, :, None, None], axis=1)
+    out[~np.take_along_axis(keep, order, axis=1)] = np.nan
+    return out
+
+
 def _scan_block(
     origins: NDArray[np.float64],
     geometry: GridGeometry,
@@ -340,6 +393,7 @@ def _scan_block(
     beams = (first[:, None] + offset[None, :]) % lidar.n_beams
     angles = _beam_angles(lidar.n_beams)[beams]
     dx, dy = np.cos(angles), np.sin(angles)
+    segments = _segments_in_reach(origins, segments, first, count, lidar)
     ranges = first_hit_distances_batch(origins, dx, dy, segments, discs)
     hit = (ranges <= lidar.max_range_m) & in_window
     ranges = np.where(hit, ranges, float(lidar.max_range_m))
