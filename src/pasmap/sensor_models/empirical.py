@@ -173,12 +173,15 @@ def _count_by_action(
     """Counts of True (and, with ``mask``, counted) cells per action, shape (n_cells, n_actions).
 
     Summed block by block of maps: the counts are integers, so they are exact (and identical)
-    whatever the blocks, while the float copy of the maps never exceeds one block.
+    whatever the blocks, while the float copy of the maps never exceeds one block. A block's
+    counts are at most its row count (< 2**24), so single precision holds them exactly: the
+    products run in float32 (half the memory traffic) and are summed in float64.
     """
     counts = np.zeros((cells.shape[1], onehot.shape[1]))
+    onehot32 = onehot.astype(np.float32)
     for start in range(0, cells.shape[0], _COUNT_BLOCK_ROWS):
         block = cells[start : start + _COUNT_BLOCK_ROWS]
         if mask is not None:
             block = block & mask[start : start + _COUNT_BLOCK_ROWS]
-        counts += block.T.astype(float) @ onehot[start : start + _COUNT_BLOCK_ROWS]
+        counts += block.T.astype(np.float32) @ onehot32[start : start + _COUNT_BLOCK_ROWS]
     return counts
