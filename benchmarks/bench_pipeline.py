@@ -173,13 +173,16 @@ def _load() -> str:
 
 
 def _commit() -> str:
+    """Commit of the checkout that ``pasmap`` is imported from ("unknown" outside a git checkout)."""
+    import pasmap
+
     try:
         return subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"],
             capture_output=True,
             text=True,
             check=True,
-            cwd=Path(__file__).parent,
+            cwd=Path(pasmap.__file__).parent,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -217,6 +220,7 @@ def run_study(
             "profiled": profile,
             "timer": timer,
             "commit": _commit(),
+            "pasmap": str(Path(__import__("pasmap").__file__).parent),
             "cpus": os.cpu_count(),
             "load_before": load_before,
             "load_after": _load(),
