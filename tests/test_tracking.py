@@ -11,6 +11,7 @@ from pasmap.pipeline import GridSpec, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, simulate_study
 from pasmap.tracking import (
     TrackerConfig,
+    along_track,
     estimate_track,
     initial_covariance,
     measure_positions,
@@ -216,3 +217,41 @@ def test_no_valid_window_departs_from_a_constant_speed_by_more_than_three_sigma(
         full_window = frames.time_s >= frames.time_s[0] + config.window.window_s
         ungated_worst = max(ungated_worst, float(errors[full_window].max()))
     assert ungated_worst > 3.0 * bound
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_estimate_is_filterpys_predict_update_to_the_bit(seed):
+    """The tracker's steps are filterpy's KalmanFilter.predict() and update(), bit for bit, and the
+    speed and acceleration are along_track of each state (uneven steps, noisy turns)."""
+    from filterpy.common import Q_discrete_white_noise
+    from filterpy.kalman import KalmanFilter
+
+    rng = np.random.default_rng(seed)
+    config = TrackerConfig()
+    t = np.cumsum(rng.uniform(0.02, 0.2, int(rng.integers(3, 60))))
+    z = np.cumsum(rng.normal(0.0, 1.0, (t.size, 2)), axis=0) + rng.normal(0.0, 0.3, (t.size, 2))
+    got = estimate_track(t, z, config)
+
+    sigma_m = config.measurement_sigma_m
+    v0 = (z[1] - z[0]) / (t[1] - t[0])
+    kf = KalmanFilter(dim_x=6, dim_z=2)
+    kf.H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0]])
+    kf.R = np.eye(2) * sigma_m**2
+    kf.x = np.array([z[1, 0], v0[0], 0.0, z[1, 1], v0[1], 0.0])
+    kf.P = np.kron(np.eye(2), initial_covariance(sigma_m, t[1] - t[0], config.initial_accel_sigma_mps2))
+    states = [np.array([z[0, 0], 0.0, 0.0, z[0, 1], 0.0, 0.0]), kf.x.copy()]
+    for step in range(2, t.size):
+        dt = round(float(t[step]) - float(t[step - 1]), 9)
+        one = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+        kf.F = np.kron(np.eye(2), one)
+        kf.Q = Q_discrete_white_noise(dim=3, dt=dt, var=config.jerk_noise_mps3**2, block_size=2, order_by_dim=True)
+        kf.predict()
+        kf.update(z[step])
+        states.append(kf.x.copy())
+    states_arr = np.array(states)
+    np.testing.assert_array_equal(got.xy_m, states_arr[:, [0, 3]])
+    np.testing.assert_array_equal(got.velocity_xy_mps, states_arr[:, [1, 4]])
+    expected = np.array([along_track(s) for s in states_arr])
+    np.testing.assert_array_equal(got.speed_mps, expected[:, 0])
+    np.testing.assert_array_equal(got.accel_mps2, expected[:, 1])
