@@ -55,7 +55,7 @@ STAGES: dict[str, dict[str, list[str]]] = {
         "figures": ["write_figures", "write_lead_time_figure"],
     },
     "work": {
-        "lidar raycasting (standard grid)": ["lidar:scan_cell_states"],
+        "lidar raycasting (standard grid)": ["lidar:scan_cell_states", "lidar:scan_cell_states_batch"],
         "lidar: pedestrians seen": ["pipeline:pedestrians_seen_by_lidar"],
         "tracker": ["tracking:estimate_track", "tracking:measure_positions"],
         "map_episode, rest (truth rasters, features)": ["pipeline:map_episode"],
