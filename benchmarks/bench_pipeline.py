@@ -45,13 +45,30 @@ from typing import Any
 STAGES: dict[str, dict[str, list[str]]] = {
     "phases": {
         "simulate": ["simulate_study"],
-        "map train/validation trials": ["occupancy:_map_only", "occupancy:_stack_training"],
-        "k search + fits + tuning (split by trial)": ["occupancy:_choose_and_fit"],
-        "leave-one-subject-out fits + tuning": ["occupancy:_loso_models"],
-        "out-of-fold warning thresholds": ["occupancy:_out_of_fold_evidence", "calibrate_threshold_choices"],
-        "leave-one-subject-out warning thresholds": ["occupancy:_loso_out_of_fold_evidence"],
-        "map + score test trials": ["occupancy:_score_chunk"],
-        "tables + driver evidence (bootstrap)": ["driver_evidence_block", "occupancy:_table"],
+        "map train/validation trials": [
+            "occupancy:_map_only",
+            "occupancy:_stack_training",
+            "occupancy:map_only",
+            "occupancy:stack_pool",
+        ],
+        "k search + fits + tuning (split by trial)": ["occupancy:_choose_and_fit", "occupancy:choose_and_fit"],
+        "leave-one-subject-out fits + tuning": ["occupancy:_loso_models", "occupancy:fit_loso_models"],
+        "out-of-fold warning thresholds": [
+            "occupancy:_out_of_fold_evidence",
+            "occupancy:out_of_fold_evidence",
+            "calibrate_threshold_choices",
+        ],
+        "leave-one-subject-out warning thresholds": [
+            "occupancy:_loso_out_of_fold_evidence",
+            "occupancy:loso_out_of_fold_evidence",
+        ],
+        "map + score test trials": ["occupancy:_score_chunk", "occupancy:score_chunk"],
+        "tables + driver evidence (bootstrap)": [
+            "driver_evidence_block",
+            "occupancy:_table",
+            "occupancy:table1",
+            "occupancy:add_driver_evidence",
+        ],
         "figures": ["write_figures", "write_lead_time_figure"],
     },
     "work": {
@@ -62,9 +79,13 @@ STAGES: dict[str, dict[str, list[str]]] = {
         "k-means (actionlets)": ["actionlets:fit"],
         "sensor-model counts + base rate": ["empirical:fit", "imputation:_hidden_counts"],
         "posterior (fusion)": ["imputation:posterior"],
-        "clamp log-loss": ["imputation:hidden_log_loss_by_clamp"],
+        "clamp log-loss": ["imputation:hidden_log_loss_by_clamp", "selection:hidden_log_loss_by_clamp"],
         "image similarity psi": ["metrics:image_similarity_batch"],
-        "per-trial evidence records": ["driver_evidence:trial_evidence", "occupancy_scoring:evidence_of_frames"],
+        "per-trial evidence records": [
+            "driver_evidence:trial_evidence",
+            "occupancy_scoring:evidence_of_frames",
+            "scoring:evidence_of_frames",
+        ],
         "matplotlib": ["matplotlib:savefig", "matplotlib:draw_wrapper"],
     },
     "steps": {
