@@ -51,8 +51,10 @@ T = TypeVar("T")
 R = TypeVar("R")
 
 
-def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any) -> R:
-    with threadpool_limits(limits=1):
+def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any, threads: int | None = 1) -> R:
+    if threads is None:  # the libraries' own thread pools, as in the main process
+        return func(task, shared)
+    with threadpool_limits(limits=threads):
         return func(task, shared)
 
 
@@ -64,9 +66,9 @@ def _init_worker(shared: Any) -> None:
     _WORKER_SHARED["shared"] = shared
 
 
-def _in_worker(call: tuple[Callable[[T, Any], R], T]) -> R:
-    func, task = call
-    return _single_threaded(func, task, _WORKER_SHARED["shared"])
+def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None]) -> R:
+    func, task, threads = call
+    return _single_threaded(func, task, _WORKER_SHARED["shared"], threads)
 
 
 def chunked(items: Sequence[T], size: int) -> list[list[T]]:
@@ -121,6 +123,7 @@ def iter_tasks(
     desc: str = "tasks",
     unit: str = "task",
     sizes: Sequence[int] | None = None,
+    threads: int | None = 1,
 ) -> Iterator[R]:
     """``func(task, shared)`` for each task, yielded in task order as the results come.
 
@@ -142,6 +145,11 @@ def iter_tasks(
         Label and unit of the bar.
     sizes : sequence of int, optional
         What each task counts for on the bar (for example the trials in a chunk); 1 each by default.
+    threads : int or None
+        BLAS/OpenMP threads of each task (1: sums in the same order on every engine). None keeps
+        the libraries' default, one thread per core, as a fit in the main process has: for tasks
+        whose k-means must equal the one the main process would fit (scikit-learn's k-means can
+        differ in its last bits with another thread count).
 
     Yields
     ------
@@ -161,18 +169,18 @@ def iter_tasks(
         local_inline = scheduler is None and (workers == 1 or len(tasks) < INLINE_BELOW)
         if scheduler == SYNCHRONOUS or local_inline or not tasks:
             for index, task in enumerate(tasks):
-                yield _single_threaded(func, task, shared)
+                yield _single_threaded(func, task, shared, threads)
                 bar.update(steps[index])
         elif scheduler is None:
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(
                 max_workers=workers, mp_context=context, initializer=_init_worker, initargs=(shared,)
             ) as pool:
-                for index, result in enumerate(pool.map(_in_worker, [(func, task) for task in tasks])):
+                for index, result in enumerate(pool.map(_in_worker, [(func, task, threads) for task in tasks])):
                     yield result
                     bar.update(steps[index])
         else:
-            yield from _dask_tasks(func, tasks, shared, scheduler, bar, steps)
+            yield from _dask_tasks(func, tasks, shared, scheduler, bar, steps, threads)
     finally:
         bar.close()
 
@@ -188,18 +196,25 @@ def run_tasks(
     desc: str = "tasks",
     unit: str = "task",
     sizes: Sequence[int] | None = None,
+    threads: int | None = 1,
 ) -> list[R]:
     """``[func(task, shared) for task in tasks]`` on the chosen engine (see :func:`iter_tasks`)."""
     return list(
         iter_tasks(
             func, tasks, shared, scheduler=scheduler, workers=workers, progress=progress, desc=desc, unit=unit,
-            sizes=sizes,
+            sizes=sizes, threads=threads,
         )
     )  # fmt: skip
 
 
 def _dask_tasks(
-    func: Callable[[T, Any], R], tasks: Sequence[T], shared: Any, scheduler: str, bar: Any, steps: list[int]
+    func: Callable[[T, Any], R],
+    tasks: Sequence[T],
+    shared: Any,
+    scheduler: str,
+    bar: Any,
+    steps: list[int],
+    threads: int | None,
 ) -> Iterator[R]:
     """The tasks on the Dask cluster at ``scheduler``, yielded in task order."""
     from distributed import Client, as_completed
@@ -210,7 +225,7 @@ def _dask_tasks(
         raise PasmapError(f"--scheduler {scheduler}: {error}") from None
     try:
         shared_future = client.scatter(shared, broadcast=True, hash=False)
-        futures = [client.submit(_single_threaded, func, task, shared_future, pure=False) for task in tasks]
+        futures = [client.submit(_single_threaded, func, task, shared_future, threads, pure=False) for task in tasks]
         position = {future.key: i for i, future in enumerate(futures)}
         done: dict[int, Any] = {}
         following = 0

@@ -7,13 +7,14 @@ subject on the others (leave one subject out).
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
 from tqdm import tqdm
 
 from pasmap.actionlets import ActionletEncoder
+from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.occupancy.config import LOSO_VARIANTS, TUNED_VARIANTS, OccupancyExperimentConfig
 from pasmap.experiments.occupancy.training import TrainingPool
 from pasmap.imputation import PeopleAsSensors, with_prior_clamp
@@ -194,19 +195,15 @@ def fit_loso_models(
     Each fold repeats the whole choice on the other subjects' trials only: k on their validation
     trials, pooling by CV over their training subjects, the clamp on their validation trials.
     """
+    folds = list(leave_one_group_out(training.groups))
+    shared = _LosoShared(config, training, validation)
+    fitted = run_tasks(
+        _loso_fold, [subject for subject, _ in folds], shared, scheduler=config.scheduler, workers=config.workers,
+        progress=progress, desc="leave one subject out", unit="subject", threads=None,
+    )  # fmt: skip
     out: dict[str, dict[str, PeopleAsSensors]] = {}
     report: dict[str, Any] = {}
-    val_groups = np.array(validation.groups)
-    folds = list(leave_one_group_out(training.groups))
-    for subject, keep in tqdm(folds, desc="leave one subject out", disable=not progress, file=sys.stderr):
-        chosen = choose_and_fit(
-            config,
-            training.subset(keep),
-            validation.subset(val_groups != subject),
-            LOSO_VARIANTS,
-            False,
-            record_calibrated=False,
-        )
+    for (subject, _), chosen in zip(folds, fitted, strict=True):
         out[subject] = chosen.models
         report[subject] = {
             "k": chosen.k,
@@ -216,3 +213,29 @@ def fit_loso_models(
             },
         }
     return out, report
+
+
+@dataclass(frozen=True)
+class _LosoShared:
+    """What every leave-one-subject-out fold reads (sent once per worker)."""
+
+    config: OccupancyExperimentConfig
+    training: TrainingPool
+    validation: TrainingPool
+
+
+def _loso_fold(subject: str, shared: _LosoShared) -> Chosen:
+    """The whole choice and fit on every subject but ``subject`` (an engine task).
+
+    Run with the libraries' own thread pools (``threads=None``), so that its k-means equals the
+    one this fold would fit in the main process.
+    """
+    keep = np.array(shared.training.groups) != subject
+    return choose_and_fit(
+        shared.config,
+        shared.training.subset(keep),
+        shared.validation.subset(np.array(shared.validation.groups) != subject),
+        LOSO_VARIANTS,
+        False,
+        record_calibrated=False,
+    )
