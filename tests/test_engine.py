@@ -107,3 +107,22 @@ def test_grid_covers_model_history_k_and_seed():
     assert {s.family for s in grid} == {"distance_only", "kmeans", "gmm", "mlp", "approach", "approach_mlp"}
     assert len(grid) == 2 * (2 + 2 * (2 + 1 + 1 + 2 + 1))
     assert len({s.name for s in grid}) == len(grid)
+
+
+def _blas_threads(task: int, shared: None) -> list[int]:
+    """The thread counts of every BLAS/OpenMP pool this task runs under."""
+    from threadpoolctl import threadpool_info
+
+    return sorted(pool["num_threads"] for pool in threadpool_info())
+
+
+def test_tasks_run_single_threaded_unless_asked_for_the_libraries_own_pools():
+    from threadpoolctl import threadpool_info
+
+    default = sorted(pool["num_threads"] for pool in threadpool_info())
+    tasks = list(range(engine.INLINE_BELOW))
+    for kwargs in ({"scheduler": SYNCHRONOUS}, {"workers": 2}, {"workers": 1}):
+        limited = run_tasks(_blas_threads, tasks, None, progress=False, **kwargs)
+        assert all(set(t) <= {1} for t in limited), (kwargs, limited)
+        own = run_tasks(_blas_threads, tasks, None, progress=False, threads=None, **kwargs)
+        assert all(t == default for t in own), (kwargs, own, default)
