@@ -109,20 +109,28 @@ def test_grid_covers_model_history_k_and_seed():
     assert len({s.name for s in grid}) == len(grid)
 
 
-def _blas_threads(task: int, shared: None) -> list[int]:
-    """The thread counts of every BLAS/OpenMP pool this task runs under."""
+def _pool_threads() -> dict[str, int]:
+    """Threads of each BLAS/OpenMP library loaded here (k-means' OpenMP and NumPy's BLAS loaded first)."""
+    import sklearn.cluster  # noqa: F401  (loads OpenMP)
     from threadpoolctl import threadpool_info
 
-    return sorted(pool["num_threads"] for pool in threadpool_info())
+    return {pool["internal_api"]: pool["num_threads"] for pool in threadpool_info()}
 
 
-def test_tasks_run_single_threaded_unless_asked_for_the_libraries_own_pools():
-    from threadpoolctl import threadpool_info
+def _blas_threads(task: int, shared: None) -> dict[str, int]:
+    return _pool_threads()
 
-    default = sorted(pool["num_threads"] for pool in threadpool_info())
+
+def test_tasks_run_single_threaded_unless_asked_for_the_libraries_own_pools(monkeypatch):
+    # A Dask cluster started earlier in this process leaves these set for the processes it spawns.
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        monkeypatch.delenv(name, raising=False)
+    default = _pool_threads()
     tasks = list(range(engine.INLINE_BELOW))
     for kwargs in ({"scheduler": SYNCHRONOUS}, {"workers": 2}, {"workers": 1}):
         limited = run_tasks(_blas_threads, tasks, None, progress=False, **kwargs)
-        assert all(set(t) <= {1} for t in limited), (kwargs, limited)
+        assert all(set(t.values()) == {1} for t in limited), (kwargs, limited)
         own = run_tasks(_blas_threads, tasks, None, progress=False, threads=None, **kwargs)
-        assert all(t == default for t in own), (kwargs, own, default)
+        for seen in own:
+            common = set(seen) & set(default)
+            assert common and all(seen[api] == default[api] for api in common), (kwargs, seen, default)
