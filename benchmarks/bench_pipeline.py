@@ -51,16 +51,24 @@ STAGES: dict[str, dict[str, list[str]]] = {
             "occupancy:map_only",
             "occupancy:stack_pool",
         ],
-        "k search + fits + tuning (split by trial)": ["occupancy:_choose_and_fit", "occupancy:choose_and_fit"],
+        # Older code ran these as separate phases; their names are kept so that --compare still matches.
+        "k search + fits + tuning (split by trial)": ["occupancy:_choose_and_fit"],
         "leave-one-subject-out fits + tuning": ["occupancy:_loso_models", "occupancy:fit_loso_models"],
+        "fits + tuning (all subjects, and leave one subject out)": [
+            "occupancy:fit_all",
+            "occupancy:choose_and_fit",
+        ],
         "out-of-fold warning thresholds": [
             "occupancy:_out_of_fold_evidence",
             "occupancy:out_of_fold_evidence",
-            "calibrate_threshold_choices",
         ],
         "leave-one-subject-out warning thresholds": [
             "occupancy:_loso_out_of_fold_evidence",
             "occupancy:loso_out_of_fold_evidence",
+        ],
+        "out-of-fold refits + scores (both protocols), thresholds": [
+            "occupancy:out_of_fold_scores",
+            "calibrate_threshold_choices",
         ],
         "map + score test trials": ["occupancy:_score_chunk", "occupancy:score_chunk"],
         "tables + driver evidence (bootstrap)": [
@@ -93,6 +101,7 @@ STAGES: dict[str, dict[str, list[str]]] = {
         "grouped-CV tuning (pooling, threshold)": ["tune_by_grouped_cv"],
         "prior clamp on validation trials": ["tune_prior_clamp"],
         "refits for warning thresholds": ["occupancy:_refit"],
+        "re-mapping of figure-example candidates": ["occupancy:pick_example"],
         "out-of-fold evidence of pool trials": ["occupancy:_pool_evidence"],
         "score test trials (after mapping)": ["score_frames"],
         "map_episode (all of it)": ["pipeline:map_episode"],

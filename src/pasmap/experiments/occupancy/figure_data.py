@@ -10,6 +10,7 @@ for :mod:`pasmap.experiments.occupancy.plots`, which draws from those files only
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,9 @@ __all__ = [
     "JSON_NAME",
     "NPZ_NAME",
     "collect",
+    "example_responses",
     "example_step",
+    "example_steps_of",
     "fig4_data",
     "fig5_data",
     "fig6_data",
@@ -67,12 +70,17 @@ def collect(
     results: list[TrialResult],
     methods: list[str],
     warning: dict[str, float],
+    example_steps: dict[str, dict[float, tuple[float, int] | None]] | None = None,
 ) -> dict[str, Any]:
-    """Everything the figures draw (plain values and arrays), from the run's models and scores."""
+    """Everything the figures draw (plain values and arrays), from the run's models and scores.
+
+    ``example_steps`` (episode id -> acceleration sign -> :func:`example_step`), when the test
+    scoring has found them, spares mapping the candidate trials again: only the two examples are.
+    """
     test = [episodes[i] for i in split["test"]]
     examples = {}
     for title, responses, sign in EXAMPLES:
-        picked = pick_example(test, responses, config.mapping, sign)
+        picked = pick_example(test, responses, config.mapping, sign, found=_lookup(example_steps, sign))
         if picked is not None:
             examples[title] = picked
     paper, calibrated = models["people_as_sensors"], models["people_as_sensors_calibrated"]
@@ -122,6 +130,29 @@ def example_step(
     return (float(score[step]), step) if np.isfinite(score[step]) else None
 
 
+def example_responses() -> frozenset[str]:
+    """The driver responses some example of Figs. 4-5 asks for."""
+    return frozenset(r for _, responses, _ in EXAMPLES for r in responses)
+
+
+def example_steps_of(
+    episode: Episode, frames: EpisodeFrames, window_s: float
+) -> dict[float, tuple[float, int] | None] | None:
+    """:func:`example_step` of one trial for each acceleration sign of :data:`EXAMPLES`, or None
+    when no example could pick this trial (no pedestrian, or a response none asks for)."""
+    if not episode.pedestrians or episode.labels.get("driver_response") not in example_responses():
+        return None
+    return {sign: example_step(episode, frames, sign, window_s) for sign in sorted({s for _, _, s in EXAMPLES})}
+
+
+def _lookup(
+    steps: dict[str, dict[float, tuple[float, int] | None]] | None, sign: float
+) -> Callable[[Episode], tuple[float, int] | None] | None:
+    if steps is None:
+        return None
+    return lambda episode: steps[episode.episode_id][sign]
+
+
 def pick_example(
     episodes: list[Episode],
     responses: tuple[str, ...],
@@ -129,26 +160,33 @@ def pick_example(
     accel_sign: float,
     max_candidates: int = 40,
     rule: SettledRule | None = None,
+    found: Callable[[Episode], tuple[float, int] | None] | None = None,
 ) -> Example | None:
     """A trial whose driver responded as in ``responses``, at its :func:`example_step`.
 
     The first response with a qualifying trial wins; among its trials (at most ``max_candidates``
-    tried) the highest :func:`example_step` score. Deterministic (ties: the earliest).
+    tried) the highest :func:`example_step` score. Deterministic (ties: the earliest). ``found``
+    gives a trial's :func:`example_step` when it is already known (then ``rule`` is not used);
+    otherwise each candidate is mapped. Only the picked trial's maps are kept.
     """
-    best: tuple[float, Episode, EpisodeFrames, int] | None = None
+    if found is None:
+
+        def found(episode: Episode) -> tuple[float, int] | None:
+            return example_step(episode, map_episode(episode, mapping), accel_sign, mapping.window.window_s, rule)
+
+    best: tuple[float, Episode, int] | None = None
     tried = 0
     for wanted in responses:
         for episode in episodes:
             if episode.labels.get("driver_response") != wanted or not episode.pedestrians or tried >= max_candidates:
                 continue
             tried += 1
-            frames = map_episode(episode, mapping)
-            found = example_step(episode, frames, accel_sign, mapping.window.window_s, rule)
-            if found is not None and (best is None or found[0] > best[0]):
-                best = (found[0], episode, frames, found[1])
+            step = found(episode)
+            if step is not None and (best is None or step[0] > best[0]):
+                best = (step[0], episode, step[1])
         if best is not None:
             break
-    return None if best is None else best[1:]
+    return None if best is None else (best[1], map_episode(best[1], mapping), best[2])
 
 
 def _scene(episode: Episode, frames: EpisodeFrames, step: int) -> dict[str, Any]:

@@ -1,7 +1,7 @@
 """Choosing and fitting the sensor models: k on validation trials, pooling by grouped CV, prior clamps.
 
 The same choice runs once on every training subject (split by trial) and once per held-out
-subject on the others (leave one subject out).
+subject on the others (leave one subject out), all as tasks of one engine call (:func:`fit_all`).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pasmap.selection import tune_by_grouped_cv, tune_prior_clamp
 from pasmap.splits import leave_one_group_out
 from pasmap.variants import VARIANTS, target_of
 
-__all__ = ["Chosen", "choose_and_fit", "fit_loso_models", "fit_variant", "search_k", "tune", "tune_clamps"]
+__all__ = ["Chosen", "choose_and_fit", "fit_all", "fit_variant", "search_k", "tune", "tune_clamps"]
 
 
 def fit_variant(
@@ -60,17 +60,20 @@ def search_k(
     validation: TrainingPool,
     progress: bool,
     record_calibrated: bool = True,
-) -> tuple[int, list[dict[str, float]]]:
+) -> tuple[int, list[dict[str, float]], dict[str, ActionletEncoder]]:
     """Grid search of k: mean validation psi of the paper's recipe for each candidate.
 
-    The calibrated variant's validation psi is recorded beside it (not used to choose).
+    The calibrated variant's validation psi is recorded beside it (not used to choose). Returns
+    the chosen k, the rows of the search and the k-means fitted at that k (by feature set), which
+    the variants fitted next reuse: the same data, k and seed give the same centres.
     """
     val = validation.subset(validation.everything(), config.validation_stride)
     val_features, val_truth, val_states = val.features, val.truth, val.states
     rows = []
+    encoders_by_k: dict[int, dict[str, ActionletEncoder]] = {}
     candidates = [k for k in config.k_candidates if k <= training.features.shape[0]]
     for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr):
-        encoders: dict[str, ActionletEncoder] = {}
+        encoders = encoders_by_k[int(k)] = {}
         model = fit_variant(config, k, training, encoders=encoders)
         prob = model.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
         psi = image_similarity_batch(prob >= config.threshold, val_truth)
@@ -83,7 +86,7 @@ def search_k(
         row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
         rows.append(row)
     best = min(rows, key=lambda r: (r["validation_psi"], r["k"]))
-    return int(best["k"]), rows
+    return int(best["k"]), rows, encoders_by_k[int(best["k"])]
 
 
 def tune(
@@ -173,63 +176,68 @@ def choose_and_fit(
     record_calibrated: bool = True,
 ) -> Chosen:
     """k on validation trials, the variants fitted on training trials, pooling by CV, clamps on validation."""
+    encoders: dict[str, ActionletEncoder] = {}
     if config.n_actions is None:
-        k, k_search = search_k(config, training, validation, progress, record_calibrated)
+        k, k_search, encoders = search_k(config, training, validation, progress, record_calibrated)
     else:
         k, k_search = config.n_actions, []
-    encoders: dict[str, ActionletEncoder] = {}
     models = {name: fit_variant(config, k, training, VARIANTS[name], encoders) for name in variants}
     thresholds, tuning = tune(config, models, training, progress)
     clamps = tune_clamps(config, models, validation)
     return Chosen(k, k_search, models, thresholds, tuning, clamps)
 
 
-def fit_loso_models(
+def fit_all(
     config: OccupancyExperimentConfig,
     training: TrainingPool,
     validation: TrainingPool,
     progress: bool,
-) -> tuple[dict[str, dict[str, PeopleAsSensors]], dict[str, Any]]:
-    """Per held-out subject: k, pooling and prior clamp chosen without it, and the LOSO variants fitted.
+) -> tuple[Chosen, dict[str, dict[str, PeopleAsSensors]], dict[str, Any]]:
+    """The choice and fit on every training subject, and once per held-out subject on the others.
 
-    Each fold repeats the whole choice on the other subjects' trials only: k on their validation
-    trials, pooling by CV over their training subjects, the clamp on their validation trials.
+    Returns :func:`choose_and_fit`'s choice over all variants, and per held-out subject the
+    leave-one-subject-out variants with the record of what was chosen without it (k, pooling and
+    prior clamp: each fold repeats the whole choice on the other subjects' trials only, k on their
+    validation trials, pooling by CV over their training subjects, the clamp on their validation
+    trials). All of them are tasks of one engine call, the largest first, so that the cores stay
+    busy; each fits with the libraries' own thread pools (``threads=None``), so that its k-means
+    equals the one the main process would fit.
     """
-    folds = list(leave_one_group_out(training.groups))
-    shared = _LosoShared(config, training, validation)
+    subjects = [subject for subject, _ in leave_one_group_out(training.groups)]
+    shared = _FitShared(config, training, validation)
     fitted = run_tasks(
-        _loso_fold, [subject for subject, _ in folds], shared, scheduler=config.scheduler, workers=config.workers,
-        progress=progress, desc="leave one subject out", unit="subject", threads=None,
+        _fit_task, [None, *subjects], shared, scheduler=config.scheduler, workers=config.workers,
+        progress=progress, desc="fitting (all subjects, then leave one out)", unit="fit", threads=None,
     )  # fmt: skip
+    chosen, folds = fitted[0], fitted[1:]
     out: dict[str, dict[str, PeopleAsSensors]] = {}
     report: dict[str, Any] = {}
-    for (subject, _), chosen in zip(folds, fitted, strict=True):
-        out[subject] = chosen.models
+    for subject, fold in zip(subjects, folds, strict=True):
+        out[subject] = fold.models
         report[subject] = {
-            "k": chosen.k,
-            "spatial_sigma_cells": {n: m.config.spatial_sigma_cells for n, m in chosen.models.items()},
+            "k": fold.k,
+            "spatial_sigma_cells": {n: m.config.spatial_sigma_cells for n, m in fold.models.items()},
             "prior_clamp": {
-                n: list(m.config.prior_clamp) for n, m in chosen.models.items() if m.config.hidden_prior == "base_rate"
+                n: list(m.config.prior_clamp) for n, m in fold.models.items() if m.config.hidden_prior == "base_rate"
             },
         }
-    return out, report
+    return chosen, out, report
 
 
 @dataclass(frozen=True)
-class _LosoShared:
-    """What every leave-one-subject-out fold reads (sent once per worker)."""
+class _FitShared:
+    """What every fitting task reads (sent once per worker)."""
 
     config: OccupancyExperimentConfig
     training: TrainingPool
     validation: TrainingPool
 
 
-def _loso_fold(subject: str, shared: _LosoShared) -> Chosen:
-    """The whole choice and fit on every subject but ``subject`` (an engine task).
-
-    Run with the libraries' own thread pools (``threads=None``), so that its k-means equals the
-    one this fold would fit in the main process.
-    """
+def _fit_task(subject: str | None, shared: _FitShared) -> Chosen:
+    """An engine task: with ``subject`` None, the choice and fit of every variant on all training
+    subjects; otherwise the leave-one-subject-out choice and fit on every subject but ``subject``."""
+    if subject is None:
+        return choose_and_fit(shared.config, shared.training, shared.validation, tuple(VARIANTS), False)
     keep = np.array(shared.training.groups) != subject
     return choose_and_fit(
         shared.config,

@@ -13,9 +13,9 @@ import numpy as np
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.occupancy import figure_data, report
 from pasmap.experiments.occupancy.config import LOSO_VARIANTS, OccupancyExperimentConfig, config_dict
-from pasmap.experiments.occupancy.fitting import choose_and_fit, fit_loso_models
-from pasmap.experiments.occupancy.tasks import ScoringShared, map_trials, score_test_trials
-from pasmap.experiments.occupancy.thresholds import loso_warning_thresholds, warning_thresholds
+from pasmap.experiments.occupancy.fitting import fit_all
+from pasmap.experiments.occupancy.tasks import ExampleSteps, ScoringShared, map_trials, score_test_trials
+from pasmap.experiments.occupancy.thresholds import loso_warning_thresholds, out_of_fold_scores, warning_thresholds
 from pasmap.experiments.occupancy.training import stack_pool
 from pasmap.experiments.scoring import TrialResult
 from pasmap.imputation import PeopleAsSensors
@@ -52,9 +52,11 @@ def write_figures(
     results: list[TrialResult],
     methods: list[str],
     warning: dict[str, float],
+    example_steps: ExampleSteps | None = None,
 ) -> list[Path]:
     """Save what the figures show into ``out``, then draw every figure from the saved files."""
-    figure_data.save(out, figure_data.collect(config, models, episodes, split, results, methods, warning))
+    data = figure_data.collect(config, models, episodes, split, results, methods, warning, example_steps)
+    figure_data.save(out, data)
     from pasmap.experiments.occupancy import plots  # matplotlib: only once there is something to draw
 
     return plots.redraw(out, out)
@@ -78,19 +80,17 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     training, validation = pool.subset(is_train), pool.subset(~is_train)
     lap("map_train_validation_s")
 
-    chosen = choose_and_fit(config, training, validation, tuple(VARIANTS), progress)
+    chosen, loso_models, loso_tuning = fit_all(config, training, validation, progress)
     lap("fit_and_tune_s")
-    loso_models, loso_tuning = fit_loso_models(config, training, validation, progress)
-    lap("loso_fit_and_tune_s")
-    warning, choices = warning_thresholds(config, pool, chosen.models, methods, progress)
-    lap("warning_thresholds_s")
-    loso_warning, loso_choices = loso_warning_thresholds(config, pool, loso_models, loso_methods, progress)
+    oof, loso_oof = out_of_fold_scores(config, pool, chosen.models, loso_models, progress)
+    warning, choices = warning_thresholds(config, oof, methods)
+    loso_warning, loso_choices = loso_warning_thresholds(config, loso_oof, loso_methods)
     n_training_maps = training.features.shape[0]
-    del training, validation, pool
-    lap("loso_warning_thresholds_s")
+    del training, validation, pool, oof, loso_oof
+    lap("warning_thresholds_s")
 
     shared = ScoringShared(config.mapping, chosen.models, config.threshold, chosen.psi_thresholds, loso_models)
-    results, sums = score_test_trials(study, config.seed, episodes, split["test"], shared, engine)
+    results, sums, example_steps = score_test_trials(study, config.seed, episodes, split["test"], shared, engine)
     lap("map_and_score_test_s")
 
     table = report.table1(
@@ -101,7 +101,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         table, config, results, methods, warning, choices, loso_methods, loso_warning, loso_choices
     )
     lap("driver_evidence_s")
-    write_figures(out, config, chosen.models, episodes, split, results, methods, warning)
+    write_figures(out, config, chosen.models, episodes, split, results, methods, warning, example_steps)
     lap("figures_s")
 
     timings = lap.total()

@@ -6,13 +6,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from pasmap.experiments.engine import chunked, iter_tasks
+from pasmap.experiments.occupancy.figure_data import example_steps_of
 from pasmap.experiments.scoring import HistogramSums, TrialResult, score_frames
 from pasmap.imputation import PeopleAsSensors
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.sim import StudyConfig, reaction_onset_steps
 from pasmap.trajectory import Episode
 
-__all__ = ["ChunkResult", "ScoringShared", "map_only", "map_trials", "score_chunk", "score_test_trials"]
+__all__ = ["ChunkResult", "ExampleSteps", "ScoringShared", "map_only", "map_trials", "score_chunk", "score_test_trials"]
 
 #: Test trials per scoring task.
 CHUNK_TRIALS = 8
@@ -34,27 +35,37 @@ def map_only(episode: Episode, shared: ScoringShared) -> EpisodeFrames:
     return map_episode(episode, shared.mapping)
 
 
+#: Per test trial that could be a figure example: acceleration sign -> its example step (or None).
+ExampleSteps = dict[str, dict[float, tuple[float, int] | None]]
+
+
 @dataclass(frozen=True)
 class ChunkResult:
-    """The per-trial scores of a chunk of test trials and their summed histograms."""
+    """The per-trial scores of a chunk of test trials, their summed histograms, and the example
+    steps of Figs. 4-5 found while the trials' maps were at hand."""
 
     trials: list[TrialResult]
     sums: HistogramSums
+    example_steps: ExampleSteps = field(default_factory=dict)
 
 
 def score_chunk(items: list[tuple[Episode, int | None]], shared: ScoringShared) -> ChunkResult:
     """Map and score a chunk of test trials (with their reaction onsets); histograms come back summed."""
     sums = HistogramSums()
     trials = []
+    examples: ExampleSteps = {}
     for episode, onset in items:
         frames = map_episode(episode, shared.mapping)
+        steps = example_steps_of(episode, frames, shared.mapping.window.window_s)
+        if steps is not None:
+            examples[episode.episode_id] = steps
         trials.append(
             score_frames(
                 frames, episode.labels.get("pedestrian", "unknown"), shared.models, shared.mapping, shared.threshold,
                 shared.thresholds, shared.loso_models.get(episode.group), sums, oracle=True, onset_step=onset,
             )
         )  # fmt: skip
-    return ChunkResult(trials, sums)
+    return ChunkResult(trials, sums, examples)
 
 
 def map_trials(episodes: list[Episode], mapping: MappingConfig, engine: dict[str, Any]) -> list[EpisodeFrames]:
@@ -71,19 +82,22 @@ def score_test_trials(
     test: list[int],
     shared: ScoringShared,
     engine: dict[str, Any],
-) -> tuple[list[TrialResult], HistogramSums]:
+) -> tuple[list[TrialResult], HistogramSums, ExampleSteps]:
     """Map and score the test trials ``episodes[i] for i in test`` under ``shared``'s models.
 
     Each trial is scored with its driver's reaction onset (for the oracle's lead time) and, where
-    ``shared.loso_models`` has its subject, by the models fitted without that subject too.
+    ``shared.loso_models`` has its subject, by the models fitted without that subject too. Returns
+    the per-trial results, the summed histograms and the figure-example steps of the trials.
     """
     test_episodes = [episodes[i] for i in test]
     onsets = reaction_onset_steps(study, seed, test_episodes, test)
     chunks = chunked(list(zip(test_episodes, onsets, strict=True)), CHUNK_TRIALS)
     sums = HistogramSums()
     results: list[TrialResult] = []
+    examples: ExampleSteps = {}
     sizes = [len(c) for c in chunks]
     for chunk in iter_tasks(score_chunk, chunks, shared, desc="mapping test", unit="trial", sizes=sizes, **engine):
         sums.add(chunk.sums)  # reduced as it arrives: memory stays flat in the number of trials
         results.extend(chunk.trials)
-    return results, sums
+        examples.update(chunk.example_steps)
+    return results, sums, examples

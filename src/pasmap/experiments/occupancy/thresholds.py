@@ -7,11 +7,11 @@ scored by models refitted without both. Never a test trial, never a trial a scor
 
 from __future__ import annotations
 
-import sys
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
+from numpy.typing import NDArray
 
 from pasmap.actionlets import ActionletEncoder
 from pasmap.evaluation.driver_evidence import (
@@ -22,6 +22,7 @@ from pasmap.evaluation.driver_evidence import (
     trial_evidence,
 )
 from pasmap.evaluation.warning_rules import RULES
+from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.occupancy.config import OccupancyExperimentConfig
 from pasmap.experiments.occupancy.training import TrainingPool
 from pasmap.imputation import PeopleAsSensors, select_features
@@ -30,24 +31,15 @@ from pasmap.pipeline import MappingConfig
 from pasmap.splits import trial_folds
 from pasmap.variants import target_of
 
-__all__ = [
-    "loso_out_of_fold_evidence",
-    "loso_warning_thresholds",
-    "out_of_fold_evidence",
-    "warning_thresholds",
-]
+__all__ = ["loso_warning_thresholds", "out_of_fold_scores", "warning_thresholds"]
 
 
 def warning_thresholds(
-    config: OccupancyExperimentConfig,
-    pool: TrainingPool,
-    models: dict[str, PeopleAsSensors],
-    methods: list[str],
-    progress: bool,
+    config: OccupancyExperimentConfig, oof: list[TrialEvidence], methods: list[str]
 ) -> tuple[dict[str, float], dict[str, ThresholdChoice]]:
     """Per method (and warning rule): the lowest threshold whose Clopper-Pearson bound of the
-    out-of-fold false-warning share is within target; returns the thresholds and the choices."""
-    oof = out_of_fold_evidence(config, pool, models, progress)
+    out-of-fold false-warning share (``oof``, from :func:`out_of_fold_scores`) is within target;
+    returns the thresholds and the choices."""
     choices = calibrate_threshold_choices(
         oof, [*methods, *RULES], config.max_false_warning_share, config.warning_confidence
     )
@@ -55,17 +47,14 @@ def warning_thresholds(
 
 
 def loso_warning_thresholds(
-    config: OccupancyExperimentConfig,
-    pool: TrainingPool,
-    loso_models: dict[str, dict[str, PeopleAsSensors]],
-    methods: list[str],
-    progress: bool,
+    config: OccupancyExperimentConfig, loso_oof: dict[str, list[TrialEvidence]], methods: list[str]
 ) -> tuple[dict[str, dict[str, float]], dict[str, dict[str, Any]]]:
     """Per method and held-out subject: its warning threshold, fixed on the other subjects' trials
-    scored by models that saw neither; returns ``{method: {subject: threshold}}`` and the records."""
+    scored by models that saw neither (``loso_oof``, from :func:`out_of_fold_scores`); returns
+    ``{method: {subject: threshold}}`` and the records."""
     warning: dict[str, dict[str, float]] = {m: {} for m in [*methods, *RULES]}
     choices: dict[str, dict[str, Any]] = {}
-    for subject, records in loso_out_of_fold_evidence(config, pool, loso_models, progress).items():
+    for subject, records in loso_oof.items():
         fold_choices = calibrate_threshold_choices(
             records, [*methods, *RULES], config.max_false_warning_share, config.warning_confidence
         )
@@ -128,52 +117,90 @@ def _pool_evidence(
     )
 
 
-def out_of_fold_evidence(
+def out_of_fold_scores(
     config: OccupancyExperimentConfig,
     pool: TrainingPool,
     models: dict[str, PeopleAsSensors],
-    progress: bool,
-) -> list[TrialEvidence]:
-    """Every pool trial scored by models with ``models``' options fitted on the other folds."""
-    fold = trial_folds(pool.groups, config.threshold_folds, config.seed)
-    out: list[TrialEvidence | None] = [None] * len(pool.groups)
-    for f in tqdm(range(config.threshold_folds), desc="out-of-fold scores", disable=not progress, file=sys.stderr):
-        fold_models = _refit(models, pool.subset(fold != f), config.threshold_fit_stride)
-        for i in np.flatnonzero(fold == f).tolist():
-            out[i] = _pool_evidence(pool, i, fold_models, config.mapping)
-    return [e for e in out if e is not None]
-
-
-def loso_out_of_fold_evidence(
-    config: OccupancyExperimentConfig,
-    pool: TrainingPool,
     loso_models: dict[str, dict[str, PeopleAsSensors]],
     progress: bool,
-) -> dict[str, list[TrialEvidence]]:
-    """Per held-out subject s: each other subject j's pool trials, scored by models with s's options
-    fitted on the pool trials of the remaining subjects (neither s nor j): new drivers both ways."""
+) -> tuple[list[TrialEvidence], dict[str, list[TrialEvidence]]]:
+    """The out-of-fold driver-evidence records the warning thresholds are fixed on.
+
+    Split by trial: every pool trial, scored by models with ``models``' options fitted on the
+    other folds (``config.threshold_folds``, by trial within subject). Leave one subject out: per
+    held-out subject s, each other subject j's pool trials, scored by models with s's options
+    fitted on the pool trials of the remaining subjects (neither s nor j): new drivers both ways.
+
+    One engine call: a task per fold and one per pair of subjects {s, j}, whose refits (on the
+    trials of neither) serve both directions. Tasks keep the libraries' own thread pools
+    (``threads=None``), so that their k-means equals the main process's. Returns the split-by-trial
+    records in pool order and, per held-out subject (sorted), its records by other subject (sorted)
+    and pool order.
+    """
+    subjects = sorted(set(pool.groups))
+    held_out = sorted(loso_models)
+    pairs = [(a, b) for i, a in enumerate(subjects) for b in subjects[i + 1 :] if a in loso_models or b in loso_models]
+    tasks: list[tuple[Any, ...]] = [("fold", f) for f in range(config.threshold_folds)] + [("pair", *p) for p in pairs]
+    shared = _ScoreShared(
+        config, pool, models, loso_models, trial_folds(pool.groups, config.threshold_folds, config.seed)
+    )
+    done = run_tasks(
+        _score_task, tasks, shared, scheduler=config.scheduler, workers=config.workers, progress=progress,
+        desc="out-of-fold scores", unit="refit", threads=None,
+    )  # fmt: skip
+    oof: list[TrialEvidence | None] = [None] * len(pool.groups)
+    by_direction: dict[tuple[str, str], list[TrialEvidence]] = {}
+    for task, result in zip(tasks, done, strict=True):
+        if task[0] == "fold":
+            for i, record in result:
+                oof[i] = record
+        else:
+            by_direction.update(result)
+    loso = {s: [r for other in subjects if other != s for r in by_direction[(s, other)]] for s in held_out}
+    return [e for e in oof if e is not None], loso
+
+
+@dataclass(frozen=True)
+class _ScoreShared:
+    """What every out-of-fold task reads (sent once per worker)."""
+
+    config: OccupancyExperimentConfig
+    pool: TrainingPool
+    models: dict[str, PeopleAsSensors]
+    loso_models: dict[str, dict[str, PeopleAsSensors]]
+    fold: NDArray[np.int64]
+
+
+def _score_task(task: tuple[Any, ...], shared: _ScoreShared) -> Any:
+    """One out-of-fold task: ``("fold", f)`` gives ``[(pool index, record)]`` of fold f's trials;
+    ``("pair", a, b)`` gives ``{(s, j): records}`` for each held-out s of the pair and the other j."""
+    config, pool = shared.config, shared.pool
+    if task[0] == "fold":
+        f = task[1]
+        fold_models = _refit(shared.models, pool.subset(shared.fold != f), config.threshold_fit_stride)
+        return [
+            (i, _pool_evidence(pool, i, fold_models, config.mapping)) for i in np.flatnonzero(shared.fold == f).tolist()
+        ]
+    _, a, b = task
     groups = np.array(pool.groups)
-    cache: dict[tuple[Any, ...], PeopleAsSensors] = {}
-    encoders: dict[tuple[Any, ...], dict[tuple[Any, ...], ActionletEncoder]] = {}
-    out: dict[str, list[TrialEvidence]] = {}
-    for subject in tqdm(
-        sorted(loso_models), desc="leave one subject out, out-of-fold", disable=not progress, file=sys.stderr
-    ):
-        records: list[TrialEvidence] = []
-        for other in sorted(set(pool.groups) - {subject}):
-            pair = tuple(sorted((subject, other)))
-            missing = {n: m for n, m in loso_models[subject].items() if (pair, n, m.config) not in cache}
-            if missing:
-                fitted = _refit(
-                    missing,
-                    pool.subset((groups != subject) & (groups != other)),
-                    config.threshold_fit_stride,
-                    encoders.setdefault(pair, {}),
-                )
-                cache.update({(pair, n, m.config): fitted[n] for n, m in missing.items()})
-            fold_models = {n: cache[(pair, n, m.config)] for n, m in loso_models[subject].items()}
-            records += [
-                _pool_evidence(pool, int(i), fold_models, config.mapping) for i in np.flatnonzero(groups == other)
-            ]
-        out[subject] = records
+    data = pool.subset((groups != a) & (groups != b))
+    encoders: dict[tuple[Any, ...], ActionletEncoder] = {}
+    fitted: dict[tuple[str, Any], PeopleAsSensors] = {}  # (name, options) -> model: the same options fit once
+    out: dict[tuple[str, str], list[TrialEvidence]] = {}
+    for s, other in ((a, b), (b, a)):
+        if s not in shared.loso_models:
+            continue
+        options = shared.loso_models[s]
+        missing = {n: m for n, m in options.items() if (n, m.config) not in fitted}
+        if missing:
+            fitted.update(
+                {
+                    (n, missing[n].config): m
+                    for n, m in _refit(missing, data, config.threshold_fit_stride, encoders).items()
+                }
+            )
+        fold_models = {n: fitted[(n, m.config)] for n, m in options.items()}
+        out[(s, other)] = [
+            _pool_evidence(pool, int(i), fold_models, config.mapping) for i in np.flatnonzero(groups == other)
+        ]
     return out
