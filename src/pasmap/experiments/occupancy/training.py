@@ -46,10 +46,19 @@ class TrainingPool(NamedTuple):
         return slice(int(self.offsets[index]), int(self.offsets[index + 1]), stride)
 
     def subset(self, keep: NDArray[np.bool_], stride: int = 1) -> TrainingPool:
-        """The trials where ``keep`` is True, every ``stride``-th of their rows (a copy)."""
-        parts = [np.arange(self.offsets[i], self.offsets[i + 1])[::stride] for i in np.flatnonzero(keep)]
-        rows = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+        """The trials where ``keep`` is True, every ``stride``-th of their rows.
+
+        A run of consecutive trials at stride 1 (the training trials, stacked first) comes back as
+        views of these arrays; any other subset is a copy.
+        """
+        kept = np.flatnonzero(keep)
+        parts = [np.arange(self.offsets[i], self.offsets[i + 1])[::stride] for i in kept]
         sizes = [p.size for p in parts]
+        rows: NDArray[np.int64] | slice
+        if stride == 1 and kept.size and np.array_equal(kept, np.arange(kept[0], kept[-1] + 1)):
+            rows = slice(int(self.offsets[kept[0]]), int(self.offsets[kept[-1] + 1]))
+        else:
+            rows = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
         return TrainingPool(
             self.features[rows], self.truth[rows], self.states[rows], self.pedestrian_truth[rows],
             np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
