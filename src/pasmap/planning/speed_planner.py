@@ -35,6 +35,8 @@ __all__ = ["SpeedPlan", "SpeedPlanner", "admissible_speed_mps", "first_conflict_
 #: Upper end of the speed search [m/s] (no street speed comes near it).
 _SPEED_CAP_MPS = 40.0
 _BISECTIONS = 30
+#: Up to this many binding sources are bisected one by one in plain floats (faster than numpy).
+_SCALAR_SOURCES = 8
 
 
 @dataclass(frozen=True)
@@ -156,11 +158,6 @@ def admissible_speed_mps(
     rho = d
     v_reach = b * ((rho - r_src) / vp - tr)  # below it the source cannot reach the path in time
 
-    def slack(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        reach = vp * (tr + v / b) + r_src
-        chord = np.sqrt(np.maximum(reach * reach - d * d, 0.0))
-        return np.maximum(u - chord, 0.0) - margin - (v * v / (2 * b) + v * tr)
-
     # Bounds per source in closed form, so that only sources that can be the binding one are
     # bisected: s* <= u gives an upper bound, s* >= u - R(v) (the chord at most R) a lower one,
     # the root of u - m - v_p (t_r + v / b) - r = v^2 / (2 b) + v t_r.
@@ -172,6 +169,17 @@ def admissible_speed_mps(
     lower = np.maximum(v_reach, root)
     binding = lower <= upper.min()
     u, d, r_src, v_reach = u[binding], d[binding], r_src[binding], v_reach[binding]
+    if u.size <= _SCALAR_SOURCES:
+        return min(
+            _bisect_one(ui, di, ri, vi, b, tr, vp, margin)
+            for ui, di, ri, vi in zip(u.tolist(), d.tolist(), r_src.tolist(), v_reach.tolist(), strict=True)
+        )
+
+    def slack(v: NDArray[np.float64]) -> NDArray[np.float64]:
+        reach = vp * (tr + v / b) + r_src
+        chord = np.sqrt(np.maximum(reach * reach - d * d, 0.0))
+        return np.maximum(u - chord, 0.0) - margin - (v * v / (2 * b) + v * tr)
+
     lo = np.maximum(v_reach, 0.0)
     ok_lo = slack(lo) >= 0.0
     hi = np.full(u.shape, _SPEED_CAP_MPS)
@@ -184,6 +192,34 @@ def admissible_speed_mps(
     limit = np.where(ok_lo, a, lo)
     limit = np.where(v_reach >= _SPEED_CAP_MPS, _SPEED_CAP_MPS, limit)
     return float(limit.min())
+
+
+def _bisect_one(u: float, d: float, r_src: float, v_reach: float, b: float, tr: float, vp: float, margin: float) -> float:
+    """One source's speed limit: the bisection of :func:`admissible_speed_mps` in plain floats.
+
+    The same operations in the same order as the vectorised bisection (IEEE double either way),
+    so the same limit bit for bit; faster for the few sources that usually bind.
+    """
+    b2, dd = 2 * b, d * d
+
+    def ok(v: float) -> bool:
+        reach = vp * (tr + v / b) + r_src
+        chord = math.sqrt(max(reach * reach - dd, 0.0))
+        return max(u - chord, 0.0) - margin - (v * v / b2 + v * tr) >= 0.0
+
+    if v_reach >= _SPEED_CAP_MPS:
+        return _SPEED_CAP_MPS
+    lo = max(v_reach, 0.0)
+    if not ok(lo):
+        return lo
+    a, hi = lo, _SPEED_CAP_MPS
+    for _ in range(_BISECTIONS):
+        mid = 0.5 * (a + hi)
+        if ok(mid):
+            a = mid
+        else:
+            hi = mid
+    return a
 
 
 class SpeedPlanner:
