@@ -192,6 +192,13 @@ def simulate_closed_loop(
     car_xs: dict[str, list[float]] = {c.track_id: [] for c in cars}
     passed = math.nan
     unit_box = np.array([[half, half_w], [-half, half_w], [-half, -half_w], [half, -half_w]])
+    # The street's edges, then every car's box edges (the car's centre plus its unit box's edges:
+    # the same sums as the edges of its corners), refilled in place each step.
+    unit_seg = segments_from_rectangles(unit_box[None])
+    n_static = static_seg.shape[0]
+    seg = np.empty((n_static + unit_seg.shape[0] * len(cars), 2, 2))
+    seg[:n_static] = static_seg
+    car_seg = seg[n_static:].reshape(len(cars), unit_seg.shape[0], 2, 2)
     for k in range(n_max):
         t = k * dt
         if ped is not None:
@@ -226,8 +233,7 @@ def simulate_closed_loop(
             break
 
         # The ego's sensors: a lidar sweep from its centre, its tracker's cars.
-        car_corners = np.array([unit_box + (c.x, c.y) for c in cars])
-        seg = np.concatenate([static_seg, segments_from_rectangles(car_corners)])
+        np.add(unit_seg, np.array([(c.x, c.y) for c in cars])[:, None, None, :], out=car_seg)
         ped_on = ped is not None and ped.present
         discs = np.array([[ped.x, ped.y, r]]) if ped_on and ped is not None else np.zeros((0, 3))
         origin = np.array([ego_x, ego_y])

@@ -15,6 +15,9 @@ from pasmap.tracking import TrackerConfig, initial_covariance, track_rng
 
 __all__ = ["OnlineTrack"]
 
+#: Steps of measurement noise drawn at once.
+_NOISE_BLOCK = 64
+
 
 class OnlineTrack:
     """A causal constant-acceleration Kalman filter fed one position measurement per step.
@@ -26,7 +29,7 @@ class OnlineTrack:
     and R are all per axis), so the filter runs as two three-state filters in plain floats.
     """
 
-    __slots__ = ("config", "rng", "r2", "axes", "last_z", "last_t", "n", "_q")
+    __slots__ = ("config", "rng", "r2", "axes", "last_z", "last_t", "n", "_q", "_noise")
 
     def __init__(self, config: TrackerConfig, key: str) -> None:
         self.config = config
@@ -37,6 +40,18 @@ class OnlineTrack:
         self.last_t = 0.0
         self.n = 0
         self._q: dict[float, list[list[float]]] = {}
+        self._noise: list[float] = []
+
+    def _next_noise(self) -> tuple[float, float]:
+        """The next step's position noise (x, y) [m].
+
+        Drawn ``_NOISE_BLOCK`` steps at a time: a generator's normal draws come one after the
+        other, so a block is the same stream as one draw of two per step.
+        """
+        if not self._noise:
+            block = self.rng.normal(0.0, 1.0, size=2 * _NOISE_BLOCK) * self.config.position_noise_m
+            self._noise = block.tolist()[::-1]
+        return self._noise.pop(), self._noise.pop()
 
     def _predict_update(
         self, x: list[float], p: list[list[float]], dt: float, q: list[list[float]], z: float
@@ -62,16 +77,19 @@ class OnlineTrack:
         xs = [x0 + k0 * y, x1 + k1 * y, x2 + k2 * y]
         # Joseph form, as filterpy: (I - K H) P (I - K H)^T + K R K^T with H = [1, 0, 0], i.e.
         # P - K p0^T - p0 K^T + (P00 + R) K K^T for the first column p0.
-        col = (p00, p01, p02)
-        kk = (k0, k1, k2)
-        full = ((p00, p01, p02), (p01, p11, p12), (p02, p12, p22))
-        pn = [[full[i][j] - kk[i] * col[j] - col[i] * kk[j] + s * kk[i] * kk[j] for j in range(3)] for i in range(3)]
+        # Entry (i, j): full[i][j] - k[i] p0[j] - p0[i] k[j] + s k[i] k[j], written out.
+        sk0, sk1, sk2 = s * k0, s * k1, s * k2
+        pn = [
+            [p00 - k0 * p00 - p00 * k0 + sk0 * k0, p01 - k0 * p01 - p00 * k1 + sk0 * k1, p02 - k0 * p02 - p00 * k2 + sk0 * k2],
+            [p01 - k1 * p00 - p01 * k0 + sk1 * k0, p11 - k1 * p01 - p01 * k1 + sk1 * k1, p12 - k1 * p02 - p01 * k2 + sk1 * k2],
+            [p02 - k2 * p00 - p02 * k0 + sk2 * k0, p12 - k2 * p01 - p02 * k1 + sk2 * k1, p22 - k2 * p02 - p02 * k2 + sk2 * k2],
+        ]
         return xs, pn
 
     def measure(self, t: float, x: float, y: float) -> tuple[float, float, float, float, float] | None:
         """Take the step's measurement; the estimate (x, y, speed, accel along travel, speed sigma) or None."""
-        noise = self.rng.normal(0.0, 1.0, size=2) * self.config.position_noise_m
-        z = (x + float(noise[0]), y + float(noise[1]))
+        nx, ny = self._next_noise()
+        z = (x + nx, y + ny)
         self.n += 1
         if self.n == 1:
             self.last_z, self.last_t = z, t
