@@ -88,13 +88,23 @@ def risk_sources_from_estimate(
     xy[:, 0] = x0 + (cols + col0 + 0.5) * res
     xy[:, 1] = y0 + (rows + row0 + 0.5) * res
     if vehicles and xy.shape[0]:
-        keep = np.ones(xy.shape[0], dtype=bool)
-        for x, y, heading, length, width in vehicles:
-            c, s = np.cos(heading), np.sin(heading)
-            dx, dy = xy[:, 0] - x, xy[:, 1] - y
-            along, across = c * dx + s * dy, -s * dx + c * dy
-            keep &= ~(
-                (np.abs(along) <= length / 2 + vehicle_margin_m) & (np.abs(across) <= width / 2 + vehicle_margin_m)
-            )
-        xy = xy[keep]
+        xy = xy[~_in_footprints(xy, vehicles, vehicle_margin_m)]
     return xy
+
+
+def _in_footprints(xy: NDArray[np.float64], vehicles: Sequence[VehicleBox], margin_m: float) -> NDArray[np.bool_]:
+    """Whether each point lies inside some vehicle's footprint grown by ``margin_m``."""
+    if all(v[2] == 0.0 for v in vehicles):
+        # Every car along +x (the closed loop's street): the rotation by heading 0 is exact
+        # (cos 0 = 1, sin 0 = 0), so the box test needs no rotation and runs for all cars at once.
+        box = np.array([(x, y, length / 2 + margin_m, width / 2 + margin_m) for x, y, _, length, width in vehicles])
+        dx = xy[:, 0, None] - box[:, 0]
+        dy = xy[:, 1, None] - box[:, 1]
+        return np.asarray(((np.abs(dx) <= box[:, 2]) & (np.abs(dy) <= box[:, 3])).any(axis=1))
+    keep = np.ones(xy.shape[0], dtype=bool)
+    for x, y, heading, length, width in vehicles:
+        c, s = np.cos(heading), np.sin(heading)
+        dx, dy = xy[:, 0] - x, xy[:, 1] - y
+        along, across = c * dx + s * dy, -s * dx + c * dy
+        keep &= ~((np.abs(along) <= length / 2 + margin_m) & (np.abs(across) <= width / 2 + margin_m))
+    return ~keep

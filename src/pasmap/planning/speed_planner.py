@@ -93,7 +93,17 @@ def first_conflict_distance_m(
     """
     if sources_xy_m.shape[0] == 0:
         return math.inf
-    u, d = _path_frame(sources_xy_m, ego_pose, config)
+    return _first_conflict(*_path_frame(sources_xy_m, ego_pose, config), source_radius_m, speed_mps, config)
+
+
+def _first_conflict(
+    u: NDArray[np.float64],
+    d: NDArray[np.float64],
+    source_radius_m: float | NDArray[np.float64],
+    speed_mps: float,
+    config: PlannerConfig,
+) -> float:
+    """:func:`first_conflict_distance_m` of sources already in the path frame (:func:`_path_frame`)."""
     stop_time = config.reaction_time_s + max(speed_mps, 0.0) / config.comfort_decel_mps2
     reach = config.pedestrian_speed_mps * stop_time + source_radius_m
     reach = np.broadcast_to(reach, d.shape)
@@ -141,7 +151,13 @@ def admissible_speed_mps(
     """
     if sources_xy_m.shape[0] == 0:
         return math.inf
-    u, d = _path_frame(sources_xy_m, ego_pose, config)
+    return _admissible(*_path_frame(sources_xy_m, ego_pose, config), source_radius_m, config)
+
+
+def _admissible(
+    u: NDArray[np.float64], d: NDArray[np.float64], source_radius_m: float | NDArray[np.float64], config: PlannerConfig
+) -> float:
+    """:func:`admissible_speed_mps` of sources already in the path frame (:func:`_path_frame`)."""
     r_src = np.broadcast_to(np.asarray(source_radius_m, dtype=float), u.shape)
     # A source the front bumper has passed is beside or behind the ego: braking cannot keep it
     # from walking into the ego's side (it only keeps the ego there longer), so it is not one.
@@ -278,8 +294,12 @@ class SpeedPlanner:
         desired_speed_mps: float,
     ) -> SpeedPlan:
         """Plan from explicit sources (risk-cell centres, or the oracle's true pedestrians)."""
-        s_star = first_conflict_distance_m(sources_xy_m, source_radius_m, ego_pose, speed_mps, self.config)
-        limit = admissible_speed_mps(sources_xy_m, source_radius_m, ego_pose, self.config)
+        if sources_xy_m.shape[0] == 0:
+            s_star = limit = math.inf
+        else:
+            u, d = _path_frame(sources_xy_m, ego_pose, self.config)
+            s_star = _first_conflict(u, d, source_radius_m, speed_mps, self.config)
+            limit = _admissible(u, d, source_radius_m, self.config)
         accel = self.command(limit, s_star, speed_mps, desired_speed_mps)
         return SpeedPlan(accel, s_star, limit, int(sources_xy_m.shape[0]))
 
