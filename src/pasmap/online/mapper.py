@@ -38,7 +38,7 @@ from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.online.config import MapperConfig
 from pasmap.online.frames import SensorFrame, check_frame
 from pasmap.online.fusion_rules import dempster_shafer, log_odds_sum
-from pasmap.online.resample import resample_into_world
+from pasmap.online.resample import block_index, resample_into_world
 from pasmap.online.standard import BeamEnds, beam_ends, cell_states_from_ranges
 from pasmap.online.tracks import TrackBuffers
 from pasmap.pipeline import driver_grid
@@ -267,7 +267,9 @@ class OcclusionMapper:
                 drivers.append(self._driver(sweep, tid, pose, features, length))
 
         evidence = np.zeros((n, n))
-        if drivers:
+        if len(drivers) == 1 and cfg.fusion == "log_odds_sum":
+            evidence = self._one_driver_evidence(drivers[0], geometry)
+        elif drivers:
             posteriors, priors = [], []
             for d in drivers:
                 prior = d.prior_log_odds if d.prior_log_odds is not None else self._hidden_prior
@@ -303,6 +305,25 @@ class OcclusionMapper:
             ego_pose=ego,
         )
         return estimate, log_odds, origin_ij
+
+    def _one_driver_evidence(self, d: DriverEvidence, geometry: GridGeometry) -> NDArray[np.float64]:
+        """The fused evidence of a single driver under the log-odds sum, computed on its block only.
+
+        With one driver :func:`log_odds_sum` is ``prior + (posterior - prior)`` where it covers
+        a cell and NaN elsewhere (its mean of one prior is that prior, its sum of one evidence
+        that evidence): the same values as the general path, without the world-sized stacks.
+        """
+        evidence = np.zeros((self._n, self._n))
+        found = block_index(d.geometry, d.pose, geometry)
+        if found is None:
+            return evidence
+        where, flat, inside = found
+        prior = d.prior_log_odds if d.prior_log_odds is not None else self._hidden_prior
+        p = prior.reshape(-1).take(flat, mode="clip")
+        q = (prior + d.evidence_log_odds).reshape(-1).take(flat, mode="clip")
+        fused = p + (q - p)
+        evidence[where] = np.where(inside & ~np.isnan(fused), fused - self._l0, 0.0)
+        return evidence
 
     def _driver(
         self,

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from pasmap.grid import GridGeometry
 
-__all__ = ["resample_block", "resample_into_world", "sample_world"]
+__all__ = ["block_index", "resample_block", "resample_into_world", "sample_world"]
 
 
 def resample_block(
@@ -27,6 +27,22 @@ def resample_block(
 
     Returns ``((rows, cols), block_values, inside)`` with slices into the world grid (values are
     0 where ``inside`` is False), or None when the source grid misses the world grid.
+    """
+    found = block_index(source, source_pose, world)
+    if found is None:
+        return None
+    where, flat, inside = found
+    return where, np.where(inside, values.reshape(-1).take(flat, mode="clip"), 0.0), inside
+
+
+def block_index(
+    source: GridGeometry, source_pose: tuple[float, float, float], world: GridGeometry
+) -> tuple[tuple[slice, slice], NDArray[np.intp], NDArray[np.bool_]] | None:
+    """Where :func:`resample_block` reads: the world block, the flat source index of each block cell and coverage.
+
+    ``values.reshape(-1).take(flat, mode="clip")`` are a source grid's values in the block
+    (meaningful where ``inside``); one index serves every grid laid in the same source frame.
+    None when the source grid misses the world grid.
     """
     px, py, heading = source_pose
     c, s = math.cos(heading), math.sin(heading)
@@ -56,8 +72,7 @@ def resample_block(
     srows, scols = source.shape
     inside = (col >= 0) & (col < scols) & (row >= 0) & (row < srows)
     flat = row.astype(np.intp) * scols + col.astype(np.intp)  # truncation = floor where inside
-    block = np.where(inside, values.reshape(-1).take(flat, mode="clip"), 0.0)
-    return (slice(i0, i1), slice(j0, j1)), block, inside
+    return (slice(i0, i1), slice(j0, j1)), flat, inside
 
 
 def resample_into_world(
