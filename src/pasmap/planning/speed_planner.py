@@ -35,8 +35,9 @@ __all__ = ["SpeedPlan", "SpeedPlanner", "admissible_speed_mps", "first_conflict_
 #: Upper end of the speed search [m/s] (no street speed comes near it).
 _SPEED_CAP_MPS = 40.0
 _BISECTIONS = 30
-#: Up to this many binding sources are bisected one by one in plain floats (faster than numpy).
-_SCALAR_SOURCES = 8
+#: Margin [m/s] by which a source's lower bound must exceed the smallest limit found to skip it
+#: (the bisection's resolution is _SPEED_CAP_MPS / 2**_BISECTIONS, about 4e-8 m/s).
+_PRUNE_TOL_MPS = 1e-6
 
 
 @dataclass(frozen=True)
@@ -184,37 +185,26 @@ def _admissible(
     root = np.where(qc < 0, (-qb + np.sqrt(qb * qb - 4.0 * qa * np.minimum(qc, 0.0))) / (2.0 * qa), 0.0)
     lower = np.maximum(v_reach, root)
     binding = lower <= upper.min()
-    u, d, r_src, v_reach = u[binding], d[binding], r_src[binding], v_reach[binding]
-    if u.size <= _SCALAR_SOURCES:
-        return min(
-            _bisect_one(ui, di, ri, vi, b, tr, vp, margin)
-            for ui, di, ri, vi in zip(u.tolist(), d.tolist(), r_src.tolist(), v_reach.tolist(), strict=True)
-        )
-
-    def slack(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        reach = vp * (tr + v / b) + r_src
-        chord = np.sqrt(np.maximum(reach * reach - d * d, 0.0))
-        return np.maximum(u - chord, 0.0) - margin - (v * v / (2 * b) + v * tr)
-
-    lo = np.maximum(v_reach, 0.0)
-    ok_lo = slack(lo) >= 0.0
-    hi = np.full(u.shape, _SPEED_CAP_MPS)
-    a = lo.copy()
-    for _ in range(_BISECTIONS):
-        mid = 0.5 * (a + hi)
-        good = slack(mid) >= 0.0
-        a = np.where(good, mid, a)
-        hi = np.where(good, hi, mid)
-    limit = np.where(ok_lo, a, lo)
-    limit = np.where(v_reach >= _SPEED_CAP_MPS, _SPEED_CAP_MPS, limit)
-    return float(limit.min())
+    u, d, r_src, v_reach, lower = u[binding], d[binding], r_src[binding], v_reach[binding], lower[binding]
+    # Each source's limit is bisected on its own, so the smallest can be found lowest bound
+    # first: a source's bisected limit is at least its lower bound (capped at the search's
+    # upper end) less the bisection's resolution, so once that bound exceeds the smallest limit
+    # so far by more than _PRUNE_TOL_MPS, neither it nor any later source can change the minimum.
+    best = math.inf
+    columns = (u.tolist(), d.tolist(), r_src.tolist(), v_reach.tolist(), lower.tolist())
+    for i in np.argsort(lower, kind="stable").tolist():
+        ui, di, ri, vi, li = (c[i] for c in columns)
+        if min(li, _SPEED_CAP_MPS) - _PRUNE_TOL_MPS > best:
+            break
+        best = min(best, _bisect_one(ui, di, ri, vi, b, tr, vp, margin))
+    return best
 
 
 def _bisect_one(u: float, d: float, r_src: float, v_reach: float, b: float, tr: float, vp: float, margin: float) -> float:
     """One source's speed limit: the bisection of :func:`admissible_speed_mps` in plain floats.
 
-    The same operations in the same order as the vectorised bisection (IEEE double either way),
-    so the same limit bit for bit; faster for the few sources that usually bind.
+    Starts at the reach speed (the limit itself when the rule fails there already) and halves
+    ``[lo, _SPEED_CAP_MPS]`` ``_BISECTIONS`` times, keeping the largest speed that holds.
     """
     b2, dd = 2 * b, d * d
 
