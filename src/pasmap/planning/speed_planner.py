@@ -207,21 +207,20 @@ def _bisect_one(u: float, d: float, r_src: float, v_reach: float, b: float, tr: 
     ``[lo, _SPEED_CAP_MPS]`` ``_BISECTIONS`` times, keeping the largest speed that holds.
     """
     b2, dd = 2 * b, d * d
-
-    def ok(v: float) -> bool:
-        reach = vp * (tr + v / b) + r_src
-        chord = math.sqrt(max(reach * reach - dd, 0.0))
-        return max(u - chord, 0.0) - margin - (v * v / b2 + v * tr) >= 0.0
-
+    sqrt = math.sqrt
     if v_reach >= _SPEED_CAP_MPS:
         return _SPEED_CAP_MPS
     lo = max(v_reach, 0.0)
-    if not ok(lo):
+    # The rule at v: max(u - chord(v), 0) - margin - (v^2 / (2 b) + v t_r) >= 0, written out
+    # (here and in the loop) to spare a call per step.
+    reach = vp * (tr + lo / b) + r_src
+    if not max(u - sqrt(max(reach * reach - dd, 0.0)), 0.0) - margin - (lo * lo / b2 + lo * tr) >= 0.0:
         return lo
     a, hi = lo, _SPEED_CAP_MPS
     for _ in range(_BISECTIONS):
         mid = 0.5 * (a + hi)
-        if ok(mid):
+        reach = vp * (tr + mid / b) + r_src
+        if max(u - sqrt(max(reach * reach - dd, 0.0)), 0.0) - margin - (mid * mid / b2 + mid * tr) >= 0.0:
             a = mid
         else:
             hi = mid

@@ -25,6 +25,7 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pasmap.raycast import first_hit_distances, segments_from_rectangles, sweep_segment_distances
 from pasmap.sim.closed_loop_tracker import OnlineTrack
@@ -81,6 +82,41 @@ def trial_setups(config: StudyConfig, seed: int) -> list[TrialSetup]:
 
 
 _NO_SEGMENTS = np.zeros((0, 2, 2))
+#: Beams either side of a disc's angular extent that are cast at it too (against rounding).
+_DISC_BEAM_MARGIN = 3
+
+
+def _disc_distances(
+    origin: NDArray[np.float64],
+    cos_a: NDArray[np.float64],
+    sin_a: NDArray[np.float64],
+    discs: NDArray[np.float64],
+    px: float,
+    py: float,
+    radius_m: float,
+) -> NDArray[np.float64]:
+    """:func:`first_hit_distances` of the sweep against one disc, cast only along the beams that can meet it.
+
+    A beam farther in bearing from the disc's centre than ``asin(r / distance)`` misses it
+    (inf); the others, with a margin, get the same per-beam formula. An origin within twice the
+    radius casts every beam.
+    """
+    n_beams = cos_a.size
+    dx, dy = px - float(origin[0]), py - float(origin[1])
+    distance = math.hypot(dx, dy)
+    if distance <= 2.0 * radius_m:
+        return first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
+    step = 2.0 * math.pi / n_beams
+    centre = (math.atan2(dy, dx) + math.pi) / step
+    half = math.asin(radius_m / distance) / step
+    first = math.floor(centre - half) - _DISC_BEAM_MARGIN
+    last = math.ceil(centre + half) + _DISC_BEAM_MARGIN
+    if last - first + 1 >= n_beams:
+        return first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
+    beams = np.arange(first, last + 1) % n_beams
+    out = np.full(n_beams, np.inf)
+    out[beams] = first_hit_distances(origin, cos_a[beams], sin_a[beams], _NO_SEGMENTS, discs)
+    return out
 
 
 def simulate_closed_loop(
@@ -240,7 +276,7 @@ def simulate_closed_loop(
         ranges = sweep_segment_distances(origin, n_beams, seg)
         pedestrians: tuple[DetectedPedestrian, ...] = ()
         if ped_on and ped is not None:
-            to_ped = first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
+            to_ped = _disc_distances(origin, cos_a, sin_a, discs, ped.x, ped.y, r)
             on_ped = to_ped < ranges
             ranges = np.minimum(ranges, to_ped)
             if (on_ped & (to_ped <= max_range)).any():
