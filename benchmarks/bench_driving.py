@@ -90,14 +90,19 @@ def main() -> None:
             best["map_cpu"] = min(best["map_cpu"], time.process_time() - cpu)
     steps = trial.time_s.size - 1  # the last step ends the trial without a policy call
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"trial {trial.episode_id} ({trial.behaviour}): {steps} closed-loop steps, best of {args.repeats}; load {load}")
+    print(
+        f"trial {trial.episode_id} ({trial.behaviour}): {steps} closed-loop steps, best of {args.repeats}; load {load}"
+    )
     for clock in ("wall", "cpu"):
         loop_rate, map_rate = steps / best[f"loop_{clock}"], steps / best[f"map_{clock}"]
         print(
             f"{clock:4s}: closed loop {loop_rate:7.0f} steps/s (goal >= 1,000) | mapper alone {map_rate:7.0f} "
             f"frames/s | closed loop / mapper alone time {map_rate / loop_rate:.2f}x"
         )
-    print("cpu per closed-loop step (fastest repeat): " + ", ".join(f"{k} {1e6 * v / steps:.0f} us" for k, v in parts.items()))
+    print(
+        "cpu per closed-loop step (fastest repeat): "
+        + ", ".join(f"{k} {1e6 * v / steps:.0f} us" for k, v in parts.items())
+    )
 
 
 if __name__ == "__main__":

@@ -382,3 +382,26 @@ def test_with_the_tracker_online_features_equal_the_batch_ones(study):
             np.testing.assert_allclose(estimate.drivers[0].features, batch.features[step], rtol=0, atol=1e-9)
             compared += 1
     assert compared > 100
+
+
+def test_one_driver_evidence_equals_the_fusion_rule_bit_for_bit(study):
+    """With one driver the log-odds sum is computed on its block only: the same bytes as the rule
+    over the whole world grid, for the drivers of a real episode and for turned and off-grid poses."""
+    episodes, frames, models, config = study
+    mapper = OcclusionMapper(models["calibrated"], MapperConfig(max_drivers=1))
+    rng = np.random.default_rng(2)
+    checked = 0
+    for step, frame in enumerate(frames_from_episode(episodes[5], config.lidar)):
+        estimate = mapper.update(frame)
+        if not estimate.drivers or step % 5:
+            continue
+        (driver,) = estimate.drivers
+        x, y, _ = driver.pose
+        poses = [driver.pose, (x, y, float(rng.uniform(-math.pi, math.pi))), (x + 45.0, y - 20.0, 0.3)]
+        for pose in poses:
+            d = dataclasses.replace(driver, pose=pose, evidence_log_odds=rng.normal(size=driver.geometry.shape))
+            got = mapper._one_driver_evidence(d, estimate.geometry)
+            want = mapper._fused_evidence([d], estimate.geometry)
+            assert got.tobytes() == want.tobytes()
+            checked += int((want != 0).any())
+    assert checked > 10

@@ -152,3 +152,58 @@ def test_config_is_checked():
         PlannerConfig(hidden_rule="maybe")
     with pytest.raises(ValueError, match="comfort_decel"):
         PlannerConfig(comfort_decel_mps2=9.0)
+
+
+def _limit_of_every_source(sources: np.ndarray, radius: np.ndarray, config: PlannerConfig) -> float:
+    """The speed limit by brute force: every source ahead within the horizon bisected (numpy, all at once)."""
+    band = config.ego_width_m / 2 + config.pedestrian_radius_m + config.lateral_margin_m
+    u = sources[:, 0] - config.ego_length_m / 2
+    d = np.maximum(np.abs(sources[:, 1]) - band, 0.0)
+    keep = (u >= 0.0) & (u - d <= config.horizon_m)
+    u, d, r = u[keep], d[keep], radius[keep]
+    if not u.size:
+        return math.inf
+    b, tr, vp, m = config.comfort_decel_mps2, config.reaction_time_s, config.pedestrian_speed_mps, config.stop_margin_m
+
+    def slack(v):
+        reach = vp * (tr + v / b) + r
+        chord = np.sqrt(np.maximum(reach * reach - d * d, 0.0))
+        return np.maximum(u - chord, 0.0) - m - (v * v / (2 * b) + v * tr)
+
+    v_reach = b * ((d - r) / vp - tr)
+    lo = np.maximum(v_reach, 0.0)
+    a, hi = lo.copy(), np.full(u.shape, 40.0)
+    for _ in range(30):
+        mid = 0.5 * (a + hi)
+        good = slack(mid) >= 0.0
+        a, hi = np.where(good, mid, a), np.where(good, hi, mid)
+    limit = np.where(slack(lo) >= 0.0, a, lo)
+    return float(np.where(v_reach >= 40.0, 40.0, limit).min())
+
+
+def test_the_limit_is_the_smallest_of_every_sources_limit():
+    """Bounding and skipping sources finds the very limit that bisecting every source gives."""
+    rng = np.random.default_rng(11)
+    config = PlannerConfig()
+    for n in (1, 2, 5, 20, 80, 300):
+        for _ in range(15):
+            sources = np.column_stack([rng.uniform(-5.0, 45.0, n), rng.uniform(-12.0, 12.0, n)])
+            radius = rng.choice([0.5, 0.4, 0.0], size=n)
+            expected = _limit_of_every_source(sources, radius, config)
+            assert admissible_speed_mps(sources, radius, (0.0, 0.0, 0.0), config) == expected
+
+
+def test_cars_along_the_street_remove_the_cells_under_them():
+    """Risk cells inside a tracked car's grown footprint are dropped; a car heading along +x and one
+    turned a little drop what a plain box test says."""
+    estimate = _estimate(5.0, {(row, col): 0.9 for row in range(30, 50) for col in range(10, 40)})
+    cars = [(20.0, -2.0, 0.0, 4.5, 1.8), (31.0, 3.0, 0.0, 4.5, 1.8)]
+    every = risk_sources_from_estimate(estimate, "map", 0.5)
+    got = risk_sources_from_estimate(estimate, "map", 0.5, cars, 0.5)
+    under = np.zeros(len(every), dtype=bool)
+    for x, y, _, length, width in cars:
+        under |= (np.abs(every[:, 0] - x) <= length / 2 + 0.5) & (np.abs(every[:, 1] - y) <= width / 2 + 0.5)
+    np.testing.assert_array_equal(got, every[~under])
+    assert 0 < under.sum() < len(every)
+    turned = risk_sources_from_estimate(estimate, "map", 0.5, [(20.0, -2.0, 1e-3, 4.5, 1.8), cars[1]], 0.5)
+    np.testing.assert_array_equal(turned, got)

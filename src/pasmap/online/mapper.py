@@ -266,21 +266,12 @@ class OcclusionMapper:
             for _, tid, pose, features, length in candidates[: cfg.max_drivers]:
                 drivers.append(self._driver(sweep, tid, pose, features, length))
 
-        evidence = np.zeros((n, n))
         if len(drivers) == 1 and cfg.fusion == "log_odds_sum":
             evidence = self._one_driver_evidence(drivers[0], geometry)
         elif drivers:
-            posteriors, priors = [], []
-            for d in drivers:
-                prior = d.prior_log_odds if d.prior_log_odds is not None else self._hidden_prior
-                priors.append(resample_into_world(prior, d.geometry, d.pose, geometry)[0])
-                posteriors.append(resample_into_world(prior + d.evidence_log_odds, d.geometry, d.pose, geometry)[0])
-            if cfg.fusion == "log_odds_sum":
-                fused = log_odds_sum(np.stack(posteriors), np.stack(priors))
-            else:
-                prob = dempster_shafer(np.stack(posteriors), np.stack(priors), cfg.ds_ignorance)
-                fused = np.where(np.isnan(prob), np.nan, log_odds_from_probability(np.nan_to_num(prob, nan=0.5)))
-            evidence = np.where(np.isnan(fused), 0.0, fused - self._l0)
+            evidence = self._fused_evidence(drivers, geometry)
+        else:
+            evidence = np.zeros((n, n))
         # Evidence (fused log-odds relative to the unknown prior) is exactly 0 where no driver
         # covers a cell, so it can be applied to every hidden cell without a coverage mask.
         if cfg.mode == "one_shot":
@@ -306,12 +297,27 @@ class OcclusionMapper:
         )
         return estimate, log_odds, origin_ij
 
+    def _fused_evidence(self, drivers: list[DriverEvidence], geometry: GridGeometry) -> NDArray[np.float64]:
+        """The drivers' fused log-odds relative to the unknown prior on the world grid (0 where none covers)."""
+        cfg = self.config
+        posteriors, priors = [], []
+        for d in drivers:
+            prior = d.prior_log_odds if d.prior_log_odds is not None else self._hidden_prior
+            priors.append(resample_into_world(prior, d.geometry, d.pose, geometry)[0])
+            posteriors.append(resample_into_world(prior + d.evidence_log_odds, d.geometry, d.pose, geometry)[0])
+        if cfg.fusion == "log_odds_sum":
+            fused = log_odds_sum(np.stack(posteriors), np.stack(priors))
+        else:
+            prob = dempster_shafer(np.stack(posteriors), np.stack(priors), cfg.ds_ignorance)
+            fused = np.where(np.isnan(prob), np.nan, log_odds_from_probability(np.nan_to_num(prob, nan=0.5)))
+        return np.asarray(np.where(np.isnan(fused), 0.0, fused - self._l0))
+
     def _one_driver_evidence(self, d: DriverEvidence, geometry: GridGeometry) -> NDArray[np.float64]:
         """The fused evidence of a single driver under the log-odds sum, computed on its block only.
 
         With one driver :func:`log_odds_sum` is ``prior + (posterior - prior)`` where it covers
         a cell and NaN elsewhere (its mean of one prior is that prior, its sum of one evidence
-        that evidence): the same values as the general path, without the world-sized stacks.
+        that evidence): the values of :meth:`_fused_evidence`, without the world-sized stacks.
         """
         evidence = np.zeros((self._n, self._n))
         found = block_index(d.geometry, d.pose, geometry)

@@ -200,7 +200,9 @@ def _admissible(
     return best
 
 
-def _bisect_one(u: float, d: float, r_src: float, v_reach: float, b: float, tr: float, vp: float, margin: float) -> float:
+def _bisect_one(
+    u: float, d: float, r_src: float, v_reach: float, b: float, tr: float, vp: float, margin: float
+) -> float:
     """One source's speed limit: the bisection of :func:`admissible_speed_mps` in plain floats.
 
     Starts at the reach speed (the limit itself when the rule fails there already) and halves

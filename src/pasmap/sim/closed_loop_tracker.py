@@ -80,9 +80,21 @@ class OnlineTrack:
         # Entry (i, j): full[i][j] - k[i] p0[j] - p0[i] k[j] + s k[i] k[j], written out.
         sk0, sk1, sk2 = s * k0, s * k1, s * k2
         pn = [
-            [p00 - k0 * p00 - p00 * k0 + sk0 * k0, p01 - k0 * p01 - p00 * k1 + sk0 * k1, p02 - k0 * p02 - p00 * k2 + sk0 * k2],
-            [p01 - k1 * p00 - p01 * k0 + sk1 * k0, p11 - k1 * p01 - p01 * k1 + sk1 * k1, p12 - k1 * p02 - p01 * k2 + sk1 * k2],
-            [p02 - k2 * p00 - p02 * k0 + sk2 * k0, p12 - k2 * p01 - p02 * k1 + sk2 * k1, p22 - k2 * p02 - p02 * k2 + sk2 * k2],
+            [
+                p00 - k0 * p00 - p00 * k0 + sk0 * k0,
+                p01 - k0 * p01 - p00 * k1 + sk0 * k1,
+                p02 - k0 * p02 - p00 * k2 + sk0 * k2,
+            ],
+            [
+                p01 - k1 * p00 - p01 * k0 + sk1 * k0,
+                p11 - k1 * p01 - p01 * k1 + sk1 * k1,
+                p12 - k1 * p02 - p01 * k2 + sk1 * k2,
+            ],
+            [
+                p02 - k2 * p00 - p02 * k0 + sk2 * k0,
+                p12 - k2 * p01 - p02 * k1 + sk2 * k1,
+                p22 - k2 * p02 - p02 * k2 + sk2 * k2,
+            ],
         ]
         return xs, pn
 
