@@ -35,6 +35,9 @@ __all__ = ["SpeedPlan", "SpeedPlanner", "admissible_speed_mps", "first_conflict_
 #: Upper end of the speed search [m/s] (no street speed comes near it).
 _SPEED_CAP_MPS = 40.0
 _BISECTIONS = 30
+#: Margin [m/s] by which a source's lower bound must exceed the smallest limit found to skip it
+#: (the bisection's resolution is _SPEED_CAP_MPS / 2**_BISECTIONS, about 4e-8 m/s).
+_PRUNE_TOL_MPS = 1e-6
 
 
 @dataclass(frozen=True)
@@ -91,7 +94,17 @@ def first_conflict_distance_m(
     """
     if sources_xy_m.shape[0] == 0:
         return math.inf
-    u, d = _path_frame(sources_xy_m, ego_pose, config)
+    return _first_conflict(*_path_frame(sources_xy_m, ego_pose, config), source_radius_m, speed_mps, config)
+
+
+def _first_conflict(
+    u: NDArray[np.float64],
+    d: NDArray[np.float64],
+    source_radius_m: float | NDArray[np.float64],
+    speed_mps: float,
+    config: PlannerConfig,
+) -> float:
+    """:func:`first_conflict_distance_m` of sources already in the path frame (:func:`_path_frame`)."""
     stop_time = config.reaction_time_s + max(speed_mps, 0.0) / config.comfort_decel_mps2
     reach = config.pedestrian_speed_mps * stop_time + source_radius_m
     reach = np.broadcast_to(reach, d.shape)
@@ -139,7 +152,13 @@ def admissible_speed_mps(
     """
     if sources_xy_m.shape[0] == 0:
         return math.inf
-    u, d = _path_frame(sources_xy_m, ego_pose, config)
+    return _admissible(*_path_frame(sources_xy_m, ego_pose, config), source_radius_m, config)
+
+
+def _admissible(
+    u: NDArray[np.float64], d: NDArray[np.float64], source_radius_m: float | NDArray[np.float64], config: PlannerConfig
+) -> float:
+    """:func:`admissible_speed_mps` of sources already in the path frame (:func:`_path_frame`)."""
     r_src = np.broadcast_to(np.asarray(source_radius_m, dtype=float), u.shape)
     # A source the front bumper has passed is beside or behind the ego: braking cannot keep it
     # from walking into the ego's side (it only keeps the ego there longer), so it is not one.
@@ -156,11 +175,6 @@ def admissible_speed_mps(
     rho = d
     v_reach = b * ((rho - r_src) / vp - tr)  # below it the source cannot reach the path in time
 
-    def slack(v: NDArray[np.float64]) -> NDArray[np.float64]:
-        reach = vp * (tr + v / b) + r_src
-        chord = np.sqrt(np.maximum(reach * reach - d * d, 0.0))
-        return np.maximum(u - chord, 0.0) - margin - (v * v / (2 * b) + v * tr)
-
     # Bounds per source in closed form, so that only sources that can be the binding one are
     # bisected: s* <= u gives an upper bound, s* >= u - R(v) (the chord at most R) a lower one,
     # the root of u - m - v_p (t_r + v / b) - r = v^2 / (2 b) + v t_r.
@@ -171,19 +185,48 @@ def admissible_speed_mps(
     root = np.where(qc < 0, (-qb + np.sqrt(qb * qb - 4.0 * qa * np.minimum(qc, 0.0))) / (2.0 * qa), 0.0)
     lower = np.maximum(v_reach, root)
     binding = lower <= upper.min()
-    u, d, r_src, v_reach = u[binding], d[binding], r_src[binding], v_reach[binding]
-    lo = np.maximum(v_reach, 0.0)
-    ok_lo = slack(lo) >= 0.0
-    hi = np.full(u.shape, _SPEED_CAP_MPS)
-    a = lo.copy()
+    u, d, r_src, v_reach, lower = u[binding], d[binding], r_src[binding], v_reach[binding], lower[binding]
+    # Each source's limit is bisected on its own, so the smallest can be found lowest bound
+    # first: a source's bisected limit is at least its lower bound (capped at the search's
+    # upper end) less the bisection's resolution, so once that bound exceeds the smallest limit
+    # so far by more than _PRUNE_TOL_MPS, neither it nor any later source can change the minimum.
+    best = math.inf
+    columns = (u.tolist(), d.tolist(), r_src.tolist(), v_reach.tolist(), lower.tolist())
+    for i in np.argsort(lower, kind="stable").tolist():
+        ui, di, ri, vi, li = (c[i] for c in columns)
+        if min(li, _SPEED_CAP_MPS) - _PRUNE_TOL_MPS > best:
+            break
+        best = min(best, _bisect_one(ui, di, ri, vi, b, tr, vp, margin))
+    return best
+
+
+def _bisect_one(
+    u: float, d: float, r_src: float, v_reach: float, b: float, tr: float, vp: float, margin: float
+) -> float:
+    """One source's speed limit: the bisection of :func:`admissible_speed_mps` in plain floats.
+
+    Starts at the reach speed (the limit itself when the rule fails there already) and halves
+    ``[lo, _SPEED_CAP_MPS]`` ``_BISECTIONS`` times, keeping the largest speed that holds.
+    """
+    b2, dd = 2 * b, d * d
+    sqrt = math.sqrt
+    if v_reach >= _SPEED_CAP_MPS:
+        return _SPEED_CAP_MPS
+    lo = max(v_reach, 0.0)
+    # The rule at v: max(u - chord(v), 0) - margin - (v^2 / (2 b) + v t_r) >= 0, written out
+    # (here and in the loop) to spare a call per step.
+    reach = vp * (tr + lo / b) + r_src
+    if not max(u - sqrt(max(reach * reach - dd, 0.0)), 0.0) - margin - (lo * lo / b2 + lo * tr) >= 0.0:
+        return lo
+    a, hi = lo, _SPEED_CAP_MPS
     for _ in range(_BISECTIONS):
         mid = 0.5 * (a + hi)
-        good = slack(mid) >= 0.0
-        a = np.where(good, mid, a)
-        hi = np.where(good, hi, mid)
-    limit = np.where(ok_lo, a, lo)
-    limit = np.where(v_reach >= _SPEED_CAP_MPS, _SPEED_CAP_MPS, limit)
-    return float(limit.min())
+        reach = vp * (tr + mid / b) + r_src
+        if max(u - sqrt(max(reach * reach - dd, 0.0)), 0.0) - margin - (mid * mid / b2 + mid * tr) >= 0.0:
+            a = mid
+        else:
+            hi = mid
+    return a
 
 
 class SpeedPlanner:
@@ -242,8 +285,12 @@ class SpeedPlanner:
         desired_speed_mps: float,
     ) -> SpeedPlan:
         """Plan from explicit sources (risk-cell centres, or the oracle's true pedestrians)."""
-        s_star = first_conflict_distance_m(sources_xy_m, source_radius_m, ego_pose, speed_mps, self.config)
-        limit = admissible_speed_mps(sources_xy_m, source_radius_m, ego_pose, self.config)
+        if sources_xy_m.shape[0] == 0:
+            s_star = limit = math.inf
+        else:
+            u, d = _path_frame(sources_xy_m, ego_pose, self.config)
+            s_star = _first_conflict(u, d, source_radius_m, speed_mps, self.config)
+            limit = _admissible(u, d, source_radius_m, self.config)
         accel = self.command(limit, s_star, speed_mps, desired_speed_mps)
         return SpeedPlan(accel, s_star, limit, int(sources_xy_m.shape[0]))
 
