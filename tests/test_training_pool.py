@@ -48,7 +48,7 @@ def test_subset_has_the_rows_of_the_kept_trials(keep: list[bool], stride: int) -
     rows = _rows_by_hand(pool, mask, stride)
     for name in ("features", "truth", "states", "pedestrian_truth", "covered"):
         np.testing.assert_array_equal(getattr(sub, name), getattr(pool, name)[rows])
-    assert sub.groups == tuple(g for g, k in zip(pool.groups, keep) if k)
+    assert sub.groups == tuple(g for g, k in zip(pool.groups, keep, strict=True) if k)
     sizes = [len(range(int(pool.offsets[i]), int(pool.offsets[i + 1]), stride)) for i in np.flatnonzero(mask)]
     np.testing.assert_array_equal(sub.offsets, np.concatenate([[0], np.cumsum(sizes)]))
     consecutive = stride == 1 and mask.any() and np.all(np.diff(np.flatnonzero(mask)) == 1)
