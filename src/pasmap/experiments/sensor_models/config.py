@@ -23,7 +23,7 @@ REFERENCE = "distance_only"
 TARGETS = ("pedestrians", "occupancy")
 #: Reliability-diagram bins of pedestrian-cell probabilities.
 N_RELIABILITY_BINS = 10
-#: Target false-warning share of the warning thresholds (their 95% upper bound on validation trials).
+#: Target false-warning share of the warning thresholds (their one-sided 95% upper bound out of fold).
 WARNING_TARGET = 0.1
 
 
@@ -56,6 +56,16 @@ class SensorModelsConfig:
         None: local processes; "synchronous": in this process; else a Dask scheduler address.
     test_chunk : int
         Trials per mapping or scoring task.
+    threshold_folds : int
+        Folds (by trial, within each subject) of the training and validation trials whose
+        out-of-fold scores fix the warning thresholds; each fold is scored by every reported
+        model refitted on the other folds (every ``fit_stride``-th valid step, as the final fits).
+    max_false_warning_share : float
+        Target false-warning share: a warning threshold is the lowest whose one-sided
+        Clopper-Pearson upper bound (``warning_confidence``) of the out-of-fold share of trials
+        without a hidden pedestrian that warn is at most this.
+    warning_confidence : float
+        Confidence of that bound.
     families : tuple of str
         Families compared (the reference among them).
     target : {"pedestrians", "occupancy"}
@@ -81,6 +91,9 @@ class SensorModelsConfig:
     workers: int = 2
     scheduler: str | None = None
     test_chunk: int = 8
+    threshold_folds: int = 5
+    max_false_warning_share: float = WARNING_TARGET
+    warning_confidence: float = 0.95
     families: tuple[str, ...] = FAMILIES
     target: str = "pedestrians"
     mapping: MappingConfig = field(default_factory=MappingConfig)
@@ -94,6 +107,10 @@ class SensorModelsConfig:
             raise PasmapError("k candidates must be positive")
         if self.fit_stride < 1 or self.test_chunk < 1 or self.workers < 1:
             raise PasmapError("fit_stride, test_chunk and workers must be at least 1")
+        if self.threshold_folds < 2:
+            raise PasmapError(f"threshold_folds must be at least 2, got {self.threshold_folds}")
+        if not 0 < self.max_false_warning_share < 1 or not 0 < self.warning_confidence < 1:
+            raise PasmapError("max_false_warning_share and warning_confidence must lie in (0, 1)")
         if self.target not in TARGETS:
             raise PasmapError(f"target must be one of {TARGETS}, got {self.target!r}")
         if REFERENCE not in self.families or not set(self.families) <= set(FAMILIES) or len(set(self.families)) < 2:
@@ -124,7 +141,7 @@ class SensorModelsConfig:
 
 
 def quick_config(seed: int = 0) -> SensorModelsConfig:
-    """A small configuration for smoke tests (60 trials, a small grid).
+    """A small configuration for smoke tests (60 trials, a small grid, 3 threshold folds).
 
     Parameters
     ----------
@@ -144,4 +161,5 @@ def quick_config(seed: int = 0) -> SensorModelsConfig:
         fit_stride=6,
         n_bootstrap=100,
         test_chunk=6,
+        threshold_folds=3,
     )

@@ -33,7 +33,6 @@ __all__ = [
     "SweepShared",
     "ValidationResult",
     "fit_spec",
-    "merged_validation_trials",
     "reliability_counts",
     "select_per_family",
     "validate",
@@ -206,32 +205,3 @@ def select_per_family(results: list[ValidationResult]) -> tuple[dict[str, ModelS
         seed0 = min(r.spec.seed for r in rows[(family, best["history_s"], best["k"])])
         chosen[family] = ModelSpec(family, best["history_s"], best["k"], seed0)
     return chosen, table
-
-
-def merged_validation_trials(by_name: dict[str, ValidationResult]) -> list[TrialEvidence]:
-    """One driver-evidence record per validation trial holding every chosen model's scores.
-
-    Parameters
-    ----------
-    by_name : dict of str to ValidationResult
-        The chosen models' validation results (all on the same validation trials, in order).
-
-    Returns
-    -------
-    list of TrialEvidence
-        Per trial, the scores and cell histograms of every model, by name.
-    """
-    first = next(iter(by_name.values()))
-    return [
-        TrialEvidence(
-            t0.episode_id,
-            t0.group,
-            t0.time_s,
-            t0.frame_positive,
-            t0.pedestrian_hidden,
-            t0.pedestrian_seen,
-            {name: r.trials[i].frame_score["m"] for name, r in by_name.items()},
-            {name: r.trials[i].cell_histograms["m"] for name, r in by_name.items()},
-        )
-        for i, t0 in enumerate(first.trials)
-    ]

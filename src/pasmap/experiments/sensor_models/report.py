@@ -80,7 +80,8 @@ def results_table(
     reliability : dict of str to list
         Reliability counts on validation trials per model, (3, bins) as nested lists.
     rule : object
-        The warning threshold rule of the validation trials.
+        What a calibration negative was for the warning thresholds (``"trials"`` or ``"frames"``,
+        :func:`~pasmap.evaluation.driver_evidence.threshold_rule` of the out-of-fold records).
     target : str
         What the models learn.
     seed, n_trials : int
@@ -114,8 +115,47 @@ def results_table(
     }
 
 
+def _test_false_warnings(method: dict[str, Any], target: float) -> str:
+    low, high = method["false_warning_share_ci95"]
+    return f"{method['false_warning_share']:.2f} [{low:.2f}, {high:.2f}] / {target:.2f}"
+
+
+def _calibration_markdown(calibration: dict[str, Any], block: dict[str, Any], target: float) -> str:
+    """The warning-threshold table: what each threshold promised out of fold, what the test gave."""
+    unit = "trials" if calibration["negatives"] == "trials" else "frames"
+    text = (
+        f"\n## Warning thresholds (out of fold: {calibration['n_calibration_trials']} training and validation "
+        f"trials, {calibration['n_folds_used']} folds by trial within subject; negatives: {unit} without a "
+        f"hidden pedestrian; one-sided {calibration['confidence']:.0%} Clopper-Pearson bound)\n\n"
+    )
+    rows = [
+        [
+            name,
+            f"{c['threshold']:.4f}",
+            f"{c['n_warned']} / {c['n_negatives']}",
+            f"{c['out_of_fold_false_warning_share']:.2f}",
+            f"{c['upper_bound']:.2f}",
+            "yes" if c["bound_met"] else "no",
+            _test_false_warnings(block["methods"][name], target),
+        ]
+        for name, c in calibration["methods"].items()
+    ]
+    return text + markdown_table(
+        [
+            "Model",
+            "threshold",
+            "out-of-fold warned / negatives",
+            "out-of-fold share",
+            "upper bound",
+            f"bound <= {target:.2f}",
+            "test false warnings [95% CI] / target",
+        ],
+        rows,
+    )
+
+
 def sensor_models_markdown(table: dict[str, Any]) -> str:
-    """The comparison as Markdown: metrics per model, paired differences, the grid.
+    """The comparison as Markdown: metrics per model, the warning thresholds, paired differences, the grid.
 
     Parameters
     ----------
@@ -128,11 +168,22 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
     """
     block = table["driver_evidence"]
     ref = block["reference"]
+    calibration = block.get("warning_threshold_calibration")
+    target = block["false_warning_target"]
+    if calibration:
+        how = (
+            f"warning thresholds on out-of-fold scores of the training and validation trials "
+            f"({calibration['n_folds_used']} folds by trial within subject, every model refitted per fold): the "
+            f"lowest whose one-sided {calibration['confidence']:.0%} Clopper-Pearson bound of the false-warning "
+            f"share is at most {target:.0%}"
+        )
+    else:
+        how = "warning thresholds on validation trials"
     text = "# Driver sensor models: what the driver's behaviour adds\n\n"
     text += (
         f"Seed {table['seed']}, {table['n_trials']} trials ({table['n_train_trials']} train, "
-        f"{table['n_validation_trials']} validation, {table['n_test_trials']} test). Every choice (history, "
-        f"k, warning threshold) on validation trials; best by validation frame AP: **{table['best']}**. "
+        f"{table['n_validation_trials']} validation, {table['n_test_trials']} test). History and k chosen on "
+        f"validation trials, {how}; best by validation frame AP: **{table['best']}**. "
         f"Reference: `{ref}` (where the car is, not how it moves). Models learn the "
         f"{'pedestrian layer' if table.get('target') == 'pedestrians' else 'occupancy by anything'} "
         "(`kmeans_paper`: occupancy, the paper's recipe).\n\n"
@@ -151,7 +202,7 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
                 f"{m['lead_time_s_mean']:.2f}",
                 f"{m['lead_time_s_median']:.2f}",
                 f"{m['warned_before_lidar_share']:.2f}",
-                f"{m['false_warning_trial_share']:.2f}",
+                _test_false_warnings(m, target),
                 f"{m['psi_avg']:.3f}",
                 f"{m['fit_s_per_frame'] * 1e3:.3f}",
                 f"{m['predict_s_per_frame'] * 1e3:.3f}",
@@ -169,13 +220,15 @@ def sensor_models_markdown(table: dict[str, Any]) -> str:
             "lead mean [s]",
             "lead median [s]",
             "warned before lidar",
-            "false-warning trials",
+            "test false warnings [95% CI] / target",
             "psi avg",
             "fit [ms/frame]",
             "predict [ms/frame]",
         ],
         rows,
     )
+    if calibration:
+        text += _calibration_markdown(calibration, block, target)
     text += f"\n## Paired differences to `{ref}` over test trials (estimate [95% bootstrap interval])\n\n"
     prow = []
     for name, d in block["paired_vs_reference"].items():

@@ -2,8 +2,9 @@
 
 The grid is fitted on the training trials and scored on the validation trials as engine tasks
 (:func:`pasmap.experiments.engine.run_tasks`); each family keeps its best configuration by
-validation frame AP, warning thresholds are fixed on the validation trials, and only then are the
-test trials mapped and scored, once.
+validation frame AP; warning thresholds are fixed on out-of-fold scores of the training and
+validation trials (:mod:`~pasmap.experiments.sensor_models.thresholds`, models refitted per fold,
+also engine tasks), and only then are the test trials mapped and scored, once.
 """
 
 from __future__ import annotations
@@ -16,21 +17,21 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from pasmap.evaluation.driver_evidence import calibrate_thresholds, threshold_rule
 from pasmap.evaluation.evidence_block import driver_evidence_block
+from pasmap.evaluation.out_of_fold import calibration_block
 from pasmap.experiments.engine import chunked, run_tasks
 from pasmap.experiments.io import ensure_out_dir, write_json
-from pasmap.experiments.sensor_models.config import REFERENCE, WARNING_TARGET, SensorModelsConfig
+from pasmap.experiments.sensor_models.config import REFERENCE, SensorModelsConfig
 from pasmap.experiments.sensor_models.fitting import (
     SweepShared,
     ValidationResult,
     fit_spec,
-    merged_validation_trials,
     select_per_family,
     validate,
 )
 from pasmap.experiments.sensor_models.report import method_summary, results_table, sensor_models_markdown
-from pasmap.experiments.sensor_models.trials import ScoringShared, map_chunk, score_chunk, trial_data
+from pasmap.experiments.sensor_models.thresholds import OutOfFoldShared, out_of_fold_thresholds
+from pasmap.experiments.sensor_models.trials import ScoringShared, map_chunk, score_chunk, thinned, trial_data
 from pasmap.sim import StudyConfig, simulate_study
 from pasmap.splits import split_by_trial
 from pasmap.variants import FAMILIES, PAPER, ModelSpec
@@ -70,9 +71,10 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
         for f in chunk
     ]
     n_train = len(split["train"])
+    pool = [trial_data(f) for f in frames]  # every valid step: the out-of-fold thresholds score them all
     shared = SweepShared(
-        train=[trial_data(f, config.fit_stride) for f in frames[:n_train]],
-        validation=[trial_data(f) for f in frames[n_train:]],
+        train=[thinned(t, config.fit_stride) for t in pool[:n_train]],
+        validation=pool[n_train:],
         mapping=config.mapping,
         n_window_samples=config.n_window_samples,
         threshold=config.threshold,
@@ -94,11 +96,26 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
     chosen[PAPER] = paper
     best = max((f for f in chosen if f not in (REFERENCE, PAPER)), key=lambda f: val_by_name[f].frame_ap)
 
-    # Warning thresholds on validation trials only.
-    val_trials = merged_validation_trials(val_by_name)
     methods = [REFERENCE, *[f for f in FAMILIES if f != REFERENCE and f in chosen], PAPER]
-    thresholds = calibrate_thresholds(val_trials, methods, WARNING_TARGET)  # Clopper-Pearson bound within target
-    rule = threshold_rule(val_trials)
+    # Warning thresholds on out-of-fold scores of the training and validation trials.
+    t = time.perf_counter()
+    oof = out_of_fold_thresholds(
+        OutOfFoldShared(
+            pool,
+            {n: chosen[n] for n in methods},
+            config.fit_stride,
+            config.n_window_samples,
+            config.mapping,
+            config.target,
+        ),
+        config.threshold_folds,
+        config.seed,
+        config.max_false_warning_share,
+        config.warning_confidence,
+        engine,
+    )
+    del pool
+    timings["warning_thresholds_s"] = time.perf_counter() - t
 
     t = time.perf_counter()
     fit_times = {}
@@ -128,7 +145,24 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
     ]
     timings["test_s"] = time.perf_counter() - t
     block = driver_evidence_block(
-        [e for e, _ in scored], methods, REFERENCE, thresholds, config.n_bootstrap, config.seed, WARNING_TARGET
+        [e for e, _ in scored],
+        methods,
+        REFERENCE,
+        oof.thresholds,
+        config.n_bootstrap,
+        config.seed,
+        config.max_false_warning_share,
+    )
+    block["warning_threshold_calibration"] = calibration_block(
+        oof.choices,
+        block["methods"],  # type: ignore[arg-type]
+        rule=oof.rule,
+        n_folds=config.threshold_folds,
+        n_folds_used=oof.n_folds_used,
+        target=config.max_false_warning_share,
+        confidence=config.warning_confidence,
+        n_calibration_trials=len(oof.records),
+        fit_stride=config.fit_stride,
     )
     n_fit = sum(trial.steps.size for trial in shared.train)
     for name in methods:
@@ -148,7 +182,7 @@ def run(config: SensorModelsConfig, out_dir: Path, progress: bool = True) -> dic
         chosen,
         grid_table,
         {n: r.reliability.tolist() for n, r in val_by_name.items()},
-        rule,
+        oof.rule,
         config.target,
         config.seed,
         config.n_trials,

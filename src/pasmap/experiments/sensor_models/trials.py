@@ -8,7 +8,7 @@ every model is scored on the same steps. :func:`map_chunk` and :func:`score_chun
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,7 +22,16 @@ from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
 from pasmap.trajectory import Episode
 
-__all__ = ["ScoringShared", "TrialData", "evidence", "features", "map_chunk", "score_chunk", "trial_data"]
+__all__ = [
+    "ScoringShared",
+    "TrialData",
+    "evidence",
+    "features",
+    "map_chunk",
+    "score_chunk",
+    "thinned",
+    "trial_data",
+]
 
 
 @dataclass(frozen=True)
@@ -69,6 +78,35 @@ def trial_data(frames: EpisodeFrames, stride: int = 1) -> TrialData:
         frames.pedestrian_hidden_each[steps],
         frames.pedestrian_seen_each[steps],
         frames.approach_features,
+    )
+
+
+def thinned(trial: TrialData, stride: int) -> TrialData:
+    """Every ``stride``-th kept step of ``trial``: ``thinned(trial_data(f), s)`` holds ``trial_data(f, s)``'s values.
+
+    Parameters
+    ----------
+    trial : TrialData
+    stride : int
+        Keep every n-th of the kept steps (1: ``trial`` itself).
+
+    Returns
+    -------
+    TrialData
+        Its per-step arrays are views of ``trial``'s.
+    """
+    if stride < 1:
+        raise ValueError(f"stride must be at least 1, got {stride}")
+    if stride == 1:
+        return trial
+    return replace(
+        trial,
+        steps=trial.steps[::stride],
+        truth=trial.truth[::stride],
+        cell_states=trial.cell_states[::stride],
+        covered=trial.covered[::stride],
+        pedestrian_hidden_each=trial.pedestrian_hidden_each[::stride],
+        pedestrian_seen_each=trial.pedestrian_seen_each[::stride],
     )
 
 
