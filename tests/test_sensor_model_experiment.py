@@ -14,9 +14,12 @@ from pasmap.experiments import sensor_models as sm
 from pasmap.experiments.sensor_models import plots
 from pasmap.experiments.sensor_models import runner as sm_runner
 from pasmap.experiments.sensor_models import thresholds as sm_thresholds
+from pasmap.experiments.sensor_models import trials as sm_trials
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
 from pasmap.lidar import CellState, InverseSensorModel
+from pasmap.pipeline import MappingConfig
 from pasmap.selection import select_sensor_model_by_grouped_cv
+from pasmap.sim import StudyConfig, simulate_study
 
 KEYS = {
     "pedestrian_cell_auroc",
@@ -286,3 +289,15 @@ def test_grouped_selection_skips_a_candidate_that_cannot_be_fitted():
         feats, truth, states, valid, ["a", "b", "c", "d"], candidates, InverseSensorModel(), n_folds=2
     )
     assert choice.best == "kmeans" and choice.log_loss["too_many_actionlets"] == float("inf")
+
+
+def test_thinning_a_full_trial_keeps_the_strided_trials_values():
+    # The pool keeps every valid step; the fits thin it. The fits see what trial_data(f, stride) gave.
+    (frames,) = sm_trials.map_chunk(simulate_study(StudyConfig(n_trials=1), seed=4), MappingConfig())
+    full, strided = sm_trials.trial_data(frames), sm_trials.trial_data(frames, 3)
+    thin = sm_trials.thinned(full, 3)
+    names = ("time_s", "signals", "steps", "truth", "cell_states", "covered", "approach")
+    for name in (*names, "pedestrian_hidden_each", "pedestrian_seen_each"):
+        np.testing.assert_array_equal(getattr(thin, name), getattr(strided, name), err_msg=name)
+    np.testing.assert_array_equal(sm_trials.features(thin, 1.0, 10), sm_trials.features(strided, 1.0, 10))
+    assert sm_trials.thinned(full, 1) is full and full.steps.size > strided.steps.size

@@ -21,12 +21,15 @@ same steps (those with a full 0.5 s window; a longer window is padded with the f
 a tracker that has just acquired the car would). The grid model x history x k x seed is fitted on
 the training trials and scored on the validation trials as engine tasks
 (:func:`pasmap.experiments.engine.run_tasks`); each family keeps its configuration with the best
-validation frame AP, warning thresholds are fixed on the validation trials, and only then are the
-test trials mapped and scored, once, with the driver-evidence measures of
+validation frame AP, warning thresholds are fixed on out-of-fold scores of the training and
+validation trials (folds by trial within subject, every model refitted per fold:
+:mod:`~pasmap.experiments.sensor_models.thresholds`), and only then are the test trials mapped and
+scored, once, with the driver-evidence measures of
 :mod:`pasmap.evaluation.driver_evidence`.
 
 ``config`` (parameters, the grid), ``trials`` (what a task keeps of a trial, features, the mapping
-and test-scoring tasks), ``fitting`` (fit, validate, choose per family), ``runner`` (the study),
+and test-scoring tasks), ``fitting`` (fit, validate, choose per family), ``thresholds`` (the
+out-of-fold warning thresholds), ``runner`` (the study),
 ``report`` (table and Markdown), ``plots`` (figures from ``sensor_models.json``).
 """
 
