@@ -33,11 +33,12 @@ from pasmap.experiments.dut.config import (
     PAPER_OPTIONS,
     DutExperimentConfig,
 )
+from pasmap.experiments.dut.fits import FoldFits
 from pasmap.experiments.dut.prepare import PreparedInteraction
 from pasmap.experiments.dut.scoring import InteractionScores, score_interaction
 from pasmap.imputation import ImputationConfig, PeopleAsSensors, select_features
 from pasmap.lidar import CellState
-from pasmap.selection import SensorModelChoice, StackedFits, select_sensor_model_by_grouped_cv, tune_by_grouped_cv
+from pasmap.selection import FitModel, SensorModelChoice, select_sensor_model_by_grouped_cv, tune_by_grouped_cv
 from pasmap.splits import grouped_folds
 
 __all__ = ["FoldCache", "FoldJob", "FoldResult", "evaluate_fold", "method_names"]
@@ -259,7 +260,7 @@ def _choose_best(
     calibrated: ImputationConfig,
     models: dict[str, tuple[PeopleAsSensors, float]],
     config: DutExperimentConfig,
-    fitted: StackedFits,
+    fitted: FitModel,
 ) -> dict[str, Any]:
     """Choose this fold's sensor model on its training interactions and add it to ``models``.
 
@@ -325,11 +326,9 @@ def _choose_best(
     }
 
 
-def stacked_fits(data: Sequence[PreparedInteraction]) -> StackedFits:
-    """Cached fits on subsets of ``data`` (indices into it)."""
-    return StackedFits(
-        [d.features for d in data], [d.truth for d in data], [d.cell_states for d in data], [d.valid for d in data]
-    )
+def stacked_fits(data: Sequence[PreparedInteraction]) -> FoldFits:
+    """Cached fits on subsets of ``data`` (indices into it), sharing encoders and posteriors (:class:`FoldFits`)."""
+    return FoldFits(data)
 
 
 def _reuse(models: dict[str, tuple[PeopleAsSensors, float]], options: ImputationConfig) -> PeopleAsSensors | None:
@@ -364,7 +363,7 @@ def fold_warning(
     groups: list[str],
     options: dict[str, ImputationConfig],
     config: DutExperimentConfig,
-    fitted: StackedFits | None = None,
+    fitted: FitModel | None = None,
 ) -> dict[str, float]:
     """Warning thresholds of one outer fold from out-of-fold scores of its training interactions.
 
