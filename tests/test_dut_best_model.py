@@ -65,7 +65,7 @@ def test_selection_never_sees_the_held_out_clip(prepared, monkeypatch):
         finally:
             current.clear()
 
-    class SpyFits(folds.StackedFits):
+    class SpyFits(folds.FoldFits):
         def __call__(self, options, indices):
             if "train" in current:
                 fits.append((set(indices), current["train"]))
@@ -73,7 +73,7 @@ def test_selection_never_sees_the_held_out_clip(prepared, monkeypatch):
 
     monkeypatch.setattr(folds, "select_sensor_model_by_grouped_cv", spy_select)
     monkeypatch.setattr(folds, "_choose_best", spy_choose)
-    monkeypatch.setattr(folds, "StackedFits", SpyFits)
+    monkeypatch.setattr(folds, "FoldFits", SpyFits)
     _, records, _ = _evaluate(config, data)
     assert selections and fits
     missing = set()

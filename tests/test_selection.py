@@ -7,7 +7,7 @@ import pytest
 
 from pasmap.imputation import ImputationConfig
 from pasmap.lidar import CellState, InverseSensorModel
-from pasmap.metrics import image_similarity
+from pasmap.metrics import image_similarity, image_similarity_batch
 from pasmap.selection import StackedFits, lowest_psi_threshold, psi_by_threshold, select_sensor_model_by_grouped_cv
 
 
@@ -22,6 +22,26 @@ def test_psi_by_threshold_is_the_frame_mean_over_every_held_out_episode():
     got = psi_by_threshold(iter(episodes), thresholds)
     for t in thresholds:
         frames = [image_similarity(p[i] >= t, y[i]) for p, y, _ in episodes for i in range(p.shape[0])]
+        assert got[t] == pytest.approx(np.mean(frames), rel=1e-12)
+
+
+def test_psi_by_threshold_with_scored_cells_equals_frame_by_frame_psi():
+    # Skewed probabilities: many frames are classed alike at neighbouring thresholds.
+    rng = np.random.default_rng(1)
+    episodes = []
+    for n, shared_mask in ((4, False), (6, True), (0, False)):
+        post = rng.beta(0.3, 3.0, size=(n, 5, 7))
+        truth = rng.random((n, 5, 7)) < 0.3
+        valid = rng.random((5, 7) if shared_mask else (n, 5, 7)) < 0.7
+        episodes.append((post, truth, valid))
+    thresholds = (0.15, 0.2, 0.25, 0.5, 0.55, 0.85)
+    got = psi_by_threshold(iter(episodes), thresholds)
+    for t in thresholds:
+        frames = [
+            float(image_similarity_batch(p[i : i + 1] >= t, y[i : i + 1], np.broadcast_to(v, p.shape)[i : i + 1])[0])
+            for p, y, v in episodes
+            for i in range(p.shape[0])
+        ]
         assert got[t] == pytest.approx(np.mean(frames), rel=1e-12)
 
 

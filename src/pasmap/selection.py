@@ -472,7 +472,9 @@ def _psi_each_threshold(
     for threshold in thresholds:
         occupied = post >= threshold
         key = occupied if scored is None else occupied & scored
-        changed = np.arange(n) if previous is None else np.flatnonzero((key != previous).any(axis=tuple(range(1, key.ndim))))
+        changed = (
+            np.arange(n) if previous is None else np.flatnonzero((key != previous).any(axis=tuple(range(1, key.ndim))))
+        )
         maps.append(occupied[changed])
         frames.append(changed)
         previous = key

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,11 +15,12 @@ from pasmap.datasets.crosswalk import CrosswalkEstimate
 from pasmap.datasets.dut import DutClip, infer_dut_crosswalk
 from pasmap.errors import PasmapError
 from pasmap.experiments.dut.config import DutExperimentConfig
+from pasmap.experiments.engine import run_tasks
 from pasmap.geometry import world_from_body_points
 from pasmap.pipeline import EpisodeFrames, map_episode
 from pasmap.trajectory import Episode
 
-__all__ = ["PreparedInteraction", "crosswalk_per_fold", "prepare", "tracked_mask"]
+__all__ = ["PreparedInteraction", "crosswalk_per_fold", "prepare", "prepare_placements", "tracked_mask"]
 
 
 @dataclass(frozen=True)
@@ -78,6 +79,42 @@ def prepare(
             valid[steps],
         ))  # fmt: skip
     return prepared
+
+
+def _prepare_task(
+    task: tuple[str, Sequence[Episode]], shared: tuple[dict[str, DutClip], DutExperimentConfig]
+) -> list[PreparedInteraction]:
+    """Task of the engine: one placement's episodes through :func:`prepare`."""
+    clips, config = shared
+    return prepare(task[1], clips, config, False, task[0])
+
+
+def prepare_placements(
+    episodes: Mapping[str, Sequence[Episode]],
+    clips: dict[str, DutClip],
+    config: DutExperimentConfig,
+    *,
+    scheduler: str | None = None,
+    workers: int = 2,
+    progress: bool = True,
+) -> dict[str, list[PreparedInteraction]]:
+    """:func:`prepare` of every placement's episodes (by placement name), one engine task each.
+
+    ``scheduler``, ``workers`` and ``progress`` as :func:`pasmap.experiments.engine.run_tasks`;
+    mapping is deterministic, so the interactions do not depend on them.
+    """
+    tasks = list(episodes.items())
+    done = run_tasks(
+        _prepare_task,
+        tasks,
+        (clips, config),
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        desc="mapping",
+        unit="placement",
+    )
+    return {name: prepared for (name, _), prepared in zip(tasks, done, strict=True)}
 
 
 def crosswalk_per_fold(clips: list[DutClip], estimate: CrosswalkEstimate) -> dict[str, Any]:

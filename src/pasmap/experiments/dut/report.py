@@ -33,7 +33,7 @@ from pasmap.experiments.evidence_report import driver_evidence_markdown
 from pasmap.experiments.io import markdown_table
 from pasmap.lidar import CellState
 
-__all__ = ["LABELS", "dut_markdown", "placement_entry", "results_table", "summarise"]
+__all__ = ["LABELS", "best_entry", "dut_markdown", "evidence_entry", "placement_entry", "results_table", "summarise"]
 
 
 def summarise(split: SplitResult, config: DutExperimentConfig) -> dict[str, dict[str, object]]:
@@ -63,6 +63,10 @@ def results_table(
     placements: dict[str, Any],
     estimate: CrosswalkEstimate,
     crosswalk_per_fold: dict[str, Any],
+    *,
+    session_summary: dict[str, dict[str, object]] | None = None,
+    evidence_block: dict[str, Any] | None = None,
+    best: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """``dut_table.json``: the main placement's clip and session splits, then the per-placement study.
 
@@ -77,12 +81,15 @@ def results_table(
         its leave-one-session-out folds (None with fewer than two sessions).
     placements : dict
         :func:`placement_entry` of every placement, the main one first.
+    session_summary, evidence_block, best : dict, optional
+        :func:`summarise` of ``session_split``, :func:`evidence_entry` and :func:`best_entry` of
+        ``clip_split`` where already computed (for example side by side); computed here if None.
     """
     main = config.placements[0]
     sessions = sorted({d.group("session") for d in data})
     session: dict[str, Any] = {"split": "leave_one_session_out", "sessions": sessions}
     if session_split is not None:
-        session["methods"] = summarise(session_split, config)
+        session["methods"] = session_summary if session_summary is not None else summarise(session_split, config)
         session["folds"] = session_split.folds
     else:
         session["skipped"] = "fewer than two sessions among the chosen clips"
@@ -101,6 +108,18 @@ def results_table(
         "crosswalk": _crosswalk_dict(estimate),
         **_hidden_share(data),
     }
+    table["driver_evidence"] = evidence_block if evidence_block is not None else evidence_entry(clip_split, config)
+    if BEST in clip_split.scores:
+        table[BEST] = best if best is not None else best_entry(clip_split, config)
+    table["placements"] = placements
+    table["crosswalk_per_fold"] = crosswalk_per_fold
+    table["seed"] = config.seed
+    table["n_bootstrap"] = config.n_bootstrap
+    return table
+
+
+def evidence_entry(clip_split: SplitResult, config: DutExperimentConfig) -> dict[str, Any]:
+    """The ``driver_evidence`` block of the leave-one-clip-out folds, with their warning thresholds."""
     evidence, warning = clip_split.evidence, clip_split.warning
     names = list(evidence[0].frame_score) if evidence else []
     block = driver_evidence_block(
@@ -115,24 +134,22 @@ def results_table(
     block["warning_confidence"] = config.warning_confidence
     block["warning_threshold_by_clip"] = warning
     block["warning_threshold_rule"] = threshold_rule(evidence)
-    table["driver_evidence"] = block
-    if BEST in clip_split.scores:
-        table[BEST] = best_block(
-            clip_split.scores,
-            clip_split.folds,
-            evidence,
-            warning,
-            config.best_candidates,
-            EVIDENCE_REFERENCE,
-            "calibrated_prior_only",
-            config.n_bootstrap,
-            config.seed,
-        )
-    table["placements"] = placements
-    table["crosswalk_per_fold"] = crosswalk_per_fold
-    table["seed"] = config.seed
-    table["n_bootstrap"] = config.n_bootstrap
-    return table
+    return block
+
+
+def best_entry(clip_split: SplitResult, config: DutExperimentConfig) -> dict[str, Any]:
+    """The best-model block (:func:`~pasmap.experiments.dut.best.best_block`) of the leave-one-clip-out folds."""
+    return best_block(
+        clip_split.scores,
+        clip_split.folds,
+        clip_split.evidence,
+        clip_split.warning,
+        config.best_candidates,
+        EVIDENCE_REFERENCE,
+        "calibrated_prior_only",
+        config.n_bootstrap,
+        config.seed,
+    )
 
 
 def _interaction_row(d: PreparedInteraction) -> dict[str, Any]:

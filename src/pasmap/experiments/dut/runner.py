@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -25,10 +26,10 @@ from pasmap.datasets.dut import infer_dut_crosswalk, load_dut
 from pasmap.datasets.dut_interactions import interactions_from_dut
 from pasmap.errors import PasmapError
 from pasmap.experiments.dut import plots, report
-from pasmap.experiments.dut.config import DutExperimentConfig, config_dict
+from pasmap.experiments.dut.config import BEST, DutExperimentConfig, config_dict
 from pasmap.experiments.dut.figure_data import FIG5_METHODS, pick_examples, write_figure_data
 from pasmap.experiments.dut.fold_tasks import FoldInputs, run_folds, split_jobs
-from pasmap.experiments.dut.prepare import PreparedInteraction, crosswalk_per_fold, prepare
+from pasmap.experiments.dut.prepare import crosswalk_per_fold, prepare_placements
 from pasmap.experiments.io import ensure_out_dir, write_json
 
 __all__ = ["run"]
@@ -74,13 +75,14 @@ def _run(
     estimate = infer_dut_crosswalk(clips)
     per_fold = crosswalk_per_fold(clips, estimate)
     done("load_s")
-    data: dict[str, list[PreparedInteraction]] = {}
+    episodes = {}
     for placement in config.placements:
         inter = replace(config.interactions, ego_behind_m=placement.behind_m, ego_left_m=placement.left_m)
-        episodes = interactions_from_dut(clips, estimate.crosswalk, inter)
-        if len(episodes) < 2:
-            raise PasmapError(f"{dut_path}: found {len(episodes)} observed-driver interaction(s); need at least 2")
-        data[placement.name] = prepare(episodes, by_name, config, progress, f"mapping ({placement.name})")
+        episodes[placement.name] = interactions_from_dut(clips, estimate.crosswalk, inter)
+        if len(episodes[placement.name]) < 2:
+            n = len(episodes[placement.name])
+            raise PasmapError(f"{dut_path}: found {n} observed-driver interaction(s); need at least 2")
+    data = prepare_placements(episodes, by_name, config, scheduler=scheduler, workers=workers, progress=progress)
     done("mapping_s")
     main, *others = config.placements
     main_data = data[main.name]
@@ -100,13 +102,24 @@ def _run(
     splits = run_folds(jobs, FoldInputs(config, data), scheduler=scheduler, workers=workers, progress=progress)
     done("folds_s")
     clip_split = splits[(main.name, "clip")]
-    summary = report.summarise(clip_split, config)
-    placements = {main.name: report.placement_entry(main, main_data, summary)}
-    for placement in others:
-        p_summary = report.summarise(splits[(placement.name, "clip")], config)
-        placements[placement.name] = report.placement_entry(placement, data[placement.name], p_summary)
     session_split = splits[(main.name, "session")] if with_sessions else None
-    table = report.results_table(config, main_data, summary, clip_split, session_split, placements, estimate, per_fold)
+    # The bootstrap blocks side by side in threads: their work is numpy's, which releases the GIL,
+    # and each block is the same function of the same folds whatever runs beside it.
+    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        summaries = {key: pool.submit(report.summarise, split, config) for key, split in splits.items()}
+        evidence = pool.submit(report.evidence_entry, clip_split, config)
+        best = pool.submit(report.best_entry, clip_split, config) if BEST in clip_split.scores else None
+        summary = summaries[(main.name, "clip")].result()
+        placements = {main.name: report.placement_entry(main, main_data, summary)}
+        for placement in others:
+            p_summary = summaries[(placement.name, "clip")].result()
+            placements[placement.name] = report.placement_entry(placement, data[placement.name], p_summary)
+        table = report.results_table(
+            config, main_data, summary, clip_split, session_split, placements, estimate, per_fold,
+            session_summary=summaries[(main.name, "session")].result() if with_sessions else None,
+            evidence_block=evidence.result(),
+            best=best.result() if best is not None else None,
+        )  # fmt: skip
     done("report_s")
     maps = {key: {name: m[name] for name in FIG5_METHODS} for key, m in clip_split.maps.items()}
     write_figure_data(out, dut_path, clips, estimate, main_data, examples, maps)
