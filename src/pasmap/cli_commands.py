@@ -149,7 +149,7 @@ def _dut_command(reproduce: Subcommands) -> None:
         f"the run time)",
     )
     _scheduler(parser)
-    _workers(parser, "local processes that run the outer folds")
+    _workers(parser, "local processes that map the placements and run the outer folds")
     _no_progress(parser, "mapping the interactions, the leave-one-clip-out folds")
     _runs(parser, _runner("pasmap.experiments.dut"))
 

@@ -3,12 +3,14 @@
 1. Load the crosswalk clips and infer the crossing band from pedestrian crossings (and, for the
    record, without each clip).
 2. Per ego placement: one episode per observed driver with a virtual ego behind it, mapped with
-   the shared Case 1 pipeline and cut to its scored steps (:mod:`~pasmap.experiments.dut.prepare`).
+   the shared Case 1 pipeline and cut to its scored steps (:mod:`~pasmap.experiments.dut.prepare`),
+   one task of the task engine per placement.
 3. The outer folds (:mod:`~pasmap.experiments.dut.folds`) of every placement and split as tasks
    of the task engine (:mod:`~pasmap.experiments.dut.fold_tasks`): leave one clip out everywhere,
    leave one session out on the main placement, where each clip fold also scores the feature
    ablations, the driver evidence and the best sensor model chosen on its training clips.
-4. The table and its Markdown (:mod:`~pasmap.experiments.dut.report`), the figure data and the
+4. The table and its Markdown (:mod:`~pasmap.experiments.dut.report`; its bootstrap blocks side
+   by side in ``workers`` threads), the figure data and the
    figures drawn from it (:mod:`~pasmap.experiments.dut.figure_data`, :mod:`~pasmap.experiments.dut.plots`).
 """
 
@@ -49,9 +51,10 @@ def run(
     Files: ``dut_table.json``, ``dut_table.md``, ``config.json``, ``dut_crossing.png``,
     ``dut_fig5_examples.png``, ``dut_figure_data.npz`` and ``timings.json`` (wall time of each stage [s]).
 
-    The outer folds run on the task engine (``workers`` local processes, or the Dask cluster at
-    ``scheduler``, or ``"synchronous"``); the results do not depend on either, and neither is
-    written to ``config.json``. BLAS/OpenMP pools are limited to one thread here and in every
+    The mapping of the placements and the outer folds run on the task engine (``workers`` local
+    processes, or the Dask cluster at ``scheduler``, or ``"synchronous"``), the report's bootstrap
+    blocks in ``workers`` threads; the results do not depend on either, and neither is written
+    to ``config.json``. BLAS/OpenMP pools are limited to one thread here and in every
     task: the fits are small, and oversubscribed k-means threads were 10-40x slower than one.
     """
     with threadpool_limits(limits=1):
