@@ -229,17 +229,19 @@ def sweep_segment_distances(
     seg = np.asarray(segments_xy_m, dtype=float).reshape(-1, 2, 2)
     if not seg.shape[0]:
         return best
-    ox, oy = float(origin_xy_m[0]), float(origin_xy_m[1])
-    qx = seg[:, 0, 0] - ox
-    qy = seg[:, 0, 1] - oy
-    sx = seg[:, 1, 0] - seg[:, 0, 0]
-    sy = seg[:, 1, 1] - seg[:, 0, 1]
+    # One row per quantity, one column per segment: q (start relative to the origin), s (start
+    # to end), q x s; the columns are then selected and repeated per beam all at once.
+    par = np.empty((5, seg.shape[0]))
+    par[:2] = (seg[:, 0, :] - np.asarray(origin_xy_m, dtype=float)[:2]).T
+    par[2:4] = (seg[:, 1, :] - seg[:, 0, :]).T
+    qx, qy, sx, sy = par[0], par[1], par[2], par[3]
+    np.subtract(qx * sy, qy * sx, out=par[4])
     if front_faces_of_ccw_polygons:
         # Outward normal of a CCW edge is (sy, -sx); the origin is in front when -q . n > 0.
-        front = -(qx * sy - qy * sx) > 0
-        qx, qy, sx, sy = qx[front], qy[front], sx[front], sy[front]
-        if not qx.size:
+        par = par[:, -par[4] > 0]
+        if not par.shape[1]:
             return best
+        qx, qy, sx, sy = par[0], par[1], par[2], par[3]
     step = 2.0 * np.pi / n_beams
     a0 = np.arctan2(qy, qx)
     a1 = np.arctan2(qy + sy, qx + sx)
@@ -247,18 +249,22 @@ def sweep_segment_distances(
     lo = np.minimum(a0, a0 + delta)
     k_lo = np.floor((lo + np.pi) / step).astype(np.int64) - 1
     counts = np.ceil(np.abs(delta) / step).astype(np.int64) + 3
-    total = int(counts.sum())
-    index = np.repeat(np.arange(qx.size), counts)
-    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
-    beam = np.mod(k_lo[index] + offsets, n_beams)
+    ends = np.cumsum(counts)
+    # Segment i tests beams k_lo[i], k_lo[i] + 1, ... (counts[i] of them), modulo n_beams.
+    beam = np.repeat(k_lo - (ends - counts), counts)
+    beam += np.arange(int(ends[-1]))
+    beam %= n_beams
+    pair = np.repeat(par, counts, axis=1)
+    qxi, qyi, sxi, syi, q_cross_s = pair[0], pair[1], pair[2], pair[3], pair[4]
     cos_a, sin_a = _sweep_directions(n_beams)
     dx, dy = cos_a[beam], sin_a[beam]
-    sxi, syi, qxi, qyi = sx[index], sy[index], qx[index], qy[index]
     denom = dx * syi - dy * sxi
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = (qxi * syi - qyi * sxi) / denom
+        t = q_cross_s / denom
         u = (qxi * dy - qyi * dx) / denom
-    ok = (t >= 0) & (u >= 0) & (u <= 1)
+    ok = t >= 0
+    ok &= u >= 0
+    ok &= u <= 1
     np.minimum.at(best, beam[ok], t[ok])
     return best
 

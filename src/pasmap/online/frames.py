@@ -132,11 +132,11 @@ def check_frame(frame: SensorFrame, n_beams: int, last_time_s: float | None) -> 
     ranges = frame.ranges_m
     if ranges.shape != (n_beams,):
         raise PasmapError(f"frame at {frame.time_s} s: {ranges.shape} ranges, the lidar has {n_beams} beams")
-    if np.isnan(ranges).any():
-        raise PasmapError(
-            f"frame at {frame.time_s} s: {int(np.isnan(ranges).sum())} ranges are NaN (use inf for no return)"
-        )
-    if (ranges < 0).any():
+    if not (ranges >= 0).all():  # NaN or negative: one pass, then which
+        if np.isnan(ranges).any():
+            raise PasmapError(
+                f"frame at {frame.time_s} s: {int(np.isnan(ranges).sum())} ranges are NaN (use inf for no return)"
+            )
         raise PasmapError(f"frame at {frame.time_s} s: negative ranges")
     seen: set[str] = set()
     for agent in frame.agents:

@@ -283,9 +283,14 @@ class OcclusionMapper:
             else:
                 decay = math.exp(-(float(frame.time_s) - self._time_s) / cfg.memory_time_constant_s)
             gain = cfg.evidence_gain if cfg.evidence_gain is not None else 1.0 - decay
-            log_odds = self._l0 + decay * (memory - self._l0) + gain * evidence
+            # l0 + decay (memory - l0) + gain evidence, clipped, in place on the fresh arrays.
+            log_odds = np.subtract(memory, self._l0, out=memory)
+            np.multiply(decay, log_odds, out=log_odds)
+            np.add(self._l0, log_odds, out=log_odds)
+            np.add(log_odds, np.multiply(gain, evidence, out=evidence), out=log_odds)
             lo, hi = self._clamp
-            log_odds = np.where(hidden, np.clip(log_odds, lo, hi), standard)
+            np.minimum(np.maximum(log_odds, lo, out=log_odds), hi, out=log_odds)
+            np.copyto(log_odds, standard, where=~hidden)
         estimate = MapEstimate(
             time_s=float(frame.time_s),
             geometry=geometry,

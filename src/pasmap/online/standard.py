@@ -55,20 +55,25 @@ def beam_ends(
 ) -> BeamEnds:
     """Free lengths and return points of one sweep (``ranges_m`` beyond the range count as no return)."""
     origin = np.asarray(origin_xy_m, dtype=float)
+    n = ranges_m.shape[0]
     hit = ranges_m <= lidar.max_range_m
+    # Three copies of the squared free lengths: a beam index computed from a bearing in
+    # [-2 pi, 2 pi] plus n_beams always lands inside, which replaces a modulo per cell by one
+    # offset.
+    table = np.empty(3 * n)
     free = np.where(hit, ranges_m, float(lidar.max_range_m))
+    np.multiply(free, free, out=table[:n])
+    table[n : 2 * n] = table[:n]
+    table[2 * n :] = table[:n]
     # cos(h + a) = cos h cos a - sin h sin a: the sensor-frame directions are computed once per
     # lidar; at h = 0 this is bit-identical to cos(a), sin(a).
     cos_a, sin_a = _directions(lidar)
-    ch, sh = np.cos(heading_rad), np.sin(heading_rad)
     r = ranges_m[hit]
     ca, sa = cos_a[hit], sin_a[hit]
     ends = np.empty((r.size, 2))
+    ch, sh = float(np.cos(heading_rad)), float(np.sin(heading_rad))
     ends[:, 0] = origin[0] + r * (ch * ca - sh * sa)
     ends[:, 1] = origin[1] + r * (sh * ca + ch * sa)
-    # Three copies of the table: a beam index computed from a bearing in [-2 pi, 2 pi] plus
-    # n_beams always lands inside, which replaces a modulo per cell by one offset.
-    table = np.tile(free * free, 3)
     return BeamEnds(origin, float(wrap_angle(heading_rad)), table, ends)
 
 
@@ -117,14 +122,24 @@ def cell_states_from_ranges(
     """
     dx = cell_x_m if relative else cell_x_m - sweep.origin_xy_m[0]
     dy = cell_y_m if relative else cell_y_m - sweep.origin_xy_m[1]
-    bearing = np.arctan2(dy, dx) - sweep.heading_rad
-    beam = np.rint((bearing + np.pi) / lidar.angular_step_rad).astype(np.intp) + lidar.n_beams
+    # bearing - heading + pi, over the step, rounded: in place, in the cells' dtype.
+    index = np.arctan2(dy, dx)
+    if sweep.heading_rad != 0.0:  # x - 0.0 is x
+        np.subtract(index, sweep.heading_rad, out=index)
+    np.add(index, np.pi, out=index)
+    np.divide(index, lidar.angular_step_rad, out=index)
+    np.rint(index, out=index)
+    # The table from the middle copy on: an index in [-n_beams, 2 n_beams) reads the entry that
+    # index + n_beams reads in the whole table (a negative one counts from the end, a period on).
+    ahead = sweep.free_range_sq_m2[lidar.n_beams :]
     # Squared distances instead of numpy's slow hypot: the same comparison up to rounding at an
     # exact tie (the batch-equality test would show a difference).
-    free = dx * dx + dy * dy < sweep.free_range_sq_m2[beam]
+    free = dx * dx + dy * dy < ahead[index.astype(np.intp)]
     if free.shape != geometry.shape:
         raise ValueError(f"cell coordinates give shape {free.shape}, the grid has {geometry.shape}")
-    states = np.where(free, np.int8(CellState.FREE), np.int8(CellState.UNKNOWN))
+    # FREE (0) where free, UNKNOWN (2) elsewhere.
+    states = np.logical_not(free).view(np.int8)
+    states <<= 1
     if sweep.ends_xy_m.shape[0]:
         px, py, heading = grid_pose
         ex = sweep.ends_xy_m[:, 0] - px

@@ -67,7 +67,9 @@ class TrackBuffer:
 
     def copy(self) -> TrackBuffer:
         """An independent copy (for updates that must be undone)."""
-        clone = TrackBuffer(self._data.shape[0], self.tracker)
+        # Every attribute is set below: skip the constructor's empty buffer, filter and peak.
+        clone = TrackBuffer.__new__(TrackBuffer)
+        clone.tracker = self.tracker
         clone._data = self._data.copy()
         clone._head, clone._count = self._head, self._count
         clone._filter = self._filter.copy()
