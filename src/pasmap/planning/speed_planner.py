@@ -215,14 +215,19 @@ def _bisect_one(
     lo = max(v_reach, 0.0)
     # The rule at v: max(u - chord(v), 0) - margin - (v^2 / (2 b) + v t_r) >= 0, written out
     # (here and in the loop) to spare a call per step.
+    # max(x, 0.0) is written ``0.0 if x < 0.0 else x`` (the same value, -0.0 and NaN included).
     reach = vp * (tr + lo / b) + r_src
-    if not max(u - sqrt(max(reach * reach - dd, 0.0)), 0.0) - margin - (lo * lo / b2 + lo * tr) >= 0.0:
+    sq = reach * reach - dd
+    room = u - sqrt(0.0 if sq < 0.0 else sq)
+    if not (0.0 if room < 0.0 else room) - margin - (lo * lo / b2 + lo * tr) >= 0.0:
         return lo
     a, hi = lo, _SPEED_CAP_MPS
     for _ in range(_BISECTIONS):
         mid = 0.5 * (a + hi)
         reach = vp * (tr + mid / b) + r_src
-        if max(u - sqrt(max(reach * reach - dd, 0.0)), 0.0) - margin - (mid * mid / b2 + mid * tr) >= 0.0:
+        sq = reach * reach - dd
+        room = u - sqrt(0.0 if sq < 0.0 else sq)
+        if (0.0 if room < 0.0 else room) - margin - (mid * mid / b2 + mid * tr) >= 0.0:
             a = mid
         else:
             hi = mid

@@ -115,7 +115,14 @@ def _disc_distances(
         return first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
     beams = np.arange(first, last + 1) % n_beams
     out = np.full(n_beams, np.inf)
-    out[beams] = first_hit_distances(origin, cos_a[beams], sin_a[beams], _NO_SEGMENTS, discs)
+    # first_hit_distances' disc formula for this one disc, its centre more than 2 r away (so
+    # c2 > 0 and the inside case never applies): proj -/+ sqrt(proj^2 - c2) per beam.
+    cx, cy, r = float(discs[0, 0]) - float(origin[0]), float(discs[0, 1]) - float(origin[1]), float(discs[0, 2])
+    proj = cos_a[beams] * cx + sin_a[beams] * cy
+    disc = proj * proj - (cx * cx + cy * cy - r * r)
+    with np.errstate(invalid="ignore"):
+        t_near = proj - np.sqrt(disc)
+    out[beams] = np.where((disc >= 0) & (t_near >= 0), t_near, np.inf)
     return out
 
 
