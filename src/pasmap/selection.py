@@ -412,9 +412,20 @@ class StackedFits:
         if key not in self._models:
             if self._stack is None or self._stack[0] != indices:
                 self._stack = (indices, tuple(np.concatenate([arrays[i] for i in indices]) for arrays in self._arrays))
-            x, y, m, s = self._stack[1]
-            self._models[key] = PeopleAsSensors(options).fit(x, y, m, cell_states=s)
+            self._models[key] = self._fit(options, indices, *self._stack[1])
         return self._models[key]
+
+    def _fit(
+        self,
+        options: ImputationConfig,
+        indices: tuple[int, ...],
+        x: NDArray[Any],
+        y: NDArray[Any],
+        m: NDArray[Any],
+        s: NDArray[Any],
+    ) -> PeopleAsSensors:
+        """One new fit on the stacked arrays of ``indices`` (a subclass may share parts between fits)."""
+        return PeopleAsSensors(options).fit(x, y, m, cell_states=s)
 
     def __len__(self) -> int:
         """Fits made so far (each (options, indices) once)."""

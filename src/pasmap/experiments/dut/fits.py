@@ -20,6 +20,7 @@ from pasmap.actionlets import ActionletEncoder
 from pasmap.experiments.dut.prepare import PreparedInteraction
 from pasmap.imputation import ImputationConfig, PeopleAsSensors, select_features
 from pasmap.lidar import InverseSensorModel
+from pasmap.selection import StackedFits
 
 __all__ = ["FoldFits"]
 
@@ -49,7 +50,7 @@ class _RememberedPosteriors(PeopleAsSensors):
         return kept[3]
 
 
-class FoldFits:
+class FoldFits(StackedFits):
     """``fits(options, indices)``: the estimator ``options`` fitted on the interactions ``indices``.
 
     The same fit as ``PeopleAsSensors(options).fit`` on the stacked arrays of ``indices`` (in that
@@ -65,28 +66,23 @@ class FoldFits:
     """
 
     def __init__(self, data: Sequence[PreparedInteraction]) -> None:
-        self._arrays = (
-            [d.features for d in data],
-            [d.truth for d in data],
-            [d.valid for d in data],
-            [d.cell_states for d in data],
+        super().__init__(
+            [d.features for d in data], [d.truth for d in data], [d.cell_states for d in data], [d.valid for d in data]
         )
-        self._stack: tuple[tuple[int, ...], tuple[NDArray[Any], ...]] | None = None
-        self._models: dict[tuple[ImputationConfig, tuple[int, ...]], PeopleAsSensors] = {}
         self._encoders: dict[tuple[Any, ...], ActionletEncoder] = {}
 
-    def __call__(self, options: ImputationConfig, indices: tuple[int, ...]) -> PeopleAsSensors:
-        key = (options, indices)
-        if key not in self._models:
-            if self._stack is None or self._stack[0] != indices:
-                self._stack = (indices, tuple(np.concatenate([arrays[i] for i in indices]) for arrays in self._arrays))
-            x, y, m, s = self._stack[1]
-            if options.sensor_model == "kmeans":
-                encoder = self._encoder(options, indices, x)
-                self._models[key] = PeopleAsSensors(options).fit(x, y, m, encoder, cell_states=s)
-            else:
-                self._models[key] = _RememberedPosteriors(options).fit(x, y, m, cell_states=s)
-        return self._models[key]
+    def _fit(
+        self,
+        options: ImputationConfig,
+        indices: tuple[int, ...],
+        x: NDArray[Any],
+        y: NDArray[Any],
+        m: NDArray[Any],
+        s: NDArray[Any],
+    ) -> PeopleAsSensors:
+        if options.sensor_model == "kmeans":
+            return PeopleAsSensors(options).fit(x, y, m, self._encoder(options, indices, x), cell_states=s)
+        return _RememberedPosteriors(options).fit(x, y, m, cell_states=s)
 
     def _encoder(self, options: ImputationConfig, indices: tuple[int, ...], x: NDArray[Any]) -> ActionletEncoder | None:
         """The shared k-means encoder, or None where the estimator's own checks must run first."""
@@ -98,7 +94,3 @@ class FoldFits:
                 n_actions=options.n_actions, group_weighting=options.group_weighting, random_state=options.random_state
             ).fit(select_features(x, options.feature_set))
         return self._encoders[key]
-
-    def __len__(self) -> int:
-        """Fits made so far (each (options, indices) once)."""
-        return len(self._models)
