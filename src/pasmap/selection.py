@@ -415,16 +415,9 @@ class StackedFits:
             self._models[key] = self._fit(options, indices, *self._stack[1])
         return self._models[key]
 
-    def _fit(
-        self,
-        options: ImputationConfig,
-        indices: tuple[int, ...],
-        x: NDArray[Any],
-        y: NDArray[Any],
-        m: NDArray[Any],
-        s: NDArray[Any],
-    ) -> PeopleAsSensors:
-        """One new fit on the stacked arrays of ``indices`` (a subclass may share parts between fits)."""
+    def _fit(self, options: ImputationConfig, indices: tuple[int, ...], *stack: NDArray[Any]) -> PeopleAsSensors:
+        """A new fit on ``indices``' stacked features, truth, valid cells and cell states (a subclass may share parts)."""
+        x, y, m, s = stack
         return PeopleAsSensors(options).fit(x, y, m, cell_states=s)
 
     def __len__(self) -> int:

@@ -71,15 +71,8 @@ class FoldFits(StackedFits):
         )
         self._encoders: dict[tuple[Any, ...], ActionletEncoder] = {}
 
-    def _fit(
-        self,
-        options: ImputationConfig,
-        indices: tuple[int, ...],
-        x: NDArray[Any],
-        y: NDArray[Any],
-        m: NDArray[Any],
-        s: NDArray[Any],
-    ) -> PeopleAsSensors:
+    def _fit(self, options: ImputationConfig, indices: tuple[int, ...], *stack: NDArray[Any]) -> PeopleAsSensors:
+        x, y, m, s = stack
         if options.sensor_model == "kmeans":
             return PeopleAsSensors(options).fit(x, y, m, self._encoder(options, indices, x), cell_states=s)
         return _RememberedPosteriors(options).fit(x, y, m, cell_states=s)
