@@ -1,13 +1,15 @@
 """The one task engine: independent tasks on local processes or a Dask cluster, results in task order.
 
 Every study that fans out (mapping and scoring trials, the sensor-model sweep, the DUT folds,
-closed-loop driving) hands this module a list of tasks ``func(task, shared)``: ``shared`` is sent
-once to every worker and each task's result comes back in the order of the tasks, whatever order
+closed-loop driving) hands this module a list of tasks ``func(task, shared)``: ``shared`` reaches
+every worker once and each task's result comes back in the order of the tasks, whatever order
 they finish in, so the outcome does not depend on the engine:
 
 * ``scheduler=None`` (the default): ``workers`` local processes (``spawn``, so no worker inherits
-  threads that k-means has started); with ``workers=1`` or fewer tasks than ``INLINE_BELOW``,
-  the tasks run in this process;
+  threads that k-means has started), started at the first call and kept for the next ones;
+  ``shared`` is written once into a memory-mapped file that every worker maps
+  (:mod:`pasmap.experiments.transport`), not copied into each; with ``workers=1`` or fewer
+  tasks than ``INLINE_BELOW``, the tasks run in this process;
 * ``scheduler="synchronous"``: a plain loop in this process, the reference;
 * ``scheduler="tcp://host:8786"`` (any address): the same tasks on a running Dask cluster
   (``distributed``), whose workers must have pasmap installed; ``shared`` is scattered once
@@ -24,11 +26,16 @@ taken in the same order on every engine and results are bit-identical to the ser
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
+import os
 import socket
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any, TypeVar
 from urllib.parse import urlsplit
 
@@ -36,8 +43,17 @@ from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from pasmap.errors import PasmapError
+from pasmap.experiments.transport import SharedFile, load_shared, write_shared
 
-__all__ = ["INLINE_BELOW", "SYNCHRONOUS", "check_scheduler", "chunked", "iter_tasks", "run_tasks"]
+__all__ = [
+    "INLINE_BELOW",
+    "SYNCHRONOUS",
+    "check_scheduler",
+    "chunked",
+    "iter_tasks",
+    "run_tasks",
+    "shutdown_local_pools",
+]
 
 #: ``scheduler`` value that runs the tasks in this process, one after the other.
 SYNCHRONOUS = "synchronous"
@@ -58,17 +74,75 @@ def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any, threads:
         return func(task, shared)
 
 
-# What a local worker process was given once, at its start (module level: workers import it).
-_WORKER_SHARED: dict[str, Any] = {}
+# The shared object a local worker last loaded, and the file it came from (module level:
+# workers import it). One engine call's tasks all name the same file, so a worker loads it once.
+_WORKER_SHARED: dict[str, Any] = {"path": None, "shared": None}
 
 
-def _init_worker(shared: Any) -> None:
-    _WORKER_SHARED["shared"] = shared
-
-
-def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None]) -> R:
-    func, task, threads = call
+def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) -> R:
+    func, task, threads, ref = call
+    if _WORKER_SHARED["path"] != ref.path:
+        _WORKER_SHARED["shared"] = None  # let the previous call's object go first
+        _WORKER_SHARED["shared"] = load_shared(ref)
+        _WORKER_SHARED["path"] = ref.path
     return _single_threaded(func, task, _WORKER_SHARED["shared"], threads)
+
+
+# Local worker processes, started once and kept for the life of this process: starting a
+# process and importing pasmap there costs seconds, every engine call would pay it. They are
+# keyed by their number and by the thread settings of the environment they inherit (which set
+# the libraries' default thread pools, hence the bits of a k-means fitted with ``threads=None``).
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
+_LOCAL_POOLS: dict[tuple[Any, ...], ProcessPoolExecutor] = {}
+
+
+def _pool_key(workers: int) -> tuple[Any, ...]:
+    return (workers, *(os.environ.get(name) for name in _THREAD_VARIABLES))
+
+
+def _local_pool(workers: int) -> ProcessPoolExecutor:
+    key = _pool_key(workers)
+    pool = _LOCAL_POOLS.get(key)
+    if pool is None:
+        shutdown_local_pools()  # one set of workers at a time
+        pool = _LOCAL_POOLS[key] = ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+        )
+    return pool
+
+
+def shutdown_local_pools() -> None:
+    """Stop the local worker processes (they are started again when next needed)."""
+    while _LOCAL_POOLS:
+        _, pool = _LOCAL_POOLS.popitem()
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+atexit.register(shutdown_local_pools)
+
+
+def _local_tasks(
+    func: Callable[[T, Any], R], tasks: Sequence[T], shared: Any, workers: int, threads: int | None
+) -> Iterator[R]:
+    """The tasks on the local worker processes, in task order; ``shared`` goes by file."""
+    with tempfile.TemporaryDirectory(prefix="pasmap-engine-") as directory:
+        ref = write_shared(shared, Path(directory))
+        pool = _local_pool(workers)
+        try:
+            futures = [pool.submit(_in_worker, (func, task, threads, ref)) for task in tasks]
+        except BrokenProcessPool:
+            _LOCAL_POOLS.pop(_pool_key(workers), None)
+            raise
+        try:
+            for future in futures:
+                yield future.result()
+        except BrokenProcessPool:
+            _LOCAL_POOLS.pop(_pool_key(workers), None)  # a worker died: the next call starts new ones
+            raise
+        finally:
+            for future in futures:
+                future.cancel()
+            wait(futures)  # nothing may read the file once it is removed
 
 
 def chunked(items: Sequence[T], size: int) -> list[list[T]]:
@@ -134,7 +208,7 @@ def iter_tasks(
     tasks : sequence
         Picklable task descriptions.
     shared : object
-        Picklable data every task reads (sent once per worker).
+        Picklable data every task reads (one copy per machine for local workers, scattered once to Dask).
     scheduler : str, optional
         None (local processes), ``"synchronous"`` or the address of a running Dask scheduler.
     workers : int
@@ -172,13 +246,9 @@ def iter_tasks(
                 yield _single_threaded(func, task, shared, threads)
                 bar.update(steps[index])
         elif scheduler is None:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(
-                max_workers=workers, mp_context=context, initializer=_init_worker, initargs=(shared,)
-            ) as pool:
-                for index, result in enumerate(pool.map(_in_worker, [(func, task, threads) for task in tasks])):
-                    yield result
-                    bar.update(steps[index])
+            for index, result in enumerate(_local_tasks(func, tasks, shared, workers, threads)):
+                yield result
+                bar.update(steps[index])
         else:
             yield from _dask_tasks(func, tasks, shared, scheduler, bar, steps, threads)
     finally:
