@@ -13,6 +13,7 @@ from pasmap.sim import (
     scene_from_episode,
     simulate_study,
     simulate_trial,
+    simulate_trials,
 )
 from pasmap.sim.simulate import assign_behaviours
 from pasmap.trajectory import AgentKind, Episode
@@ -179,3 +180,32 @@ def test_no_two_trials_alike(study: list[Episode]) -> None:
     # Speed keeping: a few tenths of a m/s around the target in trials without a pedestrian.
     spread = [np.ptp(ep.observed.speed_mps) for ep in study if ep.labels["pedestrian"] == "none"]
     assert 0.1 < np.median(spread) < 1.0
+
+
+def _same_episode(a: Episode, b: Episode) -> None:
+    assert a.episode_id == b.episode_id and a.group == b.group and a.labels == b.labels
+    assert np.array_equal(a.time_s, b.time_s)
+    for ta, tb in zip([a.observed, a.ego, *a.others], [b.observed, b.ego, *b.others], strict=True):
+        assert np.array_equal(ta.xy_m, tb.xy_m) and np.array_equal(ta.speed_mps, tb.speed_mps)
+        assert np.array_equal(ta.present, tb.present)
+
+
+def test_any_subset_of_trials_comes_out_as_in_the_whole_study() -> None:
+    small = StudyConfig(n_trials=30)
+    whole = simulate_study(small, seed=7)
+    picked = [29, 3, 3, 17, 0]
+    for index, episode in zip(picked, simulate_trials(small, 7, picked), strict=True):
+        _same_episode(episode, whole[index])
+    with pytest.raises(IndexError, match="outside a study of 30"):
+        simulate_trials(small, 7, [30])
+
+
+def test_trials_simulated_as_engine_tasks_equal_the_serial_study() -> None:
+    from pasmap.experiments.simulation import CHUNK_TRIALS, simulate_study_on_engine
+
+    config = StudyConfig(n_trials=4 * CHUNK_TRIALS + 5)  # enough chunks for worker processes
+    serial = simulate_study(config, seed=11)
+    parallel = simulate_study_on_engine(config, 11, {"workers": 2, "progress": False})
+    assert len(parallel) == len(serial)
+    for a, b in zip(parallel, serial, strict=True):
+        _same_episode(a, b)

@@ -17,7 +17,7 @@ from pasmap.sim.config import (
 )
 from pasmap.sim.reaction import reaction_onset_step, reaction_onset_steps
 from pasmap.sim.scene import draw_scene, scene_from_episode
-from pasmap.sim.simulate import simulate_study, simulate_trial
+from pasmap.sim.simulate import simulate_study, simulate_trial, simulate_trials
 
 __all__ = [
     "PedestrianParams",
@@ -34,4 +34,5 @@ __all__ = [
     "scene_from_episode",
     "simulate_study",
     "simulate_trial",
+    "simulate_trials",
 ]

@@ -14,6 +14,8 @@ and see for itself), or ``max_duration_s`` is reached.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from tqdm import tqdm
 
@@ -24,7 +26,7 @@ from pasmap.sim.scene import SCENE_LABEL, SceneConfig, draw_scene
 from pasmap.sim.world import disc_visible_scalar
 from pasmap.trajectory import AgentKind, Episode, Track
 
-__all__ = ["assign_behaviours", "simulate_study", "simulate_trial"]
+__all__ = ["assign_behaviours", "simulate_study", "simulate_trial", "simulate_trials"]
 
 
 def assign_behaviours(config: StudyConfig, rng: np.random.Generator) -> list[str]:
@@ -76,12 +78,30 @@ def simulate_study(config: StudyConfig, seed: int, progress: bool = False) -> li
     list of Episode
         Trial ``i`` is driven by subject ``i % n_subjects``.
     """
+    return simulate_trials(config, seed, range(config.n_trials), progress)
+
+
+def simulate_trials(
+    config: StudyConfig, seed: int, trial_indices: Sequence[int], progress: bool = False
+) -> list[Episode]:
+    """Trials ``trial_indices`` of ``simulate_study(config, seed)``, bit-identical to its episodes.
+
+    Each trial has its own random stream, so any subset can be simulated apart (in another
+    process, for example) and comes out as the whole study's would.
+
+    Raises
+    ------
+    IndexError
+        On an index outside ``[0, config.n_trials)``.
+    """
     seq = np.random.SeedSequence(seed)
     trial_seeds = seq.spawn(config.n_trials)
     behaviours = assign_behaviours(config, np.random.default_rng(seq.spawn(1)[0]))
     subjects = config.resolved_subjects()
     episodes = []
-    for i in tqdm(range(config.n_trials), desc="simulating trials", disable=not progress, unit="trial"):
+    for i in tqdm(trial_indices, desc="simulating trials", disable=not progress, unit="trial"):
+        if not 0 <= i < config.n_trials:
+            raise IndexError(f"trial {i} outside a study of {config.n_trials} trials")
         rng = np.random.default_rng(trial_seeds[i])
         episodes.append(simulate_trial(config, subjects[i % config.n_subjects], behaviours[i], rng, i))
     return episodes

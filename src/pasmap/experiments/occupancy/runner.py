@@ -18,8 +18,9 @@ from pasmap.experiments.occupancy.tasks import ExampleSteps, ScoringShared, map_
 from pasmap.experiments.occupancy.thresholds import loso_warning_thresholds, out_of_fold_scores, warning_thresholds
 from pasmap.experiments.occupancy.training import stack_pool
 from pasmap.experiments.scoring import TrialResult
+from pasmap.experiments.simulation import simulate_study_on_engine
 from pasmap.imputation import PeopleAsSensors
-from pasmap.sim import StudyConfig, simulate_study
+from pasmap.sim import StudyConfig
 from pasmap.splits import split_by_trial
 from pasmap.trajectory import Episode
 from pasmap.variants import VARIANTS
@@ -71,7 +72,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     loso_methods = ["standard_grid", *LOSO_VARIANTS]
 
     study = StudyConfig(n_trials=config.n_trials)
-    episodes = simulate_study(study, seed=config.seed, progress=progress)
+    episodes = simulate_study_on_engine(study, config.seed, engine)
     lap("simulate_s")
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
     # The training and validation maps are kept once, stacked (the pool); per-trial frames are let go.

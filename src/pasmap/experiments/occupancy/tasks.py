@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from pasmap.experiments.engine import chunked, iter_tasks
@@ -28,6 +28,8 @@ class ScoringShared:
     threshold: float = 0.6
     thresholds: dict[str, float] = field(default_factory=dict)
     loso_models: dict[str, dict[str, PeopleAsSensors]] = field(default_factory=dict)
+    study: StudyConfig | None = None
+    seed: int = 0
 
 
 def map_only(episode: Episode, shared: ScoringShared) -> EpisodeFrames:
@@ -49,12 +51,18 @@ class ChunkResult:
     example_steps: ExampleSteps = field(default_factory=dict)
 
 
-def score_chunk(items: list[tuple[Episode, int | None]], shared: ScoringShared) -> ChunkResult:
-    """Map and score a chunk of test trials (with their reaction onsets); histograms come back summed."""
+def score_chunk(items: list[tuple[Episode, int]], shared: ScoringShared) -> ChunkResult:
+    """Map and score a chunk of test trials (each with its index in the study, which gives its
+    driver's reaction onset when ``shared.study`` is set); histograms come back summed."""
     sums = HistogramSums()
     trials = []
     examples: ExampleSteps = {}
-    for episode, onset in items:
+    episodes = [episode for episode, _ in items]
+    if shared.study is None:
+        onsets: list[int | None] = [None] * len(items)
+    else:
+        onsets = reaction_onset_steps(shared.study, shared.seed, episodes, [index for _, index in items])
+    for episode, onset in zip(episodes, onsets, strict=True):
         frames = map_episode(episode, shared.mapping)
         steps = example_steps_of(episode, frames, shared.mapping.window.window_s)
         if steps is not None:
@@ -85,13 +93,13 @@ def score_test_trials(
 ) -> tuple[list[TrialResult], HistogramSums, ExampleSteps]:
     """Map and score the test trials ``episodes[i] for i in test`` under ``shared``'s models.
 
-    Each trial is scored with its driver's reaction onset (for the oracle's lead time) and, where
-    ``shared.loso_models`` has its subject, by the models fitted without that subject too. Returns
-    the per-trial results, the summed histograms and the figure-example steps of the trials.
+    Each trial is scored with its driver's reaction onset (for the oracle's lead time; found in
+    the task, from ``study`` and ``seed``) and, where ``shared.loso_models`` has its subject, by
+    the models fitted without that subject too. Returns the per-trial results, the summed
+    histograms and the figure-example steps of the trials.
     """
-    test_episodes = [episodes[i] for i in test]
-    onsets = reaction_onset_steps(study, seed, test_episodes, test)
-    chunks = chunked(list(zip(test_episodes, onsets, strict=True)), CHUNK_TRIALS)
+    shared = replace(shared, study=study, seed=seed)
+    chunks = chunked([(episodes[i], i) for i in test], CHUNK_TRIALS)
     sums = HistogramSums()
     results: list[TrialResult] = []
     examples: ExampleSteps = {}
