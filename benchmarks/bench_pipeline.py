@@ -44,7 +44,7 @@ from typing import Any
 #: folder of its path). Phases: where in the run (outermost wins, they add up). Work: what it is.
 STAGES: dict[str, dict[str, list[str]]] = {
     "phases": {
-        "simulate": ["simulate_study"],
+        "simulate": ["simulate_study", "simulate_study_on_engine"],
         "map train/validation trials": [
             "occupancy:_map_only",
             "occupancy:_stack_training",
@@ -77,7 +77,7 @@ STAGES: dict[str, dict[str, list[str]]] = {
             "occupancy:table1",
             "occupancy:add_driver_evidence",
         ],
-        "figures": ["write_figures", "write_lead_time_figure"],
+        "figures": ["write_figures", "write_lead_time_figure", "save_figure_data", "occupancy:redraw"],
     },
     "work": {
         "lidar raycasting (standard grid)": ["lidar:scan_cell_states", "lidar:scan_cell_states_batch"],

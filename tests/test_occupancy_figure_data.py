@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -42,3 +43,11 @@ def test_save_then_load_gives_back_every_value(tmp_path):
 def test_load_names_the_missing_file(tmp_path):
     with pytest.raises(PasmapError, match="figure_data.json.*pasmap reproduce occupancy"):
         figure_data.load(tmp_path)
+
+
+def test_the_runner_draws_every_figure_the_plots_module_knows():
+    from pasmap.experiments.occupancy import plots, runner
+
+    assert runner._N_FIGURES == len(plots.FIGURES)
+    with pytest.raises(ValueError, match="unknown figures"):
+        plots.redraw(Path("."), Path("."), ("fig99.png",))

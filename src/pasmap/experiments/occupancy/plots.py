@@ -52,24 +52,38 @@ METHOD_STYLES = {
 }
 
 
-def redraw(results_dir: Path, out_dir: Path) -> list[Path]:
-    """Draw every figure of the study from the figure data saved in ``results_dir`` into ``out_dir``.
+def redraw(results_dir: Path, out_dir: Path, names: tuple[str, ...] = FIGURES) -> list[Path]:
+    """Draw the figures ``names`` (every figure of the study by default) from the figure data
+    saved in ``results_dir`` into ``out_dir``; returns their paths, in the order of ``names``.
 
     Raises
     ------
     PasmapError
         When ``results_dir`` lacks the figure data (:func:`figure_data.load`).
+    ValueError
+        On a name not in :data:`FIGURES`.
     """
+    unknown = sorted(set(names) - set(FIGURES))
+    if unknown:
+        raise ValueError(f"unknown figures {unknown}; the study draws {list(FIGURES)}")
     data = figure_data.load(results_dir)
     out = Path(out_dir)
-    paths = [out / name for name in FIGURES]
-    note = data["note"]
-    _save(fig6_figure(data["fig6"], note), paths[0])
-    _save(fig5_figure(data["fig5"], note), paths[1])
-    _save(fig4_figure(data["fig4"], note), paths[2])
-    sim_figures.draw_speed_profiles(data["sim_speed_profiles"], paths[3], note=data["study_note"])
-    sim_figures.draw_peak_deceleration(data["sim_peak_deceleration"], paths[4], note=data["study_note"])
-    _save(lead_time_figure(data["lead_time"], note), paths[5])
+    note, study_note = data["note"], data["study_note"]
+    draw = {
+        "fig6_similarity_over_time.png": lambda path: _save(fig6_figure(data["fig6"], note), path),
+        "fig5_examples.png": lambda path: _save(fig5_figure(data["fig5"], note), path),
+        "fig4_driver_model.png": lambda path: _save(fig4_figure(data["fig4"], note), path),
+        "sim_speed_profiles.png": lambda path: sim_figures.draw_speed_profiles(
+            data["sim_speed_profiles"], path, note=study_note
+        ),
+        "sim_peak_deceleration.png": lambda path: sim_figures.draw_peak_deceleration(
+            data["sim_peak_deceleration"], path, note=study_note
+        ),
+        "fig_lead_time.png": lambda path: _save(lead_time_figure(data["lead_time"], note), path),
+    }
+    paths = [out / name for name in names]
+    for name, path in zip(names, paths, strict=True):
+        draw[name](path)
     return paths
 
 

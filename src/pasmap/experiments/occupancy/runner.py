@@ -5,11 +5,13 @@ the test trials, write the tables and the figures."""
 from __future__ import annotations
 
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.occupancy import figure_data, report
 from pasmap.experiments.occupancy.config import LOSO_VARIANTS, OccupancyExperimentConfig, config_dict
@@ -25,7 +27,7 @@ from pasmap.splits import split_by_trial
 from pasmap.trajectory import Episode
 from pasmap.variants import VARIANTS
 
-__all__ = ["run", "write_figures"]
+__all__ = ["run", "save_figure_data", "write_figures"]
 
 
 class _Laps:
@@ -56,11 +58,50 @@ def write_figures(
     example_steps: ExampleSteps | None = None,
 ) -> list[Path]:
     """Save what the figures show into ``out``, then draw every figure from the saved files."""
-    data = figure_data.collect(config, models, episodes, split, results, methods, warning, example_steps)
-    figure_data.save(out, data)
+    save_figure_data(out, config, models, episodes, split, results, methods, warning, example_steps)
     from pasmap.experiments.occupancy import plots  # matplotlib: only once there is something to draw
 
     return plots.redraw(out, out)
+
+
+def save_figure_data(
+    out: Path,
+    config: OccupancyExperimentConfig,
+    models: dict[str, PeopleAsSensors],
+    episodes: list[Episode],
+    split: dict[str, list[int]],
+    results: list[TrialResult],
+    methods: list[str],
+    warning: dict[str, float],
+    example_steps: ExampleSteps | None = None,
+) -> None:
+    """Save what the figures show into ``out`` (``figure_data.json`` and ``.npz``)."""
+    data = figure_data.collect(config, models, episodes, split, results, methods, warning, example_steps)
+    figure_data.save(out, data)
+
+
+def _draw_task(index: int, out: Path) -> str:
+    """An engine task: draw the study's ``index``-th figure from the figure data saved in ``out``."""
+    from pasmap.experiments.occupancy import plots
+
+    return str(plots.redraw(out, out, (plots.FIGURES[index],))[0])
+
+
+#: How many figures the study draws (``plots.FIGURES``, named here without importing matplotlib).
+_N_FIGURES = 6
+
+
+def _draw_beside(out: Path, engine: dict[str, Any]) -> Future[list[str]] | None:
+    """Start drawing the figures from the saved figure data in local worker processes, from a
+    thread of this process, so that this process can go on meanwhile; None where the engine has
+    no local workers (the caller then draws them itself)."""
+    if engine["scheduler"] is not None or engine["workers"] < 2:
+        return None
+    background = ThreadPoolExecutor(max_workers=1)
+    quiet = {**engine, "progress": False}
+    drawing = background.submit(lambda: run_tasks(_draw_task, list(range(_N_FIGURES)), out, **quiet))
+    background.shutdown(wait=False)
+    return drawing
 
 
 def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True) -> dict[str, Any]:
@@ -98,11 +139,19 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
         config, chosen.k, chosen.k_search, split, results, sums, n_training_maps,
         chosen.tuning, chosen.clamps, loso_tuning,
     )  # fmt: skip
+    save_figure_data(out, config, chosen.models, episodes, split, results, methods, warning, example_steps)
+    lap("figure_data_s")
+    drawing = _draw_beside(out, engine)  # the figures are drawn while the evidence is scored
     report.add_driver_evidence(
         table, config, results, methods, warning, choices, loso_methods, loso_warning, loso_choices
     )
     lap("driver_evidence_s")
-    write_figures(out, config, chosen.models, episodes, split, results, methods, warning, example_steps)
+    if drawing is None:
+        from pasmap.experiments.occupancy import plots
+
+        plots.redraw(out, out)
+    else:
+        drawing.result()
     lap("figures_s")
 
     timings = lap.total()
