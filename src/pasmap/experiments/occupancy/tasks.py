@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -76,11 +77,10 @@ def score_chunk(items: list[tuple[Episode, int]], shared: ScoringShared) -> Chun
     return ChunkResult(trials, sums, examples)
 
 
-def map_trials(episodes: list[Episode], mapping: MappingConfig, engine: dict[str, Any]) -> list[EpisodeFrames]:
-    """The maps of ``episodes``, in order, through the engine (``engine``: its keyword options)."""
-    return list(
-        iter_tasks(map_only, episodes, ScoringShared(mapping), desc="mapping train/val", unit="trial", **engine)
-    )
+def map_trials(episodes: list[Episode], mapping: MappingConfig, engine: dict[str, Any]) -> Iterator[EpisodeFrames]:
+    """The maps of ``episodes``, in order, through the engine (``engine``: its keyword options),
+    yielded as they come (a caller that keeps only part of each holds no more)."""
+    return iter_tasks(map_only, episodes, ScoringShared(mapping), desc="mapping train/val", unit="trial", **engine)
 
 
 def score_test_trials(

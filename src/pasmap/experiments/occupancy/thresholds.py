@@ -1,8 +1,9 @@
 """Warning thresholds fixed on out-of-fold scores of the training and validation trials.
 
 Split by trial: every pool trial is scored by models with the chosen options refitted on the
-other folds. Leave one subject out: per held-out subject, each other subject's pool trials are
-scored by models refitted without both. Never a test trial, never a trial a scoring model saw.
+other folds (the fold tasks of :mod:`pasmap.evaluation.out_of_fold`, as in ``reproduce
+sensor-models``). Leave one subject out: per held-out subject, each other subject's pool trials
+are scored by models refitted without both. Never a test trial, never a trial a scoring model saw.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from pasmap.actionlets import ActionletEncoder
 from pasmap.evaluation.driver_evidence import (
@@ -21,6 +21,7 @@ from pasmap.evaluation.driver_evidence import (
     choice_record,
     trial_evidence,
 )
+from pasmap.evaluation.out_of_fold import FoldTask, assemble_out_of_fold, fold_tasks
 from pasmap.evaluation.warning_rules import RULES
 from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.occupancy.config import OccupancyExperimentConfig
@@ -140,24 +141,18 @@ def out_of_fold_scores(
     subjects = sorted(set(pool.groups))
     held_out = sorted(loso_models)
     pairs = [(a, b) for i, a in enumerate(subjects) for b in subjects[i + 1 :] if a in loso_models or b in loso_models]
-    tasks: list[tuple[Any, ...]] = [("fold", f) for f in range(config.threshold_folds)] + [("pair", *p) for p in pairs]
-    shared = _ScoreShared(
-        config, pool, models, loso_models, trial_folds(pool.groups, config.threshold_folds, config.seed)
-    )
+    folds = fold_tasks(trial_folds(pool.groups, config.threshold_folds, config.seed))
+    tasks: list[tuple[Any, ...]] = [("fold", f) for f in folds] + [("pair", *p) for p in pairs]
     done = run_tasks(
-        _score_task, tasks, shared, scheduler=config.scheduler, workers=config.workers, progress=progress,
-        desc="out-of-fold scores", unit="refit", threads=None,
+        _score_task, tasks, _ScoreShared(config, pool, models, loso_models), scheduler=config.scheduler,
+        workers=config.workers, progress=progress, desc="out-of-fold scores", unit="refit", threads=None,
     )  # fmt: skip
-    oof: list[TrialEvidence | None] = [None] * len(pool.groups)
+    oof = assemble_out_of_fold(folds, done[: len(folds)])
     by_direction: dict[tuple[str, str], list[TrialEvidence]] = {}
-    for task, result in zip(tasks, done, strict=True):
-        if task[0] == "fold":
-            for i, record in result:
-                oof[i] = record
-        else:
-            by_direction.update(result)
+    for result in done[len(folds) :]:
+        by_direction.update(result)
     loso = {s: [r for other in subjects if other != s for r in by_direction[(s, other)]] for s in held_out}
-    return [e for e in oof if e is not None], loso
+    return oof, loso
 
 
 @dataclass(frozen=True)
@@ -168,19 +163,19 @@ class _ScoreShared:
     pool: TrainingPool
     models: dict[str, PeopleAsSensors]
     loso_models: dict[str, dict[str, PeopleAsSensors]]
-    fold: NDArray[np.int64]
 
 
 def _score_task(task: tuple[Any, ...], shared: _ScoreShared) -> Any:
-    """One out-of-fold task: ``("fold", f)`` gives ``[(pool index, record)]`` of fold f's trials;
-    ``("pair", a, b)`` gives ``{(s, j): records}`` for each held-out s of the pair and the other j."""
+    """One out-of-fold task: ``("fold", FoldTask)`` gives the records of the fold's trials (in its
+    ``score`` order), scored by models refitted on its ``fit`` trials; ``("pair", a, b)`` gives
+    ``{(s, j): records}`` for each held-out s of the pair and the other j."""
     config, pool = shared.config, shared.pool
     if task[0] == "fold":
-        f = task[1]
-        fold_models = _refit(shared.models, pool.subset(shared.fold != f), config.threshold_fit_stride)
-        return [
-            (i, _pool_evidence(pool, i, fold_models, config.mapping)) for i in np.flatnonzero(shared.fold == f).tolist()
-        ]
+        fold: FoldTask = task[1]
+        fit = np.zeros(len(pool.groups), dtype=bool)
+        fit[list(fold.fit)] = True
+        fold_models = _refit(shared.models, pool.subset(fit), config.threshold_fit_stride)
+        return [_pool_evidence(pool, i, fold_models, config.mapping) for i in fold.score]
     _, a, b = task
     groups = np.array(pool.groups)
     data = pool.subset((groups != a) & (groups != b))

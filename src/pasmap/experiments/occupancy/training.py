@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import NamedTuple
 
 import numpy as np
@@ -71,14 +72,16 @@ class TrainingPool(NamedTuple):
         return np.ones(len(self.groups), dtype=bool)
 
 
-def stack_pool(frames: list[EpisodeFrames], stride: int = 1) -> TrainingPool:
+def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1) -> TrainingPool:
     """Stack the scored steps (every ``stride``-th step with a full feature window) of ``frames``.
 
     Besides the maps, each trial keeps what scoring it for driver evidence needs (its times,
-    hidden and seen pedestrians, the warning rules' frame scores).
+    hidden and seen pedestrians, the warning rules' frame scores). ``frames`` is read once, in
+    order: an iterator of trials as they are mapped keeps only their scored steps.
     """
-    feats, truth, states, peds, covered, extras = [], [], [], [], [], []
+    feats, truth, states, peds, covered, extras, groups = [], [], [], [], [], [], []
     for f in frames:
+        groups.append(f.group)
         steps = np.flatnonzero(f.valid_step)[::stride]
         feats.append(f.features[steps])
         truth.append(f.truth[steps])
@@ -102,7 +105,7 @@ def stack_pool(frames: list[EpisodeFrames], stride: int = 1) -> TrainingPool:
         np.concatenate(states),
         np.concatenate(peds),
         offsets,
-        tuple(f.group for f in frames),
+        tuple(groups),
         np.concatenate(covered),
         tuple(extras),
     )
