@@ -226,7 +226,7 @@ def fit_all(
 
 @dataclass(frozen=True)
 class _FitShared:
-    """What every fitting task reads (sent once per worker)."""
+    """What every fitting task reads (one copy per machine: :mod:`pasmap.experiments.transport`)."""
 
     config: OccupancyExperimentConfig
     training: TrainingPool

@@ -22,7 +22,7 @@ CHUNK_TRIALS = 8
 
 @dataclass(frozen=True)
 class ScoringShared:
-    """What every worker that maps or scores trials reads (sent once per worker)."""
+    """What every worker that maps or scores trials reads (one copy per machine: :mod:`pasmap.experiments.transport`)."""
 
     mapping: MappingConfig
     models: dict[str, PeopleAsSensors] = field(default_factory=dict)

@@ -157,7 +157,7 @@ def out_of_fold_scores(
 
 @dataclass(frozen=True)
 class _ScoreShared:
-    """What every out-of-fold task reads (sent once per worker)."""
+    """What every out-of-fold task reads (one copy per machine: :mod:`pasmap.experiments.transport`)."""
 
     config: OccupancyExperimentConfig
     pool: TrainingPool
