@@ -173,6 +173,9 @@ class OcclusionMapper:
             and type(getattr(model, "sensor_model_", None)).__name__ == "EmpiricalCellModel"
         )
         self._evidence_by_action: dict[int, NDArray[np.float64]] = {}
+        self._one_driver_cache: dict[
+            tuple[int, int], tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+        ] = {}
         self._approach = model.config.feature_set in APPROACH_FEATURE_SETS
         self._hidden_prior = _readonly(np.asarray(model.prior_log_odds(self._unknown, ism), dtype=float))
         self.reset()
@@ -244,7 +247,7 @@ class OcclusionMapper:
         ys = (geometry.origin_xy_m[1] - ego[1] + self._lattice_m)[:, None].astype(np.float32)
         sweep = beam_ends(frame.ranges_m, np.array(ego[:2]), ego[2], cfg.lidar)
         states = cell_states_from_ranges(sweep, cfg.lidar, geometry, (0.0, 0.0, 0.0), xs, ys, relative=True)
-        standard = self._state_log_odds[states]
+        standard = self._state_log_odds.take(states)
         hidden = states == CellState.UNKNOWN
 
         self._buffers.update(float(frame.time_s), frame.agents)
@@ -290,7 +293,7 @@ class OcclusionMapper:
             np.add(log_odds, np.multiply(gain, evidence, out=evidence), out=log_odds)
             lo, hi = self._clamp
             np.minimum(np.maximum(log_odds, lo, out=log_odds), hi, out=log_odds)
-            np.copyto(log_odds, standard, where=~hidden)
+            np.putmask(log_odds, ~hidden, standard)
         estimate = MapEstimate(
             time_s=float(frame.time_s),
             geometry=geometry,
@@ -330,11 +333,30 @@ class OcclusionMapper:
             return evidence
         where, flat, inside = found
         prior = d.prior_log_odds if d.prior_log_odds is not None else self._hidden_prior
-        p = prior.reshape(-1).take(flat, mode="clip")
-        q = (prior + d.evidence_log_odds).reshape(-1).take(flat, mode="clip")
-        fused = p + (q - p)
-        evidence[where] = np.where(inside & ~np.isnan(fused), fused - self._l0, 0.0)
+        evidence[where] = np.where(
+            inside, self._one_driver_values(prior, d.evidence_log_odds).take(flat, mode="clip"), 0.0
+        )
         return evidence
+
+    def _one_driver_values(self, prior: NDArray[np.float64], evidence: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Per driver cell, flat: ``p + (q - p) - l0`` for ``p`` the prior and ``q = p + evidence`` (0 where NaN).
+
+        The block's values are these, read at the block's source cells (every operation is per
+        cell, so it makes no difference whether it comes before or after the reading). Kept for
+        read-only inputs (the per-actionlet evidence and the hidden prior), which cannot change.
+        """
+        key = (id(prior), id(evidence))
+        cached = self._one_driver_cache.get(key)
+        if cached is not None and cached[0] is prior and cached[1] is evidence:
+            return cached[2]
+        p = prior.reshape(-1)
+        fused = p + ((prior + evidence).reshape(-1) - p)
+        values = np.where(np.isnan(fused), 0.0, fused - self._l0)
+        if not (prior.flags.writeable or evidence.flags.writeable):
+            if len(self._one_driver_cache) >= 64:
+                self._one_driver_cache.clear()
+            self._one_driver_cache[key] = (prior, evidence, values)
+        return values
 
     def _driver(
         self,

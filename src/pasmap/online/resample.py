@@ -67,9 +67,19 @@ def block_index(
     sx0, sy0 = source.origin_xy_m
     ex = wx0 + (np.arange(j0, j1) + 0.5) * res - px
     ey = wy0 + (np.arange(i0, i1) + 0.5) * res - py
+    srows, scols = source.shape
+    if heading == 0.0:
+        # c = 1 and s = 0: the column depends on the block column only and the row on the block
+        # row only (the other term is a zero, which changes neither the comparisons nor the
+        # truncation), so both are worked out along one axis.
+        col_j = (c * ex - sx0) * inv
+        row_i = (c * ey - sy0) * inv
+        in_j = (col_j >= 0) & (col_j < scols)
+        in_i = (row_i >= 0) & (row_i < srows)
+        flat = (row_i.astype(np.intp) * scols)[:, None] + col_j.astype(np.intp)[None, :]
+        return (slice(i0, i1), slice(j0, j1)), flat, in_i[:, None] & in_j[None, :]
     col = ((c * ex - sx0) * inv)[None, :] + (s * ey * inv)[:, None]
     row = (-s * ex * inv)[None, :] + ((c * ey - sy0) * inv)[:, None]
-    srows, scols = source.shape
     inside = (col >= 0) & (col < scols) & (row >= 0) & (row < srows)
     flat = row.astype(np.intp) * scols + col.astype(np.intp)  # truncation = floor where inside
     return (slice(i0, i1), slice(j0, j1)), flat, inside

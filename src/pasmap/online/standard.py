@@ -8,6 +8,7 @@ when a beam's end point lies in it, unknown otherwise. Here the ranges come from
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -56,25 +57,44 @@ def beam_ends(
     """Free lengths and return points of one sweep (``ranges_m`` beyond the range count as no return)."""
     origin = np.asarray(origin_xy_m, dtype=float)
     n = ranges_m.shape[0]
-    hit = ranges_m <= lidar.max_range_m
+    max_range = float(lidar.max_range_m)
+    hit = ranges_m <= max_range
     # Three copies of the squared free lengths: a beam index computed from a bearing in
     # [-2 pi, 2 pi] plus n_beams always lands inside, which replaces a modulo per cell by one
-    # offset.
+    # offset. fmin(r, max) is where(r <= max, r, max) (NaN included: fmin takes the number).
     table = np.empty(3 * n)
-    free = np.where(hit, ranges_m, float(lidar.max_range_m))
-    np.multiply(free, free, out=table[:n])
-    table[n : 2 * n] = table[:n]
-    table[2 * n :] = table[:n]
-    # cos(h + a) = cos h cos a - sin h sin a: the sensor-frame directions are computed once per
-    # lidar; at h = 0 this is bit-identical to cos(a), sin(a).
-    cos_a, sin_a = _directions(lidar)
-    r = ranges_m[hit]
-    ca, sa = cos_a[hit], sin_a[hit]
+    free = np.fmin(ranges_m, max_range)
+    np.multiply(free, free, out=free)
+    table.reshape(3, n)[:] = free
+    dir_x, dir_y = _rotated_directions(lidar, float(heading_rad))
+    beams = np.flatnonzero(hit)
+    r = ranges_m.take(beams)
     ends = np.empty((r.size, 2))
-    ch, sh = float(np.cos(heading_rad)), float(np.sin(heading_rad))
-    ends[:, 0] = origin[0] + r * (ch * ca - sh * sa)
-    ends[:, 1] = origin[1] + r * (sh * ca + ch * sa)
+    np.add(origin[0], np.multiply(r, dir_x.take(beams)), out=ends[:, 0])
+    np.add(origin[1], np.multiply(r, dir_y.take(beams), out=r), out=ends[:, 1])
     return BeamEnds(origin, float(wrap_angle(heading_rad)), table, ends)
+
+
+_ROTATED: dict[tuple[int, float, float, float], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+
+
+def _rotated_directions(lidar: Lidar, heading_rad: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """World directions of the beams at ``heading_rad``: ``cos h cos a - sin h sin a`` and ``sin h cos a + cos h sin a``.
+
+    cos(h + a) written as the sum keeps the sensor-frame directions computed once per lidar (at
+    h = 0 it is bit-identical to cos(a), sin(a)); the products are kept per heading (a vehicle's
+    sensor keeps its heading for many frames), a few at a time.
+    """
+    key = (lidar.n_beams, lidar.max_range_m, heading_rad, math.copysign(1.0, heading_rad))  # -0.0 is its own
+    found = _ROTATED.get(key)
+    if found is None:
+        cos_a, sin_a = _directions(lidar)
+        ch, sh = float(np.cos(heading_rad)), float(np.sin(heading_rad))
+        found = (ch * cos_a - sh * sin_a, sh * cos_a + ch * sin_a)
+        if len(_ROTATED) >= 16:
+            _ROTATED.clear()
+        _ROTATED[key] = found
+    return found
 
 
 _DIRECTIONS: dict[tuple[int, float], tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
@@ -134,7 +154,7 @@ def cell_states_from_ranges(
     ahead = sweep.free_range_sq_m2[lidar.n_beams :]
     # Squared distances instead of numpy's slow hypot: the same comparison up to rounding at an
     # exact tie (the batch-equality test would show a difference).
-    free = dx * dx + dy * dy < ahead[index.astype(np.intp)]
+    free = dx * dx + dy * dy < ahead.take(index.astype(np.intp))
     if free.shape != geometry.shape:
         raise ValueError(f"cell coordinates give shape {free.shape}, the grid has {geometry.shape}")
     # FREE (0) where free, UNKNOWN (2) elsewhere.
@@ -142,14 +162,26 @@ def cell_states_from_ranges(
     states <<= 1
     if sweep.ends_xy_m.shape[0]:
         px, py, heading = grid_pose
-        ex = sweep.ends_xy_m[:, 0] - px
-        ey = sweep.ends_xy_m[:, 1] - py
-        if heading != 0.0:
+        rows, cols = geometry.shape
+        res = geometry.resolution_m
+        if heading == 0.0:
+            # Both coordinates at once (x - 0.0 is x, x / 1.0 is x: those steps are skipped).
+            cell = sweep.ends_xy_m
+            if px != 0.0 or py != 0.0:
+                cell = cell - np.array([px, py])
+            cell = cell - np.asarray(geometry.origin_xy_m, dtype=float)
+            if res != 1.0:
+                np.divide(cell, res, out=cell)
+            np.floor(cell, out=cell)
+            col, row = cell[:, 0], cell[:, 1]
+        else:
+            ex = sweep.ends_xy_m[:, 0] - px
+            ey = sweep.ends_xy_m[:, 1] - py
             c, s = np.cos(heading), np.sin(heading)
             ex, ey = c * ex + s * ey, -s * ex + c * ey
-        col = np.floor((ex - geometry.origin_xy_m[0]) / geometry.resolution_m)
-        row = np.floor((ey - geometry.origin_xy_m[1]) / geometry.resolution_m)
-        rows, cols = geometry.shape
+            col = np.floor((ex - geometry.origin_xy_m[0]) / res)
+            row = np.floor((ey - geometry.origin_xy_m[1]) / res)
         inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
-        states[row[inside].astype(np.int64), col[inside].astype(np.int64)] = CellState.OCCUPIED
+        flat = row[inside].astype(np.intp) * cols + col[inside].astype(np.intp)
+        states.reshape(-1)[flat] = CellState.OCCUPIED
     return states

@@ -9,10 +9,12 @@ in view is a detection, which the planner takes as a source of its own.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.special import expit
 
 from pasmap.lidar import CellState
 from pasmap.logodds import probability_from_log_odds
@@ -78,11 +80,17 @@ def risk_sources_from_estimate(
     rows_, cols_ = slice(None), slice(None)
     if window_xy_m is not None:
         wx0, wx1, wy0, wy1 = window_xy_m
-        col0 = min(max(int(np.floor((wx0 - x0) / res)), 0), n_cols)
-        row0 = min(max(int(np.floor((wy0 - y0) / res)), 0), n_rows)
-        cols_ = slice(col0, min(max(int(np.ceil((wx1 - x0) / res)), 0), n_cols))
-        rows_ = slice(row0, min(max(int(np.ceil((wy1 - y0) / res)), 0), n_rows))
-    risky = risk_probability(estimate, hidden_rule, rows_, cols_) >= risk_threshold
+        col0 = min(max(math.floor((wx0 - x0) / res), 0), n_cols)
+        row0 = min(max(math.floor((wy0 - y0) / res), 0), n_rows)
+        cols_ = slice(col0, min(max(math.ceil((wx1 - x0) / res), 0), n_cols))
+        rows_ = slice(row0, min(max(math.ceil((wy1 - y0) / res), 0), n_rows))
+    if hidden_rule == "map" and risk_threshold > 0.0:
+        # risk_probability's where(hidden, p, 0) >= tau, as (p >= tau) & hidden: a seen cell's 0
+        # never reaches a positive tau.
+        risky = expit(estimate.log_odds[rows_, cols_]) >= risk_threshold
+        risky &= estimate.cell_states[rows_, cols_] == CellState.UNKNOWN
+    else:
+        risky = risk_probability(estimate, hidden_rule, rows_, cols_) >= risk_threshold
     rows, cols = np.nonzero(risky)
     xy = np.empty((rows.size, 2))
     xy[:, 0] = x0 + (cols + col0 + 0.5) * res
@@ -97,6 +105,11 @@ def _in_footprints(xy: NDArray[np.float64], vehicles: Sequence[VehicleBox], marg
     if all(v[2] == 0.0 for v in vehicles):
         # Every car along +x (the closed loop's street): the rotation by heading 0 is exact
         # (cos 0 = 1, sin 0 = 0), so the box test needs no rotation and runs for all cars at once.
+        if len(vehicles) == 1:
+            x, y, _, length, width = vehicles[0]
+            inside = np.abs(xy[:, 0] - float(x)) <= length / 2 + margin_m
+            inside &= np.abs(xy[:, 1] - float(y)) <= width / 2 + margin_m
+            return inside
         box = np.array([(x, y, length / 2 + margin_m, width / 2 + margin_m) for x, y, _, length, width in vehicles])
         dx = xy[:, 0, None] - box[:, 0]
         dy = xy[:, 1, None] - box[:, 1]

@@ -38,6 +38,8 @@ _BISECTIONS = 30
 #: Margin [m/s] by which a source's lower bound must exceed the smallest limit found to skip it
 #: (the bisection's resolution is _SPEED_CAP_MPS / 2**_BISECTIONS, about 4e-8 m/s).
 _PRUNE_TOL_MPS = 1e-6
+#: Up to this many sources the planner works source by source in plain floats (:func:`_few_sources`).
+_FEW_SOURCES = 32
 
 
 @dataclass(frozen=True)
@@ -107,12 +109,18 @@ def _first_conflict(
     """:func:`first_conflict_distance_m` of sources already in the path frame (:func:`_path_frame`)."""
     stop_time = config.reaction_time_s + max(speed_mps, 0.0) / config.comfort_decel_mps2
     reach = config.pedestrian_speed_mps * stop_time + source_radius_m
-    reach = np.broadcast_to(reach, d.shape)
-    ok = (d < reach) & (u >= 0.0)
-    if not ok.any():
+    ok = np.flatnonzero((d < reach) & (u >= 0.0))
+    if not ok.size:
         return math.inf
-    half_chord = np.sqrt(reach[ok] * reach[ok] - d[ok] * d[ok])
-    start, end = u[ok] - half_chord, u[ok] + half_chord
+    d_ok = d.take(ok)
+    if isinstance(reach, float):  # one radius for all: the same products, as a scalar
+        reach_sq = reach * reach
+    else:
+        reach_ok = np.broadcast_to(reach, d.shape).take(ok)
+        reach_sq = reach_ok * reach_ok
+    half_chord = np.sqrt(reach_sq - d_ok * d_ok)
+    u_ok = u.take(ok)
+    start, end = u_ok - half_chord, u_ok + half_chord
     # Points behind the front bumper are passed already; a reach that covers the bumper is 0.
     ahead = (end >= 0.0) & (start <= config.horizon_m)
     if not ahead.any():
@@ -159,13 +167,18 @@ def _admissible(
     u: NDArray[np.float64], d: NDArray[np.float64], source_radius_m: float | NDArray[np.float64], config: PlannerConfig
 ) -> float:
     """:func:`admissible_speed_mps` of sources already in the path frame (:func:`_path_frame`)."""
-    r_src = np.broadcast_to(np.asarray(source_radius_m, dtype=float), u.shape)
     # A source the front bumper has passed is beside or behind the ego: braking cannot keep it
     # from walking into the ego's side (it only keeps the ego there longer), so it is not one.
-    keep = (u >= 0.0) & (u - d <= config.horizon_m)
-    u, d, r_src = u[keep], d[keep], r_src[keep]
-    if not u.size:
+    n_all = u.shape
+    keep = np.flatnonzero((u >= 0.0) & (u - d <= config.horizon_m))
+    if not keep.size:
         return math.inf
+    u, d = u.take(keep), d.take(keep)
+    r_src: float | NDArray[np.float64]
+    if isinstance(source_radius_m, float):  # one radius for all: the same arithmetic, as a scalar
+        r_src = float(source_radius_m)
+    else:
+        r_src = np.broadcast_to(np.asarray(source_radius_m, dtype=float), n_all).take(keep)
     b, tr, vp, margin = (
         config.comfort_decel_mps2,
         config.reaction_time_s,
@@ -184,20 +197,94 @@ def _admissible(
     qc = -(u - margin - vp * tr - r_src)
     root = np.where(qc < 0, (-qb + np.sqrt(qb * qb - 4.0 * qa * np.minimum(qc, 0.0))) / (2.0 * qa), 0.0)
     lower = np.maximum(v_reach, root)
-    binding = lower <= upper.min()
-    u, d, r_src, v_reach, lower = u[binding], d[binding], r_src[binding], v_reach[binding], lower[binding]
+    binding = np.flatnonzero(lower <= upper.min())
     # Each source's limit is bisected on its own, so the smallest can be found lowest bound
     # first: a source's bisected limit is at least its lower bound (capped at the search's
     # upper end) less the bisection's resolution, so once that bound exceeds the smallest limit
     # so far by more than _PRUNE_TOL_MPS, neither it nor any later source can change the minimum.
+    # (The binding sources by lower bound, ties in source order.)
+    order = binding[np.argsort(lower.take(binding), kind="stable")].tolist()
+    us, ds, vs, lows = u.tolist(), d.tolist(), v_reach.tolist(), lower.tolist()
+    rs = None if isinstance(r_src, float) else r_src.tolist()
     best = math.inf
-    columns = (u.tolist(), d.tolist(), r_src.tolist(), v_reach.tolist(), lower.tolist())
-    for i in np.argsort(lower, kind="stable").tolist():
-        ui, di, ri, vi, li = (c[i] for c in columns)
-        if min(li, _SPEED_CAP_MPS) - _PRUNE_TOL_MPS > best:
+    for i in order:
+        if min(lows[i], _SPEED_CAP_MPS) - _PRUNE_TOL_MPS > best:
             break
-        best = min(best, _bisect_one(ui, di, ri, vi, b, tr, vp, margin))
+        ri = r_src if rs is None else rs[i]
+        best = min(best, _bisect_one(us[i], ds[i], ri, vs[i], b, tr, vp, margin))  # type: ignore[arg-type]
     return best
+
+
+def _few_sources(
+    sources_xy_m: NDArray[np.float64],
+    source_radius_m: float | NDArray[np.float64],
+    ego_pose: tuple[float, float, float],
+    speed_mps: float,
+    config: PlannerConfig,
+) -> tuple[float, float]:
+    """``s*`` and the speed limit of a few sources, source by source in plain floats.
+
+    The arithmetic of :func:`_path_frame`, :func:`_first_conflict` and :func:`_admissible`,
+    operation for operation (the config's rates and times are positive, so no division is by
+    zero and no square root is of a negative number); for a handful of sources it spares the
+    array calls.
+    """
+    x, y, heading = ego_pose
+    c, s = math.cos(heading), math.sin(heading)
+    fx, fy = x + c * config.ego_length_m / 2, y + s * config.ego_length_m / 2
+    band = config.ego_width_m / 2 + config.pedestrian_radius_m + config.lateral_margin_m
+    n = sources_xy_m.shape[0]
+    if isinstance(source_radius_m, float):
+        radii = [float(source_radius_m)] * n
+    else:
+        radii = np.broadcast_to(np.asarray(source_radius_m, dtype=float), (n,)).tolist()
+    b, tr, vp, margin = (
+        config.comfort_decel_mps2,
+        config.reaction_time_s,
+        config.pedestrian_speed_mps,
+        config.stop_margin_m,
+    )
+    horizon = config.horizon_m
+    stop_time = tr + max(speed_mps, 0.0) / b
+    reach_speed = vp * stop_time
+    sqrt = math.sqrt
+    qa, qb = 1.0 / (2.0 * b), tr + vp / b
+    two_qa, four_qa, qb2, vp_tr = 2.0 * qa, 4.0 * qa, qb * qb, vp * tr
+    s_star = math.inf
+    kept: list[tuple[float, float, float, float, float]] = []  # u, d, r, v_reach, lower
+    upper_min = math.inf
+    for (sx, sy), r in zip(sources_xy_m.tolist(), radii, strict=True):
+        dx, dy = sx - fx, sy - fy
+        u = c * dx + s * dy
+        d = max(abs(-s * dx + c * dy) - band, 0.0)
+        # _first_conflict
+        reach = reach_speed + r
+        if d < reach and u >= 0.0:
+            half_chord = sqrt(reach * reach - d * d)
+            start = u - half_chord
+            if u + half_chord >= 0.0 and start <= horizon and start < s_star:
+                s_star = start
+        # _admissible's closed-form bounds
+        if not (u >= 0.0 and u - d <= horizon):
+            continue
+        v_reach = b * ((d - r) / vp - tr)
+        room = max(u - margin, 0.0)
+        upper = max(v_reach, 2.0 * room / (tr + sqrt(tr * tr + 2.0 * room / b)))
+        if upper != upper:  # a NaN bound makes the minimum NaN, as numpy's min
+            upper_min = math.nan
+        elif upper < upper_min:
+            upper_min = upper
+        qc = -(u - margin - vp_tr - r)
+        root = (-qb + sqrt(qb2 - four_qa * qc)) / two_qa if qc < 0 else 0.0
+        kept.append((u, d, r, v_reach, max(v_reach, root)))
+    if s_star != math.inf:
+        s_star = max(s_star, 0.0)
+    best = math.inf
+    for u, d, r, v_reach, lower in sorted((k for k in kept if k[4] <= upper_min), key=lambda k: k[4]):
+        if min(lower, _SPEED_CAP_MPS) - _PRUNE_TOL_MPS > best:
+            break
+        best = min(best, _bisect_one(u, d, r, v_reach, b, tr, vp, margin))
+    return s_star, best
 
 
 def _bisect_one(
@@ -292,6 +379,8 @@ class SpeedPlanner:
         """Plan from explicit sources (risk-cell centres, or the oracle's true pedestrians)."""
         if sources_xy_m.shape[0] == 0:
             s_star = limit = math.inf
+        elif sources_xy_m.shape[0] <= _FEW_SOURCES:
+            s_star, limit = _few_sources(sources_xy_m, source_radius_m, ego_pose, speed_mps, self.config)
         else:
             u, d = _path_frame(sources_xy_m, ego_pose, self.config)
             s_star = _first_conflict(u, d, source_radius_m, speed_mps, self.config)
@@ -336,7 +425,7 @@ class SpeedPlanner:
         sources = cells
         if len(pedestrians):
             sources = np.concatenate([cells, np.asarray(pedestrians, dtype=float).reshape(-1, 2)])
-            radius = np.concatenate(
-                [np.full(cells.shape[0], radius), np.full(len(pedestrians), cfg.detection_margin_m)]
-            )
+            radii = np.full(sources.shape[0], cfg.detection_margin_m)
+            radii[: cells.shape[0]] = radius
+            radius = radii
         return self.plan_sources(sources, radius, estimate.ego_pose, speed_mps, desired_speed_mps)

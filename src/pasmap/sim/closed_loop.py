@@ -101,29 +101,52 @@ def _disc_distances(
     (inf); the others, with a margin, get the same per-beam formula. An origin within twice the
     radius casts every beam.
     """
+    beams, near = _disc_beam_distances(origin, cos_a, sin_a, discs, px, py, radius_m)
+    if beams is None:
+        return near
+    out = np.full(cos_a.size, np.inf)
+    out[beams] = near
+    return out
+
+
+def _disc_beam_distances(
+    origin: NDArray[np.float64],
+    cos_a: NDArray[np.float64],
+    sin_a: NDArray[np.float64],
+    discs: NDArray[np.float64],
+    px: float,
+    py: float,
+    radius_m: float,
+) -> tuple[slice | NDArray[np.intp] | None, NDArray[np.float64]]:
+    """The beams :func:`_disc_distances` casts (a slice or an index; None: all) and their distances.
+
+    Every other beam misses the disc (inf).
+    """
     n_beams = cos_a.size
     dx, dy = px - float(origin[0]), py - float(origin[1])
     distance = math.hypot(dx, dy)
     if distance <= 2.0 * radius_m:
-        return first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
+        return None, first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
     step = 2.0 * math.pi / n_beams
     centre = (math.atan2(dy, dx) + math.pi) / step
     half = math.asin(radius_m / distance) / step
     first = math.floor(centre - half) - _DISC_BEAM_MARGIN
     last = math.ceil(centre + half) + _DISC_BEAM_MARGIN
     if last - first + 1 >= n_beams:
-        return first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
-    beams = np.arange(first, last + 1) % n_beams
-    out = np.full(n_beams, np.inf)
+        return None, first_hit_distances(origin, cos_a, sin_a, _NO_SEGMENTS, discs)
+    beams: slice | NDArray[np.intp]
+    if 0 <= first and last < n_beams:  # no wrap-around: the same beams as a view
+        beams = slice(first, last + 1)
+    else:
+        beams = np.arange(first, last + 1) % n_beams
     # first_hit_distances' disc formula for this one disc, its centre more than 2 r away (so
     # c2 > 0 and the inside case never applies): proj -/+ sqrt(proj^2 - c2) per beam.
     cx, cy, r = float(discs[0, 0]) - float(origin[0]), float(discs[0, 1]) - float(origin[1]), float(discs[0, 2])
     proj = cos_a[beams] * cx + sin_a[beams] * cy
     disc = proj * proj - (cx * cx + cy * cy - r * r)
-    with np.errstate(invalid="ignore"):
-        t_near = proj - np.sqrt(disc)
-    out[beams] = np.where((disc >= 0) & (t_near >= 0), t_near, np.inf)
-    return out
+    # A negative discriminant is a miss whatever its root: the root of 0 there spares the warning.
+    t_near = proj - np.sqrt(np.maximum(disc, 0.0))
+    return beams, np.where((disc >= 0) & (t_near >= 0), t_near, np.inf)
 
 
 def simulate_closed_loop(
@@ -244,6 +267,8 @@ def simulate_closed_loop(
     car_seg = seg[n_static:].reshape(len(cars), unit_seg.shape[0], 2, 2)
     for k in range(n_max):
         t = k * dt
+        # Every car's footprint at the start of the step (the cars move only at its end).
+        car_boxes = tuple((c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars)
         if ped is not None:
             if k == appear_step:
                 ped.appear(_hidden_start(ped, observed.x + eye_dx, observed.eye_y, observed.v, boxes, r))
@@ -251,15 +276,13 @@ def simulate_closed_loop(
             p_y.append(ped.y)
             p_v.append(ped.speed)
             p_present.append(ped.present)
-            for car in cars:
+            for i, car in enumerate(cars):
                 if not ped.present:
                     car.visible.append(False)
                     continue
                 view = boxes
                 if extra:
-                    view = boxes + tuple(
-                        (c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars if c is not car
-                    )
+                    view = boxes + car_boxes[:i] + car_boxes[i + 1 :]
                 car.visible.append(disc_visible_scalar(car.x + eye_dx, car.eye_y, ped.x, ped.y, r, view))
         for car in cars:
             car.xs.append(car.x)
@@ -283,9 +306,13 @@ def simulate_closed_loop(
         ranges = sweep_segment_distances(origin, n_beams, seg)
         pedestrians: tuple[DetectedPedestrian, ...] = ()
         if ped_on and ped is not None:
-            to_ped = _disc_distances(origin, cos_a, sin_a, discs, ped.x, ped.y, r)
-            on_ped = to_ped < ranges
-            ranges = np.minimum(ranges, to_ped)
+            # Only the beams cast at the pedestrian can change (the others meet it at inf).
+            beams, to_ped = _disc_beam_distances(origin, cos_a, sin_a, discs, ped.x, ped.y, r)
+            if beams is None:
+                beams = slice(None)
+            swept = ranges[beams]
+            on_ped = to_ped < swept
+            ranges[beams] = np.minimum(swept, to_ped)
             if (on_ped & (to_ped <= max_range)).any():
                 noise = ped_rng.normal(0.0, 1.0, size=2) * loop.tracker.position_noise_m
                 pedestrians = (DetectedPedestrian("pedestrian", ped.x + float(noise[0]), ped.y + float(noise[1]), r),)
@@ -308,11 +335,7 @@ def simulate_closed_loop(
                     )
                 )
         sensors = EgoSensors(t, ego_x, ego_y, 0.0, ego_v, ego_speed0, ranges, tuple(tracked), pedestrians, crosswalk)
-        truth = GroundTruth(
-            (ped.x, ped.y) if ped_on and ped is not None else None,
-            r,
-            tuple((c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars),
-        )
+        truth = GroundTruth((ped.x, ped.y) if ped_on and ped is not None else None, r, car_boxes)
         command = float(policy.acceleration(sensors, truth))
         if not math.isfinite(command):
             raise ValueError(f"{episode_id}: the ego policy returned a non-finite acceleration {command!r}")
@@ -337,7 +360,6 @@ def simulate_closed_loop(
             # The pedestrian judges the ego as it judges every other car, when it can see it: a
             # car standing between them hides the ego (the multiple-threat crash). Unseen, the
             # ego leaves the gap open (a car far away).
-            car_boxes = tuple((c.x - half, c.x + half, c.y - half_w, c.y + half_w) for c in cars)
             if disc_visible_scalar(ped.x, ped.y, ego_x + half, ego_y, half_w, car_boxes):
                 ego_seen = (ego_x + half, ego_x - half, ego_v, ego_a)
             else:
