@@ -113,6 +113,7 @@ def _first_conflict(
     if not ok.size:
         return math.inf
     d_ok = d.take(ok)
+    reach_sq: float | NDArray[np.float64]
     if isinstance(reach, float):  # one radius for all: the same products, as a scalar
         reach_sq = reach * reach
     else:
