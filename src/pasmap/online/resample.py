@@ -65,8 +65,9 @@ def block_index(
     # sum of a row term and a column term, so only two 2-D additions are needed.
     inv = 1.0 / source.resolution_m
     sx0, sy0 = source.origin_xy_m
-    ex = wx0 + (np.arange(j0, j1) + 0.5) * res - px
-    ey = wy0 + (np.arange(i0, i1) + 0.5) * res - py
+    centres = _cell_centres(max(rows, cols), res)  # (k + 0.5) res
+    ex = wx0 + centres[j0:j1] - px
+    ey = wy0 + centres[i0:i1] - py
     srows, scols = source.shape
     if heading == 0.0:
         # c = 1 and s = 0: the column depends on the block column only and the row on the block
@@ -83,6 +84,21 @@ def block_index(
     inside = (col >= 0) & (col < scols) & (row >= 0) & (row < srows)
     flat = row.astype(np.intp) * scols + col.astype(np.intp)  # truncation = floor where inside
     return (slice(i0, i1), slice(j0, j1)), flat, inside
+
+
+_CENTRES: dict[tuple[int, float], NDArray[np.float64]] = {}
+
+
+def _cell_centres(n: int, resolution_m: float) -> NDArray[np.float64]:
+    """``(k + 0.5) * resolution_m`` for k < n, kept per grid size (read-only)."""
+    key = (n, resolution_m)
+    centres = _CENTRES.get(key)
+    if centres is None:
+        if len(_CENTRES) >= 16:
+            _CENTRES.clear()
+        centres = _CENTRES[key] = (np.arange(n) + 0.5) * resolution_m
+        centres.flags.writeable = False
+    return centres
 
 
 def resample_into_world(

@@ -93,8 +93,13 @@ def risk_sources_from_estimate(
         risky = risk_probability(estimate, hidden_rule, rows_, cols_) >= risk_threshold
     rows, cols = np.nonzero(risky)
     xy = np.empty((rows.size, 2))
-    xy[:, 0] = x0 + (cols + col0 + 0.5) * res
-    xy[:, 1] = y0 + (rows + row0 + 0.5) * res
+    # x0 + (col + col0 + 0.5) res: the integer plus the half is exact either way round, and a
+    # product by 1 is the number itself.
+    for out, index, first, start in ((xy[:, 0], cols, col0, x0), (xy[:, 1], rows, row0, y0)):
+        centre = np.add(index, first + 0.5, out=out)
+        if res != 1.0:
+            np.multiply(centre, res, out=centre)
+        np.add(start, centre, out=centre)
     if vehicles and xy.shape[0]:
         xy = xy[~_in_footprints(xy, vehicles, vehicle_margin_m)]
     return xy

@@ -39,7 +39,7 @@ _BISECTIONS = 30
 #: (the bisection's resolution is _SPEED_CAP_MPS / 2**_BISECTIONS, about 4e-8 m/s).
 _PRUNE_TOL_MPS = 1e-6
 #: Up to this many sources the planner works source by source in plain floats (:func:`_few_sources`).
-_FEW_SOURCES = 32
+_FEW_SOURCES = 40
 
 
 @dataclass(frozen=True)

@@ -265,6 +265,8 @@ def simulate_closed_loop(
     seg = np.empty((n_static + unit_seg.shape[0] * len(cars), 2, 2))
     seg[:n_static] = static_seg
     car_seg = seg[n_static:].reshape(len(cars), unit_seg.shape[0], 2, 2)
+    car_xy = np.empty((len(cars), 1, 1, 2))  # each car's centre, refilled each step
+    car_xy_flat = car_xy.reshape(-1)
     for k in range(n_max):
         t = k * dt
         # Every car's footprint at the start of the step (the cars move only at its end).
@@ -299,14 +301,15 @@ def simulate_closed_loop(
             break
 
         # The ego's sensors: a lidar sweep from its centre, its tracker's cars.
-        np.add(unit_seg, np.array([(c.x, c.y) for c in cars])[:, None, None, :], out=car_seg)
+        car_xy_flat[:] = [v for c in cars for v in (c.x, c.y)]
+        np.add(unit_seg, car_xy, out=car_seg)
         ped_on = ped is not None and ped.present
-        discs = np.array([[ped.x, ped.y, r]]) if ped_on and ped is not None else np.zeros((0, 3))
         origin = np.array([ego_x, ego_y])
         ranges = sweep_segment_distances(origin, n_beams, seg)
         pedestrians: tuple[DetectedPedestrian, ...] = ()
         if ped_on and ped is not None:
             # Only the beams cast at the pedestrian can change (the others meet it at inf).
+            discs = np.array([[ped.x, ped.y, r]])
             beams, to_ped = _disc_beam_distances(origin, cos_a, sin_a, discs, ped.x, ped.y, r)
             if beams is None:
                 beams = slice(None)
