@@ -92,13 +92,14 @@ _CENTRES: dict[tuple[int, float], NDArray[np.float64]] = {}
 def _cell_centres(n: int, resolution_m: float) -> NDArray[np.float64]:
     """``(k + 0.5) * resolution_m`` for k < n, kept per grid size (read-only)."""
     key = (n, resolution_m)
-    centres = _CENTRES.get(key)
-    if centres is None:
+    found = _CENTRES.get(key)
+    if found is None:
         if len(_CENTRES) >= 16:
             _CENTRES.clear()
-        centres = _CENTRES[key] = (np.arange(n) + 0.5) * resolution_m
-        centres.flags.writeable = False
-    return centres
+        found = np.asarray((np.arange(n) + 0.5) * resolution_m, dtype=np.float64)
+        found.flags.writeable = False
+        _CENTRES[key] = found
+    return found
 
 
 def resample_into_world(
