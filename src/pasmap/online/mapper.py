@@ -199,19 +199,21 @@ class OcclusionMapper:
             geometry = self._driver_geometry[length_m] = driver_grid(self.config.driver_grid, length_m)
         return geometry
 
-    def _shifted_memory(self, origin_ij: tuple[int, int]) -> NDArray[np.float64]:
-        """The previous log-odds on the grid at ``origin_ij`` (new cells at the prior)."""
+    def _shifted_excess(self, origin_ij: tuple[int, int]) -> NDArray[np.float64]:
+        """The previous log-odds less the prior on the grid at ``origin_ij`` (0 in new cells: the prior less itself)."""
         n = self._n
-        out = np.full((n, n), self._l0)
+        out = np.zeros((n, n))
         if self._log_odds is None or self._origin_ij is None:
             return out
         dj = origin_ij[0] - self._origin_ij[0]
         di = origin_ij[1] - self._origin_ij[1]
         if abs(di) >= n or abs(dj) >= n:
             return out
-        out[max(-di, 0) : n - max(di, 0), max(-dj, 0) : n - max(dj, 0)] = self._log_odds[
-            max(di, 0) : n - max(-di, 0), max(dj, 0) : n - max(-dj, 0)
-        ]
+        np.subtract(
+            self._log_odds[max(di, 0) : n - max(-di, 0), max(dj, 0) : n - max(-dj, 0)],
+            self._l0,
+            out=out[max(-di, 0) : n - max(di, 0), max(-dj, 0) : n - max(dj, 0)],
+        )
         return out
 
     def update(self, frame: SensorFrame) -> MapEstimate:
@@ -280,14 +282,13 @@ class OcclusionMapper:
         if cfg.mode == "one_shot":
             log_odds = np.where(hidden, self._l0 + evidence, standard)
         else:
-            memory = self._shifted_memory(origin_ij)
             if self._time_s is None:
                 decay = 0.0
             else:
                 decay = math.exp(-(float(frame.time_s) - self._time_s) / cfg.memory_time_constant_s)
             gain = cfg.evidence_gain if cfg.evidence_gain is not None else 1.0 - decay
             # l0 + decay (memory - l0) + gain evidence, clipped, in place on the fresh arrays.
-            log_odds = np.subtract(memory, self._l0, out=memory)
+            log_odds = self._shifted_excess(origin_ij)
             np.multiply(decay, log_odds, out=log_odds)
             np.add(self._l0, log_odds, out=log_odds)
             np.add(log_odds, np.multiply(gain, evidence, out=evidence), out=log_odds)
