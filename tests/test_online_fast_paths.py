@@ -80,6 +80,24 @@ def test_posed_float64_grid_states_equal_the_rule_written_out():
         np.testing.assert_array_equal(got, _written_out(ranges, origin, heading, lidar, geometry, pose, cx, cy, False))
 
 
+def test_world_aligned_posed_grid_states_equal_the_rule_written_out():
+    """A grid posed at heading 0 away from the origin (its return cells found without a rotation)."""
+    rng = np.random.default_rng(7)
+    lidar = Lidar(n_beams=720, max_range_m=40.0)
+    geometry = GridGeometry((-5.0, -10.0), 0.5, (40, 60))
+    centres = geometry.cell_centers_xy_m()
+    for _ in range(5):
+        ranges = rng.uniform(0.5, 45.0, lidar.n_beams)
+        origin, heading = rng.uniform(-20.0, 20.0, 2), float(rng.uniform(-np.pi, np.pi))
+        pose = (float(rng.uniform(-15, 15)), float(rng.uniform(-15, 15)), 0.0)
+        cx, cy = pose[0] + centres[..., 0], pose[1] + centres[..., 1]
+        sweep = beam_ends(ranges, origin, heading, lidar)
+        got = cell_states_from_ranges(sweep, lidar, geometry, pose, cx, cy)
+        want = _written_out(ranges, origin, heading, lidar, geometry, pose, cx, cy, False)
+        np.testing.assert_array_equal(got, want)
+        assert (got == CellState.OCCUPIED).any()
+
+
 def test_sweep_without_culling_equals_the_brute_force_ray_cast():
     rng = np.random.default_rng(2)
     angles = -np.pi + 2 * np.pi / 1440 * np.arange(1440)
