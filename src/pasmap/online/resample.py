@@ -65,14 +65,41 @@ def block_index(
     # sum of a row term and a column term, so only two 2-D additions are needed.
     inv = 1.0 / source.resolution_m
     sx0, sy0 = source.origin_xy_m
-    ex = wx0 + (np.arange(j0, j1) + 0.5) * res - px
-    ey = wy0 + (np.arange(i0, i1) + 0.5) * res - py
+    centres = _cell_centres(max(rows, cols), res)  # (k + 0.5) res
+    ex = wx0 + centres[j0:j1] - px
+    ey = wy0 + centres[i0:i1] - py
+    srows, scols = source.shape
+    if heading == 0.0:
+        # c = 1 and s = 0: the column depends on the block column only and the row on the block
+        # row only (the other term is a zero, which changes neither the comparisons nor the
+        # truncation), so both are worked out along one axis.
+        col_j = (c * ex - sx0) * inv
+        row_i = (c * ey - sy0) * inv
+        in_j = (col_j >= 0) & (col_j < scols)
+        in_i = (row_i >= 0) & (row_i < srows)
+        flat = (row_i.astype(np.intp) * scols)[:, None] + col_j.astype(np.intp)[None, :]
+        return (slice(i0, i1), slice(j0, j1)), flat, in_i[:, None] & in_j[None, :]
     col = ((c * ex - sx0) * inv)[None, :] + (s * ey * inv)[:, None]
     row = (-s * ex * inv)[None, :] + ((c * ey - sy0) * inv)[:, None]
-    srows, scols = source.shape
     inside = (col >= 0) & (col < scols) & (row >= 0) & (row < srows)
     flat = row.astype(np.intp) * scols + col.astype(np.intp)  # truncation = floor where inside
     return (slice(i0, i1), slice(j0, j1)), flat, inside
+
+
+_CENTRES: dict[tuple[int, float], NDArray[np.float64]] = {}
+
+
+def _cell_centres(n: int, resolution_m: float) -> NDArray[np.float64]:
+    """``(k + 0.5) * resolution_m`` for k < n, kept per grid size (read-only)."""
+    key = (n, resolution_m)
+    found = _CENTRES.get(key)
+    if found is None:
+        if len(_CENTRES) >= 16:
+            _CENTRES.clear()
+        found = np.asarray((np.arange(n) + 0.5) * resolution_m, dtype=np.float64)
+        found.flags.writeable = False
+        _CENTRES[key] = found
+    return found
 
 
 def resample_into_world(
