@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pasmap.grid import GridGeometry
@@ -129,8 +129,14 @@ def test_limit_equals_safe_speed_for_a_source_on_the_path():
 
 @settings(max_examples=50, deadline=None)
 @given(st.floats(0.0, 30.0), st.floats(0.0, 8.0), st.floats(0.0, 12.0))
+@example(0.0, 3.21875, 3.0)  # the limit is this source's reach speed (the rule's boundary)
 def test_the_limit_keeps_the_rule(u, lateral, v_probe):
-    """At any speed at or below a positive limit, either no reach or a stop before s* is possible."""
+    """At any speed below a positive limit, either no reach or a stop before s* is possible.
+
+    The limit is a supremum: where it is a source's reach speed, at that very speed the source
+    just touches the path's edge (reach equal to its distance, s* = u), so the probe stays a
+    relative 1e-9 below it.
+    """
     config = PlannerConfig()
     band = config.ego_width_m / 2 + config.pedestrian_radius_m + config.lateral_margin_m
     sources = np.array([[config.ego_length_m / 2 + u, band + lateral]])
@@ -138,7 +144,7 @@ def test_the_limit_keeps_the_rule(u, lateral, v_probe):
     if limit == 0.0:  # a source at the bumper: only standing still keeps the rule
         assert first_conflict_distance_m(sources, 0.5, (0.0, 0.0, 0.0), 0.0, config) < config.stop_margin_m + 1e-9
         return
-    v = min(v_probe, limit)
+    v = min(v_probe, limit * (1.0 - 1e-9))
     s_star = first_conflict_distance_m(sources, 0.5, (0.0, 0.0, 0.0), v, config)
     if math.isfinite(s_star):
         needed = stopping_distance_m(v, config.comfort_decel_mps2, config.reaction_time_s)
