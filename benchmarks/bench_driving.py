@@ -1,6 +1,6 @@
 """Speed of the closed loop (simulator + ego sensors + mapper + planner), as a ratio to the mapper alone.
 
-    PYTHONPATH=src python benchmarks/bench_driving.py [--repeats 3]
+    PYTHONPATH=src python benchmarks/bench_driving.py [--repeats 10]
 
 One closed-loop trial with a pedestrian, driven by the ``people_as_sensors`` policy (the online
 mapper, filtered, every tracked car a sensor, and the speed planner). The baseline is the mapper
@@ -58,7 +58,7 @@ class _Recording(MapPolicy):
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=10)
     args = parser.parse_args()
     study = StudyConfig(n_trials=20, max_duration_s=20.0)
     mapping = MappingConfig()
