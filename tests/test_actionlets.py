@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -62,3 +64,30 @@ def test_fast_predict_agrees_with_kmeans():
     np.testing.assert_array_equal(enc.predict(x), enc.kmeans_.predict(enc.transform(x)))
     with pytest.raises(ValueError, match="shape"):
         enc.predict(x[:, :5])
+
+
+def _blobs(n_per: int = 600, k: int = 12) -> np.ndarray:
+    rng = np.random.default_rng(4)
+    return np.concatenate([rng.normal(loc=rng.normal(size=5) * 3, size=(n_per, 5)) for _ in range(k)])
+
+
+def test_centres_do_not_depend_on_the_openmp_threads_around_the_fit():
+    from sklearn.cluster import KMeans
+    from threadpoolctl import threadpool_limits
+
+    x = _blobs()
+    by_threads = {}
+    for threads in (1, 2, 4):
+        with threadpool_limits(limits=threads):
+            by_threads[threads] = ActionletEncoder(12, random_state=3).fit(x).centers_.tobytes()
+    assert by_threads[1] == by_threads[2] == by_threads[4]
+    # what the encoder guards against: scikit-learn's own fit, in standardised units, on two threads
+    encoder = ActionletEncoder(12, random_state=3).fit(x)
+    z = encoder.transform(x)
+    with threadpool_limits(limits=2):
+        two = KMeans(12, n_init=4, random_state=3).fit(z).cluster_centers_
+    with threadpool_limits(limits=1):
+        one = KMeans(12, n_init=4, random_state=3).fit(z).cluster_centers_
+    assert one.tobytes() == encoder.centers_.tobytes()
+    if (os.cpu_count() or 1) >= 2:  # with one core there is one thread whatever the limit
+        assert two.tobytes() != one.tobytes()

@@ -15,7 +15,10 @@ from numpy.typing import ArrayLike, NDArray
 from sklearn.cluster import KMeans
 from sklearn.preprocessing import StandardScaler
 
+from pasmap.threads import one_openmp_thread
+
 __all__ = ["ActionletEncoder", "WindowSpec", "acceleration_mps2", "window_features"]
+
 
 GROUP_WEIGHTINGS = ("none", "equal")
 
@@ -125,7 +128,11 @@ class ActionletEncoder:
         return weights
 
     def fit(self, features: ArrayLike) -> ActionletEncoder:
-        """Fit the scaler and k-means on features of shape (N, n_features); returns self."""
+        """Fit the scaler and k-means on features of shape (N, n_features); returns self.
+
+        k-means runs on one OpenMP thread (:func:`one_openmp_thread`), so the same data and seed
+        give the same centres, to the last bit, on any machine.
+        """
         if self.group_weighting not in GROUP_WEIGHTINGS:
             raise ValueError(f"group_weighting must be one of {GROUP_WEIGHTINGS}, got {self.group_weighting!r}")
         if int(self.n_actions) != self.n_actions or self.n_actions < 1:
@@ -136,7 +143,8 @@ class ActionletEncoder:
         self.scaler_ = StandardScaler().fit(x)
         z = self.scaler_.transform(x) * self._weights(x.shape[1])
         self.kmeans_ = KMeans(n_clusters=self.n_actions, n_init=self.n_init, random_state=self.random_state)
-        self.kmeans_.fit(z)
+        with one_openmp_thread():
+            self.kmeans_.fit(z)
         self.centers_ = np.asarray(self.kmeans_.cluster_centers_, dtype=float)
         return self
 

@@ -91,7 +91,7 @@ def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) ->
 # Local worker processes, started once and kept for the life of this process: starting a
 # process and importing pasmap there costs seconds, every engine call would pay it. They are
 # keyed by their number and by the thread settings of the environment they inherit (which set
-# the libraries' default thread pools, hence the bits of a k-means fitted with ``threads=None``).
+# the libraries' default thread pools, those of a task run with ``threads=None``).
 _THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
 _LOCAL_POOLS: dict[tuple[Any, ...], ProcessPoolExecutor] = {}
 
@@ -221,9 +221,8 @@ def iter_tasks(
         What each task counts for on the bar (for example the trials in a chunk); 1 each by default.
     threads : int or None
         BLAS/OpenMP threads of each task (1: sums in the same order on every engine). None keeps
-        the libraries' default, one thread per core, as a fit in the main process has: for tasks
-        whose k-means must equal the one the main process would fit (scikit-learn's k-means can
-        differ in its last bits with another thread count).
+        the libraries' default, one thread per core, as work in the main process has (k-means
+        runs on one thread either way: :func:`pasmap.threads.one_openmp_thread`).
 
     Yields
     ------

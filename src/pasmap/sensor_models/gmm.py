@@ -25,6 +25,7 @@ from scipy.special import logsumexp
 from sklearn.mixture import GaussianMixture
 
 from pasmap.sensor_models.base import check_fit_inputs, occupancy_rate
+from pasmap.threads import one_openmp_thread
 
 __all__ = ["GaussianActionletModel"]
 
@@ -105,7 +106,9 @@ class GaussianActionletModel:
             reg_covar=self.reg_covar,
             max_iter=self.max_iter,
             random_state=self.random_state,
-        ).fit(z)
+        )
+        with one_openmp_thread():  # its k-means start: the same bits on any machine
+            mixture.fit(z)
         self.weights_ = np.asarray(mixture.weights_, dtype=float)
         self.means_ = np.asarray(mixture.means_, dtype=float)
         self.variances_ = np.asarray(mixture.covariances_, dtype=float)

@@ -200,14 +200,13 @@ def fit_all(
     prior clamp: each fold repeats the whole choice on the other subjects' trials only, k on their
     validation trials, pooling by CV over their training subjects, the clamp on their validation
     trials). All of them are tasks of one engine call, the largest first, so that the cores stay
-    busy; each fits with the libraries' own thread pools (``threads=None``), so that its k-means
-    equals the one the main process would fit.
+    busy.
     """
     subjects = [subject for subject, _ in leave_one_group_out(training.groups)]
     shared = _FitShared(config, training, validation)
     fitted = run_tasks(
         _fit_task, [None, *subjects], shared, scheduler=config.scheduler, workers=config.workers,
-        progress=progress, desc="fitting (all subjects, then leave one out)", unit="fit", threads=None,
+        progress=progress, desc="fitting (all subjects, then leave one out)", unit="fit",
     )  # fmt: skip
     chosen, folds = fitted[0], fitted[1:]
     out: dict[str, dict[str, PeopleAsSensors]] = {}

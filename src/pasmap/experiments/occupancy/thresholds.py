@@ -133,8 +133,7 @@ def out_of_fold_scores(
     fitted on the pool trials of the remaining subjects (neither s nor j): new drivers both ways.
 
     One engine call: a task per fold and one per pair of subjects {s, j}, whose refits (on the
-    trials of neither) serve both directions. Tasks keep the libraries' own thread pools
-    (``threads=None``), so that their k-means equals the main process's. Returns the split-by-trial
+    trials of neither) serve both directions. Returns the split-by-trial
     records in pool order and, per held-out subject (sorted), its records by other subject (sorted)
     and pool order.
     """
@@ -145,7 +144,7 @@ def out_of_fold_scores(
     tasks: list[tuple[Any, ...]] = [("fold", f) for f in folds] + [("pair", *p) for p in pairs]
     done = run_tasks(
         _score_task, tasks, _ScoreShared(config, pool, models, loso_models), scheduler=config.scheduler,
-        workers=config.workers, progress=progress, desc="out-of-fold scores", unit="refit", threads=None,
+        workers=config.workers, progress=progress, desc="out-of-fold scores", unit="refit",
     )  # fmt: skip
     oof = assemble_out_of_fold(folds, done[: len(folds)])
     by_direction: dict[tuple[str, str], list[TrialEvidence]] = {}
