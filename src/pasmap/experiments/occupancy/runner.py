@@ -27,7 +27,7 @@ from pasmap.splits import split_by_trial
 from pasmap.trajectory import Episode
 from pasmap.variants import VARIANTS
 
-__all__ = ["run", "save_figure_data", "write_figures"]
+__all__ = ["run", "save_figure_data"]
 
 
 class _Laps:
@@ -44,24 +44,6 @@ class _Laps:
 
     def total(self) -> dict[str, float]:
         return {**self.timings, "total_s": round(time.perf_counter() - self.started, 3)}
-
-
-def write_figures(
-    out: Path,
-    config: OccupancyExperimentConfig,
-    models: dict[str, PeopleAsSensors],
-    episodes: list[Episode],
-    split: dict[str, list[int]],
-    results: list[TrialResult],
-    methods: list[str],
-    warning: dict[str, float],
-    example_steps: ExampleSteps | None = None,
-) -> list[Path]:
-    """Save what the figures show into ``out``, then draw every figure from the saved files."""
-    save_figure_data(out, config, models, episodes, split, results, methods, warning, example_steps)
-    from pasmap.experiments.occupancy import plots  # matplotlib: only once there is something to draw
-
-    return plots.redraw(out, out)
 
 
 def save_figure_data(
