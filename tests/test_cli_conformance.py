@@ -200,7 +200,7 @@ def sandbox(tmp_path, monkeypatch, saved_model):
 
     for module, names in [
         (occupancy, ["run"]),
-        (occupancy_runner, ["run", "simulate_study"]),
+        (occupancy_runner, ["run", "simulate_study_on_engine"]),
         (landmarks, ["load_jaad", "run_landmarks"]),
         (dut, ["run"]),
         (fetch, ["fetch_jaad"]),
