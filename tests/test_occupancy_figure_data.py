@@ -45,9 +45,8 @@ def test_load_names_the_missing_file(tmp_path):
         figure_data.load(tmp_path)
 
 
-def test_the_runner_draws_every_figure_the_plots_module_knows():
-    from pasmap.experiments.occupancy import plots, runner
+def test_redraw_refuses_a_figure_it_does_not_know():
+    from pasmap.experiments.occupancy import plots
 
-    assert runner._N_FIGURES == len(plots.FIGURES)
     with pytest.raises(ValueError, match="unknown figures"):
         plots.redraw(Path("."), Path("."), ("fig99.png",))

@@ -128,12 +128,9 @@ def _local_tasks(
     with tempfile.TemporaryDirectory(prefix="pasmap-engine-") as directory:
         ref = write_shared(shared, Path(directory))
         pool = _local_pool(workers)
+        futures = []
         try:
             futures = [pool.submit(_in_worker, (func, task, threads, ref)) for task in tasks]
-        except BrokenProcessPool:
-            _LOCAL_POOLS.pop(_pool_key(workers), None)
-            raise
-        try:
             for future in futures:
                 yield future.result()
         except BrokenProcessPool:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import mmap
 import os
 import pickle
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,7 +51,7 @@ def write_shared(obj: Any, directory: Path) -> SharedFile:
     """
     buffers: list[pickle.PickleBuffer] = []
     blob = pickle.dumps(obj, protocol=5, buffer_callback=buffers.append)
-    fd, path = _new_file(directory)
+    fd, path = tempfile.mkstemp(prefix="shared-", suffix=".bin", dir=directory)
     ranges = []
     with os.fdopen(fd, "wb") as f:
         f.write(blob)
@@ -67,17 +68,7 @@ def write_shared(obj: Any, directory: Path) -> SharedFile:
 def load_shared(ref: SharedFile) -> Any:
     """The object :func:`write_shared` wrote, its arrays over a copy-on-write map of the file."""
     with open(ref.path, "rb") as f:
-        size = os.fstat(f.fileno()).st_size
-        mapped = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_COPY) if size else None
-    if mapped is None:
-        raise ValueError(f"{ref.path}: empty shared-object file")
-    view = memoryview(mapped)
+        view = memoryview(mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_COPY))
     start, length = ref.pickle_range
     buffers = [view[offset : offset + n] for offset, n in ref.buffer_ranges]
     return pickle.loads(view[start : start + length], buffers=buffers)
-
-
-def _new_file(directory: Path) -> tuple[int, str]:
-    import tempfile
-
-    return tempfile.mkstemp(prefix="shared-", suffix=".bin", dir=directory)

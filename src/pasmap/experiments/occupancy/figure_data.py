@@ -33,6 +33,7 @@ from pasmap.trajectory import Episode
 
 __all__ = [
     "FIG6_METHODS",
+    "FIGURES",
     "JSON_NAME",
     "NPZ_NAME",
     "collect",
@@ -48,6 +49,17 @@ __all__ = [
     "run_note",
     "save",
 ]
+
+#: Every PNG drawn from this figure data, in the order drawn (named here, where no matplotlib is
+#: imported, so that a process can hand the drawing out by name).
+FIGURES = (
+    "fig6_similarity_over_time.png",
+    "fig5_examples.png",
+    "fig4_driver_model.png",
+    "sim_speed_profiles.png",
+    "sim_peak_deceleration.png",
+    "fig_lead_time.png",
+)
 
 JSON_NAME = "figure_data.json"
 NPZ_NAME = "figure_data.npz"

@@ -35,14 +35,7 @@ __all__ = [
 ]
 
 #: Every PNG of the study, in the order drawn.
-FIGURES = (
-    "fig6_similarity_over_time.png",
-    "fig5_examples.png",
-    "fig4_driver_model.png",
-    "sim_speed_profiles.png",
-    "sim_peak_deceleration.png",
-    "fig_lead_time.png",
-)
+FIGURES = figure_data.FIGURES
 COLOURS = {"ego": "tab:orange", "driver": "tab:blue", "pedestrian": "tab:red"}
 #: Okabe-Ito colours (readable with every common colour-vision deficiency) for Fig. 6's methods.
 METHOD_STYLES = {

@@ -62,15 +62,11 @@ def save_figure_data(
     figure_data.save(out, data)
 
 
-def _draw_task(index: int, out: Path) -> str:
-    """An engine task: draw the study's ``index``-th figure from the figure data saved in ``out``."""
+def _draw_task(name: str, out: Path) -> str:
+    """An engine task: draw the study's figure ``name`` from the figure data saved in ``out``."""
     from pasmap.experiments.occupancy import plots
 
-    return str(plots.redraw(out, out, (plots.FIGURES[index],))[0])
-
-
-#: How many figures the study draws (``plots.FIGURES``, named here without importing matplotlib).
-_N_FIGURES = 6
+    return str(plots.redraw(out, out, (name,))[0])
 
 
 def _draw_beside(out: Path, engine: dict[str, Any]) -> Future[list[str]] | None:
@@ -81,7 +77,7 @@ def _draw_beside(out: Path, engine: dict[str, Any]) -> Future[list[str]] | None:
         return None
     background = ThreadPoolExecutor(max_workers=1)
     quiet = {**engine, "progress": False}
-    drawing = background.submit(lambda: run_tasks(_draw_task, list(range(_N_FIGURES)), out, **quiet))
+    drawing = background.submit(lambda: run_tasks(_draw_task, list(figure_data.FIGURES), out, **quiet))
     background.shutdown(wait=False)
     return drawing
 
