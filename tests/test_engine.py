@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import pytest
 
@@ -78,6 +80,25 @@ def test_iter_tasks_yields_in_task_order_on_every_engine():
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         remote = engine.iter_tasks(_power, tasks, shared, scheduler=cluster.scheduler_address, progress=False)
         assert list(remote) == expected
+
+
+def _array(task: int, shared: dict[str, int]) -> np.ndarray:
+    return np.full(shared["size"], task, dtype=np.int64)
+
+
+def test_local_results_are_let_go_once_handed_over():
+    """A caller that reduces results as they come holds no more than it keeps: the engine keeps
+    no reference to a result it has yielded (each chunk of the occupancy scoring carries
+    megabytes of histograms, which would pile up over the run)."""
+    tasks = list(range(2 * engine.INLINE_BELOW))
+    gone = []
+    previous = None
+    for result in engine.iter_tasks(_array, tasks, {"size": 1000}, workers=2, progress=False):
+        if previous is not None:
+            gone.append(previous() is None)
+        previous = weakref.ref(result)
+        del result
+    assert gone == [True] * (len(tasks) - 1)
 
 
 def test_workers_below_one_is_refused():

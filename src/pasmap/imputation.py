@@ -8,6 +8,7 @@ threshold 0.6) and expose the documented alternatives.
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,7 @@ __all__ = [
     "NotFittedError",
     "PeopleAsSensors",
     "TooFewMapsError",
+    "posteriors",
     "select_features",
     "with_prior_clamp",
 ]
@@ -341,12 +343,15 @@ class PeopleAsSensors:
         """
         self._check_fitted("prior_log_odds")
         states = np.asarray(cell_states, dtype=np.int64)
-        prior = model.log_odds[states]
-        if self.config.hidden_prior == "base_rate":
-            low, high = self.config.prior_clamp
-            rate = np.clip(self.hidden_rate_.reshape(self.grid_shape_), low, high)
-            prior = np.where(states == CellState.UNKNOWN, log_odds_from_probability(rate), prior)
-        return prior
+        return self._prior_from_standard(model.log_odds[states], states == CellState.UNKNOWN)
+
+    def _prior_from_standard(self, standard: NDArray[np.float64], unknown: NDArray[np.bool_]) -> NDArray[np.float64]:
+        """:meth:`prior_log_odds` from the standard grid's log-odds and its unknown cells."""
+        if self.config.hidden_prior != "base_rate":
+            return standard
+        low, high = self.config.prior_clamp
+        rate = np.clip(self.hidden_rate_.reshape(self.grid_shape_), low, high)
+        return np.where(unknown, log_odds_from_probability(rate), standard)
 
     def posterior(self, features: ArrayLike, cell_states: ArrayLike, model: InverseSensorModel) -> NDArray[np.float64]:
         """p(m_i = 1 | x_t, z_t, a_t) for each map.
@@ -385,13 +390,18 @@ class PeopleAsSensors:
         return out
 
     def _posterior_block(
-        self, features: ArrayLike, states: NDArray[Any], model: InverseSensorModel
+        self, features: ArrayLike, states: NDArray[Any], model: InverseSensorModel, terms: _MapTerms | None = None
     ) -> NDArray[np.float64]:
         n = states.shape[0]
-        llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
+        if terms is None:
+            llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
+            prior = self.prior_log_odds(states, model)
+        else:
+            llr = terms.log_likelihood_ratio(self, features).reshape(n, *self.grid_shape_)
+            prior = self._prior_from_standard(terms.standard, terms.unknown)
         if self.config.fuse_cells == "hidden":
             llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
-        return probability_from_log_odds(fuse_log_likelihood_ratio(self.prior_log_odds(states, model), llr))
+        return probability_from_log_odds(fuse_log_likelihood_ratio(prior, llr))
 
     def save(self, directory: str | Path, extra: dict[str, Any] | None = None) -> Path:
         """Write the fitted estimator to ``directory`` (npz + JSON, see :mod:`pasmap.model_io`).
@@ -432,6 +442,67 @@ def _hidden_counts(
         n_counted += counted.sum(axis=0)
         n_occupied += (occupied[rows] & counted).sum(axis=0)
     return n_counted.reshape(-1), n_occupied.reshape(-1)
+
+
+class _MapTerms:
+    """What the posteriors of several estimators of the same maps compute alike, computed once:
+    the standard grid's log-odds, its unknown cells, and the hard actionlets of each k-means
+    encoder (estimators fitted together share one per feature set)."""
+
+    def __init__(self, cell_states: NDArray[Any], model: InverseSensorModel) -> None:
+        codes = np.asarray(cell_states, dtype=np.int64)
+        self.standard = model.log_odds[codes]
+        self.unknown = codes == CellState.UNKNOWN
+        self._actions: dict[tuple[int, str], tuple[ActionletEncoder, NDArray[np.int64]]] = {}
+
+    def log_likelihood_ratio(self, estimator: PeopleAsSensors, features: ArrayLike) -> NDArray[np.float64]:
+        encoder = getattr(estimator, "encoder_", None)
+        if encoder is None or not isinstance(estimator.sensor_model_, EmpiricalCellModel):
+            return estimator.log_likelihood_ratio(features)
+        key = (id(encoder), estimator.config.feature_set)
+        if key not in self._actions:  # the encoder is kept beside its labels, so its id stays its own
+            self._actions[key] = (encoder, estimator.actions(features))
+        return estimator.sensor_model_.log_likelihood_ratio(self._actions[key][1])
+
+
+def posteriors(
+    estimators: Mapping[str, PeopleAsSensors],
+    features: Callable[[str], ArrayLike],
+    cell_states: ArrayLike,
+    model: InverseSensorModel,
+) -> dict[str, NDArray[np.float64]]:
+    """Each estimator's :meth:`PeopleAsSensors.posterior` of the same maps, bit for bit.
+
+    What they compute alike is computed once (the standard grid's log-odds, its unknown cells,
+    the actionlets of a shared k-means encoder): scoring many variants of one trial costs less.
+
+    Parameters
+    ----------
+    estimators : mapping of str to PeopleAsSensors
+        Fitted estimators by name.
+    features : callable
+        The feature rows an estimator of a given ``feature_set`` reads, shape (N, n_features)
+        (for example :meth:`pasmap.pipeline.EpisodeFrames.model_features` of the maps' steps).
+    cell_states : array_like of shape (N, rows, cols), int
+    model : InverseSensorModel
+
+    Returns
+    -------
+    dict of str to ndarray of shape (N, rows, cols)
+    """
+    states = np.asarray(cell_states)
+    if states.shape[0] > _POSTERIOR_BLOCK_ROWS:
+        return {name: e.posterior(features(e.config.feature_set), states, model) for name, e in estimators.items()}
+    terms = _MapTerms(states, model)
+    out = {}
+    for name, estimator in estimators.items():
+        rows = features(estimator.config.feature_set)
+        if type(estimator).posterior is not PeopleAsSensors.posterior:  # a subclass's own posterior
+            out[name] = estimator.posterior(rows, states, model)
+            continue
+        estimator._check_fitted("posterior")
+        out[name] = estimator._posterior_block(rows, states, model, terms)
+    return out
 
 
 def with_prior_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsSensors:

@@ -32,8 +32,9 @@ import os
 import socket
 import sys
 import tempfile
+from collections import deque
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor, wait
+from concurrent.futures import Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, TypeVar
@@ -124,22 +125,29 @@ atexit.register(shutdown_local_pools)
 def _local_tasks(
     func: Callable[[T, Any], R], tasks: Sequence[T], shared: Any, workers: int, threads: int | None
 ) -> Iterator[R]:
-    """The tasks on the local worker processes, in task order; ``shared`` goes by file."""
+    """The tasks on the local worker processes, in task order; ``shared`` goes by file.
+
+    A result is let go as soon as it is handed over: the futures still pending are the only
+    ones kept, so that a caller that reduces the results as they come (summed histograms, a
+    stacked pool) holds no more than it keeps itself.
+    """
     with tempfile.TemporaryDirectory(prefix="pasmap-engine-") as directory:
         ref = write_shared(shared, Path(directory))
         pool = _local_pool(workers)
-        futures = []
+        pending: deque[Future[R]] = deque()
         try:
-            futures = [pool.submit(_in_worker, (func, task, threads, ref)) for task in tasks]
-            for future in futures:
-                yield future.result()
+            pending.extend(pool.submit(_in_worker, (func, task, threads, ref)) for task in tasks)
+            while pending:
+                result = pending.popleft().result()
+                yield result
+                del result
         except BrokenProcessPool:
             _LOCAL_POOLS.pop(_pool_key(workers), None)  # a worker died: the next call starts new ones
             raise
         finally:
-            for future in futures:
+            for future in pending:
                 future.cancel()
-            wait(futures)  # nothing may read the file once it is removed
+            wait(pending)  # nothing may read the file once it is removed
 
 
 def chunked(items: Sequence[T], size: int) -> list[list[T]]:

@@ -22,7 +22,7 @@ from pasmap.evaluation.driver_evidence import (
     trial_evidence,
 )
 from pasmap.evaluation.warning_rules import extra_frame_scores
-from pasmap.imputation import PeopleAsSensors
+from pasmap.imputation import PeopleAsSensors, posteriors
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig
@@ -95,10 +95,14 @@ def _probabilities(
 ) -> dict[str, NDArray[np.float64]]:
     states = frames.cell_states[steps]
     out = {"standard_grid": frames.standard_grid(mapping.inverse_sensor_model)[steps]}
-    for name, model in models.items():
-        features = frames.model_features(model.config.feature_set)[steps]
-        out[name] = model.posterior(features, states, mapping.inverse_sensor_model)
-    return out
+    rows = {}  # feature set -> its rows at the scored steps (variants share them)
+
+    def features(feature_set: str) -> NDArray[np.float64]:
+        if feature_set not in rows:
+            rows[feature_set] = frames.model_features(feature_set)[steps]
+        return rows[feature_set]
+
+    return {**out, **posteriors(models, features, states, mapping.inverse_sensor_model)}
 
 
 def rule_scores_of_frames(

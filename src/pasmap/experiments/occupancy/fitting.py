@@ -23,7 +23,18 @@ from pasmap.selection import tune_by_grouped_cv, tune_prior_clamp
 from pasmap.splits import leave_one_group_out
 from pasmap.variants import VARIANTS, target_of
 
-__all__ = ["Chosen", "choose_and_fit", "fit_all", "fit_variant", "search_k", "tune", "tune_clamps"]
+__all__ = [
+    "Chosen",
+    "best_k",
+    "choose_and_fit",
+    "fit_all",
+    "fit_variant",
+    "k_candidates",
+    "k_search_row",
+    "search_k",
+    "tune",
+    "tune_clamps",
+]
 
 
 def fit_variant(
@@ -67,26 +78,49 @@ def search_k(
     the chosen k, the rows of the search and the k-means fitted at that k (by feature set), which
     the variants fitted next reuse: the same data, k and seed give the same centres.
     """
+    candidates = k_candidates(config, training.features.shape[0])
+    searched = [
+        k_search_row(config, training, validation, k, record_calibrated)
+        for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr)
+    ]
+    return best_k(searched)
+
+
+def k_candidates(config: OccupancyExperimentConfig, n_maps: int) -> list[int]:
+    """The candidates of the k search that ``n_maps`` training maps can be clustered into."""
+    return [int(k) for k in config.k_candidates if k <= n_maps]
+
+
+def k_search_row(
+    config: OccupancyExperimentConfig,
+    training: TrainingPool,
+    validation: TrainingPool,
+    k: int,
+    record_calibrated: bool = True,
+) -> tuple[dict[str, float], dict[str, ActionletEncoder]]:
+    """One candidate of :func:`search_k`: its row (validation psi of the paper's recipe, and of
+    the calibrated variant with ``record_calibrated``) and the k-means fitted at ``k`` (by
+    feature set)."""
     val = validation.subset(validation.everything(), config.validation_stride)
-    val_features, val_truth, val_states = val.features, val.truth, val.states
-    rows = []
-    encoders_by_k: dict[int, dict[str, ActionletEncoder]] = {}
-    candidates = [k for k in config.k_candidates if k <= training.features.shape[0]]
-    for k in tqdm(candidates, desc="k search", disable=not progress, file=sys.stderr):
-        encoders = encoders_by_k[int(k)] = {}
-        model = fit_variant(config, k, training, encoders=encoders)
-        prob = model.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
-        psi = image_similarity_batch(prob >= config.threshold, val_truth)
-        row = {"k": int(k), "validation_psi": float(psi.mean())}
-        if not record_calibrated:
-            rows.append(row)
-            continue
+    encoders: dict[str, ActionletEncoder] = {}
+    model = fit_variant(config, k, training, encoders=encoders)
+    prob = model.posterior(val.features, val.states, config.mapping.inverse_sensor_model)
+    row = {"k": int(k), "validation_psi": float(image_similarity_batch(prob >= config.threshold, val.truth).mean())}
+    if record_calibrated:
         calibrated = fit_variant(config, k, training, VARIANTS["people_as_sensors_calibrated"], encoders)
-        prob = calibrated.posterior(val_features, val_states, config.mapping.inverse_sensor_model)
-        row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
-        rows.append(row)
-    best = min(rows, key=lambda r: (r["validation_psi"], r["k"]))
-    return int(best["k"]), rows, encoders_by_k[int(best["k"])]
+        prob = calibrated.posterior(val.features, val.states, config.mapping.inverse_sensor_model)
+        row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val.truth).mean())
+    return row, encoders
+
+
+def best_k(
+    searched: list[tuple[dict[str, float], dict[str, ActionletEncoder]]],
+) -> tuple[int, list[dict[str, float]], dict[str, ActionletEncoder]]:
+    """The k of the lowest validation psi (ties to the smaller k) among :func:`k_search_row`
+    results in candidate order; returns it, the rows and its k-means."""
+    rows = [row for row, _ in searched]
+    best = min(range(len(rows)), key=lambda i: (rows[i]["validation_psi"], rows[i]["k"]))
+    return int(rows[best]["k"]), rows, searched[best][1]
 
 
 def tune(
@@ -174,10 +208,17 @@ def choose_and_fit(
     variants: tuple[str, ...],
     progress: bool,
     record_calibrated: bool = True,
+    searched: tuple[int, list[dict[str, float]], dict[str, ActionletEncoder]] | None = None,
 ) -> Chosen:
-    """k on validation trials, the variants fitted on training trials, pooling by CV, clamps on validation."""
+    """k on validation trials, the variants fitted on training trials, pooling by CV, clamps on validation.
+
+    ``searched`` is :func:`search_k`'s result where the search has run already (as separate
+    tasks: :func:`fit_all`).
+    """
     encoders: dict[str, ActionletEncoder] = {}
-    if config.n_actions is None:
+    if searched is not None:
+        k, k_search, encoders = searched[0], searched[1], dict(searched[2])
+    elif config.n_actions is None:
         k, k_search, encoders = search_k(config, training, validation, progress, record_calibrated)
     else:
         k, k_search = config.n_actions, []
@@ -199,14 +240,31 @@ def fit_all(
     leave-one-subject-out variants with the record of what was chosen without it (k, pooling and
     prior clamp: each fold repeats the whole choice on the other subjects' trials only, k on their
     validation trials, pooling by CV over their training subjects, the clamp on their validation
-    trials). All of them are tasks of one engine call, the largest first, so that the cores stay
-    busy.
+    trials). Two engine calls: the k search as one task per fit and candidate k (the largest k
+    first), then the rest of each fit (variants, pooling, clamps) as one task per fit. Small
+    tasks keep every core busy to the end of the search; each task is the computation the whole
+    fit runs in turn, so the result is the same on any engine.
     """
     subjects = [subject for subject, _ in leave_one_group_out(training.groups)]
     shared = _FitShared(config, training, validation)
+    fits: list[str | None] = [None, *subjects]
+    searched: list[Any] = [None] * len(fits)
+    if config.n_actions is None:
+        # The k search first, one task per fit and candidate (the largest k first: the cores stay
+        # busy to the end), then the rest of each fit as one task.
+        maps = np.diff(training.offsets)
+        groups = np.array(training.groups)
+        candidates = {f: k_candidates(config, int(maps.sum() if f is None else maps[groups != f].sum())) for f in fits}
+        tasks = sorted(((f, k) for f in fits for k in candidates[f]), key=lambda t: -t[1])
+        rows = run_tasks(
+            _k_task, tasks, shared, scheduler=config.scheduler, workers=config.workers,
+            progress=progress, desc="k search (all subjects, then leave one out)", unit="fit",
+        )  # fmt: skip
+        by_task = dict(zip(tasks, rows, strict=True))
+        searched = [best_k([by_task[(f, k)] for k in candidates[f]]) for f in fits]
     fitted = run_tasks(
-        _fit_task, [None, *subjects], shared, scheduler=config.scheduler, workers=config.workers,
-        progress=progress, desc="fitting (all subjects, then leave one out)", unit="fit",
+        _fit_task, list(zip(fits, searched, strict=True)), shared, scheduler=config.scheduler,
+        workers=config.workers, progress=progress, desc="fitting (all subjects, then leave one out)", unit="fit",
     )  # fmt: skip
     chosen, folds = fitted[0], fitted[1:]
     out: dict[str, dict[str, PeopleAsSensors]] = {}
@@ -232,17 +290,31 @@ class _FitShared:
     validation: TrainingPool
 
 
-def _fit_task(subject: str | None, shared: _FitShared) -> Chosen:
-    """An engine task: with ``subject`` None, the choice and fit of every variant on all training
-    subjects; otherwise the leave-one-subject-out choice and fit on every subject but ``subject``."""
+def _data_of(subject: str | None, shared: _FitShared) -> tuple[TrainingPool, TrainingPool]:
+    """The training and validation trials of a fit: every subject's, or all but ``subject``'s."""
     if subject is None:
-        return choose_and_fit(shared.config, shared.training, shared.validation, tuple(VARIANTS), False)
-    keep = np.array(shared.training.groups) != subject
-    return choose_and_fit(
-        shared.config,
-        shared.training.subset(keep),
+        return shared.training, shared.validation
+    return (
+        shared.training.subset(np.array(shared.training.groups) != subject),
         shared.validation.subset(np.array(shared.validation.groups) != subject),
-        LOSO_VARIANTS,
-        False,
-        record_calibrated=False,
+    )
+
+
+def _k_task(task: tuple[str | None, int], shared: _FitShared) -> tuple[dict[str, float], dict[str, ActionletEncoder]]:
+    """An engine task: :func:`k_search_row` of candidate k for the fit on every subject (``subject``
+    None, with the calibrated variant's psi recorded) or on every subject but ``subject``."""
+    subject, k = task
+    training, validation = _data_of(subject, shared)
+    return k_search_row(shared.config, training, validation, k, record_calibrated=subject is None)
+
+
+def _fit_task(task: tuple[str | None, Any], shared: _FitShared) -> Chosen:
+    """An engine task: with ``subject`` None, the choice and fit of every variant on all training
+    subjects; otherwise the leave-one-subject-out choice and fit on every subject but ``subject``.
+    ``searched`` is the k search's result (:func:`best_k`), or None to search here."""
+    subject, searched = task
+    training, validation = _data_of(subject, shared)
+    variants = tuple(VARIANTS) if subject is None else LOSO_VARIANTS
+    return choose_and_fit(
+        shared.config, training, validation, variants, False, record_calibrated=subject is None, searched=searched
     )

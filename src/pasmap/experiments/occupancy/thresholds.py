@@ -26,7 +26,7 @@ from pasmap.evaluation.warning_rules import RULES
 from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.occupancy.config import OccupancyExperimentConfig
 from pasmap.experiments.occupancy.training import TrainingPool
-from pasmap.imputation import PeopleAsSensors, select_features
+from pasmap.imputation import PeopleAsSensors, posteriors, select_features
 from pasmap.lidar import CellState
 from pasmap.pipeline import MappingConfig
 from pasmap.splits import trial_folds
@@ -101,9 +101,11 @@ def _pool_evidence(
     extra = pool.extras[index]
     states = pool.states[rows]
     ism = mapping.inverse_sensor_model
-    probabilities = {"standard_grid": ism.probabilities[states.astype(np.int64)]}
-    for name, model in models.items():
-        probabilities[name] = model.posterior(pool.features[rows], states, ism)
+    features = pool.features[rows]
+    probabilities = {
+        "standard_grid": ism.probabilities[states.astype(np.int64)],
+        **posteriors(models, lambda _: features, states, ism),
+    }
     return trial_evidence(
         extra.episode_id,
         pool.groups[index],

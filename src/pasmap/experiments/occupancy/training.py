@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -100,12 +100,21 @@ def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1) -> TrainingPool
         )
     offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
     return TrainingPool(
-        np.concatenate(feats),
-        np.concatenate(truth),
-        np.concatenate(states),
-        np.concatenate(peds),
+        _stack_and_release(feats),
+        _stack_and_release(truth),
+        _stack_and_release(states),
+        _stack_and_release(peds),
         offsets,
         tuple(groups),
-        np.concatenate(covered),
+        _stack_and_release(covered),
         tuple(extras),
     )
+
+
+def _stack_and_release(parts: list[NDArray[Any]]) -> NDArray[Any]:
+    """``np.concatenate(parts)``, emptying ``parts``: the per-trial pieces of one array are let go
+    before the next array is stacked, so that stacking needs one array's worth of memory, not
+    the pool's."""
+    out = np.concatenate(parts)
+    parts.clear()
+    return out
