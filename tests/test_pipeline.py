@@ -122,3 +122,38 @@ def test_pedestrians_seen_by_lidar_against_a_per_beam_reference():
             without_j, _ = cast_rays(np.zeros(2), angles, lidar.max_range_m, wall, others)
             expected[j] = np.any(with_j < without_j - 1e-9)
         assert np.array_equal(got, expected)
+
+
+def test_pedestrians_seen_by_lidar_batch_equals_each_scan_on_its_own():
+    """The batch (all steps of a trial at once, NaN for absent pedestrians and segments) gives
+    exactly the one-scan answers, scan by scan."""
+    from pasmap.lidar import Lidar
+    from pasmap.pipeline import pedestrians_seen_by_lidar, pedestrians_seen_by_lidar_batch
+
+    rng = np.random.default_rng(11)
+    lidar = Lidar()
+    n_scans, n_discs, n_segments = 60, 4, 6
+    origins = rng.uniform(-3, 3, (n_scans, 2))
+    discs = np.column_stack(
+        [
+            rng.uniform(-25, 25, n_scans * n_discs),
+            rng.uniform(-25, 25, n_scans * n_discs),
+            np.full(n_scans * n_discs, 0.3),
+        ]
+    ).reshape(n_scans, n_discs, 3)
+    discs[rng.random((n_scans, n_discs)) < 0.3] = np.nan  # absent pedestrians
+    discs[0, 0, :2] = origins[0] + 0.1  # an origin inside a disc
+    discs[1] = np.nan  # a scan without pedestrians
+    starts = rng.uniform(-15, 15, (n_scans, n_segments, 2))
+    segments = np.stack([starts, starts + rng.uniform(-4, 4, (n_scans, n_segments, 2))], axis=2)
+    segments[rng.random((n_scans, n_segments)) < 0.3] = np.nan  # absent vehicles' edges
+    got = pedestrians_seen_by_lidar_batch(origins, discs, segments, lidar)
+    assert got.shape == (n_scans, n_discs) and got.any() and not got.all()
+    for t in range(n_scans):
+        alive = np.flatnonzero(~np.isnan(discs[t, :, 0]))
+        expected = np.zeros(n_discs, dtype=bool)
+        if alive.size:
+            expected[alive] = pedestrians_seen_by_lidar(origins[t], discs[t, alive], segments[t], lidar)
+        assert np.array_equal(got[t], expected), t
+    empty = pedestrians_seen_by_lidar_batch(origins[:0], discs[:0], segments[:0], lidar)
+    assert empty.shape == (0, n_discs)

@@ -21,7 +21,7 @@ from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states_batch
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
-from pasmap.raycast import first_hit_distances, segments_from_rectangles
+from pasmap.raycast import first_hit_distances, first_hit_distances_batch, segments_from_rectangles
 from pasmap.tracking import (
     TrackerConfig,
     estimate_track,
@@ -263,12 +263,9 @@ def map_episode(episode: Episode, config: MappingConfig) -> EpisodeFrames:
     present = (
         np.any(np.stack([p.present for p in pedestrians]), axis=0) if pedestrians else np.zeros(n_steps, dtype=bool)
     )
-    alive_each = np.stack([p.present for p in pedestrians], axis=1) if pedestrians else seen_each
-    for step in np.flatnonzero(present).tolist():
-        alive = np.flatnonzero(alive_each[step])
-        seen_each[step, alive] = pedestrians_seen_by_lidar(
-            ego.xy_m[step], discs[step, alive], segments[step], config.lidar
-        )
+    if present.any():
+        steps = np.flatnonzero(present)
+        seen_each[steps] = pedestrians_seen_by_lidar_batch(ego.xy_m[steps], discs[steps], segments[steps], config.lidar)
     hidden_each = np.zeros_like(seen_each)
     if pedestrians:
         open_cells = (states == CellState.UNKNOWN) & ~vehicle_cells
@@ -330,6 +327,81 @@ def _vehicle_segments(vehicles: list[Track]) -> NDArray[np.float64]:
         seg[~np.asarray(vehicle.present, dtype=bool)] = np.nan
         parts.append(seg)
     return np.concatenate(parts, axis=1)
+
+
+def pedestrians_seen_by_lidar_batch(
+    origins_xy_m: NDArray[np.float64],
+    pedestrian_discs_xyr_m: NDArray[np.float64],
+    segments_xy_m: NDArray[np.float64],
+    lidar: Lidar,
+) -> NDArray[np.bool_]:
+    """:func:`pedestrians_seen_by_lidar` of T scans at once, the same answers bit for bit, shape (T, D).
+
+    Parameters
+    ----------
+    origins_xy_m : ndarray of shape (T, 2)
+    pedestrian_discs_xyr_m : ndarray of shape (T, D, 3)
+        Each scan's pedestrian discs; NaN rows for pedestrians absent from a scan.
+    segments_xy_m : ndarray of shape (T, S, 2, 2)
+        Each scan's blocking segments; NaN rows for none.
+    lidar : Lidar
+
+    Each scan casts the beams its own discs span (the union, in beam order), padded to the
+    longest scan's count with beams that hit nothing; the arithmetic per beam and disc is that
+    of the one-scan function.
+    """
+    origins = np.asarray(origins_xy_m, dtype=float).reshape(-1, 2)
+    discs = np.asarray(pedestrian_discs_xyr_m, dtype=float)
+    n_scans, n_discs = discs.shape[0], discs.shape[1]
+    seen = np.zeros((n_scans, n_discs), dtype=bool)
+    if n_scans == 0 or n_discs == 0:
+        return seen
+    rel = discs[:, :, :2] - origins[:, None, :]
+    dist = np.hypot(rel[..., 0], rel[..., 1])
+    radius = discs[..., 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        reachable = dist - radius <= lidar.max_range_m  # False for absent (NaN) discs
+    if not reachable.any():
+        return seen
+    scan_of, disc_of = np.nonzero(reachable)
+    d, r = dist[scan_of, disc_of], radius[scan_of, disc_of]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        half = np.where(d <= r, np.pi, np.arcsin(np.minimum(r / d, 1.0)))
+    centre = np.arctan2(rel[scan_of, disc_of, 1], rel[scan_of, disc_of, 0])
+    step = lidar.angular_step_rad
+    lo = np.floor((centre - half + np.pi) / step).astype(np.int64)
+    hi = np.ceil((centre + half + np.pi) / step).astype(np.int64)
+    widths = hi - lo + 1
+    starts = np.repeat(lo - np.concatenate([[0], np.cumsum(widths)[:-1]]), widths)
+    beams = (starts + np.arange(int(widths.sum()))) % lidar.n_beams
+    cast = np.zeros((n_scans, lidar.n_beams), dtype=bool)
+    cast[np.repeat(scan_of, widths), beams] = True
+    counts = cast.sum(axis=1)
+    width = int(counts.max())
+    # Each scan's beams in beam order, then padding (a NaN direction meets nothing).
+    order = np.argsort(~cast, axis=1, kind="stable")[:, :width]
+    real = np.arange(width)[None, :] < counts[:, None]
+    angles = np.where(real, lidar.angles_rad()[order], np.nan)
+    dx, dy = np.cos(angles), np.sin(angles)
+    no_segments = np.zeros((n_scans, 0, 2, 2))
+    no_discs = np.zeros((n_scans, 0, 3))
+    to_segment = first_hit_distances_batch(origins, dx, dy, segments_xy_m, no_discs)
+    to_any = np.minimum(to_segment, first_hit_distances_batch(origins, dx, dy, no_segments, discs))
+    max_range = float(lidar.max_range_m)
+    with_peds = np.where(to_any <= max_range, to_any, max_range)
+    without = np.where(to_segment <= max_range, to_segment, max_range)
+    on_pedestrian = real & (with_peds < without - 1e-9)
+    if not on_pedestrian.any():
+        return seen
+    hit_scan, hit_beam = np.nonzero(on_pedestrian)
+    a = angles[hit_scan, hit_beam]
+    ends = origins[hit_scan] + with_peds[hit_scan, hit_beam, None] * np.stack([np.cos(a), np.sin(a)], axis=-1)
+    own = discs[hit_scan]  # (H, D, 3)
+    with np.errstate(invalid="ignore"):
+        rim = np.abs(np.hypot(ends[:, None, 0] - own[:, :, 0], ends[:, None, 1] - own[:, :, 1]) - own[:, :, 2])
+    rim = np.where(np.isnan(own[:, :, 2]), np.inf, rim)  # absent pedestrians are never the one hit
+    seen[hit_scan, np.argmin(rim, axis=1)] = True
+    return seen
 
 
 def pedestrians_seen_by_lidar(
