@@ -12,12 +12,12 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pasmap"
 
 LAYERS = [
-    {"errors", "logodds", "geometry", "threads"},
+    {"errors", "logodds", "geometry", "threads", "packed"},
     {"grid", "raycast", "trajectory"},
     {"lidar", "raster", "actionlets", "approach", "sensor_models", "landmarks", "tracking"},
     {"fusion", "metrics", "evaluation", "pipeline", "model_io", "splits"},
     {"imputation"},
-    {"selection", "variants"},
+    {"selection", "variants", "posteriors"},
     {"online"},
     {"planning"},
     {"export"},

@@ -1,4 +1,4 @@
-"""``imputation.posteriors``: every estimator's posterior of the same maps, bit for bit, with the
+"""``pasmap.posteriors``: every estimator's posterior of the same maps, bit for bit, with the
 shared work (standard grid, unknown cells, a shared encoder's actionlets) done once."""
 
 from __future__ import annotations
@@ -8,8 +8,9 @@ from dataclasses import replace
 import numpy as np
 
 from pasmap import imputation
-from pasmap.imputation import ImputationConfig, PeopleAsSensors, posteriors, select_features
+from pasmap.imputation import ImputationConfig, PeopleAsSensors, select_features
 from pasmap.lidar import CellState, InverseSensorModel
+from pasmap.posteriors import posteriors
 
 
 def _data(seed: int = 0, n: int = 150, shape: tuple[int, int] = (4, 5)):

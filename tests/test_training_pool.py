@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from pasmap.experiments.occupancy.training import TrainingPool, TrialExtra
+from pasmap.packed import PackedCellStates, PackedMasks
 
 
 def _pool(sizes: list[int]) -> TrainingPool:
@@ -17,9 +18,10 @@ def _pool(sizes: list[int]) -> TrainingPool:
         for i, s in enumerate(sizes)
     )
     return TrainingPool(
-        rng.normal(size=(n, 3)), rng.random((n, 2, 2)) < 0.5, rng.integers(0, 3, (n, 2, 2)).astype(np.int8),
-        rng.random((n, 2, 2)) < 0.5, offsets, tuple(f"s{i % 2}" for i in range(len(sizes))),
-        rng.random((n, 2, 2)) < 0.5, extras,
+        rng.normal(size=(n, 3)), PackedMasks.pack(rng.random((n, 2, 2)) < 0.5),
+        PackedCellStates.pack(rng.integers(0, 3, (n, 2, 2)).astype(np.int8)),
+        PackedMasks.pack(rng.random((n, 2, 2)) < 0.5), offsets, tuple(f"s{i % 2}" for i in range(len(sizes))),
+        PackedMasks.pack(rng.random((n, 2, 2)) < 0.5), extras,
     )  # fmt: skip
 
 
@@ -47,7 +49,7 @@ def test_subset_has_the_rows_of_the_kept_trials(keep: list[bool], stride: int) -
     sub = pool.subset(mask, stride)
     rows = _rows_by_hand(pool, mask, stride)
     for name in ("features", "truth", "states", "pedestrian_truth", "covered"):
-        np.testing.assert_array_equal(getattr(sub, name), getattr(pool, name)[rows])
+        np.testing.assert_array_equal(np.asarray(getattr(sub, name)), np.asarray(getattr(pool, name))[rows])
     assert sub.groups == tuple(g for g, k in zip(pool.groups, keep, strict=True) if k)
     sizes = [len(range(int(pool.offsets[i]), int(pool.offsets[i + 1]), stride)) for i in np.flatnonzero(mask)]
     np.testing.assert_array_equal(sub.offsets, np.concatenate([[0], np.cumsum(sizes)]))

@@ -8,7 +8,6 @@ threshold 0.6) and expose the documented alternatives.
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -24,6 +23,7 @@ from pasmap.fusion import fuse_log_likelihood_ratio
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.model_io import config_from_json, read_estimator, write_estimator
+from pasmap.packed import is_packed
 from pasmap.sensor_models.empirical import EmpiricalCellModel
 from pasmap.sensor_models.gmm import GaussianActionletModel
 from pasmap.sensor_models.learned import MLPCellModel
@@ -33,7 +33,6 @@ __all__ = [
     "NotFittedError",
     "PeopleAsSensors",
     "TooFewMapsError",
-    "posteriors",
     "select_features",
     "with_prior_clamp",
 ]
@@ -219,8 +218,11 @@ class PeopleAsSensors:
         ----------
         features : array_like of shape (N, n_features)
             Driver window features of each training map.
-        truth : array_like of shape (N, rows, cols), bool
-            Ground-truth occupancy of each training map.
+        truth : array_like of shape (N, rows, cols), bool, or PackedMasks
+            Ground-truth occupancy of each training map. Packed maps
+            (:class:`pasmap.packed.PackedMasks`) are read a block of rows at a time by the
+            k-means sensor model (the same estimator, bit for bit); the other sensor models
+            unpack them whole.
         valid : array_like of shape (N, rows, cols), bool, optional
             Cells that carry ground truth (real data: inside the tracked area); others are not
             counted by the sensor model nor the base rate. All cells if None.
@@ -228,10 +230,10 @@ class PeopleAsSensors:
             An encoder already fitted on these ``features`` (restricted to ``feature_set``; reused
             to save k-means time when several estimators share one training set); fitted here if
             None.
-        cell_states : array_like of shape (N, rows, cols), int, optional
+        cell_states : array_like of shape (N, rows, cols), int, or PackedCellStates, optional
             The ego's :class:`~pasmap.lidar.CellState` codes of each training map: the base-rate
             prior is then estimated over the frames where each cell was hidden, the condition in
-            which it is used.
+            which it is used (packed codes, :class:`pasmap.packed.PackedCellStates`, as ``truth``).
         valid_step : array_like of shape (N,), bool, optional
             Rows with a full feature window; the others are left out of the fit (features, truth,
             ``valid`` and ``cell_states`` alike). All rows if None.
@@ -247,7 +249,7 @@ class PeopleAsSensors:
         TooFewMapsError
             When fewer (valid) maps than ``n_actions`` are left to fit the actionlets.
         """
-        occ = np.asarray(truth)
+        occ: Any = truth if is_packed(truth) else np.asarray(truth)
         if occ.ndim != 3 or occ.dtype != np.bool_:
             raise ValueError(f"truth must be a boolean array of shape (N, rows, cols), got {occ.dtype} {occ.shape}")
         x = np.asarray(features, dtype=float)
@@ -259,23 +261,27 @@ class PeopleAsSensors:
                 raise ValueError(
                     f"valid_step must be a boolean array of shape ({occ.shape[0]},), got {keep.dtype} {keep.shape}"
                 )
-            x, occ = x[keep], occ[keep]
+            x, occ = x[keep], (occ.take(keep) if is_packed(occ) else occ[keep])
             valid = None if valid is None else np.asarray(valid)[keep]
-            cell_states = None if cell_states is None else np.asarray(cell_states)[keep]
+            if cell_states is not None:
+                cell_states = cell_states.take(keep) if is_packed(cell_states) else np.asarray(cell_states)[keep]
         if not np.isfinite(x).all():
             bad = int((~np.isfinite(x).all(axis=1)).sum())
             raise ValueError(f"{bad} feature row(s) hold NaN or inf; leave them out with valid_step")
         cfg = self.config
         self.grid_shape_ = (int(occ.shape[1]), int(occ.shape[2]))
         mask = None if valid is None else np.asarray(valid).reshape(occ.shape[0], -1)
-        states = None
+        states: Any = None
         if cell_states is not None:
-            states = np.asarray(cell_states)
+            states = cell_states if is_packed(cell_states) else np.asarray(cell_states)
             if states.shape != occ.shape:
                 raise ValueError(f"cell_states must have shape {occ.shape}, got {states.shape}")
         n_counted, n_occupied = _hidden_counts(occ, None if valid is None else np.asarray(valid, dtype=bool), states)
         alpha = cfg.base_rate_alpha
         self.hidden_rate_ = (n_occupied + alpha) / (n_counted + 2.0 * alpha)
+        if cfg.sensor_model != "kmeans":  # these read every map at once
+            occ = np.asarray(occ)
+            states = None if states is None else np.asarray(states)
         if cfg.sensor_model == "gmm":
             self.sensor_model_ = GaussianActionletModel(cfg.n_actions, alpha=cfg.alpha, random_state=cfg.random_state)
             self.sensor_model_.fit(select_features(x, cfg.feature_set), occ.reshape(occ.shape[0], -1), mask)
@@ -390,7 +396,7 @@ class PeopleAsSensors:
         return out
 
     def _posterior_block(
-        self, features: ArrayLike, states: NDArray[Any], model: InverseSensorModel, terms: _MapTerms | None = None
+        self, features: ArrayLike, states: NDArray[Any], model: InverseSensorModel, terms: Any = None
     ) -> NDArray[np.float64]:
         n = states.shape[0]
         if terms is None:
@@ -425,84 +431,25 @@ class PeopleAsSensors:
 
 
 def _hidden_counts(
-    occupied: NDArray[np.bool_], valid: NDArray[np.bool_] | None, states: NDArray[Any] | None
+    occupied: Any, valid: NDArray[np.bool_] | None, states: Any
 ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     """Per cell: maps where it is counted (valid and, given ``states``, hidden), and occupied among them.
 
     Summed block by block of maps (integer counts: exact whatever the blocks), so the boolean
-    temporaries never exceed one block.
+    temporaries never exceed one block (packed maps, :mod:`pasmap.packed`, are unpacked a block
+    at a time).
     """
     n_counted = np.zeros(occupied.shape[1:], dtype=np.int64)
     n_occupied = np.zeros(occupied.shape[1:], dtype=np.int64)
     for start in range(0, occupied.shape[0], _POSTERIOR_BLOCK_ROWS):
         rows = slice(start, start + _POSTERIOR_BLOCK_ROWS)
-        counted = np.ones(occupied[rows].shape, dtype=bool) if valid is None else valid[rows].copy()
+        block = occupied[rows]
+        counted = np.ones(block.shape, dtype=bool) if valid is None else valid[rows].copy()
         if states is not None:
             counted &= states[rows] == CellState.UNKNOWN
         n_counted += counted.sum(axis=0)
-        n_occupied += (occupied[rows] & counted).sum(axis=0)
+        n_occupied += (block & counted).sum(axis=0)
     return n_counted.reshape(-1), n_occupied.reshape(-1)
-
-
-class _MapTerms:
-    """What the posteriors of several estimators of the same maps compute alike, computed once:
-    the standard grid's log-odds, its unknown cells, and the hard actionlets of each k-means
-    encoder (estimators fitted together share one per feature set)."""
-
-    def __init__(self, cell_states: NDArray[Any], model: InverseSensorModel) -> None:
-        codes = np.asarray(cell_states, dtype=np.int64)
-        self.standard = model.log_odds[codes]
-        self.unknown = codes == CellState.UNKNOWN
-        self._actions: dict[tuple[int, str], tuple[ActionletEncoder, NDArray[np.int64]]] = {}
-
-    def log_likelihood_ratio(self, estimator: PeopleAsSensors, features: ArrayLike) -> NDArray[np.float64]:
-        encoder = getattr(estimator, "encoder_", None)
-        if encoder is None or not isinstance(estimator.sensor_model_, EmpiricalCellModel):
-            return estimator.log_likelihood_ratio(features)
-        key = (id(encoder), estimator.config.feature_set)
-        if key not in self._actions:  # the encoder is kept beside its labels, so its id stays its own
-            self._actions[key] = (encoder, estimator.actions(features))
-        return estimator.sensor_model_.log_likelihood_ratio(self._actions[key][1])
-
-
-def posteriors(
-    estimators: Mapping[str, PeopleAsSensors],
-    features: Callable[[str], ArrayLike],
-    cell_states: ArrayLike,
-    model: InverseSensorModel,
-) -> dict[str, NDArray[np.float64]]:
-    """Each estimator's :meth:`PeopleAsSensors.posterior` of the same maps, bit for bit.
-
-    What they compute alike is computed once (the standard grid's log-odds, its unknown cells,
-    the actionlets of a shared k-means encoder): scoring many variants of one trial costs less.
-
-    Parameters
-    ----------
-    estimators : mapping of str to PeopleAsSensors
-        Fitted estimators by name.
-    features : callable
-        The feature rows an estimator of a given ``feature_set`` reads, shape (N, n_features)
-        (for example :meth:`pasmap.pipeline.EpisodeFrames.model_features` of the maps' steps).
-    cell_states : array_like of shape (N, rows, cols), int
-    model : InverseSensorModel
-
-    Returns
-    -------
-    dict of str to ndarray of shape (N, rows, cols)
-    """
-    states = np.asarray(cell_states)
-    if states.shape[0] > _POSTERIOR_BLOCK_ROWS:
-        return {name: e.posterior(features(e.config.feature_set), states, model) for name, e in estimators.items()}
-    terms = _MapTerms(states, model)
-    out = {}
-    for name, estimator in estimators.items():
-        rows = features(estimator.config.feature_set)
-        if type(estimator).posterior is not PeopleAsSensors.posterior:  # a subclass's own posterior
-            out[name] = estimator.posterior(rows, states, model)
-            continue
-        estimator._check_fitted("posterior")
-        out[name] = estimator._posterior_block(rows, states, model, terms)
-    return out
 
 
 def with_prior_clamp(estimator: PeopleAsSensors, low: float | None) -> PeopleAsSensors:

@@ -180,6 +180,7 @@ def trial_evidence(
     pedestrian_seen_each: ArrayLike,
     probabilities: Mapping[str, NDArray[np.float64]],
     extra_scores: Mapping[str, ArrayLike] | None = None,
+    cell_histograms: bool = True,
 ) -> TrialEvidence:
     """The driver-evidence record of one trial from its scored frames.
 
@@ -198,6 +199,9 @@ def trial_evidence(
         Frame scores of warnings that have no map (rules and ceilings,
         :mod:`pasmap.evaluation.warning_rules`); set to 0 in frames without a pedestrian cell, as a
         map's frame score is. They have no pedestrian-cell histograms.
+    cell_histograms : bool
+        Keep the pedestrian-cell histograms (the ranking scores need them); a record that only
+        calibrates warning thresholds needs the frame scores alone, and is kept smaller without.
 
     Notes
     -----
@@ -241,7 +245,9 @@ def trial_evidence(
         frame_score={**{name: frame_scores(p, cells) for name, p in probabilities.items()}, **extra},
         cell_histograms={
             name: compact_histogram(score_histograms(p[cells], y[cells])) for name, p in probabilities.items()
-        },
+        }
+        if cell_histograms
+        else {},
     )
 
 

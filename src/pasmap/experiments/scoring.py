@@ -22,10 +22,11 @@ from pasmap.evaluation.driver_evidence import (
     trial_evidence,
 )
 from pasmap.evaluation.warning_rules import extra_frame_scores
-from pasmap.imputation import PeopleAsSensors, posteriors
+from pasmap.imputation import PeopleAsSensors
 from pasmap.lidar import CellState
 from pasmap.metrics import image_similarity_batch
 from pasmap.pipeline import EpisodeFrames, MappingConfig
+from pasmap.posteriors import posteriors
 
 __all__ = ["HistogramSums", "TrialResult", "evidence_of_frames", "rule_scores_of_frames", "score_frames"]
 

@@ -16,6 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from pasmap.packed import is_packed
+
 __all__ = ["EmpiricalCellModel"]
 
 
@@ -74,7 +76,7 @@ class EmpiricalCellModel:
             raise ValueError(f"alpha must be positive, got {self.alpha}")
         if not self.spatial_sigma_cells >= 0:
             raise ValueError(f"spatial_sigma_cells must be >= 0, got {self.spatial_sigma_cells}")
-        occ = np.asarray(occupied)
+        occ: Any = occupied if is_packed(occupied) and valid is None else np.asarray(occupied)
         act = np.asarray(actions)
         if occ.dtype != np.bool_ or occ.ndim != 2:
             raise ValueError(f"occupied must be a boolean array of shape (N, n_cells), got {occ.dtype} {occ.shape}")
@@ -87,7 +89,7 @@ class EmpiricalCellModel:
         if valid is None:
             occupied_counts = _count_by_action(occ, onehot)
             free_counts = onehot.sum(axis=0)[None, :] - occupied_counts
-            self.occupancy_rate_ = occ.mean(axis=0) if occ.shape[0] else np.zeros(occ.shape[1])
+            self.occupancy_rate_ = _mean_by_block(occ) if occ.shape[0] else np.zeros(occ.shape[1])
         else:
             mask = np.asarray(valid)
             if mask.dtype != np.bool_ or mask.shape != occ.shape:
@@ -161,6 +163,17 @@ class EmpiricalCellModel:
         if model.occupancy_rate_.shape != (model.n_cells_,):
             raise ValueError(f"sensor model state: occupancy rate of shape {model.occupancy_rate_.shape}")
         return model
+
+
+def _mean_by_block(cells: Any) -> NDArray[np.float64]:
+    """``cells.mean(axis=0)`` of boolean maps (N, n_cells), packed ones a block of rows at a time
+    (the count is an exact integer either way, so the mean is the same float)."""
+    if not is_packed(cells):
+        return np.asarray(cells.mean(axis=0), dtype=float)
+    total = np.zeros(cells.shape[1], dtype=np.int64)
+    for start in range(0, cells.shape[0], _COUNT_BLOCK_ROWS):
+        total += cells[start : start + _COUNT_BLOCK_ROWS].sum(axis=0)
+    return np.asarray(total / cells.shape[0], dtype=float)
 
 
 #: Maps counted per block in :func:`_count_by_action`: bounds the float copy of the maps.

@@ -102,14 +102,15 @@ def k_search_row(
     the calibrated variant with ``record_calibrated``) and the k-means fitted at ``k`` (by
     feature set)."""
     val = validation.subset(validation.everything(), config.validation_stride)
+    val_states, val_truth = np.asarray(val.states), np.asarray(val.truth)  # every n-th step: small
     encoders: dict[str, ActionletEncoder] = {}
     model = fit_variant(config, k, training, encoders=encoders)
-    prob = model.posterior(val.features, val.states, config.mapping.inverse_sensor_model)
-    row = {"k": int(k), "validation_psi": float(image_similarity_batch(prob >= config.threshold, val.truth).mean())}
+    prob = model.posterior(val.features, val_states, config.mapping.inverse_sensor_model)
+    row = {"k": int(k), "validation_psi": float(image_similarity_batch(prob >= config.threshold, val_truth).mean())}
     if record_calibrated:
         calibrated = fit_variant(config, k, training, VARIANTS["people_as_sensors_calibrated"], encoders)
-        prob = calibrated.posterior(val.features, val.states, config.mapping.inverse_sensor_model)
-        row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val.truth).mean())
+        prob = calibrated.posterior(val.features, val_states, config.mapping.inverse_sensor_model)
+        row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
     return row, encoders
 
 
@@ -131,11 +132,12 @@ def tune(
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
     rows = [training.trial_rows(i, config.validation_stride) for i in range(len(training.groups))]
-    args = (  # views into the stacked training maps (every validation_stride-th scored step)
+    truth_by_trial = [training.truth[r] for r in rows]  # every validation_stride-th scored step, unpacked
+    args = (
         [training.features[r] for r in rows],
-        [training.truth[r] for r in rows],
+        truth_by_trial,
         [training.states[r] for r in rows],
-        [np.broadcast_to(np.True_, training.truth[r].shape) for r in rows],
+        [np.broadcast_to(np.True_, t.shape) for t in truth_by_trial],
         list(training.groups),
     )
     features, truth, states = training.features, training.truth, training.states

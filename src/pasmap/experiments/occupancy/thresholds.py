@@ -26,9 +26,10 @@ from pasmap.evaluation.warning_rules import RULES
 from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.occupancy.config import OccupancyExperimentConfig
 from pasmap.experiments.occupancy.training import TrainingPool
-from pasmap.imputation import PeopleAsSensors, posteriors, select_features
+from pasmap.imputation import PeopleAsSensors, select_features
 from pasmap.lidar import CellState
 from pasmap.pipeline import MappingConfig
+from pasmap.posteriors import posteriors
 from pasmap.splits import trial_folds
 from pasmap.variants import target_of
 
@@ -117,6 +118,7 @@ def _pool_evidence(
         extra.seen_each,
         probabilities,
         extra.rules,
+        cell_histograms=False,  # the thresholds read the frame scores only
     )
 
 

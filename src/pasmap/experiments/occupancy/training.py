@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pasmap.evaluation.warning_rules import rule_frame_scores
+from pasmap.packed import PackedCellStates, PackedMasks
 from pasmap.pipeline import EpisodeFrames
 
 __all__ = ["TrainingPool", "TrialExtra", "stack_pool"]
@@ -25,21 +26,23 @@ class TrialExtra(NamedTuple):
 
 
 class TrainingPool(NamedTuple):
-    """Maps of every trial's scored steps, stacked once.
+    """Maps of every trial's scored steps, stacked once, one bit per cell (:mod:`pasmap.packed`).
 
     Rows ``offsets[i]:offsets[i + 1]`` are trial ``i``'s steps with a full feature window, in
-    order; ``groups[i]`` is its subject. Per-trial views are slices, so tuning and the
-    leave-one-subject-out folds need no second copy of the maps. ``covered`` (static obstacles
-    and vehicles) and ``extras`` let a trial be scored for driver evidence.
+    order; ``groups[i]`` is its subject. Indexing rows of a map stack gives them unpacked (a
+    trial's rows are a slice); the fits read whole stacks a block of rows at a time, so neither
+    the pool nor a fit holds the maps unpacked: the pool is a fifth of the size of ``bool`` and
+    ``int8`` arrays. ``covered`` (static obstacles and vehicles) and ``extras`` let a trial be
+    scored for driver evidence.
     """
 
     features: NDArray[np.float64]
-    truth: NDArray[np.bool_]
-    states: NDArray[np.int8]
-    pedestrian_truth: NDArray[np.bool_]
+    truth: PackedMasks
+    states: PackedCellStates
+    pedestrian_truth: PackedMasks
     offsets: NDArray[np.int64]
     groups: tuple[str, ...]
-    covered: NDArray[np.bool_]
+    covered: PackedMasks
     extras: tuple[TrialExtra, ...]
 
     def trial_rows(self, index: int, stride: int = 1) -> slice:
@@ -50,7 +53,7 @@ class TrainingPool(NamedTuple):
         """The trials where ``keep`` is True, every ``stride``-th of their rows.
 
         A run of consecutive trials at stride 1 (the training trials, stacked first) comes back as
-        views of these arrays; any other subset is a copy.
+        views of these arrays; any other subset is a copy (of the packed maps).
         """
         kept = np.flatnonzero(keep)
         parts = [np.arange(self.offsets[i], self.offsets[i + 1])[::stride] for i in kept]
@@ -61,9 +64,9 @@ class TrainingPool(NamedTuple):
         else:
             rows = np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
         return TrainingPool(
-            self.features[rows], self.truth[rows], self.states[rows], self.pedestrian_truth[rows],
+            self.features[rows], self.truth.take(rows), self.states.take(rows), self.pedestrian_truth.take(rows),
             np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-            tuple(g for g, k in zip(self.groups, keep, strict=True) if k), self.covered[rows],
+            tuple(g for g, k in zip(self.groups, keep, strict=True) if k), self.covered.take(rows),
             tuple(e for e, k in zip(self.extras, keep, strict=True) if k) if stride == 1 else (),
         )  # fmt: skip
 
@@ -84,10 +87,10 @@ def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1) -> TrainingPool
         groups.append(f.group)
         steps = np.flatnonzero(f.valid_step)[::stride]
         feats.append(f.features[steps])
-        truth.append(f.truth[steps])
-        states.append(f.cell_states[steps])
-        peds.append(f.truth[steps] & ~f.vehicle_cells[steps])
-        covered.append(f.vehicle_cells[steps])
+        truth.append(PackedMasks.pack(f.truth[steps]))
+        states.append(PackedCellStates.pack(f.cell_states[steps]))
+        peds.append(PackedMasks.pack(f.truth[steps] & ~f.vehicle_cells[steps]))
+        covered.append(PackedMasks.pack(f.vehicle_cells[steps]))
         rules = rule_frame_scores(f.time_s, f.speed_mps, f.accel_mps2, f.valid_step)
         extras.append(
             TrialExtra(
@@ -100,21 +103,21 @@ def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1) -> TrainingPool
         )
     offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
     return TrainingPool(
-        _stack_and_release(feats),
-        _stack_and_release(truth),
-        _stack_and_release(states),
-        _stack_and_release(peds),
+        _stack_and_release(feats, np.concatenate),
+        _stack_and_release(truth, PackedMasks.concatenate),
+        _stack_and_release(states, PackedCellStates.concatenate),
+        _stack_and_release(peds, PackedMasks.concatenate),
         offsets,
         tuple(groups),
-        _stack_and_release(covered),
+        _stack_and_release(covered, PackedMasks.concatenate),
         tuple(extras),
     )
 
 
-def _stack_and_release(parts: list[NDArray[Any]]) -> NDArray[Any]:
-    """``np.concatenate(parts)``, emptying ``parts``: the per-trial pieces of one array are let go
+def _stack_and_release(parts: list[Any], concatenate: Callable[[list[Any]], Any]) -> Any:
+    """``concatenate(parts)``, emptying ``parts``: the per-trial pieces of one array are let go
     before the next array is stacked, so that stacking needs one array's worth of memory, not
     the pool's."""
-    out = np.concatenate(parts)
+    out = concatenate(parts)
     parts.clear()
     return out

@@ -1,0 +1,175 @@
+"""Stacks of grid maps stored one bit per cell, read back by blocks of rows.
+
+A boolean map of a 20 x 30 grid is 600 bytes as a NumPy ``bool`` array and 75 bytes packed
+(:func:`numpy.packbits`); a cell state (:class:`pasmap.lidar.CellState`: free, occupied or
+unknown) is two bits. Studies that keep the maps of many trials (the training pool of
+``reproduce occupancy``) keep them packed, and the estimators that count over them
+(:meth:`pasmap.imputation.PeopleAsSensors.fit`) read them a block of rows at a time, so that
+neither the pool nor a fit holds the maps unpacked.
+
+Both classes behave as read-only arrays of shape ``(N, rows, cols)`` for what those readers
+need: ``shape``, ``ndim``, ``dtype``, ``len``, indexing rows (a slice, an integer array or a
+boolean mask; the result is an unpacked NumPy array, the same values as the array that was
+packed), :meth:`take` (a packed subset) and ``np.asarray`` (the whole stack unpacked).
+Pure data containers: no I/O, no pickling of their own.
+"""
+
+from __future__ import annotations
+
+from typing import Any, TypeGuard
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["PackedCellStates", "PackedMasks", "is_packed"]
+
+Rows = slice | NDArray[np.integer[Any]] | NDArray[np.bool_]
+
+
+class PackedMasks:
+    """N boolean maps of shape ``map_shape``, one bit per cell (row-major, :func:`numpy.packbits`).
+
+    Parameters
+    ----------
+    bits : ndarray of shape (N, ceil(cells / 8)), uint8
+        The packed rows (as :meth:`pack` makes them).
+    map_shape : tuple of int
+        Shape of one map: ``(rows, cols)``, or ``(cells,)`` for flattened maps.
+    """
+
+    dtype = np.dtype(np.bool_)
+
+    def __init__(self, bits: NDArray[np.uint8], map_shape: tuple[int, ...]) -> None:
+        cells = int(np.prod(map_shape))
+        if bits.dtype != np.uint8 or bits.ndim != 2 or bits.shape[1] != (cells + 7) // 8:
+            raise ValueError(f"bits must be uint8 of shape (N, {(cells + 7) // 8}), got {bits.dtype} {bits.shape}")
+        self.bits = bits
+        self.map_shape = tuple(int(v) for v in map_shape)
+        self._cells = cells
+
+    @classmethod
+    def pack(cls, maps: ArrayLike) -> PackedMasks:
+        """Pack boolean maps of shape (N, rows, cols) (or (N, cells))."""
+        x = np.asarray(maps)
+        if x.dtype != np.bool_ or x.ndim < 2:
+            raise ValueError(f"maps must be a boolean array of shape (N, ...), got {x.dtype} {x.shape}")
+        cells = int(np.prod(x.shape[1:]))
+        return cls(np.packbits(x.reshape(x.shape[0], cells), axis=1), x.shape[1:])
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return (int(self.bits.shape[0]), *self.map_shape)
+
+    @property
+    def ndim(self) -> int:
+        return 1 + len(self.map_shape)
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.bits.nbytes)
+
+    def __len__(self) -> int:
+        return int(self.bits.shape[0])
+
+    def __getitem__(self, rows: Rows) -> NDArray[np.bool_]:
+        """The maps of ``rows``, unpacked: shape (n, *map_shape), bool."""
+        part = self.bits[rows]
+        flat = np.unpackbits(part, axis=1, count=self._cells)
+        return flat.view(np.bool_).reshape(part.shape[0], *self.map_shape)
+
+    def take(self, rows: Rows) -> PackedMasks:
+        """The maps of ``rows``, still packed (a view for a slice)."""
+        return PackedMasks(self.bits[rows], self.map_shape)
+
+    def reshape(self, n: int, *shape: int) -> PackedMasks:
+        """The same maps with another map shape (``reshape(N, -1)`` flattens each map)."""
+        if n != len(self):
+            raise ValueError(f"cannot reshape {len(self)} maps into {n}")
+        new = (self._cells,) if tuple(shape) == (-1,) else tuple(int(v) for v in shape)
+        if int(np.prod(new)) != self._cells:
+            raise ValueError(f"maps of {self._cells} cells cannot take shape {new}")
+        return PackedMasks(self.bits, new)
+
+    def __array__(self, dtype: Any = None, copy: bool | None = None) -> NDArray[Any]:
+        out = self[slice(None)]
+        return out if dtype is None else out.astype(dtype)
+
+    @staticmethod
+    def concatenate(parts: list[PackedMasks]) -> PackedMasks:
+        """The maps of ``parts`` one after the other (they must share their map shape)."""
+        if not parts:
+            raise ValueError("nothing to concatenate")
+        shapes = {p.map_shape for p in parts}
+        if len(shapes) != 1:
+            raise ValueError(f"maps of different shapes: {sorted(shapes)}")
+        return PackedMasks(np.concatenate([p.bits for p in parts]), parts[0].map_shape)
+
+
+class PackedCellStates:
+    """N maps of :class:`pasmap.lidar.CellState` codes (0 free, 1 occupied, 2 unknown), two bits a cell.
+
+    Indexing rows gives the ``int8`` codes back, the same values as the array that was packed.
+    """
+
+    dtype = np.dtype(np.int8)
+
+    def __init__(self, occupied: PackedMasks, unknown: PackedMasks) -> None:
+        if occupied.shape != unknown.shape:
+            raise ValueError(f"planes of different shapes: {occupied.shape}, {unknown.shape}")
+        self.occupied = occupied
+        self.unknown = unknown
+
+    @classmethod
+    def pack(cls, states: ArrayLike) -> PackedCellStates:
+        """Pack ``int8`` cell-state codes of shape (N, rows, cols)."""
+        x = np.asarray(states)
+        if x.dtype != np.int8 or x.ndim < 2:
+            raise ValueError(f"states must be an int8 array of shape (N, ...), got {x.dtype} {x.shape}")
+        if x.size and (int(x.min()) < 0 or int(x.max()) > 2):
+            raise ValueError(f"cell states must be codes 0, 1 or 2, got range [{x.min()}, {x.max()}]")
+        return cls(PackedMasks.pack(x == 1), PackedMasks.pack(x == 2))
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        return self.occupied.shape
+
+    @property
+    def ndim(self) -> int:
+        return self.occupied.ndim
+
+    @property
+    def nbytes(self) -> int:
+        return self.occupied.nbytes + self.unknown.nbytes
+
+    def __len__(self) -> int:
+        return len(self.occupied)
+
+    def __getitem__(self, rows: Rows) -> NDArray[np.int8]:
+        """The codes of ``rows``, unpacked: shape (n, *map_shape), int8."""
+        codes = self.occupied[rows].view(np.int8).copy()
+        codes += 2 * self.unknown[rows].view(np.int8)
+        return codes
+
+    def take(self, rows: Rows) -> PackedCellStates:
+        """The maps of ``rows``, still packed."""
+        return PackedCellStates(self.occupied.take(rows), self.unknown.take(rows))
+
+    def reshape(self, n: int, *shape: int) -> PackedCellStates:
+        """The same maps with another map shape."""
+        return PackedCellStates(self.occupied.reshape(n, *shape), self.unknown.reshape(n, *shape))
+
+    def __array__(self, dtype: Any = None, copy: bool | None = None) -> NDArray[Any]:
+        out = self[slice(None)]
+        return out if dtype is None else out.astype(dtype)
+
+    @staticmethod
+    def concatenate(parts: list[PackedCellStates]) -> PackedCellStates:
+        """The maps of ``parts`` one after the other."""
+        return PackedCellStates(
+            PackedMasks.concatenate([p.occupied for p in parts]), PackedMasks.concatenate([p.unknown for p in parts])
+        )
+
+
+def is_packed(maps: object) -> TypeGuard[PackedMasks | PackedCellStates]:
+    """Whether ``maps`` is a packed stack (:class:`PackedMasks` or :class:`PackedCellStates`)."""
+    return isinstance(maps, (PackedMasks, PackedCellStates))

@@ -1,0 +1,125 @@
+"""Bit-packed map stacks (``pasmap.packed``): the same values back, and fits that read them by
+blocks give the estimator of the unpacked arrays, bit for bit."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pasmap.imputation import ImputationConfig, PeopleAsSensors, _hidden_counts
+from pasmap.lidar import CellState, InverseSensorModel
+from pasmap.packed import PackedCellStates, PackedMasks, is_packed
+from pasmap.sensor_models import empirical
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(0, 30),
+    rows=st.integers(1, 7),
+    cols=st.integers(1, 9),
+    seed=st.integers(0, 2**16),
+)
+def test_masks_and_states_come_back_as_packed(n, rows, cols, seed):
+    rng = np.random.default_rng(seed)
+    masks = rng.random((n, rows, cols)) < 0.3
+    states = rng.integers(0, 3, (n, rows, cols)).astype(np.int8)
+    pm, ps = PackedMasks.pack(masks), PackedCellStates.pack(states)
+    assert pm.shape == masks.shape and ps.shape == states.shape and len(pm) == n
+    back_m, back_s = np.asarray(pm), np.asarray(ps)
+    assert back_m.dtype == np.bool_ and back_s.dtype == np.int8
+    np.testing.assert_array_equal(back_m, masks)
+    np.testing.assert_array_equal(back_s, states)
+    pick = rng.random(n) < 0.5
+    index = np.flatnonzero(pick)[::-1]
+    for key in (slice(1, None, 2), pick, index):
+        np.testing.assert_array_equal(pm[key], masks[key])
+        np.testing.assert_array_equal(ps[key], states[key])
+        np.testing.assert_array_equal(np.asarray(pm.take(key)), masks[key])
+        np.testing.assert_array_equal(np.asarray(ps.take(key)), states[key])
+    flat = pm.reshape(n, -1)
+    assert flat.shape == (n, rows * cols)
+    np.testing.assert_array_equal(flat[: n // 2], masks.reshape(n, rows * cols)[: n // 2])
+    both = PackedMasks.concatenate([pm, pm.take(slice(0, 2))])
+    np.testing.assert_array_equal(np.asarray(both), np.concatenate([masks, masks[:2]]))
+
+
+def test_packed_stacks_are_an_eighth_and_a_quarter_of_the_arrays():
+    masks = np.zeros((100, 20, 30), dtype=bool)
+    states = np.zeros((100, 20, 30), dtype=np.int8)
+    assert PackedMasks.pack(masks).nbytes * 8 == masks.nbytes
+    assert PackedCellStates.pack(states).nbytes * 4 == states.nbytes
+
+
+def test_bad_input_is_refused_with_what_is_wrong():
+    with pytest.raises(ValueError, match="boolean"):
+        PackedMasks.pack(np.zeros((3, 2, 2), dtype=np.int8))
+    with pytest.raises(ValueError, match="codes 0, 1 or 2"):
+        PackedCellStates.pack(np.full((3, 2, 2), 5, dtype=np.int8))
+    with pytest.raises(ValueError, match="uint8"):
+        PackedMasks(np.zeros((3, 2), dtype=np.uint8), (4, 5))
+    assert not is_packed(np.zeros(3)) and is_packed(PackedMasks.pack(np.zeros((1, 2), bool)))
+
+
+def _data(seed: int, n: int, shape=(6, 7)):
+    rng = np.random.default_rng(seed)
+    features = rng.normal(size=(n, 21))
+    truth = rng.random((n, *shape)) < 0.2
+    truth[features[:, 0] > 0.3, 2, 3] = True
+    states = rng.choice([CellState.FREE, CellState.OCCUPIED, CellState.UNKNOWN], size=(n, *shape)).astype(np.int8)
+    return features, truth, states
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        ImputationConfig(n_actions=4),
+        ImputationConfig(n_actions=5, hidden_prior="base_rate", spatial_sigma_cells=1.0),
+        ImputationConfig(n_actions=3, feature_set="distance_only", fuse_cells="hidden"),
+    ],
+)
+def test_a_fit_on_packed_maps_is_the_fit_on_the_arrays(monkeypatch, options):
+    # Blocks smaller than the data, so that the counts are summed over several blocks.
+    monkeypatch.setattr(empirical, "_COUNT_BLOCK_ROWS", 64)
+    monkeypatch.setattr("pasmap.imputation._POSTERIOR_BLOCK_ROWS", 96)
+    features, truth, states = _data(0, 300)
+    plain = PeopleAsSensors(options).fit(features, truth, cell_states=states)
+    packed = PeopleAsSensors(options).fit(features, PackedMasks.pack(truth), cell_states=PackedCellStates.pack(states))
+    for name in ("counts_", "log_lik_", "occupancy_rate_"):
+        np.testing.assert_array_equal(getattr(packed.sensor_model_, name), getattr(plain.sensor_model_, name))
+    np.testing.assert_array_equal(packed.hidden_rate_, plain.hidden_rate_)
+    test_features, _, test_states = _data(1, 50)
+    ism = InverseSensorModel()
+    np.testing.assert_array_equal(
+        packed.posterior(test_features, test_states, ism), plain.posterior(test_features, test_states, ism)
+    )
+    keep = np.arange(300) % 3 != 0
+    masked_plain = PeopleAsSensors(replace(options, random_state=1)).fit(
+        features, truth, cell_states=states, valid_step=keep
+    )
+    masked_packed = PeopleAsSensors(replace(options, random_state=1)).fit(
+        features, PackedMasks.pack(truth), cell_states=PackedCellStates.pack(states), valid_step=keep
+    )
+    np.testing.assert_array_equal(masked_packed.sensor_model_.log_lik_, masked_plain.sensor_model_.log_lik_)
+
+
+def test_hidden_counts_of_packed_maps_equal_a_count_by_hand():
+    _, truth, states = _data(2, 40, (3, 4))
+    n_counted, n_occupied = _hidden_counts(PackedMasks.pack(truth), None, PackedCellStates.pack(states))
+    hidden = states == CellState.UNKNOWN
+    np.testing.assert_array_equal(n_counted, hidden.sum(axis=0).ravel())
+    np.testing.assert_array_equal(n_occupied, (hidden & truth).sum(axis=0).ravel())
+
+
+def test_a_gmm_fit_reads_packed_maps_whole():
+    features, truth, states = _data(3, 120)
+    options = ImputationConfig(n_actions=2, sensor_model="gmm")
+    plain = PeopleAsSensors(options).fit(features, truth, cell_states=states)
+    packed = PeopleAsSensors(options).fit(features, PackedMasks.pack(truth), cell_states=PackedCellStates.pack(states))
+    ism = InverseSensorModel()
+    np.testing.assert_array_equal(
+        packed.posterior(features[:9], states[:9], ism), plain.posterior(features[:9], states[:9], ism)
+    )
