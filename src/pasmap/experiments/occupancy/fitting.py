@@ -25,9 +25,13 @@ from pasmap.variants import VARIANTS, target_of
 
 __all__ = [
     "Chosen",
+    "FitPart",
+    "assemble_fit",
     "best_k",
     "choose_and_fit",
     "fit_all",
+    "fit_part",
+    "fit_parts",
     "fit_variant",
     "k_candidates",
     "k_search_row",
@@ -215,19 +219,80 @@ def choose_and_fit(
     """k on validation trials, the variants fitted on training trials, pooling by CV, clamps on validation.
 
     ``searched`` is :func:`search_k`'s result where the search has run already (as separate
-    tasks: :func:`fit_all`).
+    tasks: :func:`fit_all`). The fit runs as its parts (:func:`fit_parts`), one after the other;
+    :func:`fit_all` runs the same parts as tasks side by side.
     """
-    encoders: dict[str, ActionletEncoder] = {}
-    if searched is not None:
-        k, k_search, encoders = searched[0], searched[1], dict(searched[2])
-    elif config.n_actions is None:
-        k, k_search, encoders = search_k(config, training, validation, progress, record_calibrated)
-    else:
-        k, k_search = config.n_actions, []
-    models = {name: fit_variant(config, k, training, VARIANTS[name], encoders) for name in variants}
-    thresholds, tuning = tune(config, models, training, progress)
+    if searched is None and config.n_actions is None:
+        searched = search_k(config, training, validation, progress, record_calibrated)
+    k, k_search, encoders = _searched_or_fixed(config, searched)
+    parts = [fit_part(config, training, validation, variants, k, encoders, part) for part in fit_parts(variants)]
+    return assemble_fit(k, k_search, variants, parts)
+
+
+#: One part of a fit (:func:`fit_part`): its fitted models, psi thresholds, tuning and clamp records.
+FitPart = tuple[dict[str, PeopleAsSensors], dict[str, float], dict[str, Any], dict[str, Any]]
+
+
+def fit_parts(variants: tuple[str, ...]) -> list[str | None]:
+    """The parts of a fit of ``variants``: None (every variant whose pooling is not tuned), then
+    each variant tuned by grouped CV (its tuning is most of a fit's cost)."""
+    return [None, *[name for name in TUNED_VARIANTS if name in variants]]
+
+
+def fit_part(
+    config: OccupancyExperimentConfig,
+    training: TrainingPool,
+    validation: TrainingPool,
+    variants: tuple[str, ...],
+    k: int,
+    encoders: dict[str, ActionletEncoder],
+    part: str | None,
+) -> FitPart:
+    """Fit one part of ``variants`` at ``k`` (:func:`fit_parts`): the variants, the pooling and
+    threshold of a tuned variant by grouped CV with its refit, and the prior clamp of each.
+
+    Every model is fitted from the same data, k and seed whichever part it is in (a k-means of
+    a feature set that two parts need is fitted in each, to the same centres), so the parts
+    together are the whole fit.
+    """
+    names = [n for n in variants if n not in TUNED_VARIANTS] if part is None else [part]
+    own = dict(encoders)
+    models = {name: fit_variant(config, k, training, VARIANTS[name], own) for name in names}
+    thresholds, tuning = tune(config, models, training, False)
     clamps = tune_clamps(config, models, validation)
-    return Chosen(k, k_search, models, thresholds, tuning, clamps)
+    return models, thresholds, tuning, clamps
+
+
+def assemble_fit(k: int, k_search: list[dict[str, float]], variants: tuple[str, ...], parts: list[FitPart]) -> Chosen:
+    """The :class:`Chosen` of a fit from its parts, every record in the order of ``variants``."""
+    models: dict[str, PeopleAsSensors] = {}
+    thresholds: dict[str, float] = {}
+    tuning: dict[str, Any] = {}
+    clamps: dict[str, Any] = {}
+    for part_models, part_thresholds, part_tuning, part_clamps in parts:
+        models.update(part_models)
+        thresholds.update(part_thresholds)
+        tuning.update(part_tuning)
+        clamps.update(part_clamps)
+    tuned = [name for name in TUNED_VARIANTS if name in thresholds]
+    return Chosen(
+        k,
+        k_search,
+        {name: models[name] for name in variants},
+        {name: thresholds[name] for name in tuned},
+        {name: tuning[name] for name in tuned},
+        {name: clamps[name] for name in variants if name in clamps},
+    )
+
+
+def _searched_or_fixed(
+    config: OccupancyExperimentConfig, searched: tuple[int, list[dict[str, float]], dict[str, ActionletEncoder]] | None
+) -> tuple[int, list[dict[str, float]], dict[str, ActionletEncoder]]:
+    if searched is not None:
+        return searched[0], searched[1], dict(searched[2])
+    if config.n_actions is None:
+        raise ValueError("no k: search it first (search_k) or fix n_actions")
+    return config.n_actions, [], {}
 
 
 def fit_all(
@@ -243,9 +308,10 @@ def fit_all(
     prior clamp: each fold repeats the whole choice on the other subjects' trials only, k on their
     validation trials, pooling by CV over their training subjects, the clamp on their validation
     trials). Two engine calls: the k search as one task per fit and candidate k (the largest k
-    first), then the rest of each fit (variants, pooling, clamps) as one task per fit. Small
-    tasks keep every core busy to the end of the search; each task is the computation the whole
-    fit runs in turn, so the result is the same on any engine.
+    first), then the rest of each fit as its parts (:func:`fit_parts`: the untuned variants, and
+    each tuned variant with its grouped CV), one task each. Small tasks keep every core busy to
+    the end; each task is the computation :func:`choose_and_fit` runs in turn, so the result is
+    the same on any engine.
     """
     subjects = [subject for subject, _ in leave_one_group_out(training.groups)]
     shared = _FitShared(config, training, validation)
@@ -253,7 +319,7 @@ def fit_all(
     searched: list[Any] = [None] * len(fits)
     if config.n_actions is None:
         # The k search first, one task per fit and candidate (the largest k first: the cores stay
-        # busy to the end), then the rest of each fit as one task.
+        # busy to the end).
         maps = np.diff(training.offsets)
         groups = np.array(training.groups)
         candidates = {f: k_candidates(config, int(maps.sum() if f is None else maps[groups != f].sum())) for f in fits}
@@ -264,10 +330,21 @@ def fit_all(
         )  # fmt: skip
         by_task = dict(zip(tasks, rows, strict=True))
         searched = [best_k([by_task[(f, k)] for k in candidates[f]]) for f in fits]
-    fitted = run_tasks(
-        _fit_task, list(zip(fits, searched, strict=True)), shared, scheduler=config.scheduler,
-        workers=config.workers, progress=progress, desc="fitting (all subjects, then leave one out)", unit="fit",
+    # The rest of each fit as its parts (the tuned variants first: the largest tasks).
+    parts_of = {f: fit_parts(tuple(VARIANTS) if f is None else LOSO_VARIANTS) for f in fits}
+    part_tasks = sorted(
+        ((i, part, searched[i]) for i, f in enumerate(fits) for part in parts_of[f]), key=lambda t: t[1] is None
+    )
+    done = run_tasks(
+        _fit_task, [(fits[i], part, found) for i, part, found in part_tasks], shared, scheduler=config.scheduler,
+        workers=config.workers, progress=progress, desc="fitting (all subjects, then leave one out)", unit="part",
     )  # fmt: skip
+    by_part = {(i, part): result for (i, part, _), result in zip(part_tasks, done, strict=True)}
+    fitted = []
+    for i, f in enumerate(fits):
+        k, k_search, _ = _searched_or_fixed(config, searched[i])
+        variants = tuple(VARIANTS) if f is None else LOSO_VARIANTS
+        fitted.append(assemble_fit(k, k_search, variants, [by_part[(i, part)] for part in parts_of[f]]))
     chosen, folds = fitted[0], fitted[1:]
     out: dict[str, dict[str, PeopleAsSensors]] = {}
     report: dict[str, Any] = {}
@@ -310,13 +387,12 @@ def _k_task(task: tuple[str | None, int], shared: _FitShared) -> tuple[dict[str,
     return k_search_row(shared.config, training, validation, k, record_calibrated=subject is None)
 
 
-def _fit_task(task: tuple[str | None, Any], shared: _FitShared) -> Chosen:
-    """An engine task: with ``subject`` None, the choice and fit of every variant on all training
-    subjects; otherwise the leave-one-subject-out choice and fit on every subject but ``subject``.
-    ``searched`` is the k search's result (:func:`best_k`), or None to search here."""
-    subject, searched = task
+def _fit_task(task: tuple[str | None, str | None, Any], shared: _FitShared) -> FitPart:
+    """An engine task: one part (:func:`fit_part`) of the fit on every training subject
+    (``subject`` None) or on every subject but ``subject``, at the k its search chose
+    (``searched``, :func:`best_k`; None with a fixed k)."""
+    subject, part, searched = task
     training, validation = _data_of(subject, shared)
     variants = tuple(VARIANTS) if subject is None else LOSO_VARIANTS
-    return choose_and_fit(
-        shared.config, training, validation, variants, False, record_calibrated=subject is None, searched=searched
-    )
+    k, _, encoders = _searched_or_fixed(shared.config, searched)
+    return fit_part(shared.config, training, validation, variants, k, encoders, part)
