@@ -81,12 +81,12 @@ STAGES: dict[str, dict[str, list[str]]] = {
     },
     "work": {
         "lidar raycasting (standard grid)": ["lidar:scan_cell_states", "lidar:scan_cell_states_batch"],
-        "lidar: pedestrians seen": ["pipeline:pedestrians_seen_by_lidar"],
+        "lidar: pedestrians seen": ["pipeline:pedestrians_seen_by_lidar", "pipeline:pedestrians_seen_by_lidar_batch"],
         "tracker": ["tracking:estimate_track", "tracking:measure_positions"],
         "map_episode, rest (truth rasters, features)": ["pipeline:map_episode"],
         "k-means (actionlets)": ["actionlets:fit"],
         "sensor-model counts + base rate": ["empirical:fit", "imputation:_hidden_counts"],
-        "posterior (fusion)": ["imputation:posterior"],
+        "posterior (fusion)": ["imputation:posterior", "imputation:_posterior_block", "posteriors:posteriors"],
         "clamp log-loss": ["imputation:hidden_log_loss_by_clamp", "selection:hidden_log_loss_by_clamp"],
         "image similarity psi": ["metrics:image_similarity_batch"],
         "per-trial evidence records": [
@@ -97,7 +97,7 @@ STAGES: dict[str, dict[str, list[str]]] = {
         "matplotlib": ["matplotlib:savefig", "matplotlib:draw_wrapper"],
     },
     "steps": {
-        "k search": ["search_k"],
+        "k search": ["search_k", "k_search_row"],
         "grouped-CV tuning (pooling, threshold)": ["tune_by_grouped_cv"],
         "prior clamp on validation trials": ["tune_prior_clamp"],
         "refits for warning thresholds": ["occupancy:_refit"],
