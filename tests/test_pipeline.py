@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from pasmap.geometry import Rectangle
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
-from pasmap.lidar import CellState
+from pasmap.lidar import CellState, Lidar
 from pasmap.pipeline import MappingConfig, map_episode
+from pasmap.raycast import first_hit_distances
 from pasmap.trajectory import AgentKind, Crosswalk, Episode, Track
 
 
@@ -124,11 +126,60 @@ def test_pedestrians_seen_by_lidar_against_a_per_beam_reference():
         assert np.array_equal(got, expected)
 
 
+def _seen_one_scan(
+    origin_xy_m: NDArray[np.float64],
+    pedestrian_discs_xyr_m: NDArray[np.float64],
+    segments_xy_m: NDArray[np.float64],
+    lidar: Lidar,
+) -> NDArray[np.bool_]:
+    """The one-scan arithmetic, written out beam by beam (the reference of the batch): which
+    pedestrian discs a beam of ``lidar`` at ``origin_xy_m`` has its first return on, shape (D,).
+
+    Only the beams whose directions cross a disc are cast, once with and once without the
+    pedestrians: a beam that comes back shorter with them ended on a pedestrian, the one whose
+    rim its end point lies on. Pedestrians occlude each other, as they do for the lidar.
+    """
+    origin = np.asarray(origin_xy_m, dtype=float)
+    discs = np.asarray(pedestrian_discs_xyr_m, dtype=float).reshape(-1, 3)
+    seen = np.zeros(discs.shape[0], dtype=bool)
+    rel = discs[:, :2] - origin
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    reachable = dist - discs[:, 2] <= lidar.max_range_m
+    if not reachable.any():
+        return seen
+    step = lidar.angular_step_rad
+    beams = []
+    for (dx, dy), d, r in zip(rel[reachable], dist[reachable], discs[reachable, 2], strict=True):
+        half = np.pi if d <= r else float(np.arcsin(min(r / d, 1.0)))
+        centre = np.arctan2(dy, dx)
+        lo = int(np.floor((centre - half + np.pi) / step))
+        hi = int(np.ceil((centre + half + np.pi) / step))
+        beams.append(np.arange(lo, hi + 1) % lidar.n_beams)
+    angles = lidar.angles_rad()[np.unique(np.concatenate(beams))]
+    # cast_rays with and without the pedestrians, sharing the segments' distances: the first hit
+    # with them is the nearer of the segments' and the discs' (the same minimum, bit for bit).
+    dx, dy = np.cos(angles), np.sin(angles)
+    to_segment = first_hit_distances(origin, dx, dy, segments_xy_m, np.zeros((0, 3)))
+    to_any = np.minimum(to_segment, first_hit_distances(origin, dx, dy, np.zeros((0, 2, 2)), discs))
+    max_range = float(lidar.max_range_m)
+    with_peds = np.where(to_any <= max_range, to_any, max_range)
+    without = np.where(to_segment <= max_range, to_segment, max_range)
+    on_pedestrian = with_peds < without - 1e-9
+    if on_pedestrian.any():
+        a = angles[on_pedestrian]
+        ends = origin + with_peds[on_pedestrian, None] * np.stack([np.cos(a), np.sin(a)], axis=-1)
+        rim = np.abs(
+            np.hypot(ends[:, None, 0] - discs[None, :, 0], ends[:, None, 1] - discs[None, :, 1]) - discs[None, :, 2]
+        )
+        seen[np.unique(np.argmin(rim, axis=1))] = True
+    return seen
+
+
 def test_pedestrians_seen_by_lidar_batch_equals_each_scan_on_its_own():
     """The batch (all steps of a trial at once, NaN for absent pedestrians and segments) gives
     exactly the one-scan answers, scan by scan."""
     from pasmap.lidar import Lidar
-    from pasmap.pipeline import pedestrians_seen_by_lidar, pedestrians_seen_by_lidar_batch
+    from pasmap.pipeline import pedestrians_seen_by_lidar_batch
 
     rng = np.random.default_rng(11)
     lidar = Lidar()
@@ -153,7 +204,7 @@ def test_pedestrians_seen_by_lidar_batch_equals_each_scan_on_its_own():
         alive = np.flatnonzero(~np.isnan(discs[t, :, 0]))
         expected = np.zeros(n_discs, dtype=bool)
         if alive.size:
-            expected[alive] = pedestrians_seen_by_lidar(origins[t], discs[t, alive], segments[t], lidar)
+            expected[alive] = _seen_one_scan(origins[t], discs[t, alive], segments[t], lidar)
         assert np.array_equal(got[t], expected), t
     empty = pedestrians_seen_by_lidar_batch(origins[:0], discs[:0], segments[:0], lidar)
     assert empty.shape == (0, n_discs)

@@ -21,7 +21,7 @@ from pasmap.geometry import body_from_world_points, world_from_body_points
 from pasmap.grid import GridGeometry
 from pasmap.lidar import CellState, InverseSensorModel, Lidar, scan_cell_states_batch
 from pasmap.raster import cells_covered_by_discs_batch, cells_covered_by_rectangles_batch
-from pasmap.raycast import first_hit_distances, first_hit_distances_batch, segments_from_rectangles
+from pasmap.raycast import first_hit_distances_batch, segments_from_rectangles
 from pasmap.tracking import (
     TrackerConfig,
     estimate_track,
@@ -414,39 +414,9 @@ def pedestrians_seen_by_lidar(
 
     Only the beams whose directions cross a disc are cast, once with and once without the
     pedestrians: a beam that comes back shorter with them ended on a pedestrian, the one whose
-    rim its end point lies on. Pedestrians occlude each other, as they do for the lidar.
+    rim its end point lies on. Pedestrians occlude each other, as they do for the lidar. One scan
+    of :func:`pedestrians_seen_by_lidar_batch`.
     """
-    origin = np.asarray(origin_xy_m, dtype=float)
-    discs = np.asarray(pedestrian_discs_xyr_m, dtype=float).reshape(-1, 3)
-    seen = np.zeros(discs.shape[0], dtype=bool)
-    rel = discs[:, :2] - origin
-    dist = np.hypot(rel[:, 0], rel[:, 1])
-    reachable = dist - discs[:, 2] <= lidar.max_range_m
-    if not reachable.any():
-        return seen
-    step = lidar.angular_step_rad
-    beams = []
-    for (dx, dy), d, r in zip(rel[reachable], dist[reachable], discs[reachable, 2], strict=True):
-        half = np.pi if d <= r else float(np.arcsin(min(r / d, 1.0)))
-        centre = np.arctan2(dy, dx)
-        lo = int(np.floor((centre - half + np.pi) / step))
-        hi = int(np.ceil((centre + half + np.pi) / step))
-        beams.append(np.arange(lo, hi + 1) % lidar.n_beams)
-    angles = lidar.angles_rad()[np.unique(np.concatenate(beams))]
-    # cast_rays with and without the pedestrians, sharing the segments' distances: the first hit
-    # with them is the nearer of the segments' and the discs' (the same minimum, bit for bit).
-    dx, dy = np.cos(angles), np.sin(angles)
-    to_segment = first_hit_distances(origin, dx, dy, segments_xy_m, np.zeros((0, 3)))
-    to_any = np.minimum(to_segment, first_hit_distances(origin, dx, dy, np.zeros((0, 2, 2)), discs))
-    max_range = float(lidar.max_range_m)
-    with_peds = np.where(to_any <= max_range, to_any, max_range)
-    without = np.where(to_segment <= max_range, to_segment, max_range)
-    on_pedestrian = with_peds < without - 1e-9
-    if on_pedestrian.any():
-        a = angles[on_pedestrian]
-        ends = origin + with_peds[on_pedestrian, None] * np.stack([np.cos(a), np.sin(a)], axis=-1)
-        rim = np.abs(
-            np.hypot(ends[:, None, 0] - discs[None, :, 0], ends[:, None, 1] - discs[None, :, 1]) - discs[None, :, 2]
-        )
-        seen[np.unique(np.argmin(rim, axis=1))] = True
-    return seen
+    discs = np.asarray(pedestrian_discs_xyr_m, dtype=float).reshape(1, -1, 3)
+    segments = np.asarray(segments_xy_m, dtype=float).reshape(1, -1, 2, 2)
+    return pedestrians_seen_by_lidar_batch(np.asarray(origin_xy_m, dtype=float)[None], discs, segments, lidar)[0]
