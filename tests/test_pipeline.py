@@ -175,11 +175,16 @@ def _seen_one_scan(
     return seen
 
 
-def test_pedestrians_seen_by_lidar_batch_equals_each_scan_on_its_own():
+@pytest.mark.parametrize("block_cells", [None, 1, 5_000])
+def test_pedestrians_seen_by_lidar_batch_equals_each_scan_on_its_own(monkeypatch, block_cells):
     """The batch (all steps of a trial at once, NaN for absent pedestrians and segments) gives
-    exactly the one-scan answers, scan by scan."""
-    from pasmap.lidar import Lidar
+    exactly the one-scan answers, scan by scan, in one block or in blocks of scans (one scan,
+    a few)."""
+    from pasmap import pipeline
     from pasmap.pipeline import pedestrians_seen_by_lidar_batch
+
+    if block_cells is not None:
+        monkeypatch.setattr(pipeline, "SIGHT_BLOCK_CELLS", block_cells)
 
     rng = np.random.default_rng(11)
     lidar = Lidar()

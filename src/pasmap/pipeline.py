@@ -329,6 +329,11 @@ def _vehicle_segments(vehicles: list[Track]) -> NDArray[np.float64]:
     return np.concatenate(parts, axis=1)
 
 
+#: Largest (scans x beams x segments or discs) block of :func:`pedestrians_seen_by_lidar_batch`
+#: (8 bytes each, a few temporaries of this size).
+SIGHT_BLOCK_CELLS = 2_000_000
+
+
 def pedestrians_seen_by_lidar_batch(
     origins_xy_m: NDArray[np.float64],
     pedestrian_discs_xyr_m: NDArray[np.float64],
@@ -348,10 +353,12 @@ def pedestrians_seen_by_lidar_batch(
 
     Each scan casts the beams its own discs span (the union, in beam order), padded to the
     longest scan's count with beams that hit nothing; the arithmetic per beam and disc is that
-    of the one-scan function.
+    of the one-scan function. Scans go in blocks of :data:`SIGHT_BLOCK_CELLS` (scans x beams x
+    segments or discs), so that memory stays bounded for long tracks among many pedestrians.
     """
     origins = np.asarray(origins_xy_m, dtype=float).reshape(-1, 2)
     discs = np.asarray(pedestrian_discs_xyr_m, dtype=float)
+    segments = np.asarray(segments_xy_m, dtype=float)
     n_scans, n_discs = discs.shape[0], discs.shape[1]
     seen = np.zeros((n_scans, n_discs), dtype=bool)
     if n_scans == 0 or n_discs == 0:
@@ -377,7 +384,29 @@ def pedestrians_seen_by_lidar_batch(
     cast = np.zeros((n_scans, lidar.n_beams), dtype=bool)
     cast[np.repeat(scan_of, widths), beams] = True
     counts = cast.sum(axis=1)
+    # Blocks of scans bound every (scans, beams, segments or discs) temporary.
+    block = max(1, SIGHT_BLOCK_CELLS // (int(counts.max()) * max(n_discs, segments.shape[1], 1)))
+    for start in range(0, n_scans, block):
+        rows = slice(start, start + block)
+        seen[rows] = _seen_in_block(origins[rows], discs[rows], segments[rows], cast[rows], counts[rows], lidar)
+    return seen
+
+
+def _seen_in_block(
+    origins: NDArray[np.float64],
+    discs: NDArray[np.float64],
+    segments: NDArray[np.float64],
+    cast: NDArray[np.bool_],
+    counts: NDArray[np.int64],
+    lidar: Lidar,
+) -> NDArray[np.bool_]:
+    """:func:`pedestrians_seen_by_lidar_batch` of a block of scans whose beams to cast are known
+    (``cast``: scans x beams, ``counts`` per scan)."""
+    n_scans = discs.shape[0]
+    seen = np.zeros((n_scans, discs.shape[1]), dtype=bool)
     width = int(counts.max())
+    if width == 0:
+        return seen
     # Each scan's beams in beam order, then padding (a NaN direction meets nothing).
     order = np.argsort(~cast, axis=1, kind="stable")[:, :width]
     real = np.arange(width)[None, :] < counts[:, None]
@@ -385,7 +414,7 @@ def pedestrians_seen_by_lidar_batch(
     dx, dy = np.cos(angles), np.sin(angles)
     no_segments = np.zeros((n_scans, 0, 2, 2))
     no_discs = np.zeros((n_scans, 0, 3))
-    to_segment = first_hit_distances_batch(origins, dx, dy, segments_xy_m, no_discs)
+    to_segment = first_hit_distances_batch(origins, dx, dy, segments, no_discs)
     to_any = np.minimum(to_segment, first_hit_distances_batch(origins, dx, dy, no_segments, discs))
     max_range = float(lidar.max_range_m)
     with_peds = np.where(to_any <= max_range, to_any, max_range)
