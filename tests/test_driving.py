@@ -234,21 +234,3 @@ def test_hand_made_multiple_threat_trial(models):
     assert not got["oracle"]["collision"] and not got["oracle"]["near_miss"]
     assert got["ignore_occlusions"]["near_miss"]
     assert got["ignore_occlusions"]["min_ttc_s"] < got["oracle"]["min_ttc_s"]
-
-
-def test_disc_cast_on_nearby_beams_equals_the_full_sweep():
-    """Casting only the beams near a disc's bearing gives the full sweep's distances, bit for bit,
-    also where the disc straddles the sweep's seam at -pi and when the origin is next to it."""
-    rng = np.random.default_rng(4)
-    angles = -np.pi + 2 * np.pi / 1440 * np.arange(1440)
-    cos_a, sin_a = np.cos(angles), np.sin(angles)
-    origin = np.array([3.0, -1.0])
-    cases = [(origin[0] - 7.0, origin[1] + 1e-9), (origin[0] - 7.0, origin[1] - 1e-9), (origin[0] + 0.5, origin[1])]
-    cases += [tuple(origin + rng.uniform(-40.0, 40.0, size=2)) for _ in range(200)]
-    for px, py in cases:
-        r = float(rng.uniform(0.2, 0.6))
-        discs = np.array([[px, py, r]])
-        full = first_hit_distances(origin, cos_a, sin_a, np.zeros((0, 2, 2)), discs)
-        got = closed_loop._disc_distances(origin, cos_a, sin_a, discs, px, py, r)
-        np.testing.assert_array_equal(got, full)
-        assert np.isfinite(full).any()

@@ -86,29 +86,6 @@ _NO_SEGMENTS = np.zeros((0, 2, 2))
 _DISC_BEAM_MARGIN = 3
 
 
-def _disc_distances(
-    origin: NDArray[np.float64],
-    cos_a: NDArray[np.float64],
-    sin_a: NDArray[np.float64],
-    discs: NDArray[np.float64],
-    px: float,
-    py: float,
-    radius_m: float,
-) -> NDArray[np.float64]:
-    """:func:`first_hit_distances` of the sweep against one disc, cast only along the beams that can meet it.
-
-    A beam farther in bearing from the disc's centre than ``asin(r / distance)`` misses it
-    (inf); the others, with a margin, get the same per-beam formula. An origin within twice the
-    radius casts every beam.
-    """
-    beams, near = _disc_beam_distances(origin, cos_a, sin_a, discs, px, py, radius_m)
-    if beams is None:
-        return near
-    out = np.full(cos_a.size, np.inf)
-    out[beams] = near
-    return out
-
-
 def _disc_beam_distances(
     origin: NDArray[np.float64],
     cos_a: NDArray[np.float64],
@@ -118,9 +95,12 @@ def _disc_beam_distances(
     py: float,
     radius_m: float,
 ) -> tuple[slice | NDArray[np.intp] | None, NDArray[np.float64]]:
-    """The beams :func:`_disc_distances` casts (a slice or an index; None: all) and their distances.
+    """:func:`first_hit_distances` of the sweep against one disc, cast only along the beams that can meet it.
 
-    Every other beam misses the disc (inf).
+    Returns the beams cast (a slice or an index; None: all of them) and their distances; every
+    other beam misses the disc (inf). A beam farther in bearing from the disc's centre than
+    ``asin(r / distance)`` misses it; the others, with a margin, get the same per-beam formula.
+    An origin within twice the radius casts every beam.
     """
     n_beams = cos_a.size
     dx, dy = px - float(origin[0]), py - float(origin[1])

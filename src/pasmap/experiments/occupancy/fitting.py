@@ -225,7 +225,9 @@ def choose_and_fit(
     if searched is None and config.n_actions is None:
         searched = search_k(config, training, validation, progress, record_calibrated)
     k, k_search, encoders = _searched_or_fixed(config, searched)
-    parts = [fit_part(config, training, validation, variants, k, encoders, part) for part in fit_parts(variants)]
+    parts = [
+        fit_part(config, training, validation, variants, k, encoders, part) for part in fit_parts(config, variants)
+    ]
     return assemble_fit(k, k_search, variants, parts)
 
 
@@ -233,10 +235,10 @@ def choose_and_fit(
 FitPart = tuple[dict[str, PeopleAsSensors], dict[str, float], dict[str, Any], dict[str, Any]]
 
 
-def fit_parts(variants: tuple[str, ...]) -> list[str | None]:
-    """The parts of a fit of ``variants``: None (every variant whose pooling is not tuned), then
-    each variant tuned by grouped CV (its tuning is most of a fit's cost)."""
-    return [None, *[name for name in TUNED_VARIANTS if name in variants]]
+def fit_parts(config: OccupancyExperimentConfig, variants: tuple[str, ...]) -> list[str]:
+    """The parts of a fit of ``variants``: one per feature set (in the order the variants name
+    them), so that the variants of a part share its k-means and no k-means is fitted twice."""
+    return list(dict.fromkeys(_feature_set_of(config, name) for name in variants))
 
 
 def fit_part(
@@ -246,21 +248,30 @@ def fit_part(
     variants: tuple[str, ...],
     k: int,
     encoders: dict[str, ActionletEncoder],
-    part: str | None,
+    part: str,
 ) -> FitPart:
-    """Fit one part of ``variants`` at ``k`` (:func:`fit_parts`): the variants, the pooling and
-    threshold of a tuned variant by grouped CV with its refit, and the prior clamp of each.
+    """Fit the variants of ``variants`` that read feature set ``part`` at ``k`` (:func:`fit_parts`),
+    with the pooling and threshold of the tuned ones by grouped CV and their refit, and the prior
+    clamp of each.
 
-    Every model is fitted from the same data, k and seed whichever part it is in (a k-means of
-    a feature set that two parts need is fitted in each, to the same centres), so the parts
-    together are the whole fit.
+    A variant's model depends on its data, k, seed and options only, not on the variants fitted
+    beside it, so the parts together are the whole fit.
     """
-    names = [n for n in variants if n not in TUNED_VARIANTS] if part is None else [part]
+    names = [n for n in variants if _feature_set_of(config, n) == part]
     own = dict(encoders)
     models = {name: fit_variant(config, k, training, VARIANTS[name], own) for name in names}
     thresholds, tuning = tune(config, models, training, False)
     clamps = tune_clamps(config, models, validation)
     return models, thresholds, tuning, clamps
+
+
+def _feature_set_of(config: OccupancyExperimentConfig, name: str) -> str:
+    return str(VARIANTS[name].get("feature_set", config.imputation.feature_set))
+
+
+def _variants_of(subject: str | None) -> tuple[str, ...]:
+    """The variants of the fit on every subject (``subject`` None) or on all but one."""
+    return tuple(VARIANTS) if subject is None else LOSO_VARIANTS
 
 
 def assemble_fit(k: int, k_search: list[dict[str, float]], variants: tuple[str, ...], parts: list[FitPart]) -> Chosen:
@@ -308,8 +319,8 @@ def fit_all(
     prior clamp: each fold repeats the whole choice on the other subjects' trials only, k on their
     validation trials, pooling by CV over their training subjects, the clamp on their validation
     trials). Two engine calls: the k search as one task per fit and candidate k (the largest k
-    first), then the rest of each fit as its parts (:func:`fit_parts`: the untuned variants, and
-    each tuned variant with its grouped CV), one task each. Small tasks keep every core busy to
+    first), then the rest of each fit as its parts (:func:`fit_parts`: one per feature set, with
+    its variants' pooling chosen by grouped CV), one task each. Small tasks keep every core busy to
     the end; each task is the computation :func:`choose_and_fit` runs in turn, so the result is
     the same on any engine.
     """
@@ -330,11 +341,9 @@ def fit_all(
         )  # fmt: skip
         by_task = dict(zip(tasks, rows, strict=True))
         searched = [best_k([by_task[(f, k)] for k in candidates[f]]) for f in fits]
-    # The rest of each fit as its parts (the tuned variants first: the largest tasks).
-    parts_of = {f: fit_parts(tuple(VARIANTS) if f is None else LOSO_VARIANTS) for f in fits}
-    part_tasks = sorted(
-        ((i, part, searched[i]) for i, f in enumerate(fits) for part in parts_of[f]), key=lambda t: t[1] is None
-    )
+    # The rest of each fit as its parts, one per feature set.
+    parts_of = {f: fit_parts(config, _variants_of(f)) for f in fits}
+    part_tasks = [(i, part, searched[i]) for i, f in enumerate(fits) for part in parts_of[f]]
     done = run_tasks(
         _fit_task, [(fits[i], part, found) for i, part, found in part_tasks], shared, scheduler=config.scheduler,
         workers=config.workers, progress=progress, desc="fitting (all subjects, then leave one out)", unit="part",
@@ -343,8 +352,7 @@ def fit_all(
     fitted = []
     for i, f in enumerate(fits):
         k, k_search, _ = _searched_or_fixed(config, searched[i])
-        variants = tuple(VARIANTS) if f is None else LOSO_VARIANTS
-        fitted.append(assemble_fit(k, k_search, variants, [by_part[(i, part)] for part in parts_of[f]]))
+        fitted.append(assemble_fit(k, k_search, _variants_of(f), [by_part[(i, part)] for part in parts_of[f]]))
     chosen, folds = fitted[0], fitted[1:]
     out: dict[str, dict[str, PeopleAsSensors]] = {}
     report: dict[str, Any] = {}
@@ -387,12 +395,11 @@ def _k_task(task: tuple[str | None, int], shared: _FitShared) -> tuple[dict[str,
     return k_search_row(shared.config, training, validation, k, record_calibrated=subject is None)
 
 
-def _fit_task(task: tuple[str | None, str | None, Any], shared: _FitShared) -> FitPart:
+def _fit_task(task: tuple[str | None, str, Any], shared: _FitShared) -> FitPart:
     """An engine task: one part (:func:`fit_part`) of the fit on every training subject
     (``subject`` None) or on every subject but ``subject``, at the k its search chose
     (``searched``, :func:`best_k`; None with a fixed k)."""
     subject, part, searched = task
     training, validation = _data_of(subject, shared)
-    variants = tuple(VARIANTS) if subject is None else LOSO_VARIANTS
     k, _, encoders = _searched_or_fixed(shared.config, searched)
-    return fit_part(shared.config, training, validation, variants, k, encoders, part)
+    return fit_part(shared.config, training, validation, _variants_of(subject), k, encoders, part)
