@@ -63,39 +63,31 @@ def test_world_grid_states_equal_the_rule_written_out(heading):
         assert (got == CellState.FREE).any() and (got == CellState.OCCUPIED).any()
 
 
-def test_posed_float64_grid_states_equal_the_rule_written_out():
-    rng = np.random.default_rng(6)
+@pytest.mark.parametrize("aligned", [False, True])
+def test_posed_float64_grid_states_equal_the_rule_written_out(aligned):
+    """A grid posed anywhere, and one posed at heading 0 away from the origin (its return cells
+    found without a rotation)."""
+    rng = np.random.default_rng(7 if aligned else 6)
     lidar = Lidar(n_beams=720, max_range_m=40.0)
     geometry = GridGeometry((-5.0, -10.0), 0.5, (40, 60))
     centres = geometry.cell_centers_xy_m()
     for _ in range(5):
         ranges = rng.uniform(0.5, 45.0, lidar.n_beams)
         origin, heading = rng.uniform(-20.0, 20.0, 2), float(rng.uniform(-np.pi, np.pi))
-        pose = (float(rng.uniform(-15, 15)), float(rng.uniform(-15, 15)), float(rng.uniform(-np.pi, np.pi)))
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        cx = pose[0] + c * centres[..., 0] - s * centres[..., 1]
-        cy = pose[1] + s * centres[..., 0] + c * centres[..., 1]
-        sweep = beam_ends(ranges, origin, heading, lidar)
-        got = cell_states_from_ranges(sweep, lidar, geometry, pose, cx, cy)
-        np.testing.assert_array_equal(got, _written_out(ranges, origin, heading, lidar, geometry, pose, cx, cy, False))
-
-
-def test_world_aligned_posed_grid_states_equal_the_rule_written_out():
-    """A grid posed at heading 0 away from the origin (its return cells found without a rotation)."""
-    rng = np.random.default_rng(7)
-    lidar = Lidar(n_beams=720, max_range_m=40.0)
-    geometry = GridGeometry((-5.0, -10.0), 0.5, (40, 60))
-    centres = geometry.cell_centers_xy_m()
-    for _ in range(5):
-        ranges = rng.uniform(0.5, 45.0, lidar.n_beams)
-        origin, heading = rng.uniform(-20.0, 20.0, 2), float(rng.uniform(-np.pi, np.pi))
-        pose = (float(rng.uniform(-15, 15)), float(rng.uniform(-15, 15)), 0.0)
-        cx, cy = pose[0] + centres[..., 0], pose[1] + centres[..., 1]
+        x, y = float(rng.uniform(-15, 15)), float(rng.uniform(-15, 15))
+        pose = (x, y, 0.0 if aligned else float(rng.uniform(-np.pi, np.pi)))
+        if aligned:
+            cx, cy = pose[0] + centres[..., 0], pose[1] + centres[..., 1]
+        else:
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            cx = pose[0] + c * centres[..., 0] - s * centres[..., 1]
+            cy = pose[1] + s * centres[..., 0] + c * centres[..., 1]
         sweep = beam_ends(ranges, origin, heading, lidar)
         got = cell_states_from_ranges(sweep, lidar, geometry, pose, cx, cy)
         want = _written_out(ranges, origin, heading, lidar, geometry, pose, cx, cy, False)
         np.testing.assert_array_equal(got, want)
-        assert (got == CellState.OCCUPIED).any()
+        if aligned:
+            assert (got == CellState.OCCUPIED).any()
 
 
 def test_sweep_without_culling_equals_the_brute_force_ray_cast():

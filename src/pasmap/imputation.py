@@ -402,11 +402,11 @@ class PeopleAsSensors:
         if terms is None:
             llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
             prior = self.prior_log_odds(states, model)
-        else:
+        else:  # what several estimators of these maps share (pasmap.posteriors.MapTerms)
             llr = terms.log_likelihood_ratio(self, features).reshape(n, *self.grid_shape_)
             prior = self._prior_from_standard(terms.standard, terms.unknown)
         if self.config.fuse_cells == "hidden":
-            llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
+            llr = np.where(states == CellState.UNKNOWN if terms is None else terms.unknown, llr, 0.0)
         return probability_from_log_odds(fuse_log_likelihood_ratio(prior, llr))
 
     def save(self, directory: str | Path, extra: dict[str, Any] | None = None) -> Path:
