@@ -130,6 +130,7 @@ def test_limit_equals_safe_speed_for_a_source_on_the_path():
 @settings(max_examples=50, deadline=None)
 @given(st.floats(0.0, 30.0), st.floats(0.0, 8.0), st.floats(0.0, 12.0))
 @example(0.0, 3.21875, 3.0)  # the limit is this source's reach speed (the rule's boundary)
+@example(0.0, 1.5, 0.0)  # at the bumper, its reach at rest just touching the path's edge
 def test_the_limit_keeps_the_rule(u, lateral, v_probe):
     """At any speed below a positive limit, either no reach or a stop before s* is possible.
 
@@ -141,8 +142,16 @@ def test_the_limit_keeps_the_rule(u, lateral, v_probe):
     band = config.ego_width_m / 2 + config.pedestrian_radius_m + config.lateral_margin_m
     sources = np.array([[config.ego_length_m / 2 + u, band + lateral]])
     limit = admissible_speed_mps(sources, 0.5, (0.0, 0.0, 0.0), config)
-    if limit == 0.0:  # a source at the bumper: only standing still keeps the rule
-        assert first_conflict_distance_m(sources, 0.5, (0.0, 0.0, 0.0), 0.0, config) < config.stop_margin_m + 1e-9
+    if limit == 0.0:  # a source at the bumper: no speed keeps the rule
+        at_rest = first_conflict_distance_m(sources, 0.5, (0.0, 0.0, 0.0), 0.0, config)
+        if math.isinf(at_rest):
+            # The supremum again: standing still, the source's reach just touches the path's
+            # edge (no conflict); any motion puts it on the bumper.
+            assert lateral == pytest.approx(config.pedestrian_speed_mps * config.reaction_time_s + 0.5, abs=1e-9)
+            moving = first_conflict_distance_m(sources, 0.5, (0.0, 0.0, 0.0), 1e-9, config)
+            assert moving < config.stop_margin_m + 1e-9
+        else:
+            assert at_rest < config.stop_margin_m + 1e-9
         return
     v = min(v_probe, limit * (1.0 - 1e-9))
     s_star = first_conflict_distance_m(sources, 0.5, (0.0, 0.0, 0.0), v, config)
