@@ -17,6 +17,7 @@ LAYERS = [
     {"lidar", "raster", "actionlets", "approach", "sensor_models", "landmarks", "tracking"},
     {"fusion", "metrics", "evaluation", "pipeline", "model_io", "splits"},
     {"imputation"},
+    {"refits"},
     {"selection", "variants", "posteriors"},
     {"online"},
     {"planning"},

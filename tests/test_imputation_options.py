@@ -139,7 +139,7 @@ def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monke
     Episodes of one group are interleaved (a, b, a, c, b, c), so folds by position or by episode
     would put a group on both sides; the episode id rides in the last feature column.
     """
-    from pasmap import selection
+    from pasmap import refits, selection
 
     groups = ["a", "b", "a", "c", "b", "c"]
     episodes = [_data(seed, n=40) for seed in range(len(groups))]
@@ -163,6 +163,7 @@ def test_tuning_never_predicts_an_episode_with_a_model_fitted_on_its_group(monke
             return super().posterior(features, *args, **kwargs)
 
     monkeypatch.setattr(selection, "PeopleAsSensors", Recording)
+    monkeypatch.setattr(refits, "PeopleAsSensors", Recording)  # the fold fits, shared by the sigmas
     sigmas = (0.0, 1.0)
     config = ImputationConfig(n_actions=2, hidden_prior="base_rate", fuse_cells="hidden")
     result = tune_by_grouped_cv(

@@ -95,3 +95,38 @@ def test_many_maps_fall_back_to_each_posterior_in_blocks():
     together = posteriors(estimators, lambda s: select_features(many, "all"), many_states, ism)
     for name, estimator in estimators.items():
         np.testing.assert_array_equal(together[name], estimator.posterior(many, many_states, ism), err_msg=name)
+
+
+def _fused_reference(estimator, features, states, ism):
+    """Bayes' rule written out (paper Eq. 3): prior log-odds, plus the evidence at the cells it is
+    fused into, through the logistic, cell by cell."""
+    from scipy.special import expit
+
+    n = states.shape[0]
+    prior = estimator.prior_log_odds(states, ism)
+    llr = estimator.log_likelihood_ratio(features).reshape(n, *states.shape[1:])
+    if estimator.config.fuse_cells == "hidden":
+        llr = np.where(states == CellState.UNKNOWN, llr, 0.0)
+    return expit(prior + llr)
+
+
+def test_posteriors_equal_bayes_rule_written_out_bit_for_bit():
+    """The hidden-cell fusion takes the logistic at unknown cells only and looks the known cells'
+    value up by state: it must give the very floats of the rule applied to every cell, including
+    an inverse sensor model whose free cells sit at log-odds 0 (where 0.0 + 0.0 meets -0.0)."""
+    features, truth, states = _data(seed=2)
+    base = ImputationConfig(n_actions=4)
+    test_features, _, test_states = _data(seed=3, n=60)
+    for ism in (InverseSensorModel(), InverseSensorModel(p_occupied=0.9, p_free=0.5, p_unknown=0.6)):
+        for options in (
+            replace(base, fuse_cells="hidden"),
+            replace(base, fuse_cells="hidden", hidden_prior="base_rate", prior_clamp=(0.05, 0.9)),
+            replace(base, fuse_cells="all", hidden_prior="base_rate"),
+        ):
+            estimator = PeopleAsSensors(options).fit(features, truth, cell_states=states)
+            expected = _fused_reference(estimator, test_features, test_states, ism)
+            got = estimator.posterior(test_features, test_states, ism)
+            assert got.dtype == np.float64 and got.shape == test_states.shape
+            assert np.array_equal(got.view(np.uint64), expected.view(np.uint64))
+            shared = posteriors({"m": estimator}, lambda _: test_features, test_states, ism)["m"]
+            assert np.array_equal(shared.view(np.uint64), expected.view(np.uint64))

@@ -406,7 +406,8 @@ class PeopleAsSensors:
             llr = terms.log_likelihood_ratio(self, features).reshape(n, *self.grid_shape_)
             prior = self._prior_from_standard(terms.standard, terms.unknown)
         if self.config.fuse_cells == "hidden":
-            llr = np.where(states == CellState.UNKNOWN if terms is None else terms.unknown, llr, 0.0)
+            unknown = states == CellState.UNKNOWN if terms is None else terms.unknown
+            return _fuse_hidden_cells(prior, llr, unknown, states, model)
         return probability_from_log_odds(fuse_log_likelihood_ratio(prior, llr))
 
     def save(self, directory: str | Path, extra: dict[str, Any] | None = None) -> Path:
@@ -428,6 +429,27 @@ class PeopleAsSensors:
         for name, value in saved.attributes.items():
             setattr(model, name, value)
         return model
+
+
+def _fuse_hidden_cells(
+    prior: NDArray[np.float64],
+    llr: NDArray[np.float64],
+    unknown: NDArray[np.bool_],
+    states: NDArray[Any],
+    model: InverseSensorModel,
+) -> NDArray[np.float64]:
+    """``probability_from_log_odds(fuse_log_likelihood_ratio(prior, where(unknown, llr, 0)))``,
+    the same floats, with the logistic taken at the unknown cells only.
+
+    A known cell gets no evidence, so its fused log-odds is its prior (``x + 0.0`` is ``x``), and
+    its prior is the standard grid's log-odds of its state: its probability is that state's,
+    looked up. The logistic is elementwise, so the unknown cells' values do not depend on which
+    other cells are computed with them.
+    """
+    out = np.take(probability_from_log_odds(model.log_odds), states)
+    cells = np.flatnonzero(unknown)  # integer indices: cheaper to gather and scatter than a mask
+    np.put(out, cells, probability_from_log_odds(fuse_log_likelihood_ratio(np.take(prior, cells), np.take(llr, cells))))
+    return out
 
 
 def _hidden_counts(

@@ -34,6 +34,7 @@ from pasmap.imputation import (
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability
 from pasmap.metrics import image_similarity_batch
+from pasmap.refits import SharedFits
 from pasmap.splits import grouped_folds
 
 __all__ = [
@@ -228,9 +229,10 @@ def tune_by_grouped_cv(
             ).fit(select_features(x, config.feature_set))
             if encoder_cache is not None:
                 encoder_cache[train] = encoder
+        fits = SharedFits()  # the candidate poolings share the fold's counts
         for sigma in sigmas:
-            estimator = PeopleAsSensors(replace(config, spatial_sigma_cells=float(sigma))).fit(
-                x, y, m, encoder, cell_states=s
+            estimator = fits.fit(
+                k, replace(config, spatial_sigma_cells=float(sigma)), x, y, m, encoder=encoder, cell_states=s
             )
             fitted[(k, sigma)] = estimator
             for i in test.tolist():

@@ -11,6 +11,7 @@ Gaussian kernel before normalising, so that sparsely observed cells borrow evide
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -99,12 +100,31 @@ class EmpiricalCellModel:
             n_valid = mask.sum(axis=0)
             self.occupancy_rate_ = np.where(n_valid > 0, (occ & mask).sum(axis=0) / np.maximum(n_valid, 1), 0.0)
         self.counts_ = np.stack([free_counts, occupied_counts])
-        pooled = self._pool(self.counts_) if self.spatial_sigma_cells > 0 else self.counts_
-        smoothed = pooled + self.alpha
-        self.log_lik_ = np.log(smoothed) - np.log(smoothed.sum(axis=2, keepdims=True))
+        self.log_lik_ = self._log_likelihood_of(self.counts_)
         self.n_cells_ = int(occ.shape[1])
         self.n_actions_ = int(n_actions)
         return self
+
+    def _log_likelihood_of(self, counts: NDArray[np.float64]) -> NDArray[np.float64]:
+        """log p(a | m_i = s) from the (state, cell, action) counts: pooled, smoothed, normalised."""
+        pooled = self._pool(counts) if self.spatial_sigma_cells > 0 else counts
+        smoothed = pooled + self.alpha
+        log_lik: NDArray[np.float64] = np.log(smoothed) - np.log(smoothed.sum(axis=2, keepdims=True))
+        return log_lik
+
+    def with_spatial_sigma(self, spatial_sigma_cells: float) -> EmpiricalCellModel:
+        """This fitted model with its counts pooled over ``spatial_sigma_cells`` instead: the same
+        model, to the last bit, as one fitted with that pooling on the same maps and actions (the
+        counts do not depend on the pooling), without counting them again."""
+        if not hasattr(self, "counts_"):
+            raise ValueError("EmpiricalCellModel: call fit before with_spatial_sigma")
+        if not spatial_sigma_cells >= 0:
+            raise ValueError(f"spatial_sigma_cells must be >= 0, got {spatial_sigma_cells}")
+        other = copy.copy(self)
+        other.spatial_sigma_cells = spatial_sigma_cells
+        if other.spatial_sigma_cells != self.spatial_sigma_cells:
+            other.log_lik_ = other._log_likelihood_of(self.counts_)
+        return other
 
     def _pool(self, counts: NDArray[np.float64]) -> NDArray[np.float64]:
         """Gaussian pooling of (state, cell, action) counts over the cell grid."""

@@ -19,6 +19,7 @@ from pasmap.experiments.occupancy.config import LOSO_VARIANTS, TUNED_VARIANTS, O
 from pasmap.experiments.occupancy.training import TrainingPool
 from pasmap.imputation import PeopleAsSensors, with_prior_clamp
 from pasmap.metrics import image_similarity_batch
+from pasmap.refits import SharedFits, with_options
 from pasmap.selection import tune_by_grouped_cv, tune_prior_clamp
 from pasmap.splits import leave_one_group_out
 from pasmap.variants import VARIANTS, target_of
@@ -48,8 +49,10 @@ def fit_variant(
     variant: dict[str, Any] | None = None,
     encoders: dict[str, ActionletEncoder] | None = None,
     spatial_sigma_cells: float | None = None,
+    fits: SharedFits | None = None,
 ) -> PeopleAsSensors:
-    """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means.
+    """Fit one variant; ``encoders`` (by feature set) lets variants share their k-means, and
+    ``fits`` (given for one ``training`` only) their counts, where they learn alike.
 
     A variant with ``"target": "pedestrians"`` learns the pedestrian layer (truth without static
     obstacles); the others learn occupancy by anything, as the paper does.
@@ -63,7 +66,10 @@ def fit_variant(
     if spatial_sigma_cells is not None:
         options = replace(options, spatial_sigma_cells=spatial_sigma_cells)
     encoder = None if encoders is None else encoders.get(options.feature_set)
-    model = PeopleAsSensors(options).fit(features, truth, encoder=encoder, cell_states=states)
+    if fits is None:
+        model = PeopleAsSensors(options).fit(features, truth, encoder=encoder, cell_states=states)
+    else:
+        model = fits.fit(target, options, features, truth, encoder=encoder, cell_states=states)
     if encoders is not None:
         encoders[options.feature_set] = model.encoder_
     return model
@@ -108,11 +114,12 @@ def k_search_row(
     val = validation.subset(validation.everything(), config.validation_stride)
     val_states, val_truth = np.asarray(val.states), np.asarray(val.truth)  # every n-th step: small
     encoders: dict[str, ActionletEncoder] = {}
-    model = fit_variant(config, k, training, encoders=encoders)
+    fits = SharedFits()  # the calibrated variant learns what the paper's recipe learns
+    model = fit_variant(config, k, training, encoders=encoders, fits=fits)
     prob = model.posterior(val.features, val_states, config.mapping.inverse_sensor_model)
     row = {"k": int(k), "validation_psi": float(image_similarity_batch(prob >= config.threshold, val_truth).mean())}
     if record_calibrated:
-        calibrated = fit_variant(config, k, training, VARIANTS["people_as_sensors_calibrated"], encoders)
+        calibrated = fit_variant(config, k, training, VARIANTS["people_as_sensors_calibrated"], encoders, fits=fits)
         prob = calibrated.posterior(val.features, val_states, config.mapping.inverse_sensor_model)
         row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
     return row, encoders
@@ -144,14 +151,13 @@ def tune(
         [np.broadcast_to(np.True_, t.shape) for t in truth_by_trial],
         list(training.groups),
     )
-    features, truth, states = training.features, training.truth, training.states
     thresholds: dict[str, float] = {}
     report: dict[str, Any] = {}
     for name in tqdm([n for n in TUNED_VARIANTS if n in models], desc="tuning", disable=not progress, file=sys.stderr):
         options = models[name].config
         tuned = tune_by_grouped_cv(*args, options, config.mapping.inverse_sensor_model, n_folds=5)
         chosen = replace(options, spatial_sigma_cells=tuned.spatial_sigma_cells)
-        models[name] = PeopleAsSensors(chosen).fit(features, truth, encoder=models[name].encoder_, cell_states=states)
+        models[name] = with_options(models[name], chosen)  # the fit at this pooling, without counting again
         thresholds[name] = tuned.threshold
         report[name] = {
             "spatial_sigma_cells": tuned.spatial_sigma_cells,
@@ -259,7 +265,8 @@ def fit_part(
     """
     names = [n for n in variants if _feature_set_of(config, n) == part]
     own = dict(encoders)
-    models = {name: fit_variant(config, k, training, VARIANTS[name], own) for name in names}
+    fits = SharedFits()  # variants that learn alike are fitted once
+    models = {name: fit_variant(config, k, training, VARIANTS[name], own, fits=fits) for name in names}
     thresholds, tuning = tune(config, models, training, False)
     clamps = tune_clamps(config, models, validation)
     return models, thresholds, tuning, clamps

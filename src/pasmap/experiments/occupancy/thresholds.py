@@ -30,6 +30,7 @@ from pasmap.imputation import PeopleAsSensors, select_features
 from pasmap.lidar import CellState
 from pasmap.pipeline import MappingConfig
 from pasmap.posteriors import posteriors
+from pasmap.refits import SharedFits
 from pasmap.splits import trial_folds
 from pasmap.variants import target_of
 
@@ -71,15 +72,18 @@ def _refit(
     data: TrainingPool,
     stride: int,
     encoders: dict[tuple[Any, ...], ActionletEncoder] | None = None,
+    fits: SharedFits | None = None,
 ) -> dict[str, PeopleAsSensors]:
     """The same options as ``models`` fitted on ``data``.
 
     k-means runs on every ``stride``-th row (shared by feature set: the costly part); the sensor
     model and the base rate are counted on every row, so that their counts, and with them the
     evidence's strength after smoothing, match a model fitted on as many maps. ``encoders``
-    (keyed by what k-means depends on) may be shared by calls on the same ``data``.
+    (keyed by what k-means depends on) and ``fits`` (the fits of variants that learn alike) may
+    be shared by calls on the same ``data``.
     """
     encoders = {} if encoders is None else encoders
+    fits = SharedFits() if fits is None else fits
     thinned = data.features[::stride]
     out = {}
     for name, model in models.items():
@@ -90,7 +94,9 @@ def _refit(
             encoders[key] = ActionletEncoder(
                 options.n_actions, options.group_weighting, random_state=options.random_state
             ).fit(select_features(thinned, options.feature_set))
-        out[name] = PeopleAsSensors(options).fit(data.features, truth, encoder=encoders[key], cell_states=data.states)
+        out[name] = fits.fit(
+            target_of(name), options, data.features, truth, encoder=encoders[key], cell_states=data.states
+        )
     return out
 
 
@@ -183,6 +189,7 @@ def _score_task(task: tuple[Any, ...], shared: _ScoreShared) -> Any:
     groups = np.array(pool.groups)
     data = pool.subset((groups != a) & (groups != b))
     encoders: dict[tuple[Any, ...], ActionletEncoder] = {}
+    fits = SharedFits()
     fitted: dict[tuple[str, Any], PeopleAsSensors] = {}  # (name, options) -> model: the same options fit once
     out: dict[tuple[str, str], list[TrialEvidence]] = {}
     for s, other in ((a, b), (b, a)):
@@ -194,7 +201,7 @@ def _score_task(task: tuple[Any, ...], shared: _ScoreShared) -> Any:
             fitted.update(
                 {
                     (n, missing[n].config): m
-                    for n, m in _refit(missing, data, config.threshold_fit_stride, encoders).items()
+                    for n, m in _refit(missing, data, config.threshold_fit_stride, encoders, fits).items()
                 }
             )
         fold_models = {n: fitted[(n, m.config)] for n, m in options.items()}
