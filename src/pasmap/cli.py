@@ -234,7 +234,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     outputs: list[_OutputFolder] = []
     try:
         outputs = _check_paths(args)
+        from pasmap.allocator import keep_freed_memory
         from pasmap.experiments.interrupt import exit_on_interrupt
+
+        keep_freed_memory()  # mid-sized arrays reused from the heap, not mapped anew each time
 
         with exit_on_interrupt(lambda: _remove_partial(outputs)):
             return int(args._run(args) or 0)

@@ -2,12 +2,32 @@
 
 from __future__ import annotations
 
-from threadpoolctl import threadpool_limits
+import sys
+from typing import Any
 
-__all__ = ["one_openmp_thread"]
+from threadpoolctl import ThreadpoolController
+
+__all__ = ["one_openmp_thread", "thread_limits"]
+
+# The thread pools found last, and how many modules were imported then.
+_FOUND: dict[str, Any] = {"modules": None, "controller": None}
 
 
-def one_openmp_thread() -> threadpool_limits:
+def thread_limits(limits: int, user_api: str | None = None) -> Any:
+    """``threadpoolctl.threadpool_limits(limits=limits, user_api=user_api)``, the same context,
+    without looking for the thread pools again while no module has been imported since.
+
+    Finding them inspects every shared library the process has loaded: milliseconds a call, more
+    than many of the engine's tasks take. Native libraries come in with the modules that import
+    them, so the pools found are kept until the number of imported modules changes.
+    """
+    if _FOUND["modules"] != len(sys.modules):
+        _FOUND["controller"] = ThreadpoolController()
+        _FOUND["modules"] = len(sys.modules)  # after: finding the pools may import modules itself
+    return _FOUND["controller"].limit(limits=limits, user_api=user_api)
+
+
+def one_openmp_thread() -> Any:
     """A context in which OpenMP (scikit-learn's k-means, and the k-means that starts a Gaussian
     mixture) runs on one thread.
 
@@ -17,4 +37,4 @@ def one_openmp_thread() -> threadpool_limits:
     everywhere; on the small feature sets of actionlets one thread is also the faster (the
     parallel regions cost more than they save).
     """
-    return threadpool_limits(limits=1, user_api="openmp")
+    return thread_limits(1, "openmp")

@@ -40,11 +40,12 @@ from pathlib import Path
 from typing import Any, TypeVar
 from urllib.parse import urlsplit
 
-from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
+from pasmap.allocator import keep_freed_memory
 from pasmap.errors import PasmapError
 from pasmap.experiments.transport import SharedFile, load_shared, write_shared
+from pasmap.threads import thread_limits
 
 __all__ = [
     "INLINE_BELOW",
@@ -71,7 +72,7 @@ R = TypeVar("R")
 def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any, threads: int | None = 1) -> R:
     if threads is None:  # the libraries' own thread pools, as in the main process
         return func(task, shared)
-    with threadpool_limits(limits=threads):
+    with thread_limits(threads):
         return func(task, shared)
 
 
@@ -107,7 +108,7 @@ def _local_pool(workers: int) -> ProcessPoolExecutor:
     if pool is None:
         shutdown_local_pools()  # one set of workers at a time
         pool = _LOCAL_POOLS[key] = ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=keep_freed_memory
         )
     return pool
 

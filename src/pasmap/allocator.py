@@ -1,0 +1,51 @@
+"""Freed memory kept for reuse by the C allocator (glibc), instead of being given back at once.
+
+By default glibc hands large freed blocks back to the kernel straight away: a block over its
+mapping threshold is unmapped when freed, and the top of the heap is trimmed once more than its
+trim threshold is free there. The studies compute arrays of a few to tens of megabytes again and
+again (one per trial, per fold, per model); each is then mapped and zero-filled by the kernel
+anew, a page fault per 4 KiB. :func:`keep_freed_memory` sets the mapping threshold to 32 MiB
+(the most that glibc's own adaptive threshold reaches) and the trim threshold to 64 MiB
+(``mallopt(3)``), so that such blocks are reused from the heap. On ``reproduce occupancy
+--quick`` this takes the minor page faults from about 850,000 to 140,000 and the system time from
+2.7 s to 1.0 s; the largest process grows by under 2%. Results do not depend on it.
+
+Elsewhere than Linux with glibc it does nothing.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import platform
+
+__all__ = ["MMAP_THRESHOLD_BYTES", "TRIM_THRESHOLD_BYTES", "keep_freed_memory"]
+
+#: Blocks up to this size come from the heap (and return to it when freed) [bytes].
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+#: Free memory kept at the top of the heap before it is given back [bytes].
+TRIM_THRESHOLD_BYTES = 64 * 1024 * 1024
+
+# mallopt parameter numbers, from glibc's <malloc.h>.
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+
+
+def keep_freed_memory() -> bool:
+    """Set glibc's mapping and trim thresholds for this process (see the module docstring).
+
+    Returns True where both were set, False where the C library is not glibc or refused them.
+    Call it early in a process that computes many mid-sized arrays; it may be called again.
+    """
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    mapped = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+    trimmed = mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+    return bool(mapped == 1 and trimmed == 1)
