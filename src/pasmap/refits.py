@@ -16,6 +16,7 @@ from numpy.typing import ArrayLike
 
 from pasmap.actionlets import ActionletEncoder
 from pasmap.imputation import ImputationConfig, PeopleAsSensors
+from pasmap.sensor_models.empirical import EmpiricalCellModel
 
 __all__ = ["PREDICTION_OPTIONS", "SharedFits", "with_options"]
 
@@ -49,8 +50,9 @@ def with_options(estimator: PeopleAsSensors, config: ImputationConfig) -> People
         raise ValueError(f"with_options cannot change what the fit learns from: {', '.join(differ)} differ")
     other = copy.copy(estimator)
     other.config = config
-    if config.spatial_sigma_cells != own.spatial_sigma_cells and own.sensor_model == "kmeans":
-        other.sensor_model_ = estimator.sensor_model_.with_spatial_sigma(config.spatial_sigma_cells)
+    sensor = estimator.sensor_model_
+    if config.spatial_sigma_cells != own.spatial_sigma_cells and isinstance(sensor, EmpiricalCellModel):
+        other.sensor_model_ = sensor.with_spatial_sigma(config.spatial_sigma_cells)
     return other
 
 
