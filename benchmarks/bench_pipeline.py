@@ -8,12 +8,12 @@ Runs the study in-process through the command line (``pasmap reproduce occupancy
 cProfile and prints two tables:
 
 1. The runner's own wall-clock laps (``timings.json``), with their share of the run.
-2. Profiled stages, attributed by FUNCTION NAME (``STAGES`` below; the only place to update
-   when the code moves). *Phases* say where in the run the time goes (the outermost phase on
-   the call stack wins, so they add up to the run); *work* stages say what library work it is
-   (raycasting, k-means, posteriors...), with the phases that spend it. A function reached from
-   several phases is split by its callers' cumulative times (one call level at a time, as gprof
-   does), exact when a call costs the same from everywhere.
+2. Profiled stages. *Phases* are the runner's laps: each lap runs under a profiler of its own,
+   so whatever runs during a lap is that lap's, exactly, whichever code path reaches it (the
+   engine's tasks, run in this process with ``--workers 1``, included); the phases add up to the
+   run. *Work* stages say what library work it is (raycasting, k-means, posteriors...), found by
+   FUNCTION NAME (``STAGES`` below; the only place to update when the code moves), with the laps
+   that spend it.
 
 cProfile adds overhead to every Python call (per-step and per-cell loops pay the most), so the
 profiled seconds exceed the laps of a plain run; ``--no-profile`` runs without it (laps only).
@@ -41,44 +41,8 @@ from pathlib import Path
 from typing import Any
 
 #: Stage -> function names (``name`` or ``module:name``; ``module`` matches a file's stem or any
-#: folder of its path). Phases: where in the run (outermost wins, they add up). Work: what it is.
+#: folder of its path). Work: what it is; steps: runner steps that several laps take.
 STAGES: dict[str, dict[str, list[str]]] = {
-    "phases": {
-        "simulate": ["simulate_study", "simulate_study_on_engine"],
-        "map train/validation trials": [
-            "occupancy:_map_only",
-            "occupancy:_stack_training",
-            "occupancy:map_only",
-            "occupancy:stack_pool",
-        ],
-        # Older code ran these as separate phases; their names are kept so that --compare still matches.
-        "k search + fits + tuning (split by trial)": ["occupancy:_choose_and_fit"],
-        "leave-one-subject-out fits + tuning": ["occupancy:_loso_models", "occupancy:fit_loso_models"],
-        "fits + tuning (all subjects, and leave one subject out)": [
-            "occupancy:fit_all",
-            "occupancy:choose_and_fit",
-        ],
-        "out-of-fold warning thresholds": [
-            "occupancy:_out_of_fold_evidence",
-            "occupancy:out_of_fold_evidence",
-        ],
-        "leave-one-subject-out warning thresholds": [
-            "occupancy:_loso_out_of_fold_evidence",
-            "occupancy:loso_out_of_fold_evidence",
-        ],
-        "out-of-fold refits + scores (both protocols), thresholds": [
-            "occupancy:out_of_fold_scores",
-            "calibrate_threshold_choices",
-        ],
-        "map + score test trials": ["occupancy:_score_chunk", "occupancy:score_chunk"],
-        "tables + driver evidence (bootstrap)": [
-            "driver_evidence_block",
-            "occupancy:_table",
-            "occupancy:table1",
-            "occupancy:add_driver_evidence",
-        ],
-        "figures": ["write_figures", "write_lead_time_figure", "save_figure_data", "occupancy:redraw"],
-    },
     "work": {
         "lidar raycasting (standard grid)": ["lidar:scan_cell_states", "lidar:scan_cell_states_batch"],
         "lidar: pedestrians seen": ["pipeline:pedestrians_seen_by_lidar", "pipeline:pedestrians_seen_by_lidar_batch"],
@@ -132,70 +96,154 @@ def _keys(stats: dict[Key, Any], patterns: list[str]) -> set[Key]:
     return {key for key in stats if any(_matches(key, p) for p in patterns)}
 
 
+def _descendants(children: dict[Key, set[Key]], roots: set[Key]) -> set[Key]:
+    """Every function that ``roots`` reach, directly or through others (not the roots themselves
+    unless they reach themselves)."""
+    seen: set[Key] = set()
+    frontier = [child for key in roots for child in children.get(key, ())]
+    while frontier:
+        key = frontier.pop()
+        if key not in seen:
+            seen.add(key)
+            frontier.extend(children.get(key, ()))
+    return seen
+
+
 def _outside_time(stats: dict[Key, Any], members: set[Key]) -> dict[Key, float]:
-    """Cumulative time of each caller -> member edge whose caller is not itself a member."""
+    """Cumulative time of each caller -> member edge whose caller runs outside the members.
+
+    A caller that a member reaches (directly or through other functions) is inside: its edges
+    into members are nested calls (a drawing that draws its children), whose time the outer
+    member's edge holds already. Calls from a frame that was running when the profiler started
+    have no caller; a member that no other member reaches gets that part of its time under
+    :data:`_UNSEEN`.
+    """
+    children: dict[Key, set[Key]] = {}
+    for key, entry in stats.items():
+        for caller in entry[4]:
+            children.setdefault(caller, set()).add(key)
+    inside = _descendants(children, members)
     edges: dict[Key, float] = {}
     for key in members:
-        for caller, (_, _, _, cumulative) in stats[key][4].items():
-            if caller not in members:
+        callers = stats[key][4]
+        outside = 0.0
+        for caller, (_, _, _, cumulative) in callers.items():
+            if caller not in members and caller not in inside:
                 edges[caller] = edges.get(caller, 0.0) + cumulative
+                outside += cumulative
+        if key not in _descendants(children, members - {key}):
+            unseen = stats[key][3] - outside  # the key's time counts each outermost call once
+            if unseen > 1e-9 * max(stats[key][3], 1.0) and not any(c in members for c in callers):
+                edges[_UNSEEN] = edges.get(_UNSEEN, 0.0) + unseen
     return edges
 
 
-def attribute(stats: dict[Key, Any]) -> dict[str, Any]:
-    """Seconds per phase and per work stage (with its split over phases) from raw pstats."""
-    phase_keys = {name: _keys(stats, p) for name, p in STAGES["phases"].items()}
-    owner = {key: name for name, keys in phase_keys.items() for key in keys}
-    memo: dict[Key, dict[str, float]] = {}
-    on_stack: set[Key] = set()
+#: The caller of calls made from a frame the profiler did not see start.
+_UNSEEN: Key = ("", 0, "(frame running when the profiler started)")
 
-    def share(key: Key) -> dict[str, float]:
-        """Fraction of ``key``'s time under each phase (outermost wins; call cycles are cut)."""
-        if key in memo:
-            return memo[key]
-        on_stack.add(key)
-        callers = {c: v[3] for c, v in stats[key][4].items() if c not in on_stack} if key in stats else {}
-        total = sum(callers.values())
-        out: dict[str, float] = {}
-        for caller, cumulative in callers.items():
-            if total > 0:
-                for phase, fraction in share(caller).items():
-                    out[phase] = out.get(phase, 0.0) + fraction * cumulative / total
-        if key in owner:  # what no outer phase claims is this phase's own
-            out[owner[key]] = out.get(owner[key], 0.0) + max(0.0, 1.0 - sum(out.values()))
-        on_stack.discard(key)
-        memo[key] = out
-        return out
 
-    sys.setrecursionlimit(max(sys.getrecursionlimit(), 20000))
-    phases: dict[str, float] = dict.fromkeys(STAGES["phases"], 0.0)
-    for name, keys in phase_keys.items():
-        for caller, seconds in _outside_time(stats, keys).items():
-            if caller not in owner:  # a phase called from another phase counts under the outer one
-                phases[name] += seconds * max(0.0, 1.0 - sum(share(caller).values()))
-    total = sum(entry[2] for entry in stats.values())  # every function's own time: the whole run
-    phases["other (outside the phases: imports, CLI, file writes)"] = max(0.0, total - sum(phases.values()))
-    unmatched = [n for n, k in phase_keys.items() if not k]
+#: The phase of what runs after the runner's last lap (the result files, the command's end).
+AFTER_LAPS = "after the laps (result files)"
+
+
+def attribute(stats_by_lap: dict[str, dict[Key, Any]]) -> dict[str, Any]:
+    """Seconds per phase (lap) and per work stage, with its split over the laps, from the raw
+    pstats of each lap's profiler."""
+    phases = {lap: sum(entry[2] for entry in stats.values()) for lap, stats in stats_by_lap.items()}
+    unmatched: list[str] = []
     split: dict[str, dict[str, dict[str, Any]]] = {"work": {}, "steps": {}}
     for kind, table in split.items():
         for name, patterns in STAGES[kind].items():
-            keys = _keys(stats, patterns)
-            if not keys:
-                unmatched.append(name)
             by_phase: dict[str, float] = {}
-            seconds = 0.0
-            for caller, edge in _outside_time(stats, keys).items():
-                seconds += edge
-                for phase, fraction in share(caller).items():
-                    by_phase[phase] = by_phase.get(phase, 0.0) + edge * fraction
-            table[name] = {"seconds": seconds, "by_phase": by_phase}
+            found = False
+            for lap, stats in stats_by_lap.items():
+                keys = _keys(stats, patterns)
+                found = found or bool(keys)
+                seconds = sum(_outside_time(stats, keys).values())
+                if seconds:
+                    by_phase[lap] = seconds
+            if not found:
+                unmatched.append(name)
+            table[name] = {"seconds": sum(by_phase.values()), "by_phase": by_phase}
     work = split["work"]
     for inner, outer in NESTED_WORK.items():  # the outer stage keeps only its own rest
         if inner in work and outer in work:
             work[outer]["seconds"] -= work[inner]["seconds"]
             for phase, value in work[inner]["by_phase"].items():
                 work[outer]["by_phase"][phase] = work[outer]["by_phase"].get(phase, 0.0) - value
-    return {"phases": phases, "work": work, "steps": split["steps"], "unmatched": unmatched, "total_s": total}
+    return {
+        "phases": phases,
+        "work": work,
+        "steps": split["steps"],
+        "unmatched": unmatched,
+        "total_s": sum(phases.values()),
+    }
+
+
+class LapProfiles:
+    """A profiler per lap of the occupancy runner: ``lap(name)`` closes the running one under
+    ``name`` and starts the next (``finish`` closes the last one, under :data:`AFTER_LAPS`)."""
+
+    def __init__(self, clock: Any) -> None:
+        self.clock = clock
+        self.stats: dict[str, dict[Key, Any]] = {}
+        self._profiler: cProfile.Profile | None = None
+
+    def start(self) -> None:
+        self._profiler = cProfile.Profile(self.clock)
+        self._profiler.enable()
+
+    def _close(self, name: str) -> None:
+        assert self._profiler is not None
+        self._profiler.disable()
+        stats = pstats.Stats(self._profiler).stats  # type: ignore[attr-defined]
+        if name in self.stats:  # a lap name met twice: add up
+            stats = _merged(self.stats[name], stats)
+        self.stats[name] = stats
+        self._profiler = None
+
+    def lap(self, name: str) -> None:
+        self._close(name)
+        self.start()
+
+    def finish(self) -> None:
+        self._close(AFTER_LAPS)
+
+
+def _merged(a: dict[Key, Any], b: dict[Key, Any]) -> dict[Key, Any]:
+    out = dict(a)
+    for key, (cc, nc, tt, ct, callers) in b.items():
+        if key not in out:
+            out[key] = (cc, nc, tt, ct, callers)
+            continue
+        cc0, nc0, tt0, ct0, callers0 = out[key]
+        merged = dict(callers0)
+        for caller, edge in callers.items():
+            old = merged.get(caller)
+            merged[caller] = edge if old is None else tuple(x + y for x, y in zip(old, edge, strict=True))
+        out[key] = (cc0 + cc, nc0 + nc, tt0 + tt, ct0 + ct, merged)
+    return out
+
+
+@contextlib.contextmanager
+def profiled_laps(clock: Any) -> Any:
+    """Profile each lap of ``pasmap.experiments.occupancy.runner`` on its own while the body runs."""
+    from pasmap.experiments.occupancy import runner
+
+    profiles = LapProfiles(clock)
+    original = runner._Laps.__call__
+
+    def lap(self: Any, name: str) -> None:
+        original(self, name)
+        profiles.lap(name)
+
+    runner._Laps.__call__ = lap  # type: ignore[method-assign]
+    profiles.start()
+    try:
+        yield profiles
+    finally:
+        profiles.finish()
+        runner._Laps.__call__ = original  # type: ignore[method-assign]
 
 
 def _load() -> str:
@@ -229,14 +277,14 @@ def run_study(
         argv = ["reproduce", "occupancy", "--seed", str(seed), "--workers", str(workers), "--out", out]
         argv += ["--no-progress", *(["--quick"] if quick else []), *(["--trials", str(trials)] if trials else [])]
         clock = time.process_time if timer == "cpu" else time.perf_counter
-        profiler = cProfile.Profile(clock) if profile else None
+        profiles: LapProfiles | None = None
         start, cpu_start = time.perf_counter(), time.process_time()
         with contextlib.redirect_stdout(io.StringIO()):
-            if profiler is not None:
-                profiler.enable()
-            code = pasmap_main(argv)
-            if profiler is not None:
-                profiler.disable()
+            if profile:
+                with profiled_laps(clock) as profiles:
+                    code = pasmap_main(argv)
+            else:
+                code = pasmap_main(argv)
         wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         if code != 0:
             raise SystemExit(f"pasmap {' '.join(argv)} failed with exit status {code}")
@@ -260,9 +308,8 @@ def run_study(
         "cpu_s": cpu,
         "laps": laps,
     }
-    if profiler is not None:
-        stats = pstats.Stats(profiler).stats  # type: ignore[attr-defined]
-        result["profile"] = attribute(stats)
+    if profiles is not None:
+        result["profile"] = attribute(profiles.stats)
     return result
 
 
@@ -304,12 +351,15 @@ def report(result: dict[str, Any]) -> str:
         prof = result["profile"]
         total = prof["total_s"]
         clock = "CPU" if meta.get("timer") == "cpu" else "wall"
-        text += ["", f"2a. Profiled phases (where; outermost phase wins; cProfile {clock} seconds)"]
+        text += [
+            "",
+            f"2a. Profiled phases (the runner's laps, each profiled on its own; cProfile {clock} seconds; the first lap includes the command's start)",
+        ]
         rows = [[n, f"{s:.1f}", _share(s, total)] for n, s in prof["phases"].items()]
         text.append(_table(["phase", "seconds", "share"], [*rows, ["total", f"{total:.1f}", "100%"]]))
         for kind, title in (
-            ("work", "2b. Profiled work (what; share of the run; the phases that spend most of it)"),
-            ("steps", "2c. Runner steps found in several phases (overlap the work above)"),
+            ("work", "2b. Profiled work (what; share of the run; the laps that spend most of it)"),
+            ("steps", "2c. Runner steps (overlap the work above)"),
         ):
             text += ["", title]
             rows = []
