@@ -69,4 +69,4 @@ def test_the_engine_workers_and_the_command_keep_freed_memory():
     from pasmap.experiments import engine
 
     assert "keep_freed_memory()" in inspect.getsource(cli.main)
-    assert "initializer=keep_freed_memory" in inspect.getsource(engine._local_pool)
+    assert "keep_freed_memory()" in inspect.getsource(engine._in_worker)

@@ -130,3 +130,27 @@ def test_ctrl_c_early_with_progress_bars_keeps_the_users_folder(tmp_path: Path) 
     assert "Traceback" not in stderr and stderr.count("pasmap:") == 1
     assert stderr.endswith("pasmap: interrupted\n")
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"] and (out / "notes.txt").read_text() == "keep"
+
+
+def test_a_stopped_and_continued_run_goes_on(tmp_path: Path) -> None:
+    """Ctrl-Z then ``fg`` (SIGSTOP, SIGCONT), as a shell's job control or a debugger's or a
+    sampling profiler's stop does: the wait for SIGINT may then return a record with no signal in
+    it, which is no interrupt. The run finishes and writes its results."""
+    out = tmp_path / "occupancy"
+    process = _start(
+        ["reproduce", "occupancy", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path
+    )
+    _wait_for_workers(process, 2)
+    for _ in range(5):
+        os.kill(process.pid, signal.SIGSTOP)
+        time.sleep(0.2)
+        os.kill(process.pid, signal.SIGCONT)
+        time.sleep(0.3)
+    try:
+        _, stderr = process.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        pytest.fail("the continued run did not finish within 240 s")
+    assert process.returncode == 0, stderr[-3000:]
+    assert "interrupted" not in stderr
+    assert (out / "table1.json").exists()

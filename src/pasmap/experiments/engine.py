@@ -78,11 +78,15 @@ def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any, threads:
 
 # The shared object a local worker last loaded, and the file it came from (module level:
 # workers import it). One engine call's tasks all name the same file, so a worker loads it once.
-_WORKER_SHARED: dict[str, Any] = {"path": None, "shared": None}
+_WORKER_SHARED: dict[str, Any] = {"path": None, "shared": None, "allocator": False}
 
 
 def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) -> R:
     func, task, threads, ref = call
+    if not _WORKER_SHARED["allocator"]:
+        # At the first task rather than as the pool's initializer: with an initializer, Ctrl-C
+        # during the pool's work at times left a semaphore for the resource tracker to report.
+        _WORKER_SHARED["allocator"] = keep_freed_memory() or True
     if _WORKER_SHARED["path"] != ref.path:
         _WORKER_SHARED["shared"] = None  # let the previous call's object go first
         _WORKER_SHARED["shared"] = load_shared(ref)
@@ -108,7 +112,7 @@ def _local_pool(workers: int) -> ProcessPoolExecutor:
     if pool is None:
         shutdown_local_pools()  # one set of workers at a time
         pool = _LOCAL_POOLS[key] = ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=keep_freed_memory
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
         )
     return pool
 

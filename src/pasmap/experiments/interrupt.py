@@ -169,9 +169,19 @@ def _finish(cleanup: Callable[[], None], *, silence: bool) -> None:
         cleanup()
 
 
+def _is_interrupt(info: object) -> bool:
+    """Whether what ``signal.sigtimedwait`` returned is a SIGINT.
+
+    Not just "not None": while a debugger or a sampling profiler (py-spy) stops the process
+    through ptrace, the wait can return a record with ``si_signo`` 0 and the other fields
+    uninitialised, and the run must go on.
+    """
+    return info is not None and getattr(info, "si_signo", None) == signal.SIGINT
+
+
 def _watch(done: threading.Event, cleanup: Callable[[], None]) -> None:
     while not done.is_set():
-        if signal.sigtimedwait({signal.SIGINT}, _POLL_S) is not None:
+        if _is_interrupt(signal.sigtimedwait({signal.SIGINT}, _POLL_S)):
             _interrupted.set()
             _finish(cleanup, silence=True)
             with contextlib.suppress(Exception):
