@@ -23,7 +23,8 @@ Conventions every command shares:
 - Ctrl-C ends with one line, ``pasmap: interrupted``, and exit status 130, with no worker process
   left (:mod:`pasmap.experiments.interrupt`); output folders the interrupted run created are
   removed, and so is whatever it added to an output folder that existed before (nothing that was
-  there before is touched);
+  there before is touched); a run that is stopped and continued (Ctrl-Z then ``fg``, a debugger
+  or a sampling profiler) goes on;
 - a command that writes ends with one line: ``pasmap: results written to /abs/path (a, b, ...)``.
 """
 
