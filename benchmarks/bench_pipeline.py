@@ -133,7 +133,7 @@ def _outside_time(stats: dict[Key, Any], members: set[Key]) -> dict[Key, float]:
                 outside += cumulative
         if key not in _descendants(children, members - {key}):
             unseen = stats[key][3] - outside  # the key's time counts each outermost call once
-            if unseen > 1e-9 * max(stats[key][3], 1.0) and not any(c in members for c in callers):
+            if unseen > 1e-9 * max(stats[key][3], 1.0):
                 edges[_UNSEEN] = edges.get(_UNSEEN, 0.0) + unseen
     return edges
 

@@ -86,7 +86,8 @@ def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) ->
     if not _WORKER_SHARED["allocator"]:
         # At the first task rather than as the pool's initializer: with an initializer, Ctrl-C
         # during the pool's work at times left a semaphore for the resource tracker to report.
-        _WORKER_SHARED["allocator"] = keep_freed_memory() or True
+        keep_freed_memory()
+        _WORKER_SHARED["allocator"] = True
     if _WORKER_SHARED["path"] != ref.path:
         _WORKER_SHARED["shared"] = None  # let the previous call's object go first
         _WORKER_SHARED["shared"] = load_shared(ref)

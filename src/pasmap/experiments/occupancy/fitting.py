@@ -66,10 +66,8 @@ def fit_variant(
     if spatial_sigma_cells is not None:
         options = replace(options, spatial_sigma_cells=spatial_sigma_cells)
     encoder = None if encoders is None else encoders.get(options.feature_set)
-    if fits is None:
-        model = PeopleAsSensors(options).fit(features, truth, encoder=encoder, cell_states=states)
-    else:
-        model = fits.fit(target, options, features, truth, encoder=encoder, cell_states=states)
+    fits = SharedFits() if fits is None else fits
+    model = fits.fit(target, options, features, truth, encoder=encoder, cell_states=states)
     if encoders is not None:
         encoders[options.feature_set] = model.encoder_
     return model
