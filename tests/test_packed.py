@@ -47,6 +47,51 @@ def test_masks_and_states_come_back_as_packed(n, rows, cols, seed):
     np.testing.assert_array_equal(np.asarray(both), np.concatenate([masks, masks[:2]]))
 
 
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(0, 25), seed=st.integers(0, 2**16))
+def test_a_selection_reads_the_rows_it_selects_and_copies_no_maps(n, seed):
+    rng = np.random.default_rng(seed)
+    masks = rng.random((n, 3, 5)) < 0.4
+    states = rng.integers(0, 3, (n, 3, 5)).astype(np.int8)
+    pm, ps = PackedMasks.pack(masks), PackedCellStates.pack(states)
+    first = np.flatnonzero(rng.random(n) < 0.7)[::-1]  # any order, repeats below
+    picked_m, picked_s = pm.take(first), ps.take(first)
+    assert picked_m.bits is pm.bits and picked_s.occupied.bits is ps.occupied.bits  # no copy
+    assert picked_m.shape == (first.size, 3, 5) and len(picked_s) == first.size
+    assert picked_m.nbytes == first.size * pm.bits.shape[1]
+    want_m, want_s = masks[first], states[first]
+    second = rng.random(first.size) < 0.5
+    again = rng.integers(0, max(first.size, 1), 4) if first.size else np.zeros(0, dtype=np.int64)
+    for key in (slice(None), slice(1, None, 3), second, again, np.flatnonzero(second)):
+        np.testing.assert_array_equal(picked_m[key], want_m[key])
+        np.testing.assert_array_equal(picked_s[key], want_s[key])
+        # A selection of a selection, and a view of one, read the same rows.
+        np.testing.assert_array_equal(np.asarray(picked_m.take(key)), want_m[key])
+        np.testing.assert_array_equal(np.asarray(picked_s.take(key)), want_s[key])
+    flat = picked_m.reshape(first.size, -1)
+    np.testing.assert_array_equal(np.asarray(flat), want_m.reshape(first.size, 15))
+    both = PackedMasks.concatenate([picked_m, pm])
+    np.testing.assert_array_equal(np.asarray(both), np.concatenate([want_m, masks]))
+    # Pickled, a selection carries its own rows only.
+    import pickle
+
+    back_m, back_s = pickle.loads(pickle.dumps(picked_m)), pickle.loads(pickle.dumps(picked_s))
+    assert back_m.bits.shape[0] == first.size and back_s.unknown.bits.shape[0] == first.size
+    np.testing.assert_array_equal(np.asarray(back_m), want_m)
+    np.testing.assert_array_equal(np.asarray(back_s), want_s)
+
+
+def test_a_selection_checks_its_rows_as_numpy_does():
+    pm = PackedMasks.pack(np.eye(4, dtype=bool).reshape(4, 2, 2))
+    np.testing.assert_array_equal(np.asarray(pm.take(np.array([-1, 0]))), np.asarray(pm)[[-1, 0]])
+    with pytest.raises(IndexError):
+        pm.take(np.array([4]))
+    with pytest.raises(IndexError, match="mask"):
+        pm.take(np.ones(3, dtype=bool))
+    with pytest.raises(ValueError, match="1-D"):
+        PackedMasks(pm.bits, (2, 2), np.zeros((1, 1), dtype=np.int64))
+
+
 def test_packed_stacks_are_an_eighth_and_a_quarter_of_the_arrays():
     masks = np.zeros((100, 20, 30), dtype=bool)
     states = np.zeros((100, 20, 30), dtype=np.int8)

@@ -46,7 +46,9 @@ def _occupancy_command(reproduce: Subcommands) -> None:
     )
     _seed(parser, "the simulation, the trial split and the k-means fits")
     _out(parser, "results/occupancy")
-    parser.add_argument("--quick", action="store_true", help="a small run for a first look (60 trials, about a minute)")
+    parser.add_argument(
+        "--quick", action="store_true", help="a small run for a first look (60 trials, about 15 s on two cores)"
+    )
     parser.add_argument(
         "--k",
         type=argtypes.positive_int,

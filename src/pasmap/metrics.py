@@ -5,6 +5,7 @@ Pure functions on arrays; no grids, no I/O.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,7 @@ __all__ = [
     "image_similarity_batch",
     "manhattan_distance_transform",
     "occupancy_from_probability",
+    "psi_by_threshold",
 ]
 
 #: Probability at or above which a cell counts as occupied when maps are scored (Sec. III-B).
@@ -313,3 +315,68 @@ def image_similarity(a: ArrayLike, b: ArrayLike) -> float:
     """
     arr_a, arr_b = _check_maps(a, b, ndim=2)
     return float(image_similarity_batch(arr_a[None], arr_b[None])[0])
+
+
+def psi_by_threshold(
+    held_out: Iterable[tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_] | None]],
+    thresholds: Sequence[float],
+) -> dict[float, float]:
+    """Mean psi over frames of held-out maps for each decision threshold.
+
+    Parameters
+    ----------
+    held_out : iterable of (posterior, truth, valid)
+        Per held-out episode: occupancy probabilities (n, rows, cols), truth (n, rows, cols) bool
+        and the cells with ground truth (or None: all). Consumed once, in order (a generator
+        keeps one episode's maps in memory at a time).
+    thresholds : sequence of float
+
+    Returns
+    -------
+    dict of float to float
+        Threshold -> mean psi over every held-out frame.
+    """
+    psi_sum = dict.fromkeys(thresholds, 0.0)
+    n_frames = 0
+    for post, truth, valid in held_out:
+        for threshold, psi in zip(thresholds, _psi_each_threshold(post, truth, valid, thresholds), strict=True):
+            psi_sum[threshold] += float(psi.sum())
+        n_frames += int(post.shape[0])
+    return {float(t): psi_sum[t] / max(n_frames, 1) for t in thresholds}
+
+
+def _psi_each_threshold(
+    post: NDArray[np.float64],
+    truth: NDArray[np.bool_],
+    valid: NDArray[np.bool_] | None,
+    thresholds: Sequence[float],
+) -> list[NDArray[np.float64]]:
+    """psi of every frame of one episode at each threshold, shape (n,) each, in one batch.
+
+    psi is a function of each frame alone and only of its scored cells, so a frame whose scored
+    cells are classed as at the previous threshold keeps that threshold's psi; the other maps
+    are measured together in one :func:`image_similarity_batch` call.
+    """
+    n = post.shape[0]
+    scored = None if valid is None else np.broadcast_to(np.asarray(valid, dtype=bool), post.shape)
+    maps, frames, previous = [], [], None
+    for threshold in thresholds:
+        occupied = post >= threshold
+        key = occupied if scored is None else occupied & scored
+        changed = (
+            np.arange(n) if previous is None else np.flatnonzero((key != previous).any(axis=tuple(range(1, key.ndim))))
+        )
+        maps.append(occupied[changed])
+        frames.append(changed)
+        previous = key
+    rows = np.concatenate(frames)
+    psi_all = image_similarity_batch(
+        np.concatenate(maps), np.asarray(truth)[rows], None if scored is None else scored[rows]
+    )
+    out, offset, current = [], 0, np.zeros(n)
+    for changed in frames:
+        current = current.copy()
+        current[changed] = psi_all[offset : offset + changed.size]
+        offset += changed.size
+        out.append(current)
+    return out

@@ -11,7 +11,12 @@ Both classes behave as read-only arrays of shape ``(N, rows, cols)`` for what th
 need: ``shape``, ``ndim``, ``dtype``, ``len``, indexing rows (a slice, an integer array or a
 boolean mask; the result is an unpacked NumPy array, the same values as the array that was
 packed), :meth:`take` (a packed subset) and ``np.asarray`` (the whole stack unpacked).
-Pure data containers: no I/O, no pickling of their own.
+
+A subset taken by an index array or a mask copies no maps: it keeps the stack it was taken from
+and the rows it selects, and reads them a block at a time like any stack. The folds of a
+cross-validation are such subsets of one pool, so that a fit on most of a pool does not first
+copy most of it. Pickled, a subset carries its own rows only (it is copied then).
+Pure data containers: no I/O.
 """
 
 from __future__ import annotations
@@ -31,21 +36,40 @@ class PackedMasks:
 
     Parameters
     ----------
-    bits : ndarray of shape (N, ceil(cells / 8)), uint8
+    bits : ndarray of shape (M, ceil(cells / 8)), uint8
         The packed rows (as :meth:`pack` makes them).
     map_shape : tuple of int
         Shape of one map: ``(rows, cols)``, or ``(cells,)`` for flattened maps.
+    rows : ndarray of int, optional
+        The rows of ``bits`` this stack holds, in order (N of them; :meth:`take` sets it);
+        default: all M.
     """
 
     dtype = np.dtype(np.bool_)
 
-    def __init__(self, bits: NDArray[np.uint8], map_shape: tuple[int, ...]) -> None:
+    def __init__(
+        self, bits: NDArray[np.uint8], map_shape: tuple[int, ...], rows: NDArray[np.integer[Any]] | None = None
+    ) -> None:
         cells = int(np.prod(map_shape))
         if bits.dtype != np.uint8 or bits.ndim != 2 or bits.shape[1] != (cells + 7) // 8:
             raise ValueError(f"bits must be uint8 of shape (N, {(cells + 7) // 8}), got {bits.dtype} {bits.shape}")
         self.bits = bits
         self.map_shape = tuple(int(v) for v in map_shape)
         self._cells = cells
+        self._rows = None if rows is None else np.asarray(rows, dtype=np.intp)
+        if self._rows is not None and self._rows.ndim != 1:
+            raise ValueError(f"rows must be a 1-D index array, got shape {self._rows.shape}")
+
+    def _bits_of(self, rows: Rows) -> NDArray[np.uint8]:
+        """The packed bits of ``rows`` of this stack (a copy where this stack is a selection)."""
+        return self.bits[rows] if self._rows is None else self.bits[self._rows[rows]]
+
+    def packed_bits(self) -> NDArray[np.uint8]:
+        """This stack's packed rows, shape (N, ceil(cells / 8)) (copied where it is a selection)."""
+        return self._bits_of(slice(None))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (PackedMasks, (self.packed_bits(), self.map_shape))
 
     @classmethod
     def pack(cls, maps: ArrayLike) -> PackedMasks:
@@ -58,7 +82,7 @@ class PackedMasks:
 
     @property
     def shape(self) -> tuple[int, ...]:
-        return (int(self.bits.shape[0]), *self.map_shape)
+        return (len(self), *self.map_shape)
 
     @property
     def ndim(self) -> int:
@@ -66,20 +90,32 @@ class PackedMasks:
 
     @property
     def nbytes(self) -> int:
-        return int(self.bits.nbytes)
+        """Bytes of this stack's maps, packed (a selection's own rows)."""
+        return len(self) * int(self.bits.shape[1])
 
     def __len__(self) -> int:
-        return int(self.bits.shape[0])
+        return int(self.bits.shape[0] if self._rows is None else self._rows.shape[0])
 
     def __getitem__(self, rows: Rows) -> NDArray[np.bool_]:
         """The maps of ``rows``, unpacked: shape (n, *map_shape), bool."""
-        part = self.bits[rows]
+        part = self._bits_of(rows)
         flat = np.unpackbits(part, axis=1, count=self._cells)
         return flat.view(np.bool_).reshape(part.shape[0], *self.map_shape)
 
     def take(self, rows: Rows) -> PackedMasks:
-        """The maps of ``rows``, still packed (a view for a slice)."""
-        return PackedMasks(self.bits[rows], self.map_shape)
+        """The maps of ``rows``, still packed: a view for a slice; for an index array or a mask, a
+        selection of this stack's rows (no map is copied)."""
+        if isinstance(rows, slice):
+            if self._rows is None:
+                return PackedMasks(self.bits[rows], self.map_shape)
+            return PackedMasks(self.bits, self.map_shape, self._rows[rows])
+        index = np.asarray(rows)
+        if index.dtype == np.bool_:
+            if index.shape != (len(self),):
+                raise IndexError(f"a mask of shape {index.shape} for {len(self)} maps")
+            index = np.flatnonzero(index)
+        index = np.arange(len(self))[index]  # bounds and negative indices checked as NumPy does
+        return PackedMasks(self.bits, self.map_shape, index if self._rows is None else self._rows[index])
 
     def reshape(self, n: int, *shape: int) -> PackedMasks:
         """The same maps with another map shape (``reshape(N, -1)`` flattens each map)."""
@@ -88,7 +124,7 @@ class PackedMasks:
         new = (self._cells,) if tuple(shape) == (-1,) else tuple(int(v) for v in shape)
         if int(np.prod(new)) != self._cells:
             raise ValueError(f"maps of {self._cells} cells cannot take shape {new}")
-        return PackedMasks(self.bits, new)
+        return PackedMasks(self.bits, new, self._rows)
 
     def __array__(self, dtype: Any = None, copy: bool | None = None) -> NDArray[Any]:
         out = self[slice(None)]
@@ -102,7 +138,7 @@ class PackedMasks:
         shapes = {p.map_shape for p in parts}
         if len(shapes) != 1:
             raise ValueError(f"maps of different shapes: {sorted(shapes)}")
-        return PackedMasks(np.concatenate([p.bits for p in parts]), parts[0].map_shape)
+        return PackedMasks(np.concatenate([p.packed_bits() for p in parts]), parts[0].map_shape)
 
 
 class PackedCellStates:

@@ -7,7 +7,7 @@ way and none ever looks at a test trial:
   prior's lower bound and the decision threshold of one estimator;
 * :func:`select_sensor_model_by_grouped_cv`: one sensor model among named candidates;
 * both with folds by group (:func:`pasmap.splits.grouped_folds`) and the same threshold rule
-  (:func:`psi_by_threshold` of the held-out maps, then :func:`lowest_psi_threshold`);
+  (:func:`pasmap.metrics.psi_by_threshold` of the held-out maps, then :func:`lowest_psi_threshold`);
 * :func:`tune_prior_clamp`: the base-rate prior's lower bound of a fitted estimator, by held-out
   log-loss of hidden cells (the estimator is not refitted: the bound only moves its prior);
 * :class:`StackedFits`: fits on subsets of a list of episodes, stacked once and cached, shared by
@@ -16,7 +16,7 @@ way and none ever looks at a test trial:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -33,7 +33,8 @@ from pasmap.imputation import (
 )
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability
-from pasmap.metrics import image_similarity_batch
+from pasmap.metrics import psi_by_threshold
+from pasmap.packed import PackedCellStates, PackedMasks, is_packed
 from pasmap.refits import SharedFits
 from pasmap.splits import grouped_folds
 
@@ -156,8 +157,8 @@ class TuningResult:
 
 def tune_by_grouped_cv(
     features: Sequence[NDArray[np.float64]],
-    truth: Sequence[NDArray[np.bool_]],
-    cell_states: Sequence[NDArray[np.int8]],
+    truth: Sequence[NDArray[np.bool_] | PackedMasks],
+    cell_states: Sequence[NDArray[np.int8] | PackedCellStates],
     valid: Sequence[NDArray[np.bool_]],
     groups: Sequence[str],
     config: ImputationConfig,
@@ -184,7 +185,9 @@ def tune_by_grouped_cv(
     features, truth, cell_states, valid : sequence over training episodes
         Per episode (scored steps only): features (n, n_features), truth (n, rows, cols) bool,
         :class:`~pasmap.lidar.CellState` codes (n, rows, cols), cells with ground truth
-        (n, rows, cols) bool.
+        (n, rows, cols) bool. Truth and codes may be packed (:mod:`pasmap.packed`): the folds'
+        fits then read them a block at a time, and a held-out episode is unpacked alone. Where
+        every ``valid`` cell is True the fits count without a mask (the same counts).
     groups : sequence of str
         Group of each episode.
     config : ImputationConfig
@@ -215,13 +218,16 @@ def tune_by_grouped_cv(
     loss_sum = {s: dict.fromkeys(clamps, 0.0) for s in sigmas}
     brier_count = 0
     fitted: dict[tuple[int, float], PeopleAsSensors] = {}  # (fold, sigma) -> estimator (small tables)
+    # Where every cell has ground truth, the fits count without a mask (the same counts, and
+    # packed maps are then read a block at a time instead of unpacked whole).
+    every_cell_valid = all(bool(np.all(v)) for v in valid)
     for k in range(folds):
         train = tuple(int(i) for i in np.flatnonzero(fold != k))
         test = np.flatnonzero(fold == k)
         x = np.concatenate([features[i] for i in train])
-        y = np.concatenate([truth[i] for i in train])
-        m = np.concatenate([valid[i] for i in train])
-        s = np.concatenate([cell_states[i] for i in train])
+        y = _stacked([truth[i] for i in train])
+        m = None if every_cell_valid else np.concatenate([valid[i] for i in train])
+        s = _stacked([cell_states[i] for i in train])
         encoder = encoder_cache.get(train) if encoder_cache is not None else None
         if encoder is None:
             encoder = ActionletEncoder(
@@ -236,13 +242,14 @@ def tune_by_grouped_cv(
             )
             fitted[(k, sigma)] = estimator
             for i in test.tolist():
-                hidden = (np.asarray(cell_states[i]) == CellState.UNKNOWN) & valid[i]
+                states_i, truth_i = np.asarray(cell_states[i]), np.asarray(truth[i])
+                hidden = (states_i == CellState.UNKNOWN) & valid[i]
                 for low in options:
-                    post = with_prior_clamp(estimator, low).posterior(features[i], cell_states[i], model)
-                    brier_sum[sigma][low] += float(np.sum((post[hidden] - truth[i][hidden]) ** 2))
+                    post = with_prior_clamp(estimator, low).posterior(features[i], states_i, model)
+                    brier_sum[sigma][low] += float(np.sum((post[hidden] - truth_i[hidden]) ** 2))
                 if clamps:
                     sums, _ = hidden_log_loss_by_clamp(
-                        estimator, [features[i]], [truth[i]], [cell_states[i]], [valid[i]], model, clamps
+                        estimator, [features[i]], [truth_i], [states_i], [valid[i]], model, clamps
                     )
                     for low, value in sums.items():
                         loss_sum[sigma][low] += value
@@ -262,8 +269,10 @@ def tune_by_grouped_cv(
     # psi per threshold of the chosen (sigma, bound), from the same held-out fits.
     held_out = (
         (
-            with_prior_clamp(fitted[(k, best_sigma)], best_low).posterior(features[i], cell_states[i], model),
-            truth[i],
+            with_prior_clamp(fitted[(k, best_sigma)], best_low).posterior(
+                features[i], np.asarray(cell_states[i]), model
+            ),
+            np.asarray(truth[i]),
             valid[i],
         )
         for k in range(folds)
@@ -272,6 +281,13 @@ def tune_by_grouped_cv(
     psi = psi_by_threshold(held_out, thresholds)
     log_loss = {low: loss_sum[best_sigma][low] / count for low in clamps}
     return TuningResult(float(best_sigma), lowest_psi_threshold(psi), brier, psi, folds, best_low, log_loss)
+
+
+def _stacked(parts: Sequence[Any]) -> Any:
+    """The maps of ``parts`` one after the other: packed parts (:mod:`pasmap.packed`) stay packed."""
+    if parts and all(is_packed(p) for p in parts):
+        return type(parts[0]).concatenate(list(parts))
+    return np.concatenate([np.asarray(p) for p in parts])
 
 
 def lowest_psi_threshold(psi_by_threshold: Mapping[float, float]) -> float:
@@ -430,68 +446,3 @@ class StackedFits:
 #: Fits one candidate on the training episodes with the given indices (into the lists passed to
 #: :func:`select_sensor_model_by_grouped_cv`); a caller may cache the fits.
 FitModel = Callable[[ImputationConfig, tuple[int, ...]], PeopleAsSensors]
-
-
-def psi_by_threshold(
-    held_out: Iterable[tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_] | None]],
-    thresholds: Sequence[float],
-) -> dict[float, float]:
-    """Mean psi over frames of held-out maps for each decision threshold.
-
-    Parameters
-    ----------
-    held_out : iterable of (posterior, truth, valid)
-        Per held-out episode: occupancy probabilities (n, rows, cols), truth (n, rows, cols) bool
-        and the cells with ground truth (or None: all). Consumed once, in order (a generator
-        keeps one episode's maps in memory at a time).
-    thresholds : sequence of float
-
-    Returns
-    -------
-    dict of float to float
-        Threshold -> mean psi over every held-out frame.
-    """
-    psi_sum = dict.fromkeys(thresholds, 0.0)
-    n_frames = 0
-    for post, truth, valid in held_out:
-        for threshold, psi in zip(thresholds, _psi_each_threshold(post, truth, valid, thresholds), strict=True):
-            psi_sum[threshold] += float(psi.sum())
-        n_frames += int(post.shape[0])
-    return {float(t): psi_sum[t] / max(n_frames, 1) for t in thresholds}
-
-
-def _psi_each_threshold(
-    post: NDArray[np.float64],
-    truth: NDArray[np.bool_],
-    valid: NDArray[np.bool_] | None,
-    thresholds: Sequence[float],
-) -> list[NDArray[np.float64]]:
-    """psi of every frame of one episode at each threshold, shape (n,) each, in one batch.
-
-    psi is a function of each frame alone and only of its scored cells, so a frame whose scored
-    cells are classed as at the previous threshold keeps that threshold's psi; the other maps
-    are measured together in one :func:`~pasmap.metrics.image_similarity_batch` call.
-    """
-    n = post.shape[0]
-    scored = None if valid is None else np.broadcast_to(np.asarray(valid, dtype=bool), post.shape)
-    maps, frames, previous = [], [], None
-    for threshold in thresholds:
-        occupied = post >= threshold
-        key = occupied if scored is None else occupied & scored
-        changed = (
-            np.arange(n) if previous is None else np.flatnonzero((key != previous).any(axis=tuple(range(1, key.ndim))))
-        )
-        maps.append(occupied[changed])
-        frames.append(changed)
-        previous = key
-    rows = np.concatenate(frames)
-    psi_all = image_similarity_batch(
-        np.concatenate(maps), np.asarray(truth)[rows], None if scored is None else scored[rows]
-    )
-    out, offset, current = [], 0, np.zeros(n)
-    for changed in frames:
-        current = current.copy()
-        current[changed] = psi_all[offset : offset + changed.size]
-        offset += changed.size
-        out.append(current)
-    return out

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 
 from pasmap.evaluation.bootstrap import multinomial_counts, percentile_interval
 from pasmap.evaluation.driver_evidence import (
@@ -20,8 +21,8 @@ from pasmap.evaluation.driver_evidence import (
     TrialEvidence,
     _max_score,
     _trial_lead,
+    bin_scores,
     dense_histogram,
-    score_histograms,
 )
 from pasmap.evaluation.histograms import auroc_from_histograms, average_precision_from_histograms
 from pasmap.evaluation.warning_rules import CEILING_THRESHOLD, CEILINGS, ORACLE, RULES
@@ -40,11 +41,68 @@ def _interval(estimate: float, samples: NDArray[np.float64]) -> list[float]:
     return [float(estimate), *percentile_interval(samples)]
 
 
-def _cell_histograms(trials: Sequence[TrialEvidence], method: str) -> NDArray[np.int64] | None:
-    """Per-trial pedestrian-cell histograms of ``method``, shape (n, 2 * LOGIT_BINS); None without."""
+#: Bootstrap resamples whose summed histograms are held at once (bounds the (chunk, 2, bins) arrays).
+_RESAMPLES_AT_ONCE = 100
+
+
+def _stacked(columns: list[NDArray[np.integer[Any]]], counts: list[NDArray[np.integer[Any]]]) -> sparse.csr_array:
+    """Per-trial histograms as the rows of one sparse (n, 2 * LOGIT_BINS) count matrix, from each
+    row's flat bin indices (``label * LOGIT_BINS + bin``, increasing and distinct) and counts."""
+    indptr = np.zeros(len(columns) + 1, dtype=np.int64)
+    np.cumsum([c.size for c in columns], out=indptr[1:])
+    indices = np.concatenate([np.zeros(0, dtype=np.int32), *(c.astype(np.int32) for c in columns)])
+    data = np.concatenate([np.zeros(0, dtype=np.int32), *(c.astype(np.int32) for c in counts)])
+    return sparse.csr_array((data, indices, indptr), shape=(len(columns), 2 * LOGIT_BINS))
+
+
+def _cell_histograms(trials: Sequence[TrialEvidence], method: str) -> sparse.csr_array | None:
+    """Per-trial pedestrian-cell histograms of ``method``, a sparse (n, 2 * LOGIT_BINS) matrix;
+    None without."""
     if not trials or any(method not in t.cell_histograms for t in trials):
         return None
-    return np.stack([dense_histogram(t.cell_histograms[method]) for t in trials]).reshape(len(trials), -1)
+    columns, counts = [], []
+    for t in trials:
+        flat = dense_histogram(t.cell_histograms[method]).ravel()
+        nonzero = np.flatnonzero(flat)
+        columns.append(nonzero)
+        counts.append(flat[nonzero])
+    return _stacked(columns, counts)
+
+
+def _frame_histograms(trials: Sequence[TrialEvidence], method: str) -> sparse.csr_array:
+    """Per-trial :func:`score_histograms` of ``method``'s frame scores, a sparse (n, 2 * LOGIT_BINS) matrix."""
+    columns, counts = [], []
+    for t in trials:
+        flat = np.asarray(t.frame_positive, dtype=np.int64).ravel() * LOGIT_BINS + bin_scores(t.frame_score[method])
+        values, repeats = np.unique(flat, return_counts=True)
+        columns.append(values)
+        counts.append(repeats)
+    return _stacked(columns, counts)
+
+
+def _resampled(weights: NDArray[np.float64], histograms: sparse.csr_array) -> NDArray[np.float64]:
+    """``weights @ histograms`` as a C-ordered (n_boot, 2, LOGIT_BINS) array: each resample's
+    summed histogram. Exact in any order of summation (integer counts times integer weights, far
+    below 2**53), so the same numbers as the dense product."""
+    return np.ascontiguousarray((histograms.T @ weights.T).T).reshape(-1, 2, LOGIT_BINS)
+
+
+def _resampled_ap(weights: NDArray[np.float64], histograms: sparse.csr_array) -> NDArray[np.float64]:
+    """:func:`average_precision_from_histograms` of every resample's summed histogram, shape
+    (n_boot,), :data:`_RESAMPLES_AT_ONCE` resamples at a time (each resample's AP is computed
+    alone, so the chunks give the numbers of one call on all of them)."""
+    out = np.empty(weights.shape[0])
+    for start in range(0, weights.shape[0], _RESAMPLES_AT_ONCE):
+        part = slice(start, start + _RESAMPLES_AT_ONCE)
+        out[part] = average_precision_from_histograms(_resampled(weights[part], histograms))
+    return out
+
+
+def _total(histograms: sparse.csr_array) -> NDArray[np.int64]:
+    """The trials' summed histogram, shape (2, LOGIT_BINS), int64 (exact)."""
+    total = np.zeros(2 * LOGIT_BINS, dtype=np.int64)
+    np.add.at(total, histograms.indices, histograms.data.astype(np.int64))
+    return total.reshape(2, LOGIT_BINS)
 
 
 def driver_evidence_block(
@@ -110,12 +168,8 @@ def driver_evidence_block(
             return float(per_group[trial.group]) if per_group else threshold
 
         cells = _cell_histograms(trials, method)
-        frames = (
-            np.stack([score_histograms(t.frame_score[method], t.frame_positive) for t in trials]).reshape(n, -1)
-            if n
-            else np.zeros((0, 2 * LOGIT_BINS))
-        )
-        frame_total = frames.sum(axis=0).reshape(2, LOGIT_BINS)
+        frames = _frame_histograms(trials, method)
+        frame_total = _total(frames) if n else np.zeros((2, LOGIT_BINS))
         leads = np.array(
             [
                 (_trial_lead(t, method, threshold_of(t)) or 0.0) if e else 0.0
@@ -137,7 +191,7 @@ def driver_evidence_block(
         if cells is None:
             cell_ap = cell_auroc = float("nan")
         else:
-            cell_total = cells.sum(axis=0).reshape(2, LOGIT_BINS)
+            cell_total = _total(cells)
             cell_ap = float(average_precision_from_histograms(cell_total))
             cell_auroc = float(auroc_from_histograms(cell_total))
         point[method] = {
@@ -163,12 +217,8 @@ def driver_evidence_block(
         }
         with np.errstate(invalid="ignore", divide="ignore"):
             boot[method] = {
-                "pedestrian_cell_ap": (
-                    average_precision_from_histograms((weights @ cells).reshape(-1, 2, LOGIT_BINS))
-                    if cells is not None
-                    else np.full(n_boot, np.nan)
-                ),
-                "frame_ap": average_precision_from_histograms((weights @ frames).reshape(-1, 2, LOGIT_BINS)),
+                "pedestrian_cell_ap": (_resampled_ap(weights, cells) if cells is not None else np.full(n_boot, np.nan)),
+                "frame_ap": _resampled_ap(weights, frames),
                 "lead_time_s_mean": (weights @ (leads * eligible)) / (weights @ eligible.astype(float)),
             }
     oracle = per_method.get(ORACLE, {}).get("lead_time_s_mean")

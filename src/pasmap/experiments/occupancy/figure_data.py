@@ -74,22 +74,33 @@ EXAMPLES = (
 Example = tuple[Episode, EpisodeFrames, int]
 
 
+def simulation_data(episodes: list[Episode]) -> dict[str, Any]:
+    """What the simulator's figures draw (speed profiles, peak decelerations), from every trial of
+    the study: small, so that the trials themselves can be let go once they are mapped."""
+    return {
+        "sim_speed_profiles": sim_figures.speed_profile_data(episodes),
+        "sim_peak_deceleration": sim_figures.peak_deceleration_data(episodes),
+    }
+
+
 def collect(
     config: OccupancyExperimentConfig,
     models: dict[str, PeopleAsSensors],
-    episodes: list[Episode],
+    test: list[Episode],
     split: dict[str, list[int]],
     results: list[TrialResult],
     methods: list[str],
     warning: dict[str, float],
+    simulated: dict[str, Any],
     example_steps: dict[str, dict[float, tuple[float, int] | None]] | None = None,
 ) -> dict[str, Any]:
     """Everything the figures draw (plain values and arrays), from the run's models and scores.
 
-    ``example_steps`` (episode id -> acceleration sign -> :func:`example_step`), when the test
-    scoring has found them, spares mapping the candidate trials again: only the two examples are.
+    ``test`` are the test trials (in the order of ``split["test"]``), ``simulated`` is
+    :func:`simulation_data` of every trial. ``example_steps`` (episode id -> acceleration sign ->
+    :func:`example_step`), when the test scoring has found them, spares mapping the candidate
+    trials again: only the two examples are.
     """
-    test = [episodes[i] for i in split["test"]]
     examples = {}
     for title, responses, sign in EXAMPLES:
         picked = pick_example(test, responses, config.mapping, sign, found=_lookup(example_steps, sign))
@@ -104,8 +115,7 @@ def collect(
         "fig5": fig5_data(examples, paper, config.mapping.inverse_sensor_model, calibrated),
         "fig6": fig6_data(results),
         "lead_time": lead_time_data(evidence, methods, warning, config.max_false_warning_share),
-        "sim_speed_profiles": sim_figures.speed_profile_data(episodes),
-        "sim_peak_deceleration": sim_figures.peak_deceleration_data(episodes),
+        **simulated,
     }
 
 

@@ -141,11 +141,11 @@ def tune(
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
     rows = [training.trial_rows(i, config.validation_stride) for i in range(len(training.groups))]
-    truth_by_trial = [training.truth[r] for r in rows]  # every validation_stride-th scored step, unpacked
+    truth_by_trial = [training.truth.take(r) for r in rows]  # every validation_stride-th scored step, packed
     args = (
         [training.features[r] for r in rows],
         truth_by_trial,
-        [training.states[r] for r in rows],
+        [training.states.take(r) for r in rows],
         [np.broadcast_to(np.True_, t.shape) for t in truth_by_trial],
         list(training.groups),
     )

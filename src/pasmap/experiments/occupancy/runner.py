@@ -50,15 +50,17 @@ def save_figure_data(
     out: Path,
     config: OccupancyExperimentConfig,
     models: dict[str, PeopleAsSensors],
-    episodes: list[Episode],
+    test: list[Episode],
     split: dict[str, list[int]],
     results: list[TrialResult],
     methods: list[str],
     warning: dict[str, float],
+    simulated: dict[str, Any],
     example_steps: ExampleSteps | None = None,
 ) -> None:
-    """Save what the figures show into ``out`` (``figure_data.json`` and ``.npz``)."""
-    data = figure_data.collect(config, models, episodes, split, results, methods, warning, example_steps)
+    """Save what the figures show into ``out`` (``figure_data.json`` and ``.npz``); ``test`` are
+    the test trials, ``simulated`` :func:`figure_data.simulation_data` of every trial."""
+    data = figure_data.collect(config, models, test, split, results, methods, warning, simulated, example_steps)
     figure_data.save(out, data)
 
 
@@ -94,8 +96,13 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     episodes = simulate_study_on_engine(study, config.seed, engine)
     lap("simulate_s")
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
+    simulated = figure_data.simulation_data(episodes)
+    test = [episodes[i] for i in split["test"]]
+    fitted_on = [episodes[i] for i in split["train"] + split["validation"]]
+    del episodes  # the training and validation trials are let go once mapped; the test trials wait
     # The training and validation maps are kept once, stacked (the pool); per-trial frames are let go.
-    pool = stack_pool(map_trials([episodes[i] for i in split["train"] + split["validation"]], config.mapping, engine))
+    pool = stack_pool(map_trials(fitted_on, config.mapping, engine))
+    del fitted_on
     is_train = np.arange(len(pool.groups)) < len(split["train"])
     training, validation = pool.subset(is_train), pool.subset(~is_train)
     lap("map_train_validation_s")
@@ -110,14 +117,15 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     lap("warning_thresholds_s")
 
     shared = ScoringShared(config.mapping, chosen.models, config.threshold, chosen.psi_thresholds, loso_models)
-    results, sums, example_steps = score_test_trials(study, config.seed, episodes, split["test"], shared, engine)
+    results, sums, example_steps = score_test_trials(study, config.seed, test, split["test"], shared, engine)
     lap("map_and_score_test_s")
 
     table = report.table1(
         config, chosen.k, chosen.k_search, split, results, sums, n_training_maps,
         chosen.tuning, chosen.clamps, loso_tuning,
     )  # fmt: skip
-    save_figure_data(out, config, chosen.models, episodes, split, results, methods, warning, example_steps)
+    save_figure_data(out, config, chosen.models, test, split, results, methods, warning, simulated, example_steps)
+    del test  # the trials are let go before the evidence report, the run's largest step
     lap("figure_data_s")
     drawing = _draw_beside(out, engine)  # the figures are drawn while the evidence is scored
     report.add_driver_evidence(

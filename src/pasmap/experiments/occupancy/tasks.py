@@ -91,7 +91,8 @@ def score_test_trials(
     shared: ScoringShared,
     engine: dict[str, Any],
 ) -> tuple[list[TrialResult], HistogramSums, ExampleSteps]:
-    """Map and score the test trials ``episodes[i] for i in test`` under ``shared``'s models.
+    """Map and score the test trials ``episodes`` (trial ``test[j]`` of the study is
+    ``episodes[j]``) under ``shared``'s models.
 
     Each trial is scored with its driver's reaction onset (for the oracle's lead time; found in
     the task, from ``study`` and ``seed``) and, where ``shared.loso_models`` has its subject, by
@@ -99,7 +100,9 @@ def score_test_trials(
     histograms and the figure-example steps of the trials.
     """
     shared = replace(shared, study=study, seed=seed)
-    chunks = chunked([(episodes[i], i) for i in test], CHUNK_TRIALS)
+    if len(episodes) != len(test):
+        raise ValueError(f"{len(episodes)} test trials for {len(test)} study indices")
+    chunks = chunked(list(zip(episodes, test, strict=True)), CHUNK_TRIALS)
     sums = HistogramSums()
     results: list[TrialResult] = []
     examples: ExampleSteps = {}
