@@ -71,3 +71,21 @@ def test_a_fixed_k_skips_the_search(pools):
     config = replace(config, n_actions=3, scheduler="synchronous")
     chosen, _, report = fitting.fit_all(config, training, validation, False)
     assert chosen.k == 3 and chosen.k_search == [] and all(r["k"] == 3 for r in report.values())
+
+
+@pytest.mark.parametrize("block_rows", [16, 37, 10_000])
+def test_validation_psi_by_blocks_is_psi_of_all_maps_at_once(pools, monkeypatch, block_rows):
+    """The k search's validation psi, fused a block at a time, against the formula on every
+    validation map at once (unpacked, one posterior call, one psi batch)."""
+    from pasmap import imputation
+    from pasmap.metrics import image_similarity_batch
+
+    config, training, validation = pools
+    model = fitting.fit_variant(config, 3, training)
+    val = validation.subset(validation.everything(), config.validation_stride)
+    ism = config.mapping.inverse_sensor_model
+    prob = model.posterior(val.features, np.asarray(val.states), ism)
+    want = float(image_similarity_batch(prob >= config.threshold, np.asarray(val.truth)).mean())
+    monkeypatch.setattr(imputation, "_POSTERIOR_BLOCK_ROWS", block_rows)
+    assert len(val.states) > 16  # several blocks at the small sizes
+    assert fitting.validation_psi(config, model, val) == want

@@ -45,7 +45,9 @@ def _interval(estimate: float, samples: NDArray[np.float64]) -> list[float]:
 _RESAMPLES_AT_ONCE = 100
 
 
-def _stacked(columns: list[NDArray[np.integer[Any]]], counts: list[NDArray[np.integer[Any]]]) -> sparse.csr_array:
+def _stacked(
+    columns: Sequence[NDArray[np.integer[Any]]], counts: Sequence[NDArray[np.integer[Any]]]
+) -> sparse.csr_array:
     """Per-trial histograms as the rows of one sparse (n, 2 * LOGIT_BINS) count matrix, from each
     row's flat bin indices (``label * LOGIT_BINS + bin``, increasing and distinct) and counts."""
     indptr = np.zeros(len(columns) + 1, dtype=np.int64)

@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from tqdm import tqdm
 
+from pasmap import imputation
 from pasmap.actionlets import ActionletEncoder
 from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.occupancy.config import LOSO_VARIANTS, TUNED_VARIANTS, OccupancyExperimentConfig
@@ -39,6 +40,7 @@ __all__ = [
     "search_k",
     "tune",
     "tune_clamps",
+    "validation_psi",
 ]
 
 
@@ -109,18 +111,31 @@ def k_search_row(
     """One candidate of :func:`search_k`: its row (validation psi of the paper's recipe, and of
     the calibrated variant with ``record_calibrated``) and the k-means fitted at ``k`` (by
     feature set)."""
-    val = validation.subset(validation.everything(), config.validation_stride)
-    val_states, val_truth = np.asarray(val.states), np.asarray(val.truth)  # every n-th step: small
+    val = validation.subset(validation.everything(), config.validation_stride)  # every n-th step
     encoders: dict[str, ActionletEncoder] = {}
     fits = SharedFits()  # the calibrated variant learns what the paper's recipe learns
     model = fit_variant(config, k, training, encoders=encoders, fits=fits)
-    prob = model.posterior(val.features, val_states, config.mapping.inverse_sensor_model)
-    row = {"k": int(k), "validation_psi": float(image_similarity_batch(prob >= config.threshold, val_truth).mean())}
+    row = {"k": int(k), "validation_psi": validation_psi(config, model, val)}
     if record_calibrated:
         calibrated = fit_variant(config, k, training, VARIANTS["people_as_sensors_calibrated"], encoders, fits=fits)
-        prob = calibrated.posterior(val.features, val_states, config.mapping.inverse_sensor_model)
-        row["validation_psi_calibrated"] = float(image_similarity_batch(prob >= config.threshold, val_truth).mean())
+        row["validation_psi_calibrated"] = validation_psi(config, calibrated, val)
     return row, encoders
+
+
+def validation_psi(config: OccupancyExperimentConfig, model: PeopleAsSensors, val: TrainingPool) -> float:
+    """Mean psi over the maps of ``val`` of ``model``'s posterior at ``config.threshold``.
+
+    The maps are unpacked and fused a block of rows at a time, the blocks the posterior fuses
+    anyway, and psi is a function of each map alone: the same number as all maps at once, with
+    a block's maps in memory instead of every validation map as probabilities.
+    """
+    block = imputation._POSTERIOR_BLOCK_ROWS
+    psi = [np.zeros(0)]
+    for start in range(0, len(val.states), block):
+        rows = slice(start, start + block)
+        prob = model.posterior(val.features[rows], val.states[rows], config.mapping.inverse_sensor_model)
+        psi.append(image_similarity_batch(prob >= config.threshold, val.truth[rows]))
+    return float(np.concatenate(psi).mean())
 
 
 def best_k(

@@ -53,7 +53,8 @@ class TrainingPool(NamedTuple):
         """The trials where ``keep`` is True, every ``stride``-th of their rows.
 
         A run of consecutive trials at stride 1 (the training trials, stacked first) comes back as
-        views of these arrays; any other subset is a copy (of the packed maps).
+        views of these arrays; any other subset selects the rows of these packed maps without
+        copying them (:meth:`pasmap.packed.PackedMasks.take`); its features are a copy.
         """
         kept = np.flatnonzero(keep)
         parts = [np.arange(self.offsets[i], self.offsets[i + 1])[::stride] for i in kept]
