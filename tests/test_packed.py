@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 from pasmap.imputation import ImputationConfig, PeopleAsSensors, _hidden_counts
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.packed import PackedCellStates, PackedMasks, is_packed
+from pasmap.selection import tune_by_grouped_cv
 from pasmap.sensor_models import empirical
 
 
@@ -168,3 +169,59 @@ def test_a_gmm_fit_reads_packed_maps_whole():
     np.testing.assert_array_equal(
         packed.posterior(features[:9], states[:9], ism), plain.posterior(features[:9], states[:9], ism)
     )
+
+
+# --- tuning on packed maps --------------------------------------------------------------------
+# ``tune_by_grouped_cv`` stacks each fold's training maps; given packed per-trial stacks it keeps
+# them packed. Where every cell has ground truth it fits without a mask, which must be the fit
+# with the all-true mask, bit for bit, for every sensor model.
+
+
+@pytest.mark.parametrize(
+    "config",
+    [
+        ImputationConfig(n_actions=3, hidden_prior="base_rate", fuse_cells="hidden", spatial_sigma_cells=1.0),
+        ImputationConfig(n_actions=4),
+        ImputationConfig(n_actions=3, sensor_model="gmm"),
+    ],
+)
+def test_a_fit_with_an_all_true_mask_is_the_fit_without_one(config):
+    features, truth, states = _data(10, 300, (4, 5))
+    masked = PeopleAsSensors(config).fit(features, truth, np.ones_like(truth), cell_states=states)
+    plain = PeopleAsSensors(config).fit(features, truth, None, cell_states=states)
+    packed = PeopleAsSensors(config).fit(
+        features, PackedMasks.pack(truth), None, cell_states=PackedCellStates.pack(states)
+    )
+    model = InverseSensorModel()
+    want = masked.posterior(features, states, model)
+    for other in (plain, packed):
+        assert np.array_equal(other.hidden_rate_, masked.hidden_rate_)
+        assert np.array_equal(other.posterior(features, states, model), want)
+
+
+@pytest.mark.parametrize("partly_valid", [False, True])
+def test_tuning_on_packed_trials_equals_tuning_on_arrays(partly_valid):
+    rng = np.random.default_rng(3)
+    trials = [_data(20 + i, int(rng.integers(20, 50)), (4, 5)) for i in range(6)]
+    features = [t[0] for t in trials]
+    truth = [t[1] for t in trials]
+    states = [t[2] for t in trials]
+    if partly_valid:
+        valid = [rng.random(t.shape) < 0.9 for t in truth]
+    else:
+        valid = [np.broadcast_to(np.True_, t.shape) for t in truth]
+    groups = [f"g{i % 3}" for i in range(6)]
+    config = ImputationConfig(n_actions=3, hidden_prior="base_rate", fuse_cells="hidden")
+    model = InverseSensorModel()
+    options = {"n_folds": 3, "prior_clamps": (1e-3, 0.1)}
+    arrays = tune_by_grouped_cv(features, truth, states, valid, groups, config, model, **options)
+    # Packed per-trial stacks taken from one packed pool, as the occupancy study passes them.
+    pool_truth = PackedMasks.pack(np.concatenate(truth))
+    pool_states = PackedCellStates.pack(np.concatenate(states))
+    offsets = np.cumsum([0, *(t.shape[0] for t in truth)])
+    rows = [slice(int(a), int(b)) for a, b in zip(offsets[:-1], offsets[1:], strict=True)]
+    truth_packed = [pool_truth.take(r) for r in rows]
+    states_packed = [pool_states.take(r) for r in rows]
+    packed = tune_by_grouped_cv(features, truth_packed, states_packed, valid, groups, config, model, **options)
+    assert packed == arrays
+    assert arrays.n_folds == 3

@@ -21,12 +21,13 @@ Pure data containers: no I/O.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["PackedCellStates", "PackedMasks", "is_packed"]
+__all__ = ["PackedCellStates", "PackedMasks", "concatenate", "is_packed"]
 
 Rows = slice | NDArray[np.integer[Any]] | NDArray[np.bool_]
 
@@ -209,3 +210,11 @@ class PackedCellStates:
 def is_packed(maps: object) -> TypeGuard[PackedMasks | PackedCellStates]:
     """Whether ``maps`` is a packed stack (:class:`PackedMasks` or :class:`PackedCellStates`)."""
     return isinstance(maps, (PackedMasks, PackedCellStates))
+
+
+def concatenate(parts: Sequence[Any]) -> Any:
+    """The maps of ``parts`` one after the other: packed stacks stay packed (their class's
+    ``concatenate``), anything else is concatenated as NumPy arrays."""
+    if parts and all(is_packed(p) for p in parts):
+        return type(parts[0]).concatenate(list(parts))
+    return np.concatenate([np.asarray(p) for p in parts])

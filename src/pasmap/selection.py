@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pasmap import packed
 from pasmap.actionlets import ActionletEncoder
 from pasmap.errors import PasmapError
 from pasmap.imputation import (
@@ -34,7 +35,7 @@ from pasmap.imputation import (
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability
 from pasmap.metrics import psi_by_threshold
-from pasmap.packed import PackedCellStates, PackedMasks, is_packed
+from pasmap.packed import PackedCellStates, PackedMasks
 from pasmap.refits import SharedFits
 from pasmap.splits import grouped_folds
 
@@ -225,9 +226,9 @@ def tune_by_grouped_cv(
         train = tuple(int(i) for i in np.flatnonzero(fold != k))
         test = np.flatnonzero(fold == k)
         x = np.concatenate([features[i] for i in train])
-        y = _stacked([truth[i] for i in train])
+        y = packed.concatenate([truth[i] for i in train])
         m = None if every_cell_valid else np.concatenate([valid[i] for i in train])
-        s = _stacked([cell_states[i] for i in train])
+        s = packed.concatenate([cell_states[i] for i in train])
         encoder = encoder_cache.get(train) if encoder_cache is not None else None
         if encoder is None:
             encoder = ActionletEncoder(
@@ -281,13 +282,6 @@ def tune_by_grouped_cv(
     psi = psi_by_threshold(held_out, thresholds)
     log_loss = {low: loss_sum[best_sigma][low] / count for low in clamps}
     return TuningResult(float(best_sigma), lowest_psi_threshold(psi), brier, psi, folds, best_low, log_loss)
-
-
-def _stacked(parts: Sequence[Any]) -> Any:
-    """The maps of ``parts`` one after the other: packed parts (:mod:`pasmap.packed`) stay packed."""
-    if parts and all(is_packed(p) for p in parts):
-        return type(parts[0]).concatenate(list(parts))
-    return np.concatenate([np.asarray(p) for p in parts])
 
 
 def lowest_psi_threshold(psi_by_threshold: Mapping[float, float]) -> float:

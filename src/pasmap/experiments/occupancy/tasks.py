@@ -100,9 +100,7 @@ def score_test_trials(
     histograms and the figure-example steps of the trials.
     """
     shared = replace(shared, study=study, seed=seed)
-    if len(episodes) != len(test):
-        raise ValueError(f"{len(episodes)} test trials for {len(test)} study indices")
-    chunks = chunked(list(zip(episodes, test, strict=True)), CHUNK_TRIALS)
+    chunks = chunked(list(zip(episodes, test, strict=True)), CHUNK_TRIALS)  # as many trials as indices
     sums = HistogramSums()
     results: list[TrialResult] = []
     examples: ExampleSteps = {}
