@@ -10,7 +10,13 @@ anew, a page fault per 4 KiB. :func:`keep_freed_memory` sets the mapping thresho
 --quick`` this takes the minor page faults from about 850,000 to 140,000 and the system time from
 2.7 s to 1.0 s; the largest process grows by under 2%. Results do not depend on it.
 
-Elsewhere than Linux with glibc it does nothing.
+The memory so kept is the heap's, free but resident: it counts in the process's resident set. A
+run that goes from one step to the next (mapping, fitting, scoring, reporting) has no use for
+the blocks of the step before, whose sizes the next one does not share, so
+:func:`release_freed_memory` hands them back between steps (``malloc_trim(3)``: the free top of
+the heap, and the free pages within it).
+
+Elsewhere than Linux with glibc both do nothing.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import ctypes
 import ctypes.util
 import platform
 
-__all__ = ["MMAP_THRESHOLD_BYTES", "TRIM_THRESHOLD_BYTES", "keep_freed_memory"]
+__all__ = ["MMAP_THRESHOLD_BYTES", "TRIM_THRESHOLD_BYTES", "keep_freed_memory", "release_freed_memory"]
 
 #: Blocks up to this size come from the heap (and return to it when freed) [bytes].
 MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
@@ -31,21 +37,43 @@ _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 
 
+def _glibc() -> ctypes.CDLL | None:
+    """The C library where it is glibc on Linux, else None."""
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return None
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    except OSError:
+        return None
+
+
 def keep_freed_memory() -> bool:
     """Set glibc's mapping and trim thresholds for this process (see the module docstring).
 
     Returns True where both were set, False where the C library is not glibc or refused them.
     Call it early in a process that computes many mid-sized arrays; it may be called again.
     """
-    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
-        return False
+    libc = _glibc()
     try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
+        mallopt = libc.mallopt  # type: ignore[union-attr]
+    except AttributeError:
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
     mapped = mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
     trimmed = mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
     return bool(mapped == 1 and trimmed == 1)
+
+
+def release_freed_memory() -> bool:
+    """Give the heap's free memory back to the kernel now (``malloc_trim(0)``; see the module
+    docstring). Returns True where glibc released some, False where it had none to release or
+    the C library is not glibc. Takes milliseconds: call it between the steps of a run."""
+    libc = _glibc()
+    try:
+        trim = libc.malloc_trim  # type: ignore[union-attr]
+    except AttributeError:
+        return False
+    trim.argtypes = [ctypes.c_size_t]
+    trim.restype = ctypes.c_int
+    return bool(trim(0) == 1)

@@ -149,8 +149,8 @@ class TrialEvidence:
     frame_positive: NDArray[np.bool_]
     pedestrian_hidden: NDArray[np.bool_]
     pedestrian_seen: NDArray[np.bool_]
-    frame_score: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    cell_histograms: dict[str, Any] = field(default_factory=dict)
+    frame_score: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
+    cell_histograms: Mapping[str, Any] = field(default_factory=dict)
 
     @cached_property
     def t_lidar(self) -> int | None:
@@ -384,9 +384,13 @@ def lead_time_curve(
     th = np.asarray(thresholds, dtype=float)
     negatives = np.array([_max_score(t, method) for t in trials if not t.has_hidden_pedestrian])
     leads = np.zeros(th.size)
-    eligible = [t for t in trials if t.t_lidar is not None]
+    # Each eligible trial's score is read once (a stored record reads it from its file).
+    eligible = [(t, lidar, t.frame_score[method]) for t in trials if (lidar := t.t_lidar) is not None]
     for i, value in enumerate(th):
-        values = [_trial_lead(t, method, float(value)) or 0.0 for t in eligible]
+        values = [
+            lead_time_s(t.time_s, score, t.pedestrian_hidden, lidar, float(value)) or 0.0
+            for t, lidar, score in eligible
+        ]
         leads[i] = float(np.mean(values)) if values else np.nan
     false = (negatives[None, :] >= th[:, None]).mean(axis=1) if negatives.size else np.full(th.size, np.nan)
     return leads, false

@@ -32,6 +32,7 @@ import os
 import socket
 import sys
 import tempfile
+import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, wait
@@ -42,7 +43,7 @@ from urllib.parse import urlsplit
 
 from tqdm import tqdm
 
-from pasmap.allocator import keep_freed_memory
+from pasmap.allocator import keep_freed_memory, release_freed_memory
 from pasmap.errors import PasmapError
 from pasmap.experiments.transport import SharedFile, load_shared, write_shared
 from pasmap.threads import thread_limits
@@ -92,7 +93,17 @@ def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) ->
         _WORKER_SHARED["shared"] = None  # let the previous call's object go first
         _WORKER_SHARED["shared"] = load_shared(ref)
         _WORKER_SHARED["path"] = ref.path
-    return _single_threaded(func, task, _WORKER_SHARED["shared"], threads)
+    started = time.perf_counter()
+    result = _single_threaded(func, task, _WORKER_SHARED["shared"], threads)
+    if time.perf_counter() - started >= RELEASE_AFTER_S:
+        release_freed_memory()  # a long task's blocks leave the heap; short tasks reuse theirs
+    return result
+
+
+#: Results handed over between two releases of the heap's free memory (a release takes milliseconds).
+RELEASE_EVERY = 16
+#: A worker gives its heap's free memory back after a task that took at least this long [s].
+RELEASE_AFTER_S = 0.5
 
 
 # Local worker processes, started once and kept for the life of this process: starting a
@@ -135,7 +146,9 @@ def _local_tasks(
 
     A result is let go as soon as it is handed over: the futures still pending are the only
     ones kept, so that a caller that reduces the results as they come (summed histograms, a
-    stacked pool) holds no more than it keeps itself.
+    stacked pool) holds no more than it keeps itself. Every :data:`RELEASE_EVERY` results the
+    heap's free memory is given back (:func:`pasmap.allocator.release_freed_memory`): the
+    results arrive unpickled into blocks of many sizes that the caller frees again.
     """
     with tempfile.TemporaryDirectory(prefix="pasmap-engine-") as directory:
         ref = write_shared(shared, Path(directory))
@@ -143,10 +156,14 @@ def _local_tasks(
         pending: deque[Future[R]] = deque()
         try:
             pending.extend(pool.submit(_in_worker, (func, task, threads, ref)) for task in tasks)
+            handed = 0
             while pending:
                 result = pending.popleft().result()
                 yield result
                 del result
+                handed += 1
+                if handed % RELEASE_EVERY == 0:
+                    release_freed_memory()  # the results' blocks, let go by the caller, leave the heap
         except BrokenProcessPool:
             _LOCAL_POOLS.pop(_pool_key(workers), None)  # a worker died: the next call starts new ones
             raise

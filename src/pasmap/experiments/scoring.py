@@ -85,8 +85,8 @@ class TrialResult:
     group: str
     behaviour: str
     tau: NDArray[np.float64]
-    psi: dict[str, NDArray[np.float64]]
-    empty_penalty: dict[str, NDArray[np.bool_]]
+    psi: Mapping[str, NDArray[np.float64]]
+    empty_penalty: Mapping[str, NDArray[np.bool_]]
     evidence: TrialEvidence
     loso_evidence: TrialEvidence | None = None
 

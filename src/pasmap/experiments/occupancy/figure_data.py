@@ -10,7 +10,8 @@ for :mod:`pasmap.experiments.occupancy.plots`, which draws from those files only
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ from pasmap.trajectory import Episode
 __all__ = [
     "FIG6_METHODS",
     "FIGURES",
+    "Candidate",
     "JSON_NAME",
     "NPZ_NAME",
     "collect",
@@ -86,24 +88,28 @@ def simulation_data(episodes: list[Episode]) -> dict[str, Any]:
 def collect(
     config: OccupancyExperimentConfig,
     models: dict[str, PeopleAsSensors],
-    test: list[Episode],
+    test: Sequence[Candidate],
     split: dict[str, list[int]],
-    results: list[TrialResult],
+    results: Sequence[TrialResult],
     methods: list[str],
     warning: dict[str, float],
     simulated: dict[str, Any],
     example_steps: dict[str, dict[float, tuple[float, int] | None]] | None = None,
+    load: Callable[[int], Episode] | None = None,
 ) -> dict[str, Any]:
     """Everything the figures draw (plain values and arrays), from the run's models and scores.
 
-    ``test`` are the test trials (in the order of ``split["test"]``), ``simulated`` is
+    ``test`` are the test trials' :class:`Candidate` records (in the order of ``split["test"]``),
+    ``load(j)`` the test trial ``j`` itself (simulated again), ``simulated`` is
     :func:`simulation_data` of every trial. ``example_steps`` (episode id -> acceleration sign ->
     :func:`example_step`), when the test scoring has found them, spares mapping the candidate
     trials again: only the two examples are.
     """
+    if load is None:
+        raise ValueError("collect needs load: the test trial of a position in test")
     examples = {}
     for title, responses, sign in EXAMPLES:
-        picked = pick_example(test, responses, config.mapping, sign, found=_lookup(example_steps, sign))
+        picked = pick_example(test, responses, config.mapping, sign, load, found=_lookup(example_steps, sign))
         if picked is not None:
             examples[title] = picked
     paper, calibrated = models["people_as_sensors"], models["people_as_sensors_calibrated"]
@@ -167,48 +173,70 @@ def example_steps_of(
     return {sign: example_step(episode, frames, sign, window_s) for sign in sorted({s for _, _, s in EXAMPLES})}
 
 
+@dataclass(frozen=True)
+class Candidate:
+    """What picking a figure example reads of a trial (:func:`pick_example`): the trial itself is
+    loaded (simulated again) only once picked, or when its example step must be found."""
+
+    episode_id: str
+    driver_response: str | None
+    has_pedestrian: bool
+
+    @classmethod
+    def of(cls, episode: Episode) -> Candidate:
+        """The candidate record of ``episode``."""
+        return cls(episode.episode_id, episode.labels.get("driver_response"), bool(episode.pedestrians))
+
+
 def _lookup(
     steps: dict[str, dict[float, tuple[float, int] | None]] | None, sign: float
-) -> Callable[[Episode], tuple[float, int] | None] | None:
+) -> Callable[[Candidate], tuple[float, int] | None] | None:
     if steps is None:
         return None
-    return lambda episode: steps[episode.episode_id][sign]
+    return lambda candidate: steps[candidate.episode_id][sign]
 
 
 def pick_example(
-    episodes: list[Episode],
+    candidates: Sequence[Candidate],
     responses: tuple[str, ...],
     mapping: MappingConfig,
     accel_sign: float,
+    load: Callable[[int], Episode],
     max_candidates: int = 40,
     rule: SettledRule | None = None,
-    found: Callable[[Episode], tuple[float, int] | None] | None = None,
+    found: Callable[[Candidate], tuple[float, int] | None] | None = None,
 ) -> Example | None:
     """A trial whose driver responded as in ``responses``, at its :func:`example_step`.
 
-    The first response with a qualifying trial wins; among its trials (at most ``max_candidates``
+    ``candidates`` describe the trials (:class:`Candidate`); ``load(j)`` gives trial ``j``. The
+    first response with a qualifying trial wins; among its trials (at most ``max_candidates``
     tried) the highest :func:`example_step` score. Deterministic (ties: the earliest). ``found``
     gives a trial's :func:`example_step` when it is already known (then ``rule`` is not used);
-    otherwise each candidate is mapped. Only the picked trial's maps are kept.
+    otherwise each candidate is loaded and mapped. Only the picked trial's maps are kept.
     """
-    if found is None:
 
-        def found(episode: Episode) -> tuple[float, int] | None:
-            return example_step(episode, map_episode(episode, mapping), accel_sign, mapping.window.window_s, rule)
+    def step_of(j: int) -> tuple[float, int] | None:
+        if found is not None:
+            return found(candidates[j])
+        episode = load(j)
+        return example_step(episode, map_episode(episode, mapping), accel_sign, mapping.window.window_s, rule)
 
-    best: tuple[float, Episode, int] | None = None
+    best: tuple[float, int, int] | None = None
     tried = 0
     for wanted in responses:
-        for episode in episodes:
-            if episode.labels.get("driver_response") != wanted or not episode.pedestrians or tried >= max_candidates:
+        for j, candidate in enumerate(candidates):
+            if candidate.driver_response != wanted or not candidate.has_pedestrian or tried >= max_candidates:
                 continue
             tried += 1
-            step = found(episode)
+            step = step_of(j)
             if step is not None and (best is None or step[0] > best[0]):
-                best = (step[0], episode, step[1])
+                best = (step[0], j, step[1])
         if best is not None:
             break
-    return None if best is None else (best[1], map_episode(best[1], mapping), best[2])
+    if best is None:
+        return None
+    episode = load(best[1])
+    return episode, map_episode(episode, mapping), best[2]
 
 
 def _scene(episode: Episode, frames: EpisodeFrames, step: int) -> dict[str, Any]:
@@ -295,7 +323,7 @@ def fig4_data(examples: dict[str, Example], model: PeopleAsSensors) -> dict[str,
     return data
 
 
-def fig6_data(results: list[TrialResult]) -> dict[str, Any]:
+def fig6_data(results: Sequence[TrialResult]) -> dict[str, Any]:
     """psi over normalised time per method of :data:`FIG6_METHODS` scored: bin centres, mean, sem."""
     curves = {}
     for name in FIG6_METHODS:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,7 +26,7 @@ from pasmap.variants import VARIANTS
 __all__ = ["add_driver_evidence", "table1", "table1_markdown"]
 
 
-def _honest_psi(results: list[TrialResult], name: str) -> dict[str, float]:
+def _honest_psi(results: Sequence[TrialResult], name: str) -> dict[str, float]:
     psi = np.concatenate([r.psi[name] for r in results])
     empty = np.concatenate([r.empty_penalty[name] for r in results])
     return {
@@ -40,7 +41,7 @@ def table1(
     k: int,
     k_search: list[dict[str, float]],
     split: dict[str, list[int]],
-    results: list[TrialResult],
+    results: Sequence[TrialResult],
     sums: HistogramSums,
     n_train_maps: int,
     tuning: dict[str, Any],
@@ -114,7 +115,7 @@ def table1(
 def add_driver_evidence(
     table: dict[str, Any],
     config: OccupancyExperimentConfig,
-    results: list[TrialResult],
+    results: Sequence[TrialResult],
     methods: list[str],
     warning: dict[str, float],
     choices: dict[str, ThresholdChoice],

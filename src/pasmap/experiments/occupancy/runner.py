@@ -5,12 +5,15 @@ the test trials, write the tables and the figures."""
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pasmap.allocator import release_freed_memory
 from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.occupancy import figure_data, report
@@ -21,8 +24,9 @@ from pasmap.experiments.occupancy.thresholds import loso_warning_thresholds, out
 from pasmap.experiments.occupancy.training import stack_pool
 from pasmap.experiments.scoring import TrialResult
 from pasmap.experiments.simulation import simulate_study_on_engine
+from pasmap.experiments.trial_store import TrialStore
 from pasmap.imputation import PeopleAsSensors
-from pasmap.sim import StudyConfig
+from pasmap.sim import StudyConfig, simulate_trials
 from pasmap.splits import split_by_trial
 from pasmap.trajectory import Episode
 from pasmap.variants import VARIANTS
@@ -31,13 +35,18 @@ __all__ = ["run", "save_figure_data"]
 
 
 class _Laps:
-    """Wall time of each step, in seconds (``timings.json``; kept apart, it differs run to run)."""
+    """Wall time of each step, in seconds (``timings.json``; kept apart, it differs run to run).
+
+    A step ends by giving the heap's free memory back (:func:`release_freed_memory`): the next
+    step does not reuse the blocks of this one, and so the process does not keep them resident.
+    """
 
     def __init__(self) -> None:
         self.started = self.since = time.perf_counter()
         self.timings: dict[str, float] = {}
 
     def __call__(self, name: str) -> None:
+        release_freed_memory()
         now = time.perf_counter()
         self.timings[name] = round(now - self.since, 3)
         self.since = now
@@ -50,18 +59,26 @@ def save_figure_data(
     out: Path,
     config: OccupancyExperimentConfig,
     models: dict[str, PeopleAsSensors],
-    test: list[Episode],
+    test: Sequence[figure_data.Candidate],
     split: dict[str, list[int]],
-    results: list[TrialResult],
+    results: Sequence[TrialResult],
     methods: list[str],
     warning: dict[str, float],
     simulated: dict[str, Any],
     example_steps: ExampleSteps | None = None,
 ) -> None:
     """Save what the figures show into ``out`` (``figure_data.json`` and ``.npz``); ``test`` are
-    the test trials, ``simulated`` :func:`figure_data.simulation_data` of every trial."""
-    data = figure_data.collect(config, models, test, split, results, methods, warning, simulated, example_steps)
+    the test trials' example candidates (a picked one is simulated again), ``simulated``
+    :func:`figure_data.simulation_data` of every trial."""
+    study = StudyConfig(n_trials=config.n_trials)
+    load = partial(_test_trial, study, config.seed, split["test"])
+    data = figure_data.collect(config, models, test, split, results, methods, warning, simulated, example_steps, load)
     figure_data.save(out, data)
+
+
+def _test_trial(study: StudyConfig, seed: int, test: list[int], position: int) -> Episode:
+    """Test trial ``position`` (of ``test``, indices into ``study``), simulated again."""
+    return simulate_trials(study, seed, [test[position]])[0]
 
 
 def _draw_task(name: str, out: Path) -> str:
@@ -97,9 +114,9 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     lap("simulate_s")
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
     simulated = figure_data.simulation_data(episodes)
-    test = [episodes[i] for i in split["test"]]
+    test = [figure_data.Candidate.of(episodes[i]) for i in split["test"]]
     fitted_on = [episodes[i] for i in split["train"] + split["validation"]]
-    del episodes  # the training and validation trials are let go once mapped; the test trials wait
+    del episodes  # the test trials are simulated again where they are scored; the others are let go once mapped
     # The training and validation maps are kept once, stacked (the pool); per-trial frames are let go.
     pool = stack_pool(map_trials(fitted_on, config.mapping, engine))
     del fitted_on
@@ -117,21 +134,21 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     lap("warning_thresholds_s")
 
     shared = ScoringShared(config.mapping, chosen.models, config.threshold, chosen.psi_thresholds, loso_models)
-    results, sums, example_steps = score_test_trials(study, config.seed, test, split["test"], shared, engine)
-    lap("map_and_score_test_s")
+    with TrialStore() as results:  # the test trials' records, in files: memory stays flat in their number
+        sums, example_steps = score_test_trials(study, config.seed, split["test"], shared, engine, results)
+        lap("map_and_score_test_s")
 
-    table = report.table1(
-        config, chosen.k, chosen.k_search, split, results, sums, n_training_maps,
-        chosen.tuning, chosen.clamps, loso_tuning,
-    )  # fmt: skip
-    save_figure_data(out, config, chosen.models, test, split, results, methods, warning, simulated, example_steps)
-    del test  # the trials are let go before the evidence report, the run's largest step
-    lap("figure_data_s")
-    drawing = _draw_beside(out, engine)  # the figures are drawn while the evidence is scored
-    report.add_driver_evidence(
-        table, config, results, methods, warning, choices, loso_methods, loso_warning, loso_choices
-    )
-    lap("driver_evidence_s")
+        table = report.table1(
+            config, chosen.k, chosen.k_search, split, results, sums, n_training_maps,
+            chosen.tuning, chosen.clamps, loso_tuning,
+        )  # fmt: skip
+        save_figure_data(out, config, chosen.models, test, split, results, methods, warning, simulated, example_steps)
+        lap("figure_data_s")
+        drawing = _draw_beside(out, engine)  # the figures are drawn while the evidence is scored
+        report.add_driver_evidence(
+            table, config, results, methods, warning, choices, loso_methods, loso_warning, loso_choices
+        )
+        lap("driver_evidence_s")
     if drawing is None:
         from pasmap.experiments.occupancy import plots
 

@@ -1,4 +1,4 @@
-"""The engine's tasks: map trials, and map and score the test trials (module level, so any process runs them)."""
+"""The engine's tasks: map trials, and simulate, map and score the test trials (module level, so any process runs them)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,10 @@ from typing import Any
 from pasmap.experiments.engine import chunked, iter_tasks
 from pasmap.experiments.occupancy.figure_data import example_steps_of
 from pasmap.experiments.scoring import HistogramSums, TrialResult, score_frames
+from pasmap.experiments.trial_store import TrialStore
 from pasmap.imputation import PeopleAsSensors
 from pasmap.pipeline import EpisodeFrames, MappingConfig, map_episode
-from pasmap.sim import StudyConfig, reaction_onset_steps
+from pasmap.sim import StudyConfig, reaction_onset_steps, simulate_trials
 from pasmap.trajectory import Episode
 
 __all__ = ["ChunkResult", "ExampleSteps", "ScoringShared", "map_only", "map_trials", "score_chunk", "score_test_trials"]
@@ -52,17 +53,17 @@ class ChunkResult:
     example_steps: ExampleSteps = field(default_factory=dict)
 
 
-def score_chunk(items: list[tuple[Episode, int]], shared: ScoringShared) -> ChunkResult:
-    """Map and score a chunk of test trials (each with its index in the study, which gives its
-    driver's reaction onset when ``shared.study`` is set); histograms come back summed."""
+def score_chunk(indices: list[int], shared: ScoringShared) -> ChunkResult:
+    """Simulate, map and score a chunk of test trials, given by their indices in the study
+    ``shared.study`` of seed ``shared.seed`` (which also give each driver's reaction onset);
+    histograms come back summed."""
+    if shared.study is None:
+        raise ValueError("score_chunk needs the study (ScoringShared.study) to simulate its trials")
     sums = HistogramSums()
     trials = []
     examples: ExampleSteps = {}
-    episodes = [episode for episode, _ in items]
-    if shared.study is None:
-        onsets: list[int | None] = [None] * len(items)
-    else:
-        onsets = reaction_onset_steps(shared.study, shared.seed, episodes, [index for _, index in items])
+    episodes = simulate_trials(shared.study, shared.seed, indices)
+    onsets = reaction_onset_steps(shared.study, shared.seed, episodes, indices)
     for episode, onset in zip(episodes, onsets, strict=True):
         frames = map_episode(episode, shared.mapping)
         steps = example_steps_of(episode, frames, shared.mapping.window.window_s)
@@ -86,27 +87,27 @@ def map_trials(episodes: list[Episode], mapping: MappingConfig, engine: dict[str
 def score_test_trials(
     study: StudyConfig,
     seed: int,
-    episodes: list[Episode],
     test: list[int],
     shared: ScoringShared,
     engine: dict[str, Any],
-) -> tuple[list[TrialResult], HistogramSums, ExampleSteps]:
-    """Map and score the test trials ``episodes`` (trial ``test[j]`` of the study is
-    ``episodes[j]``) under ``shared``'s models.
+    store: TrialStore,
+) -> tuple[HistogramSums, ExampleSteps]:
+    """Simulate, map and score the test trials ``test`` (their indices in ``study`` of ``seed``)
+    under ``shared``'s models, appending each trial's record to ``store`` in the order of ``test``.
 
-    Each trial is scored with its driver's reaction onset (for the oracle's lead time; found in
-    the task, from ``study`` and ``seed``) and, where ``shared.loso_models`` has its subject, by
-    the models fitted without that subject too. Returns the per-trial results, the summed
-    histograms and the figure-example steps of the trials.
+    The trials are simulated again in the tasks (bit for bit the study's: each has its own random
+    stream), so that no process holds them all. Each trial is scored with its driver's reaction
+    onset (for the oracle's lead time) and, where ``shared.loso_models`` has its subject, by the
+    models fitted without that subject too. Returns the summed histograms and the figure-example
+    steps of the trials.
     """
     shared = replace(shared, study=study, seed=seed)
-    chunks = chunked(list(zip(episodes, test, strict=True)), CHUNK_TRIALS)  # as many trials as indices
+    chunks = chunked(test, CHUNK_TRIALS)
     sums = HistogramSums()
-    results: list[TrialResult] = []
     examples: ExampleSteps = {}
     sizes = [len(c) for c in chunks]
     for chunk in iter_tasks(score_chunk, chunks, shared, desc="mapping test", unit="trial", sizes=sizes, **engine):
         sums.add(chunk.sums)  # reduced as it arrives: memory stays flat in the number of trials
-        results.extend(chunk.trials)
+        store.extend(chunk.trials)  # the records go to files as they arrive
         examples.update(chunk.example_steps)
-    return results, sums, examples
+    return sums, examples

@@ -23,9 +23,10 @@ from pasmap.evaluation.driver_evidence import (
 )
 from pasmap.evaluation.out_of_fold import FoldTask, assemble_out_of_fold, fold_tasks
 from pasmap.evaluation.warning_rules import RULES
-from pasmap.experiments.engine import run_tasks
+from pasmap.experiments.engine import iter_tasks
 from pasmap.experiments.occupancy.config import OccupancyExperimentConfig
 from pasmap.experiments.occupancy.training import TrainingPool
+from pasmap.experiments.trial_store import TrialStore
 from pasmap.imputation import PeopleAsSensors, select_features
 from pasmap.lidar import CellState
 from pasmap.pipeline import MappingConfig
@@ -143,8 +144,9 @@ def out_of_fold_scores(
     fitted on the pool trials of the remaining subjects (neither s nor j): new drivers both ways.
 
     One engine call: a task per fold and one per pair of subjects {s, j}, whose refits (on the
-    trials of neither) serve both directions. Returns the split-by-trial
-    records in pool order and, per held-out subject (sorted), its records by other subject (sorted)
+    trials of neither) serve both directions. The records are kept in a
+    :class:`~pasmap.experiments.trial_store.TrialStore` as they arrive (its files go when the
+    records are let go). Returns the split-by-trial records in pool order and, per held-out subject (sorted), its records by other subject (sorted)
     and pool order.
     """
     subjects = sorted(set(pool.groups))
@@ -152,14 +154,22 @@ def out_of_fold_scores(
     pairs = [(a, b) for i, a in enumerate(subjects) for b in subjects[i + 1 :] if a in loso_models or b in loso_models]
     folds = fold_tasks(trial_folds(pool.groups, config.threshold_folds, config.seed))
     tasks: list[tuple[Any, ...]] = [("fold", f) for f in folds] + [("pair", *p) for p in pairs]
-    done = run_tasks(
+    store = TrialStore()  # the records go to files as they arrive; the lists below are views of them
+    results = iter_tasks(
         _score_task, tasks, _ScoreShared(config, pool, models, loso_models), scheduler=config.scheduler,
         workers=config.workers, progress=progress, desc="out-of-fold scores", unit="refit",
     )  # fmt: skip
+    done: list[Any] = []
+    for task, result in zip(tasks, results, strict=True):
+        if task[0] == "fold":
+            done.append(store.add_evidence(result, "out_of_fold"))
+        else:
+            done.append({key: store.add_evidence(records, "out_of_fold_loso") for key, records in result.items()})
+        del result
     oof = assemble_out_of_fold(folds, done[: len(folds)])
     by_direction: dict[tuple[str, str], list[TrialEvidence]] = {}
-    for result in done[len(folds) :]:
-        by_direction.update(result)
+    for views in done[len(folds) :]:
+        by_direction.update(views)
     loso = {s: [r for other in subjects if other != s for r in by_direction[(s, other)]] for s in held_out}
     return oof, loso
 

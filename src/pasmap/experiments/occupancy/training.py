@@ -8,6 +8,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from pasmap.allocator import release_freed_memory
 from pasmap.evaluation.warning_rules import rule_frame_scores
 from pasmap.packed import PackedCellStates, PackedMasks
 from pasmap.pipeline import EpisodeFrames
@@ -116,9 +117,11 @@ def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1) -> TrainingPool
 
 
 def _stack_and_release(parts: list[Any], concatenate: Callable[[list[Any]], Any]) -> Any:
-    """``concatenate(parts)``, emptying ``parts``: the per-trial pieces of one array are let go
-    before the next array is stacked, so that stacking needs one array's worth of memory, not
-    the pool's."""
+    """``concatenate(parts)``, emptying ``parts``: the per-trial pieces of one array are let go,
+    and their memory given back (:func:`~pasmap.allocator.release_freed_memory`: small pieces
+    freed inside the heap stay resident otherwise), before the next array is stacked, so that
+    stacking needs one array's worth of memory, not the pool's."""
     out = concatenate(parts)
     parts.clear()
+    release_freed_memory()
     return out
