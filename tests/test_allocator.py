@@ -70,3 +70,50 @@ def test_the_engine_workers_and_the_command_keep_freed_memory():
 
     assert "keep_freed_memory()" in inspect.getsource(cli.main)
     assert "keep_freed_memory()" in inspect.getsource(engine._in_worker)
+
+
+# Keep freed memory, allocate 60,000 small arrays (about 80 MB, from the heap), keep every
+# hundredth and free the rest: the freed pages stay resident until released. Print the resident
+# anonymous memory [KiB] before and after the release, and what the release returned.
+_RELEASE = """
+import numpy as np
+from pasmap.allocator import keep_freed_memory, release_freed_memory
+def anon_kib():
+    for line in open("/proc/self/status"):
+        if line.startswith("RssAnon:"):
+            return int(line.split()[1])
+assert keep_freed_memory()
+blocks = [np.ones(170) for _ in range(60_000)]
+kept = blocks[::100]
+del blocks
+before = anon_kib()
+released = release_freed_memory()
+print(before, anon_kib(), released)
+"""
+
+
+@pytest.mark.skipif(not _GLIBC, reason="glibc only")
+def test_freed_blocks_inside_the_heap_are_given_back_on_release():
+    before, after, released = subprocess.run(
+        [sys.executable, "-c", _RELEASE], capture_output=True, text=True, check=True
+    ).stdout.split()
+    assert released == "True"
+    # About 80 MB were freed inside the heap, between blocks still held: most of it goes.
+    assert int(before) - int(after) > 40_000, (before, after)
+
+
+def test_release_elsewhere_does_nothing(monkeypatch):
+    monkeypatch.setattr(allocator.platform, "system", lambda: "Darwin")
+    assert allocator.release_freed_memory() is False
+
+
+def test_a_c_library_without_malloc_trim_is_left_alone(monkeypatch):
+    monkeypatch.setattr(allocator.platform, "system", lambda: "Linux")
+    monkeypatch.setattr(allocator.platform, "libc_ver", lambda: ("glibc", "2.36"))
+
+    class NoTrim:
+        def __init__(self, name):
+            pass
+
+    monkeypatch.setattr(allocator.ctypes, "CDLL", NoTrim)
+    assert allocator.release_freed_memory() is False

@@ -22,6 +22,12 @@ there), so that a typo does not surface only after the simulation.
 
 Every task runs with BLAS and OpenMP limited to one thread (``threadpoolctl``), so that sums are
 taken in the same order on every engine and results are bit-identical to the serial run.
+
+Local workers keep freed mid-sized blocks for reuse (:func:`pasmap.allocator.keep_freed_memory`):
+their tasks compute arrays of the same sizes again and again. The process that receives the
+results gives its freed blocks back every :data:`RELEASE_EVERY` results
+(:func:`pasmap.allocator.release_freed_memory`): they arrive in blocks of many sizes that it
+frees again.
 """
 
 from __future__ import annotations
@@ -32,7 +38,6 @@ import os
 import socket
 import sys
 import tempfile
-import time
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, wait
@@ -93,17 +98,11 @@ def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) ->
         _WORKER_SHARED["shared"] = None  # let the previous call's object go first
         _WORKER_SHARED["shared"] = load_shared(ref)
         _WORKER_SHARED["path"] = ref.path
-    started = time.perf_counter()
-    result = _single_threaded(func, task, _WORKER_SHARED["shared"], threads)
-    if time.perf_counter() - started >= RELEASE_AFTER_S:
-        release_freed_memory()  # a long task's blocks leave the heap; short tasks reuse theirs
-    return result
+    return _single_threaded(func, task, _WORKER_SHARED["shared"], threads)
 
 
 #: Results handed over between two releases of the heap's free memory (a release takes milliseconds).
 RELEASE_EVERY = 16
-#: A worker gives its heap's free memory back after a task that took at least this long [s].
-RELEASE_AFTER_S = 0.5
 
 
 # Local worker processes, started once and kept for the life of this process: starting a

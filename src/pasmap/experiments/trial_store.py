@@ -105,6 +105,53 @@ class _StoredArrays(Mapping[str, NDArray[Any]]):
         return (dict, (dict(self.items()),))  # a pickled view carries its arrays
 
 
+class _StoredResult(TrialResult):
+    """A :class:`TrialResult` of a store whose ``tau`` and driver-evidence records are read when
+    asked for: a reader that wants one method's psi of every trial reads that alone.
+
+    Made without the dataclass's ``__init__`` (the fields read later are properties here);
+    pickled, it is a plain :class:`TrialResult` with its arrays.
+    """
+
+    _store: TrialStore
+    _row: int
+
+    def __init__(
+        self,
+        store: TrialStore,
+        row: int,
+        episode_id: str,
+        group: str,
+        behaviour: str,
+        psi: _StoredArrays,
+        empty_penalty: _StoredArrays,
+    ) -> None:
+        for name, value in (
+            ("_store", store), ("_row", row), ("episode_id", episode_id), ("group", group),
+            ("behaviour", behaviour), ("psi", psi), ("empty_penalty", empty_penalty),
+        ):  # fmt: skip
+            object.__setattr__(self, name, value)
+
+    @property
+    def tau(self) -> NDArray[np.float64]:
+        return self._store._read("tau", self._row)
+
+    @property
+    def evidence(self) -> TrialEvidence:
+        return self._store._evidence("evidence", self._row, self._store._keys[self._row][2:5])
+
+    @property
+    def loso_evidence(self) -> TrialEvidence | None:
+        return self._store._loso_record(self._row, self._store._keys[self._row])
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (
+            TrialResult,
+            (self.episode_id, self.group, self.behaviour, self.tau, dict(self.psi), dict(self.empty_penalty),
+             self.evidence, self.loso_evidence),
+        )  # fmt: skip
+
+
 class TrialStore(Sequence[TrialResult]):
     """Scored trials in files of a temporary folder; ``store[i]`` is trial ``i``'s record, read
     back when its arrays are asked for.
@@ -260,15 +307,14 @@ class TrialStore(Sequence[TrialResult]):
     def _record(self, row: int) -> TrialResult:
         episode_id, group, behaviour = self._labels[row]
         keys = self._keys[row]
-        return TrialResult(
-            episode_id=episode_id,
-            group=group,
-            behaviour=behaviour,
-            tau=self._read("tau", row),
-            psi=_StoredArrays(keys[0], lambda m, r: self._read(f"psi/{m}", r), row),
-            empty_penalty=_StoredArrays(keys[1], lambda m, r: self._read(f"empty_penalty/{m}", r), row),
-            evidence=self._evidence("evidence", row, keys[2:5]),
-            loso_evidence=self._loso_record(row, keys),
+        return _StoredResult(
+            self,
+            row,
+            episode_id,
+            group,
+            behaviour,
+            _StoredArrays(keys[0], lambda m, r: self._read(f"psi/{m}", r), row),
+            _StoredArrays(keys[1], lambda m, r: self._read(f"empty_penalty/{m}", r), row),
         )
 
     def __len__(self) -> int:
