@@ -104,3 +104,12 @@ def test_wilson_interval_closed_form():
     lo, hi = wilson_interval(10, 20)
     assert lo == pytest.approx(1 - hi)
     assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+@pytest.mark.parametrize(("n", "n_boot"), [(1, 1), (2, 99), (7, 100), (13, 101), (1005, 250), (31, 1000)])
+def test_multinomial_counts_are_one_draw_of_every_resample(n, n_boot):
+    """Drawn a hundred resamples at a time, the counts are those of one multinomial draw of all."""
+    rng = np.random.default_rng(np.random.SeedSequence([5, 7001]))
+    whole = rng.multinomial(n, np.full(n, 1.0 / n), size=n_boot).astype(float)
+    got = multinomial_counts(n, n_boot, seed=5, stream=7001)
+    assert got.dtype == np.float64 and got.tobytes() == whole.tobytes()

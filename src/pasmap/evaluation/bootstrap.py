@@ -39,10 +39,25 @@ def counts_from_indices(indices: NDArray[np.int64], n: int) -> NDArray[np.float6
     return counts
 
 
+#: Resamples drawn at once by :func:`multinomial_counts` (bounds its integer draws beside the result).
+_DRAWN_AT_ONCE = 100
+
+
 def multinomial_counts(n: int, n_boot: int, seed: int, stream: int) -> NDArray[np.float64]:
-    """Resample counts drawn as one multinomial per resample (``n`` draws over ``n`` trials), shape (n_boot, n)."""
+    """Resample counts drawn as one multinomial per resample (``n`` draws over ``n`` trials), shape (n_boot, n).
+
+    The resamples are drawn :data:`_DRAWN_AT_ONCE` at a time into the result: the generator
+    draws them one after the other either way, so the counts are those of one draw of all.
+    """
+    out = np.zeros((n_boot, n))
+    if not n:
+        return out
     rng = np.random.default_rng(np.random.SeedSequence([seed, stream]))
-    return rng.multinomial(n, np.full(n, 1.0 / n), size=n_boot).astype(float) if n else np.zeros((n_boot, 0))
+    p = np.full(n, 1.0 / n)
+    for start in range(0, n_boot, _DRAWN_AT_ONCE):
+        stop = min(start + _DRAWN_AT_ONCE, n_boot)
+        out[start:stop] = rng.multinomial(n, p, size=stop - start)
+    return out
 
 
 def percentile_interval(samples: ArrayLike) -> tuple[float, float]:
