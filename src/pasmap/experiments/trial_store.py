@@ -1,6 +1,6 @@
 """Scored trials kept in files of a temporary folder and read back one array at a time.
 
-A run's test trials each leave a record of some 70 KB (psi and frame scores per step and
+A run's test trials each leave a record of some 90 KB (psi and frame scores per step and
 method, sparse cell histograms: :class:`~pasmap.experiments.scoring.TrialResult`). Held in
 memory, those records make a run's largest process grow with its number of test trials. A
 :class:`TrialStore` appends each record's arrays to one file per array (``psi/standard_grid``,
@@ -19,7 +19,7 @@ on) go in the same way, under a part of their own (:meth:`TrialStore.add_evidenc
 
 The folder is made with :mod:`tempfile` (``TMPDIR``, or ``directory``) and removed by
 :meth:`TrialStore.close`, or once the store and every view of it are let go. Its files are
-private to the run: nothing a user loads. A full ``reproduce occupancy`` writes about 70 MB there
+private to the run: nothing a user loads. A full ``reproduce occupancy`` writes about 93 MB there
 (1,005 test trials).
 """
 
