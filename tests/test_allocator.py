@@ -50,16 +50,17 @@ def test_elsewhere_it_does_nothing(monkeypatch):
     assert allocator.keep_freed_memory() is False
 
 
-def test_a_c_library_without_mallopt_is_left_alone(monkeypatch):
+@pytest.mark.parametrize("call", [allocator.keep_freed_memory, allocator.release_freed_memory])
+def test_a_c_library_without_mallopt_or_malloc_trim_is_left_alone(monkeypatch, call):
     monkeypatch.setattr(allocator.platform, "system", lambda: "Linux")
     monkeypatch.setattr(allocator.platform, "libc_ver", lambda: ("glibc", "2.36"))
 
-    class NoMallopt:
+    class Bare:
         def __init__(self, name):
             pass
 
-    monkeypatch.setattr(allocator.ctypes, "CDLL", NoMallopt)
-    assert allocator.keep_freed_memory() is False
+    monkeypatch.setattr(allocator.ctypes, "CDLL", Bare)
+    assert call() is False
 
 
 def test_the_engine_workers_and_the_command_keep_freed_memory():
@@ -104,16 +105,4 @@ def test_freed_blocks_inside_the_heap_are_given_back_on_release():
 
 def test_release_elsewhere_does_nothing(monkeypatch):
     monkeypatch.setattr(allocator.platform, "system", lambda: "Darwin")
-    assert allocator.release_freed_memory() is False
-
-
-def test_a_c_library_without_malloc_trim_is_left_alone(monkeypatch):
-    monkeypatch.setattr(allocator.platform, "system", lambda: "Linux")
-    monkeypatch.setattr(allocator.platform, "libc_ver", lambda: ("glibc", "2.36"))
-
-    class NoTrim:
-        def __init__(self, name):
-            pass
-
-    monkeypatch.setattr(allocator.ctypes, "CDLL", NoTrim)
     assert allocator.release_freed_memory() is False
