@@ -59,6 +59,12 @@ STAGES: dict[str, dict[str, list[str]]] = {
             "scoring:evidence_of_frames",
         ],
         "matplotlib": ["matplotlib:savefig", "matplotlib:draw_wrapper"],
+        "simulation (test trials again where they are scored)": ["simulate:simulate_trial"],
+        "trial store (records to files and back)": [
+            "trial_store:append",
+            "trial_store:add_evidence",
+            "trial_store:read",
+        ],
     },
     "steps": {
         "k search": ["search_k", "k_search_row"],
