@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import platform
 
 __all__ = ["MMAP_THRESHOLD_BYTES", "TRIM_THRESHOLD_BYTES", "keep_freed_memory", "release_freed_memory"]
@@ -37,12 +38,18 @@ _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 
 
+@functools.cache
+def _libc_name() -> str:
+    """The C library's file name (found once: ``find_library`` runs ``ldconfig``, a millisecond)."""
+    return ctypes.util.find_library("c") or "libc.so.6"
+
+
 def _glibc() -> ctypes.CDLL | None:
     """The C library where it is glibc on Linux, else None."""
     if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
         return None
     try:
-        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return ctypes.CDLL(_libc_name())
     except OSError:
         return None
 

@@ -222,8 +222,9 @@ class TrialStore(Sequence[TrialResult]):
         return items
 
     def _evidence_names(self, evidence: TrialEvidence) -> tuple[tuple[str, ...], ...]:
+        """The record's episode id and group, and its (shared) method names."""
         return (
-            self._shared_names((evidence.episode_id, evidence.group)),
+            (evidence.episode_id, evidence.group),
             self._shared_names(evidence.frame_score),
             self._shared_names(evidence.cell_histograms),
         )
@@ -237,19 +238,20 @@ class TrialStore(Sequence[TrialResult]):
         items += [(f"psi/{m}", np.asarray(psi)) for m, psi in result.psi.items()]
         items += [(f"empty_penalty/{m}", np.asarray(empty)) for m, empty in result.empty_penalty.items()]
         items += self._evidence_items("evidence", result.evidence)
-        loso = None if result.loso_evidence is None else self._evidence_items("loso", result.loso_evidence)
+        loso_evidence = result.loso_evidence
+        loso = None if loso_evidence is None else self._evidence_items("loso", loso_evidence)
         self._layout["trial"] = self._check("trial", items, row)
         if loso is not None:
             self._layout["loso"] = self._check("loso", loso, self._rows.get("loso", 0))
         self._write(items)
         keys: tuple[tuple[str, ...], ...] = (self._shared_names(result.psi), self._shared_names(result.empty_penalty))
         keys += self._evidence_names(result.evidence)
-        if loso is not None and result.loso_evidence is not None:
-            self._write(loso)
-            keys += self._evidence_names(result.loso_evidence)
-            self._loso.append(self._next_row("loso"))
-        else:
+        if loso is None or loso_evidence is None:
             self._loso.append(None)
+        else:
+            self._write(loso)
+            keys += self._evidence_names(loso_evidence)
+            self._loso.append(self._next_row("loso"))
         self._labels.append((result.episode_id, result.group, result.behaviour))
         self._keys.append(keys)
 

@@ -21,6 +21,7 @@ __all__ = [
     "OccupancyExperimentConfig",
     "config_dict",
     "quick_config",
+    "study_of",
 ]
 
 #: Table I of the paper (image similarity, lower is better).
@@ -146,6 +147,11 @@ LOSO_VARIANTS = (
 )
 
 
+def study_of(config: OccupancyExperimentConfig) -> StudyConfig:
+    """The simulated study a run of ``config`` simulates (and simulates again, trial by trial)."""
+    return StudyConfig(n_trials=config.n_trials)
+
+
 def config_dict(config: OccupancyExperimentConfig, k: int | None = None) -> dict[str, Any]:
     """Every parameter of the run; with ``k``, the number of actionlets actually used.
 
@@ -153,7 +159,7 @@ def config_dict(config: OccupancyExperimentConfig, k: int | None = None) -> dict
     replaced by the search's choice or ``--k``); ``k_source`` says which.
     """
     payload = asdict(config)
-    payload["study"] = asdict(StudyConfig(n_trials=config.n_trials))
+    payload["study"] = asdict(study_of(config))
     payload["variants"] = VARIANTS
     payload["driver_evidence_reference"] = REFERENCE
     payload["leave_one_subject_out_variants"] = list(LOSO_VARIANTS)

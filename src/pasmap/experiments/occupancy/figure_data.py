@@ -94,8 +94,8 @@ def collect(
     methods: list[str],
     warning: dict[str, float],
     simulated: dict[str, Any],
+    load: Callable[[int], Episode],
     example_steps: dict[str, dict[float, tuple[float, int] | None]] | None = None,
-    load: Callable[[int], Episode] | None = None,
 ) -> dict[str, Any]:
     """Everything the figures draw (plain values and arrays), from the run's models and scores.
 
@@ -105,8 +105,6 @@ def collect(
     :func:`example_step`), when the test scoring has found them, spares mapping the candidate
     trials again: only the two examples are.
     """
-    if load is None:
-        raise ValueError("collect needs load: the test trial of a position in test")
     examples = {}
     for title, responses, sign in EXAMPLES:
         picked = pick_example(test, responses, config.mapping, sign, load, found=_lookup(example_steps, sign))

@@ -17,7 +17,7 @@ from pasmap.allocator import release_freed_memory
 from pasmap.experiments.engine import run_tasks
 from pasmap.experiments.io import ensure_out_dir, write_json
 from pasmap.experiments.occupancy import figure_data, report
-from pasmap.experiments.occupancy.config import LOSO_VARIANTS, OccupancyExperimentConfig, config_dict
+from pasmap.experiments.occupancy.config import LOSO_VARIANTS, OccupancyExperimentConfig, config_dict, study_of
 from pasmap.experiments.occupancy.fitting import fit_all
 from pasmap.experiments.occupancy.tasks import ExampleSteps, ScoringShared, map_trials, score_test_trials
 from pasmap.experiments.occupancy.thresholds import loso_warning_thresholds, out_of_fold_scores, warning_thresholds
@@ -70,9 +70,8 @@ def save_figure_data(
     """Save what the figures show into ``out`` (``figure_data.json`` and ``.npz``); ``test`` are
     the test trials' example candidates (a picked one is simulated again), ``simulated``
     :func:`figure_data.simulation_data` of every trial."""
-    study = StudyConfig(n_trials=config.n_trials)
-    load = partial(_test_trial, study, config.seed, split["test"])
-    data = figure_data.collect(config, models, test, split, results, methods, warning, simulated, example_steps, load)
+    load = partial(_test_trial, study_of(config), config.seed, split["test"])
+    data = figure_data.collect(config, models, test, split, results, methods, warning, simulated, load, example_steps)
     figure_data.save(out, data)
 
 
@@ -109,7 +108,7 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     methods = ["standard_grid", *VARIANTS]
     loso_methods = ["standard_grid", *LOSO_VARIANTS]
 
-    study = StudyConfig(n_trials=config.n_trials)
+    study = study_of(config)
     episodes = simulate_study_on_engine(study, config.seed, engine)
     lap("simulate_s")
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
