@@ -66,6 +66,17 @@ def test_fast_predict_agrees_with_kmeans():
         enc.predict(x[:, :5])
 
 
+def test_an_encoder_keeps_nothing_per_training_row():
+    """Encoders travel between processes and are kept by every fitted model: fitted on 50 times
+    the rows, one pickles to the same size (k-means' labels of the rows are not kept)."""
+    import pickle
+
+    rng = np.random.default_rng(3)
+    small, large = (ActionletEncoder(n_actions=5).fit(rng.normal(size=(n, 7))) for n in (400, 20_000))
+    assert abs(len(pickle.dumps(large)) - len(pickle.dumps(small))) < 200
+    assert not hasattr(large.kmeans_, "labels_")
+
+
 def _blobs(n_per: int = 600, k: int = 12) -> np.ndarray:
     rng = np.random.default_rng(4)
     return np.concatenate([rng.normal(loc=rng.normal(size=5) * 3, size=(n_per, 5)) for _ in range(k)])

@@ -12,6 +12,7 @@ from pasmap.experiments.occupancy import fitting
 from pasmap.experiments.occupancy.config import LOSO_VARIANTS, quick_config
 from pasmap.experiments.occupancy.tasks import map_trials
 from pasmap.experiments.occupancy.training import stack_pool
+from pasmap.row_file import RowFile
 from pasmap.sim import StudyConfig, simulate_study
 from pasmap.splits import split_by_trial
 from pasmap.variants import VARIANTS
@@ -23,9 +24,10 @@ def pools():
     episodes = simulate_study(StudyConfig(n_trials=config.n_trials), seed=config.seed)
     split = split_by_trial([e.group for e in episodes], config.train_fraction, config.validation_fraction, config.seed)
     engine = {"scheduler": "synchronous", "workers": 1, "progress": False}
-    pool = stack_pool(map_trials([episodes[i] for i in split["train"] + split["validation"]], config.mapping, engine))
+    frames = list(map_trials([episodes[i] for i in split["train"] + split["validation"]], config.mapping, engine))
+    pool, in_files = stack_pool(frames), stack_pool(frames, maps_in_files=True)
     is_train = np.arange(len(pool.groups)) < len(split["train"])
-    return config, pool.subset(is_train), pool.subset(~is_train)
+    return config, pool.subset(is_train), pool.subset(~is_train), in_files.subset(is_train), in_files.subset(~is_train)
 
 
 def _in_one_piece(config, training, validation, variants, record_calibrated):
@@ -51,7 +53,7 @@ def _same(a: fitting.Chosen, b: fitting.Chosen) -> None:
 
 @pytest.mark.parametrize("scheduler, workers", [("synchronous", 1), (None, 2)])
 def test_the_fits_as_tasks_are_the_fits_in_one_piece(pools, scheduler, workers):
-    config, training, validation = pools
+    config, training, validation = pools[:3]
     config = replace(config, scheduler=scheduler, workers=workers)
     chosen, loso, _ = fitting.fit_all(config, training, validation, False)
     _same(chosen, _in_one_piece(config, training, validation, tuple(VARIANTS), True))
@@ -66,8 +68,24 @@ def test_the_fits_as_tasks_are_the_fits_in_one_piece(pools, scheduler, workers):
     assert fitting.choose_and_fit(config, training, validation, tuple(VARIANTS), False).clamps == chosen.clamps
 
 
+def test_a_pool_with_its_maps_in_files_is_the_pool_in_memory_and_fits_alike(pools):
+    config, training, validation, training_f, validation_f = pools
+    for in_memory, in_files in ((training, training_f), (validation, validation_f)):
+        assert isinstance(in_files.truth.bits, RowFile) and isinstance(in_files.states.unknown.bits, RowFile)
+        np.testing.assert_array_equal(in_files.features, in_memory.features)
+        np.testing.assert_array_equal(in_files.offsets, in_memory.offsets)
+        assert in_files.groups == in_memory.groups
+        for name in ("truth", "states", "pedestrian_truth", "covered"):
+            np.testing.assert_array_equal(getattr(in_files, name)[:], getattr(in_memory, name)[:], err_msg=name)
+    config = replace(config, scheduler=None, workers=2)  # the workers read the files
+    _same(
+        fitting.fit_all(config, training_f, validation_f, False)[0],
+        fitting.fit_all(config, training, validation, False)[0],
+    )
+
+
 def test_a_fixed_k_skips_the_search(pools):
-    config, training, validation = pools
+    config, training, validation = pools[:3]
     config = replace(config, n_actions=3, scheduler="synchronous")
     chosen, _, report = fitting.fit_all(config, training, validation, False)
     assert chosen.k == 3 and chosen.k_search == [] and all(r["k"] == 3 for r in report.values())
@@ -80,7 +98,7 @@ def test_validation_psi_by_blocks_is_psi_of_all_maps_at_once(pools, monkeypatch,
     from pasmap import imputation
     from pasmap.metrics import image_similarity_batch
 
-    config, training, validation = pools
+    config, training, validation = pools[:3]
     model = fitting.fit_variant(config, 3, training)
     val = validation.subset(validation.everything(), config.validation_stride)
     ism = config.mapping.inverse_sensor_model

@@ -110,6 +110,8 @@ class ActionletEncoder:
     ----------
     scaler_ : StandardScaler
     kmeans_ : KMeans
+        The fitted k-means, without its ``labels_``: an encoder keeps nothing per training row,
+        so that its size does not grow with its data (:meth:`predict` gives the labels).
     """
 
     def __init__(
@@ -145,6 +147,7 @@ class ActionletEncoder:
         self.kmeans_ = KMeans(n_clusters=self.n_actions, n_init=self.n_init, random_state=self.random_state)
         with one_openmp_thread():
             self.kmeans_.fit(z)
+        del self.kmeans_.labels_  # one integer per training row, read by nothing here
         self.centers_ = np.asarray(self.kmeans_.cluster_centers_, dtype=float)
         return self
 

@@ -16,7 +16,11 @@ A subset taken by an index array or a mask copies no maps: it keeps the stack it
 and the rows it selects, and reads them a block at a time like any stack. The folds of a
 cross-validation are such subsets of one pool, so that a fit on most of a pool does not first
 copy most of it. Pickled, a subset carries its own rows only (it is copied then).
-Pure data containers: no I/O.
+
+The packed rows are a NumPy array, or a :class:`pasmap.row_file.RowFile`: rows kept in a file
+and read a block at a time, so that a stack of many trials' maps is not held in memory at all.
+Such a stack reads, takes and pickles as the other; inside :func:`pasmap.row_file.by_reference`
+it pickles as the file's path and its rows (for processes on this machine).
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from typing import Any, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from pasmap.row_file import RowFile, shares_by_reference
 
 __all__ = ["PackedCellStates", "PackedMasks", "concatenate", "is_packed"]
 
@@ -37,8 +43,9 @@ class PackedMasks:
 
     Parameters
     ----------
-    bits : ndarray of shape (M, ceil(cells / 8)), uint8
-        The packed rows (as :meth:`pack` makes them).
+    bits : ndarray of shape (M, ceil(cells / 8)), uint8, or RowFile
+        The packed rows (as :meth:`pack` makes them), in memory or in a file
+        (:class:`pasmap.row_file.RowFile`).
     map_shape : tuple of int
         Shape of one map: ``(rows, cols)``, or ``(cells,)`` for flattened maps.
     rows : ndarray of int, optional
@@ -49,7 +56,10 @@ class PackedMasks:
     dtype = np.dtype(np.bool_)
 
     def __init__(
-        self, bits: NDArray[np.uint8], map_shape: tuple[int, ...], rows: NDArray[np.integer[Any]] | None = None
+        self,
+        bits: NDArray[np.uint8] | RowFile,
+        map_shape: tuple[int, ...],
+        rows: NDArray[np.integer[Any]] | None = None,
     ) -> None:
         cells = int(np.prod(map_shape))
         if bits.dtype != np.uint8 or bits.ndim != 2 or bits.shape[1] != (cells + 7) // 8:
@@ -62,14 +72,17 @@ class PackedMasks:
             raise ValueError(f"rows must be a 1-D index array, got shape {self._rows.shape}")
 
     def _bits_of(self, rows: Rows) -> NDArray[np.uint8]:
-        """The packed bits of ``rows`` of this stack (a copy where this stack is a selection)."""
-        return self.bits[rows] if self._rows is None else self.bits[self._rows[rows]]
+        """The packed bits of ``rows`` of this stack (a copy where this stack is a selection or
+        in a file)."""
+        return np.asarray(self.bits[rows] if self._rows is None else self.bits[self._rows[rows]])
 
     def packed_bits(self) -> NDArray[np.uint8]:
         """This stack's packed rows, shape (N, ceil(cells / 8)) (copied where it is a selection)."""
         return self._bits_of(slice(None))
 
     def __reduce__(self) -> tuple[Any, ...]:
+        if isinstance(self.bits, RowFile) and shares_by_reference():
+            return (PackedMasks, (self.bits, self.map_shape, self._rows))
         return (PackedMasks, (self.packed_bits(), self.map_shape))
 
     @classmethod
@@ -104,8 +117,8 @@ class PackedMasks:
         return flat.view(np.bool_).reshape(part.shape[0], *self.map_shape)
 
     def take(self, rows: Rows) -> PackedMasks:
-        """The maps of ``rows``, still packed: a view for a slice; for an index array or a mask, a
-        selection of this stack's rows (no map is copied)."""
+        """The maps of ``rows``, still packed: a view for a slice (of the same file, for rows in a
+        file); for an index array or a mask, a selection of this stack's rows (no map is copied)."""
         if isinstance(rows, slice):
             if self._rows is None:
                 return PackedMasks(self.bits[rows], self.map_shape)

@@ -6,6 +6,10 @@ into one temporary file. A worker maps the file and unpickles over the mapped bu
 arrays are not copied through a pipe nor held once per worker: the pages are the operating
 system's page cache, shared by every process that reads them. The mapping is copy-on-write
 (``mmap.ACCESS_COPY``): a worker that writes into an array changes its own pages only.
+
+Maps already kept in a file (:class:`pasmap.row_file.RowFile`) are pickled by reference
+(:func:`pasmap.row_file.by_reference`): the worker reads that file, and they are neither copied
+into this one nor read by the process that writes it.
 """
 
 from __future__ import annotations
@@ -17,6 +21,8 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from pasmap.row_file import by_reference
 
 __all__ = ["SharedFile", "load_shared", "write_shared"]
 
@@ -50,7 +56,8 @@ def write_shared(obj: Any, directory: Path) -> SharedFile:
         A small, picklable reference for :func:`load_shared`.
     """
     buffers: list[pickle.PickleBuffer] = []
-    blob = pickle.dumps(obj, protocol=5, buffer_callback=buffers.append)
+    with by_reference():  # maps in files travel as their paths: the workers are on this machine
+        blob = pickle.dumps(obj, protocol=5, buffer_callback=buffers.append)
     fd, path = tempfile.mkstemp(prefix="shared-", suffix=".bin", dir=directory)
     ranges = []
     with os.fdopen(fd, "wb") as f:

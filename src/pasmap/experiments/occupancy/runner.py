@@ -116,8 +116,8 @@ def run(config: OccupancyExperimentConfig, out_dir: Path, progress: bool = True)
     test = [figure_data.Candidate.of(episodes[i]) for i in split["test"]]
     fitted_on = [episodes[i] for i in split["train"] + split["validation"]]
     del episodes  # the test trials are simulated again where they are scored; the others are let go once mapped
-    # The training and validation maps are kept once, stacked (the pool); per-trial frames are let go.
-    pool = stack_pool(map_trials(fitted_on, config.mapping, engine))
+    # The training and validation maps are kept once, stacked in files (the pool); per-trial frames are let go.
+    pool = stack_pool(map_trials(fitted_on, config.mapping, engine), maps_in_files=True)
     del fitted_on
     is_train = np.arange(len(pool.groups)) < len(split["train"])
     training, validation = pool.subset(is_train), pool.subset(~is_train)

@@ -12,6 +12,7 @@ from pasmap.allocator import release_freed_memory
 from pasmap.evaluation.warning_rules import rule_frame_scores
 from pasmap.packed import PackedCellStates, PackedMasks
 from pasmap.pipeline import EpisodeFrames
+from pasmap.row_file import RowFileWriter
 
 __all__ = ["TrainingPool", "TrialExtra", "stack_pool"]
 
@@ -77,22 +78,42 @@ class TrainingPool(NamedTuple):
         return np.ones(len(self.groups), dtype=bool)
 
 
-def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1) -> TrainingPool:
+def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1, maps_in_files: bool = False) -> TrainingPool:
     """Stack the scored steps (every ``stride``-th step with a full feature window) of ``frames``.
 
     Besides the maps, each trial keeps what scoring it for driver evidence needs (its times,
     hidden and seen pedestrians, the warning rules' frame scores). ``frames`` is read once, in
-    order: an iterator of trials as they are mapped keeps only their scored steps.
+    order: an iterator of trials as they are mapped keeps only their scored steps. With
+    ``maps_in_files``, each trial's packed maps are appended to files (one per kind of map,
+    :class:`pasmap.row_file.RowFileWriter`, under ``TMPDIR``) as it comes and read from there
+    a block of rows at a time, so that no process holds the pool's maps; the files go when the
+    pool, and every pool taken from it, is let go.
     """
-    feats, truth, states, peds, covered, extras, groups = [], [], [], [], [], [], []
+    planes = ("truth", "occupied", "unknown", "pedestrian_truth", "covered")
+    kept: dict[str, list[Any]] = {name: [] for name in planes}
+    writers: dict[str, RowFileWriter] = {}
+    feats, extras, groups = [], [], []
+    map_shape: tuple[int, ...] = ()
     for f in frames:
         groups.append(f.group)
         steps = np.flatnonzero(f.valid_step)[::stride]
         feats.append(f.features[steps])
-        truth.append(PackedMasks.pack(f.truth[steps]))
-        states.append(PackedCellStates.pack(f.cell_states[steps]))
-        peds.append(PackedMasks.pack(f.truth[steps] & ~f.vehicle_cells[steps]))
-        covered.append(PackedMasks.pack(f.vehicle_cells[steps]))
+        states = PackedCellStates.pack(f.cell_states[steps])
+        packed = {
+            "truth": PackedMasks.pack(f.truth[steps]),
+            "occupied": states.occupied,
+            "unknown": states.unknown,
+            "pedestrian_truth": PackedMasks.pack(f.truth[steps] & ~f.vehicle_cells[steps]),
+            "covered": PackedMasks.pack(f.vehicle_cells[steps]),
+        }
+        map_shape = packed["truth"].map_shape
+        for name, masks in packed.items():
+            if maps_in_files:
+                if name not in writers:
+                    writers[name] = RowFileWriter(masks.bits.shape[1], name=name)
+                writers[name].append(masks.packed_bits())
+            else:
+                kept[name].append(masks)
         rules = rule_frame_scores(f.time_s, f.speed_mps, f.accel_mps2, f.valid_step)
         extras.append(
             TrialExtra(
@@ -104,14 +125,18 @@ def stack_pool(frames: Iterable[EpisodeFrames], stride: int = 1) -> TrainingPool
             )
         )
     offsets = np.concatenate([[0], np.cumsum([len(x) for x in feats])]).astype(np.int64)
+    if maps_in_files and writers:
+        maps = {name: PackedMasks(writer.finish(), map_shape) for name, writer in writers.items()}
+    else:
+        maps = {name: _stack_and_release(kept[name], PackedMasks.concatenate) for name in planes}
     return TrainingPool(
         _stack_and_release(feats, np.concatenate),
-        _stack_and_release(truth, PackedMasks.concatenate),
-        _stack_and_release(states, PackedCellStates.concatenate),
-        _stack_and_release(peds, PackedMasks.concatenate),
+        maps["truth"],
+        PackedCellStates(maps["occupied"], maps["unknown"]),
+        maps["pedestrian_truth"],
         offsets,
         tuple(groups),
-        _stack_and_release(covered, PackedMasks.concatenate),
+        maps["covered"],
         tuple(extras),
     )
 
