@@ -113,3 +113,14 @@ def test_multinomial_counts_are_one_draw_of_every_resample(n, n_boot):
     whole = rng.multinomial(n, np.full(n, 1.0 / n), size=n_boot).astype(float)
     got = multinomial_counts(n, n_boot, seed=5, stream=7001)
     assert got.dtype == np.float64 and got.tobytes() == whole.tobytes()
+
+
+def test_multinomial_counts_in_a_narrow_integer_type_are_the_same_counts():
+    """uint16 holds every count of up to 65,535 trials exactly (none exceeds n); a type too narrow
+    for n is refused rather than wrapped."""
+    wide = multinomial_counts(300, 120, seed=2, stream=7001)
+    narrow = multinomial_counts(300, 120, seed=2, stream=7001, dtype=np.uint16)
+    assert narrow.dtype == np.uint16 and np.array_equal(narrow.astype(np.float64), wide)
+    assert multinomial_counts(255, 3, seed=0, stream=1, dtype=np.uint8).dtype == np.uint8
+    with pytest.raises(ValueError, match="300 draws may not fit uint8"):
+        multinomial_counts(300, 3, seed=0, stream=1, dtype=np.uint8)

@@ -10,6 +10,7 @@ in any order of summation, so the two must agree bit for bit.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import sparse
@@ -25,9 +26,11 @@ from pasmap.evaluation.driver_evidence import (
 from pasmap.evaluation.evidence_block import (
     _BOOTSTRAP_STREAM,
     _cell_histograms,
+    _count_type,
     _frame_histograms,
     _resampled,
     _total,
+    _weighted_sums,
     driver_evidence_block,
 )
 
@@ -77,6 +80,7 @@ def test_sparse_stacks_and_resamples_equal_the_dense_definition_bit_for_bit(seed
             (_cell_histograms(trials, method), _dense_cells(trials, method)),
         ):
             assert stacked is not None
+            assert stacked.indices.dtype == stacked.indptr.dtype == np.int32  # not copied to int64
             assert np.array_equal(stacked.toarray(), dense)
             total = _total(stacked)
             assert total.dtype == np.int64 and np.array_equal(total, dense.sum(axis=0).reshape(2, LOGIT_BINS))
@@ -114,3 +118,15 @@ def test_a_trial_without_cell_histograms_gives_no_cell_scores():
     block = driver_evidence_block(trials, ["a", "b"], "b", {"a": 0.5, "b": 0.5}, n_boot=20)
     assert np.isnan(block["methods"]["a"]["pedestrian_cell_ap"])
     assert np.isfinite(block["methods"]["a"]["frame_ap"])
+
+
+@pytest.mark.parametrize(("n", "n_boot"), [(70, 250), (1005, 1000), (3, 99), (0, 5)])
+def test_resampled_means_from_integer_counts_equal_the_float_product(n, n_boot):
+    """The lead-time bootstrap's weighted sums from uint16 counts, a hundred resamples at a time,
+    are the float64 product of all resamples at once, bit for bit."""
+    counts = multinomial_counts(n, n_boot, 4, _BOOTSTRAP_STREAM, _count_type(n))
+    weights = multinomial_counts(n, n_boot, 4, _BOOTSTRAP_STREAM)
+    assert counts.dtype == np.uint16
+    values = np.random.default_rng(n).random(n) * (np.arange(n) % 3 > 0)
+    got = _weighted_sums(counts, values)
+    assert got.dtype == np.float64 and got.tobytes() == (weights @ values).tobytes()

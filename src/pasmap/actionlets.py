@@ -165,11 +165,11 @@ class ActionletEncoder:
         x = np.asarray(features, dtype=float)
         if x.ndim != 2 or x.shape[1] != self.centers_.shape[1]:
             raise ValueError(f"features must have shape (N, {self.centers_.shape[1]}), got {x.shape}")
-        z = (x - self.scaler_.mean_) / self.scaler_.scale_ * self._weights(x.shape[1])
-        labels = np.empty(z.shape[0], dtype=np.int64)
-        chunk = 8192  # bounds the (chunk, k, n_features) temporary
-        for start in range(0, z.shape[0], chunk):
-            block = z[start : start + chunk]
+        mean, scale, weights = self.scaler_.mean_, self.scaler_.scale_, self._weights(x.shape[1])
+        labels = np.empty(x.shape[0], dtype=np.int64)
+        chunk = 8192  # bounds the standardised block and the (chunk, k, n_features) temporary
+        for start in range(0, x.shape[0], chunk):
+            block = (x[start : start + chunk] - mean) / scale * weights  # elementwise: as all rows at once
             d2 = ((block[:, None, :] - self.centers_[None, :, :]) ** 2).sum(axis=2)
             labels[start : start + chunk] = np.argmin(d2, axis=1)
         return labels

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike, DTypeLike, NDArray
 
 __all__ = [
     "counts_from_indices",
@@ -43,13 +44,19 @@ def counts_from_indices(indices: NDArray[np.int64], n: int) -> NDArray[np.float6
 _DRAWN_AT_ONCE = 100
 
 
-def multinomial_counts(n: int, n_boot: int, seed: int, stream: int) -> NDArray[np.float64]:
+def multinomial_counts(n: int, n_boot: int, seed: int, stream: int, dtype: DTypeLike = np.float64) -> NDArray[Any]:
     """Resample counts drawn as one multinomial per resample (``n`` draws over ``n`` trials), shape (n_boot, n).
 
     The resamples are drawn :data:`_DRAWN_AT_ONCE` at a time into the result: the generator
     draws them one after the other either way, so the counts are those of one draw of all.
+    ``dtype`` is the result's type: the counts are exact in any integer type that holds ``n``
+    (no count exceeds it; a narrower one is refused), a quarter of the memory of ``float64``
+    in ``uint16``.
     """
-    out = np.zeros((n_boot, n))
+    kind = np.dtype(dtype)
+    if kind.kind in "iu" and n > np.iinfo(kind).max:
+        raise ValueError(f"counts of {n} draws may not fit {kind}")
+    out = np.zeros((n_boot, n), dtype=kind)
     if not n:
         return out
     rng = np.random.default_rng(np.random.SeedSequence([seed, stream]))

@@ -50,10 +50,13 @@ def _stacked(
 ) -> sparse.csr_array:
     """Per-trial histograms as the rows of one sparse (n, 2 * LOGIT_BINS) count matrix, from each
     row's flat bin indices (``label * LOGIT_BINS + bin``, increasing and distinct) and counts."""
-    indptr = np.zeros(len(columns) + 1, dtype=np.int64)
-    np.cumsum([c.size for c in columns], out=indptr[1:])
-    indices = np.concatenate([np.zeros(0, dtype=np.int32), *(c.astype(np.int32) for c in columns)])
-    data = np.concatenate([np.zeros(0, dtype=np.int32), *(c.astype(np.int32) for c in counts)])
+    sizes = np.array([c.size for c in columns], dtype=np.int64)
+    # int32 row pointers where they fit, as the indices are: SciPy keeps one index type for both
+    # and would otherwise copy the indices to int64.
+    indptr = np.zeros(len(columns) + 1, dtype=np.int32 if sizes.sum() < np.iinfo(np.int32).max else np.int64)
+    np.cumsum(sizes, out=indptr[1:])
+    indices = np.concatenate([np.zeros(0, dtype=np.int32), *columns], dtype=np.int32)
+    data = np.concatenate([np.zeros(0, dtype=np.int32), *counts], dtype=np.int32)
     return sparse.csr_array((data, indices, indptr), shape=(len(columns), 2 * LOGIT_BINS))
 
 
@@ -63,11 +66,11 @@ def _cell_histograms(trials: Sequence[TrialEvidence], method: str) -> sparse.csr
     if not trials or any(method not in t.cell_histograms for t in trials):
         return None
     columns, counts = [], []
-    for t in trials:
+    for t in trials:  # each trial's filled bins kept as int32 (the matrix's own type), no wider copy
         flat = dense_histogram(t.cell_histograms[method]).ravel()
         nonzero = np.flatnonzero(flat)
-        columns.append(nonzero)
-        counts.append(flat[nonzero])
+        columns.append(nonzero.astype(np.int32))
+        counts.append(flat[nonzero].astype(np.int32))
     return _stacked(columns, counts)
 
 
@@ -77,8 +80,8 @@ def _frame_histograms(trials: Sequence[TrialEvidence], method: str) -> sparse.cs
     for t in trials:
         flat = np.asarray(t.frame_positive, dtype=np.int64).ravel() * LOGIT_BINS + bin_scores(t.frame_score[method])
         values, repeats = np.unique(flat, return_counts=True)
-        columns.append(values)
-        counts.append(repeats)
+        columns.append(values.astype(np.int32))
+        counts.append(repeats.astype(np.int32))
     return _stacked(columns, counts)
 
 
@@ -89,15 +92,32 @@ def _resampled(weights: NDArray[np.float64], histograms: sparse.csr_array) -> ND
     return np.ascontiguousarray((histograms.T @ weights.T).T).reshape(-1, 2, LOGIT_BINS)
 
 
-def _resampled_ap(weights: NDArray[np.float64], histograms: sparse.csr_array) -> NDArray[np.float64]:
+def _resampled_ap(weights: NDArray[np.integer[Any]], histograms: sparse.csr_array) -> NDArray[np.float64]:
     """:func:`average_precision_from_histograms` of every resample's summed histogram, shape
     (n_boot,), :data:`_RESAMPLES_AT_ONCE` resamples at a time (each resample's AP is computed
     alone, so the chunks give the numbers of one call on all of them)."""
     out = np.empty(weights.shape[0])
     for start in range(0, weights.shape[0], _RESAMPLES_AT_ONCE):
         part = slice(start, start + _RESAMPLES_AT_ONCE)
-        out[part] = average_precision_from_histograms(_resampled(weights[part], histograms))
+        out[part] = average_precision_from_histograms(_resampled(weights[part].astype(np.float64), histograms))
     return out
+
+
+def _weighted_sums(weights: NDArray[np.integer[Any]], values: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``weights @ values`` in ``float64``, :data:`_RESAMPLES_AT_ONCE` resamples at a time: each
+    resample's sum is one row's dot product, computed alike whatever the rows beside it."""
+    return np.concatenate(
+        [np.zeros(0)]
+        + [
+            weights[start : start + _RESAMPLES_AT_ONCE].astype(np.float64) @ values
+            for start in range(0, weights.shape[0], _RESAMPLES_AT_ONCE)
+        ]
+    )
+
+
+def _count_type(n: int) -> type[np.unsignedinteger[Any]] | type[np.float64]:
+    """The narrowest type that holds a resample's counts of ``n`` trials exactly (none exceeds n)."""
+    return np.uint16 if n <= np.iinfo(np.uint16).max else np.float64  # type: ignore[return-value]
 
 
 def _total(histograms: sparse.csr_array) -> NDArray[np.int64]:
@@ -153,7 +173,7 @@ def driver_evidence_block(
     if reference not in methods:
         raise ValueError(f"reference {reference!r} is not among the methods {list(methods)}")
     n = len(trials)
-    weights = multinomial_counts(n, n_boot, seed, _BOOTSTRAP_STREAM)
+    weights = multinomial_counts(n, n_boot, seed, _BOOTSTRAP_STREAM, _count_type(n))  # a quarter of float64
     negative = np.array([not t.has_hidden_pedestrian for t in trials], dtype=bool)
     eligible = np.array([t.t_lidar is not None for t in trials], dtype=bool)
     seen_first = np.array([t.seen_before_hidden for t in trials], dtype=bool) & eligible
@@ -221,7 +241,8 @@ def driver_evidence_block(
             boot[method] = {
                 "pedestrian_cell_ap": (_resampled_ap(weights, cells) if cells is not None else np.full(n_boot, np.nan)),
                 "frame_ap": _resampled_ap(weights, frames),
-                "lead_time_s_mean": (weights @ (leads * eligible)) / (weights @ eligible.astype(float)),
+                "lead_time_s_mean": _weighted_sums(weights, leads * eligible)
+                / _weighted_sums(weights, eligible.astype(float)),
             }
     oracle = per_method.get(ORACLE, {}).get("lead_time_s_mean")
     for method in methods:
