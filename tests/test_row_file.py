@@ -145,6 +145,11 @@ def test_packed_maps_in_a_file_read_take_and_pickle_as_in_memory(n, seed):
         np.testing.assert_array_equal(np.asarray(in_file.take(rows)), masks[rows])
         np.testing.assert_array_equal(in_file.take(rows)[::-1], masks[rows][::-1])
         np.testing.assert_array_equal(np.asarray(states_in_file.take(rows)), states[rows])
+    loaded = in_file.take(index).loaded()  # read once into memory: the same maps
+    assert isinstance(loaded.bits, np.ndarray)
+    np.testing.assert_array_equal(loaded[:], masks[index])
+    np.testing.assert_array_equal(states_in_file.take(keep).loaded()[:], states[keep])
+    assert packed.loaded() is packed  # already in memory
     taken = in_file.take(keep).take(slice(None, None, -1))
     np.testing.assert_array_equal(pickle.loads(pickle.dumps(taken))[:], masks[keep][::-1])
     with by_reference():

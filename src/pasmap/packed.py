@@ -80,6 +80,14 @@ class PackedMasks:
         """This stack's packed rows, shape (N, ceil(cells / 8)) (copied where it is a selection)."""
         return self._bits_of(slice(None))
 
+    def loaded(self) -> PackedMasks:
+        """This stack with its packed rows in memory: itself where they are there already (an
+        array, no selection), else a new stack of its own rows, read once (a file's rows are then
+        read by one call rather than one per reader)."""
+        if self._rows is None and not isinstance(self.bits, RowFile):
+            return self
+        return PackedMasks(self.packed_bits(), self.map_shape)
+
     def __reduce__(self) -> tuple[Any, ...]:
         if isinstance(self.bits, RowFile) and shares_by_reference():
             return (PackedMasks, (self.bits, self.map_shape, self._rows))
@@ -203,6 +211,10 @@ class PackedCellStates:
     def take(self, rows: Rows) -> PackedCellStates:
         """The maps of ``rows``, still packed."""
         return PackedCellStates(self.occupied.take(rows), self.unknown.take(rows))
+
+    def loaded(self) -> PackedCellStates:
+        """This stack with its packed rows in memory (:meth:`PackedMasks.loaded`)."""
+        return PackedCellStates(self.occupied.loaded(), self.unknown.loaded())
 
     def reshape(self, n: int, *shape: int) -> PackedCellStates:
         """The same maps with another map shape."""

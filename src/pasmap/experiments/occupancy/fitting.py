@@ -156,11 +156,18 @@ def tune(
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
     rows = [training.trial_rows(i, config.validation_stride) for i in range(len(training.groups))]
-    truth_by_trial = [training.truth.take(r) for r in rows]  # every validation_stride-th scored step, packed
+    # Every validation_stride-th scored step, packed, read once (the CV reads each trial many
+    # times: from a pool in files, one read per trial and time would cost more than the fits).
+    steps = [np.arange(r.start, r.stop, r.step) for r in rows]
+    ends = np.cumsum([0, *(s.size for s in steps)])
+    kept = np.concatenate([np.zeros(0, dtype=np.int64), *steps])
+    truth, states = training.truth.take(kept).loaded(), training.states.take(kept).loaded()
+    own = [slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True)]
+    truth_by_trial = [truth.take(r) for r in own]
     args = (
         [training.features[r] for r in rows],
         truth_by_trial,
-        [training.states.take(r) for r in rows],
+        [states.take(r) for r in own],
         [np.broadcast_to(np.True_, t.shape) for t in truth_by_trial],
         list(training.groups),
     )
