@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from pasmap.experiments.transport import load_shared, write_shared
 from pasmap.packed import PackedCellStates, PackedMasks
-from pasmap.row_file import MAX_GAP_ROWS, RowFile, RowFileWriter, by_reference
+from pasmap.row_file import RowFile, RowFileWriter, by_reference
 
 
 def _written(array: np.ndarray, cuts: list[int], tmp_path=None) -> RowFile:
@@ -62,9 +62,33 @@ def test_every_way_of_asking_for_rows_gives_the_rows_numpy_gives(n, width, cuts,
 def test_rows_far_apart_and_close_together_are_read_as_numpy_reads_them():
     array = np.arange(400 * 3, dtype=np.uint32).astype(np.uint8).reshape(400, 3)
     rows = _written(array, [100])
-    index = np.array([0, 1, 2, 5, 5 + MAX_GAP_ROWS + 1, 5 + MAX_GAP_ROWS + 3, 399, 398, 0])
+    index = np.array([0, 1, 2, 5, 70, 72, 399, 398, 0])
     np.testing.assert_array_equal(rows[index], array[index])
-    np.testing.assert_array_equal(rows[:: MAX_GAP_ROWS + 5], array[:: MAX_GAP_ROWS + 5])
+    np.testing.assert_array_equal(rows[::69], array[::69])
+
+
+def test_a_read_leaves_the_files_pages_out_of_the_resident_set():
+    """Rows read are copies: no page of the file is left mapped into this process (a 16 MB file
+    read whole leaves under 1 MB of it resident)."""
+    array = np.random.default_rng(4).integers(0, 256, size=(20_000, 800), dtype=np.uint8)
+    rows = _written(array, [])
+
+    def file_pages_kb() -> int:
+        with open("/proc/self/smaps") as f:
+            text = f.read()
+        total, inside = 0, False
+        for line in text.splitlines():
+            if not line[0].isupper() or ":" not in line.split()[0]:
+                inside = rows.path in line
+            elif inside and line.startswith("Rss:"):
+                total += int(line.split()[1])
+        return total
+
+    if not os.path.exists("/proc/self/smaps"):
+        pytest.skip("no /proc/self/smaps here to count resident pages")
+    np.testing.assert_array_equal(np.asarray(rows), array)
+    np.testing.assert_array_equal(rows[np.arange(0, 20_000, 7)], array[::7])
+    assert file_pages_kb() < 1024
 
 
 def test_bad_rows_are_refused_with_what_is_wrong():
