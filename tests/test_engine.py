@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import weakref
+from typing import Any
 
 import numpy as np
 import pytest
@@ -155,3 +156,26 @@ def test_tasks_run_single_threaded_unless_asked_for_the_libraries_own_pools(monk
         for seen in own:
             common = set(seen) & set(default)
             assert common and all(seen[api] == default[api] for api in common), (kwargs, seen, default)
+
+
+def _rows_sum(task: int, shared: dict[str, Any]) -> int:
+    """The count of set cells in maps ``task::4`` of the shared stack (read wherever it lives)."""
+    return int(shared["maps"][task::4].sum())
+
+
+def test_maps_in_files_reach_every_engine_and_count_alike():
+    """Packed maps kept in a file travel by path to local workers and by value to a Dask cluster:
+    each engine reads the same maps."""
+    distributed = pytest.importorskip("distributed")
+    from pasmap.packed import PackedMasks
+    from pasmap.row_file import RowFileWriter
+
+    maps = np.random.default_rng(8).random((300, 6, 5)) < 0.3
+    writer = RowFileWriter(PackedMasks.pack(maps).bits.shape[1])
+    writer.append(PackedMasks.pack(maps).bits)
+    shared = {"maps": PackedMasks(writer.finish(), (6, 5))}
+    tasks = [0, 1, 2, 3, 0]
+    expected = [int(maps[t::4].sum()) for t in tasks]
+    assert run_tasks(_rows_sum, tasks, shared, workers=2, progress=False) == expected
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        assert run_tasks(_rows_sum, tasks, shared, scheduler=cluster.scheduler_address, progress=False) == expected
