@@ -178,6 +178,7 @@ def driver_evidence_block(
     eligible = np.array([t.t_lidar is not None for t in trials], dtype=bool)
     seen_first = np.array([t.seen_before_hidden for t in trials], dtype=bool) & eligible
     rule = "trials" if negative.any() or not n else "frames"
+    eligible_per_resample = _weighted_sums(weights, eligible.astype(float))  # the same for every method
     per_method: dict[str, dict[str, Any]] = {}
     boot: dict[str, dict[str, NDArray[np.float64]]] = {}
     point: dict[str, dict[str, float]] = {}
@@ -241,8 +242,7 @@ def driver_evidence_block(
             boot[method] = {
                 "pedestrian_cell_ap": (_resampled_ap(weights, cells) if cells is not None else np.full(n_boot, np.nan)),
                 "frame_ap": _resampled_ap(weights, frames),
-                "lead_time_s_mean": _weighted_sums(weights, leads * eligible)
-                / _weighted_sums(weights, eligible.astype(float)),
+                "lead_time_s_mean": _weighted_sums(weights, leads * eligible) / eligible_per_resample,
             }
     oracle = per_method.get(ORACLE, {}).get("lead_time_s_mean")
     for method in methods:

@@ -156,8 +156,8 @@ def tune(
 ) -> tuple[dict[str, float], dict[str, Any]]:
     """Choose pooling and threshold of the tuned variants by CV over training subjects; refit them."""
     rows = [training.trial_rows(i, config.validation_stride) for i in range(len(training.groups))]
-    # Every validation_stride-th scored step, packed, read once (the CV reads each trial many
-    # times: from a pool in files, one read per trial and time would cost more than the fits).
+    # Every validation_stride-th scored step, packed, read into memory once: the CV reads each
+    # trial many times, and the pool's maps may be in files.
     steps = [np.arange(r.start, r.stop, r.step) for r in rows]
     ends = np.cumsum([0, *(s.size for s in steps)])
     kept = np.concatenate([np.zeros(0, dtype=np.int64), *steps])
