@@ -179,3 +179,21 @@ def test_maps_in_files_reach_every_engine_and_count_alike():
     assert run_tasks(_rows_sum, tasks, shared, workers=2, progress=False) == expected
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
         assert run_tasks(_rows_sum, tasks, shared, scheduler=cluster.scheduler_address, progress=False) == expected
+
+
+def test_a_worker_gives_back_its_kept_blocks_when_another_call_reaches_it(monkeypatch, tmp_path):
+    """Blocks a worker kept for one engine call's tasks leave its heap when the tasks of the next
+    call arrive (another step of a run), not between tasks of one call (which reuse them)."""
+    from pasmap.experiments import transport
+
+    releases: list[str | None] = []
+    monkeypatch.setattr(engine, "release_freed_memory", lambda: releases.append(engine._WORKER_SHARED["path"]))
+    monkeypatch.setattr(engine, "keep_freed_memory", lambda: True)
+    monkeypatch.setattr(engine, "_WORKER_SHARED", {"path": None, "shared": None, "allocator": False})
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    first = transport.write_shared({"exponent": 2}, tmp_path / "a")
+    second = transport.write_shared({"exponent": 3}, tmp_path / "b")
+    results = [engine._in_worker((_power, task, 1, ref)) for task, ref in [(2, first), (3, first), (2, second)]]
+    assert results == [(2, 4), (3, 9), (2, 8)]
+    assert releases == [None, first.path]  # once per call, before the call's object is loaded

@@ -24,7 +24,8 @@ Every task runs with BLAS and OpenMP limited to one thread (``threadpoolctl``), 
 taken in the same order on every engine and results are bit-identical to the serial run.
 
 Local workers keep freed mid-sized blocks for reuse (:func:`pasmap.allocator.keep_freed_memory`):
-their tasks compute arrays of the same sizes again and again. The process that receives the
+their tasks compute arrays of the same sizes again and again. A worker gives them back when
+the tasks of another engine call reach it (another step of the run, with other sizes). The process that receives the
 results gives its freed blocks back every :data:`RELEASE_EVERY` results
 (:func:`pasmap.allocator.release_freed_memory`): they arrive in blocks of many sizes that it
 frees again.
@@ -96,6 +97,9 @@ def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) ->
         _WORKER_SHARED["allocator"] = True
     if _WORKER_SHARED["path"] != ref.path:
         _WORKER_SHARED["shared"] = None  # let the previous call's object go first
+        # A new engine call: the blocks kept for the previous call's tasks, of sizes its tasks
+        # computed, leave the heap (the steps of a run do not share their sizes).
+        release_freed_memory()
         _WORKER_SHARED["shared"] = load_shared(ref)
         _WORKER_SHARED["path"] = ref.path
     return _single_threaded(func, task, _WORKER_SHARED["shared"], threads)
