@@ -22,8 +22,10 @@ REPO = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
 
 
-def _start(argv: list[str], cwd: Path) -> subprocess.Popen[str]:
+def _start(argv: list[str], cwd: Path, tmpdir: Path | None = None) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONPATH": str(REPO / "src"), "MPLBACKEND": "Agg"}
+    if tmpdir is not None:
+        env["TMPDIR"] = str(tmpdir)
     return subprocess.Popen(
         [sys.executable, "-m", "pasmap", *argv],
         stdout=subprocess.PIPE,
@@ -102,6 +104,27 @@ def test_ctrl_c_while_the_process_pool_maps(tmp_path: Path) -> None:
     assert (code, stderr) == (130, "pasmap: interrupted\n"), stderr[-3000:]
     assert stdout == ""
     assert not (tmp_path / "new").exists()
+
+
+def test_ctrl_c_while_the_training_maps_are_in_files_removes_them(tmp_path: Path) -> None:
+    """The run keeps its training maps in folders under ``TMPDIR`` (``pasmap.row_file``); an
+    interrupt, which ends the process without its finalizers, removes them too."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    out = tmp_path / "occupancy"
+    process = _start(
+        ["reproduce", "occupancy", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path, scratch
+    )
+    deadline = time.monotonic() + 240.0
+    while not any(scratch.glob("pasmap-rows-*/*.u8")):
+        if process.poll() is not None or time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"no folder of rows under TMPDIR while the run went on: {process.communicate()[1][-2000:]}")
+        time.sleep(0.05)
+    code, stdout, stderr = _interrupt(process)
+    assert (code, stderr, stdout) == (130, "pasmap: interrupted\n", ""), stderr[-3000:]
+    assert sorted(p.name for p in scratch.iterdir() if p.name.startswith("pasmap-rows-")) == []
+    assert not out.exists()
 
 
 def test_ctrl_c_while_dask_workers_run(tmp_path: Path) -> None:

@@ -34,12 +34,23 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RowFile", "RowFileWriter", "by_reference", "shares_by_reference"]
+__all__ = ["RowFile", "RowFileWriter", "by_reference", "remove_folders", "shares_by_reference"]
 
 #: Unwanted rows between two wanted ones that are read anyway (one call rather than two).
 MAX_GAP_ROWS = 64
 
 _LOCAL = threading.local()
+
+#: Folders this process made for rows and has not removed yet (each goes with its owner).
+_FOLDERS: set[str] = set()
+
+
+def remove_folders() -> None:
+    """Remove every folder of rows this process made and still has: for an exit that runs no
+    finalizer (an interrupted command ends with :func:`os._exit`), after which nothing reads them."""
+    for folder in list(_FOLDERS):
+        shutil.rmtree(folder, ignore_errors=True)
+        _FOLDERS.discard(folder)
 
 
 @contextlib.contextmanager
@@ -101,6 +112,7 @@ def _release(opened: dict[str, int], folder: str | None) -> None:
             os.close(opened.pop("fd"))
     if folder is not None:
         shutil.rmtree(folder, ignore_errors=True)
+        _FOLDERS.discard(folder)
 
 
 class RowFile:
@@ -192,6 +204,7 @@ class RowFileWriter:
             raise ValueError(f"row_bytes must be positive, got {row_bytes}")
         self.row_bytes = int(row_bytes)
         self._folder = tempfile.mkdtemp(prefix="pasmap-rows-", dir=directory)
+        _FOLDERS.add(self._folder)
         self._path = os.path.join(self._folder, f"{name}.u8")
         self._file: Any = open(self._path, "wb")  # noqa: SIM115 - closed by finish() or the finalizer
         self._rows = 0
@@ -223,3 +236,4 @@ def _abandon(file: Any, folder: str) -> None:
     with contextlib.suppress(OSError):
         file.close()
     shutil.rmtree(folder, ignore_errors=True)
+    _FOLDERS.discard(folder)
