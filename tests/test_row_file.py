@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from pasmap.experiments.transport import load_shared, write_shared
 from pasmap.packed import PackedCellStates, PackedMasks
-from pasmap.row_file import RowFile, RowFileWriter, by_reference
+from pasmap.row_file import MAX_GAP_ROWS, RowFile, RowFileWriter, by_reference
 
 
 def _written(array: np.ndarray, cuts: list[int], tmp_path=None) -> RowFile:
@@ -62,9 +62,10 @@ def test_every_way_of_asking_for_rows_gives_the_rows_numpy_gives(n, width, cuts,
 def test_rows_far_apart_and_close_together_are_read_as_numpy_reads_them():
     array = np.arange(400 * 3, dtype=np.uint32).astype(np.uint8).reshape(400, 3)
     rows = _written(array, [100])
-    index = np.array([0, 1, 2, 5, 70, 72, 399, 398, 0])
+    # Just past the gap that is read anyway, and a stride wider than it.
+    index = np.array([0, 1, 2, 5, 5 + MAX_GAP_ROWS + 1, 5 + MAX_GAP_ROWS + 3, 399, 398, 0])
     np.testing.assert_array_equal(rows[index], array[index])
-    np.testing.assert_array_equal(rows[::69], array[::69])
+    np.testing.assert_array_equal(rows[:: MAX_GAP_ROWS + 5], array[:: MAX_GAP_ROWS + 5])
 
 
 def test_a_read_leaves_the_files_pages_out_of_the_resident_set():

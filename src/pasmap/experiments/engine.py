@@ -25,8 +25,8 @@ taken in the same order on every engine and results are bit-identical to the ser
 
 Local workers keep freed mid-sized blocks for reuse (:func:`pasmap.allocator.keep_freed_memory`):
 their tasks compute arrays of the same sizes again and again. A worker gives them back when
-the tasks of another engine call reach it (another step of the run, with other sizes). The process that receives the
-results gives its freed blocks back every :data:`RELEASE_EVERY` results
+the tasks of another engine call reach it (another step of the run, with other sizes). The
+process that receives the results gives its freed blocks back every :data:`RELEASE_EVERY` results
 (:func:`pasmap.allocator.release_freed_memory`): they arrive in blocks of many sizes that it
 frees again.
 """
