@@ -197,3 +197,20 @@ def test_a_worker_gives_back_its_kept_blocks_when_another_call_reaches_it(monkey
     results = [engine._in_worker((_power, task, 1, ref)) for task, ref in [(2, first), (3, first), (2, second)]]
     assert results == [(2, 4), (3, 9), (2, 8)]
     assert releases == [None, first.path]  # once per call, before the call's object is loaded
+
+
+def _progress_lock_kind(task: int, shared: None) -> str:
+    import tqdm
+    from tqdm.std import TqdmDefaultWriteLock
+
+    with tqdm.tqdm(range(1), disable=True):  # as a task's disabled bar does
+        pass
+    return "multiprocessing" if isinstance(tqdm.tqdm.get_lock(), TqdmDefaultWriteLock) else "threads"
+
+
+def test_a_local_workers_progress_bars_make_no_semaphore():
+    """tqdm's default lock is a named semaphore; a worker terminated by Ctrl-C would leave it for
+    the resource tracker to warn about (``tests/test_cli_interrupt.py``): workers get a thread lock."""
+    assert set(run_tasks(_progress_lock_kind, list(range(engine.INLINE_BELOW)), None, workers=2, progress=False)) == {
+        "threads"
+    }

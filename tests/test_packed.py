@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from pasmap.imputation import ImputationConfig, PeopleAsSensors, _hidden_counts
 from pasmap.lidar import CellState, InverseSensorModel
-from pasmap.packed import PackedCellStates, PackedMasks, is_packed
+from pasmap.packed import PackedCellStates, PackedMasks, count_true, is_packed
 from pasmap.selection import tune_by_grouped_cv
 from pasmap.sensor_models import empirical
 
@@ -225,3 +225,22 @@ def test_tuning_on_packed_trials_equals_tuning_on_arrays(partly_valid):
     packed = tune_by_grouped_cv(features, truth_packed, states_packed, valid, groups, config, model, **options)
     assert packed == arrays
     assert arrays.n_folds == 3
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(0, 300), st.sampled_from([(), (3,), (4, 5)]))
+def test_count_true_is_the_sum_down_the_first_axis(seed, n, tail):
+    maps = np.random.default_rng(seed).random((n, *tail)) < 0.4
+    got = count_true(maps)
+    assert got.dtype == np.int64 and got.shape == tail
+    np.testing.assert_array_equal(got, maps.sum(axis=0))
+    np.testing.assert_array_equal(count_true(maps[::2]), maps[::2].sum(axis=0))  # strided rows too
+
+
+def test_count_true_does_not_overflow_its_16_bit_blocks():
+    """70,000 True rows: more than one 16-bit block can count."""
+    maps = np.ones((70_000, 2), dtype=bool)
+    maps[:, 1] = False
+    np.testing.assert_array_equal(count_true(maps), [70_000, 0])
+    with pytest.raises(ValueError, match="boolean"):
+        count_true(np.ones((3, 2)))

@@ -119,6 +119,7 @@ def test_posteriors_equal_bayes_rule_written_out_bit_for_bit():
     test_features, _, test_states = _data(seed=3, n=60)
     for ism in (InverseSensorModel(), InverseSensorModel(p_occupied=0.9, p_free=0.5, p_unknown=0.6)):
         for options in (
+            base,
             replace(base, fuse_cells="hidden"),
             replace(base, fuse_cells="hidden", hidden_prior="base_rate", prior_clamp=(0.05, 0.9)),
             replace(base, fuse_cells="all", hidden_prior="base_rate"),
@@ -130,3 +131,37 @@ def test_posteriors_equal_bayes_rule_written_out_bit_for_bit():
             assert np.array_equal(got.view(np.uint64), expected.view(np.uint64))
             shared = posteriors({"m": estimator}, lambda _: test_features, test_states, ism)["m"]
             assert np.array_equal(shared.view(np.uint64), expected.view(np.uint64))
+
+
+def test_a_posterior_follows_the_estimators_state_not_a_table_made_before():
+    """Hard-actionlet posteriors are looked up in a table per estimator (state x action x cell);
+    a copy with another prior bound, another inverse sensor model, another pooling and a refit on
+    other maps must each get the rule written out, whichever was asked first."""
+    from pasmap.imputation import with_prior_clamp
+    from pasmap.refits import with_options
+
+    features, truth, states = _data(seed=4)
+    test_features, _, test_states = _data(seed=5, n=40)
+    estimator = PeopleAsSensors(ImputationConfig(n_actions=4, fuse_cells="hidden", hidden_prior="base_rate")).fit(
+        features, truth, cell_states=states
+    )
+    other_ism = InverseSensorModel(p_occupied=0.8, p_free=0.2, p_unknown=0.4)
+
+    def check(model, ism=None):
+        ism = ism or InverseSensorModel()
+        got = model.posterior(test_features, test_states, ism)
+        assert np.array_equal(
+            got.view(np.uint64), _fused_reference(model, test_features, test_states, ism).view(np.uint64)
+        )
+        return got
+
+    first = check(estimator)
+    clamped = with_prior_clamp(estimator, 0.3)
+    assert not np.array_equal(check(clamped), first)
+    check(estimator, other_ism)
+    pooled = with_options(estimator, replace(estimator.config, spatial_sigma_cells=1.0))
+    assert not np.array_equal(check(pooled), first)
+    np.testing.assert_array_equal(check(estimator), first)
+    other_features, other_truth, other_states = _data(seed=6)
+    estimator.fit(other_features, other_truth, cell_states=other_states)
+    assert not np.array_equal(check(estimator), first)

@@ -219,19 +219,10 @@ def test_no_valid_window_departs_from_a_constant_speed_by_more_than_three_sigma(
     assert ungated_worst > 3.0 * bound
 
 
-@settings(max_examples=25, deadline=None)
-@given(st.integers(0, 2**32 - 1))
-def test_estimate_is_filterpys_predict_update_to_the_bit(seed):
-    """The tracker's steps are filterpy's KalmanFilter.predict() and update(), bit for bit, and the
-    speed and acceleration are along_track of each state (uneven steps, noisy turns)."""
+def _filterpy_track(t, z, config):
+    """States (T, 6) and speed deviations (T,) of filterpy's KalmanFilter.predict() and update()."""
     from filterpy.common import Q_discrete_white_noise
     from filterpy.kalman import KalmanFilter
-
-    rng = np.random.default_rng(seed)
-    config = TrackerConfig()
-    t = np.cumsum(rng.uniform(0.02, 0.2, int(rng.integers(3, 60))))
-    z = np.cumsum(rng.normal(0.0, 1.0, (t.size, 2)), axis=0) + rng.normal(0.0, 0.3, (t.size, 2))
-    got = estimate_track(t, z, config)
 
     sigma_m = config.measurement_sigma_m
     v0 = (z[1] - z[0]) / (t[1] - t[0])
@@ -241,6 +232,7 @@ def test_estimate_is_filterpys_predict_update_to_the_bit(seed):
     kf.x = np.array([z[1, 0], v0[0], 0.0, z[1, 1], v0[1], 0.0])
     kf.P = np.kron(np.eye(2), initial_covariance(sigma_m, t[1] - t[0], config.initial_accel_sigma_mps2))
     states = [np.array([z[0, 0], 0.0, 0.0, z[0, 1], 0.0, 0.0]), kf.x.copy()]
+    sigma = [np.inf, np.sqrt(max(kf.P[1, 1], kf.P[4, 4]))]
     for step in range(2, t.size):
         dt = round(float(t[step]) - float(t[step - 1]), 9)
         one = np.array([[1.0, dt, 0.5 * dt * dt], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
@@ -249,9 +241,44 @@ def test_estimate_is_filterpys_predict_update_to_the_bit(seed):
         kf.predict()
         kf.update(z[step])
         states.append(kf.x.copy())
-    states_arr = np.array(states)
+        sigma.append(np.sqrt(max(kf.P[1, 1], kf.P[4, 4])))
+    return np.array(states), np.array(sigma)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_estimate_is_filterpys_predict_update_to_the_bit(seed):
+    """The tracker's steps are filterpy's KalmanFilter.predict() and update(), bit for bit, and the
+    speed and acceleration are along_track of each state (uneven steps, noisy turns)."""
+    rng = np.random.default_rng(seed)
+    config = TrackerConfig()
+    t = np.cumsum(rng.uniform(0.02, 0.2, int(rng.integers(3, 60))))
+    z = np.cumsum(rng.normal(0.0, 1.0, (t.size, 2)), axis=0) + rng.normal(0.0, 0.3, (t.size, 2))
+    got = estimate_track(t, z, config)
+
+    states_arr, sigma = _filterpy_track(t, z, config)
     np.testing.assert_array_equal(got.xy_m, states_arr[:, [0, 3]])
     np.testing.assert_array_equal(got.velocity_xy_mps, states_arr[:, [1, 4]])
+    np.testing.assert_array_equal(got.speed_sigma_mps, sigma)
     expected = np.array([along_track(s) for s in states_arr])
     np.testing.assert_array_equal(got.speed_mps, expected[:, 0])
     np.testing.assert_array_equal(got.accel_mps2, expected[:, 1])
+
+
+def test_tracks_that_share_a_start_but_not_their_later_steps_are_each_filterpys():
+    """Tracks measured at the same times share the filter's covariances (they do not read the
+    measurements): tracks that start alike and then part, longer and shorter, asked for in turn,
+    each get filterpy's states and deviations to the bit."""
+    config = TrackerConfig(jerk_noise_mps3=0.7)  # a config no other test uses: a fresh start
+    rng = np.random.default_rng(5)
+    even = np.arange(80) / 30.0
+    late = even.copy()
+    late[40:] += 0.013  # one longer step, then the same steps again
+    tracks = [even, even[:30], late, even, even[:55], late[:60], np.arange(120) / 30.0]
+    for t in tracks + tracks[::-1]:
+        z = np.cumsum(rng.normal(0.0, 0.5, (t.size, 2)), axis=0)
+        got = estimate_track(t, z, config)
+        states, sigma = _filterpy_track(t, z, config)
+        np.testing.assert_array_equal(got.xy_m, states[:, [0, 3]])
+        np.testing.assert_array_equal(got.velocity_xy_mps, states[:, [1, 4]])
+        np.testing.assert_array_equal(got.speed_sigma_mps, sigma)

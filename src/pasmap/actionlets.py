@@ -167,7 +167,7 @@ class ActionletEncoder:
             raise ValueError(f"features must have shape (N, {self.centers_.shape[1]}), got {x.shape}")
         mean, scale, weights = self.scaler_.mean_, self.scaler_.scale_, self._weights(x.shape[1])
         labels = np.empty(x.shape[0], dtype=np.int64)
-        chunk = 8192  # bounds the standardised block and the (chunk, k, n_features) temporary
+        chunk = 1024  # bounds the standardised block and the (chunk, k, n_features) temporary (cache-sized)
         for start in range(0, x.shape[0], chunk):
             block = (x[start : start + chunk] - mean) / scale * weights  # elementwise: as all rows at once
             d2 = ((block[:, None, :] - self.centers_[None, :, :]) ** 2).sum(axis=2)

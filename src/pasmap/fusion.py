@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 
-__all__ = ["fuse_log_likelihood_ratio", "fuse_probability"]
+__all__ = ["fuse_log_likelihood_ratio", "fuse_probability", "look_up_posteriors", "posterior_table"]
 
 
 def fuse_log_likelihood_ratio(prior_log_odds: ArrayLike, log_lik_ratio: ArrayLike) -> NDArray[np.float64]:
@@ -37,3 +37,56 @@ def fuse_probability(prior_probability: ArrayLike, log_lik_ratio: ArrayLike) -> 
     """
     prior = log_odds_from_probability(prior_probability, "prior occupancy probability")
     return probability_from_log_odds(fuse_log_likelihood_ratio(prior, log_lik_ratio))
+
+
+def posterior_table(prior_log_odds: ArrayLike, log_lik_ratio: ArrayLike) -> NDArray[np.float64]:
+    """Every posterior a cell can take when the evidence comes from a finite set of actions.
+
+    Parameters
+    ----------
+    prior_log_odds : array_like of shape (S, C)
+        Prior log-odds of each cell (C) for each of S prior states (for example the
+        :class:`pasmap.lidar.CellState` codes of the ego's scan).
+    log_lik_ratio : array_like of shape (S, A, C)
+        log p(a | m_i = 1) - log p(a | m_i = 0) of each action (A) at each cell, per prior
+        state (0 where a state takes no evidence).
+
+    Returns
+    -------
+    ndarray of shape (S, A, C)
+        ``probability_from_log_odds(fuse_log_likelihood_ratio(prior[s], llr[s, a]))``: the same
+        floats as fusing one map at a time, since both steps are elementwise.
+    """
+    prior = np.asarray(prior_log_odds, dtype=float)
+    return probability_from_log_odds(fuse_log_likelihood_ratio(prior[:, None, :], log_lik_ratio))
+
+
+def look_up_posteriors(table: NDArray[np.float64], states: ArrayLike, actions: ArrayLike) -> NDArray[np.float64]:
+    """Posteriors of N maps from a :func:`posterior_table`: ``table[states[n, c], actions[n], c]``.
+
+    Parameters
+    ----------
+    table : ndarray of shape (S, A, C)
+    states : array_like of shape (N, C), int
+        Prior state of each cell of each map, in ``[0, S)``.
+    actions : array_like of shape (N,), int
+        Action observed with each map, in ``[0, A)``.
+
+    Returns
+    -------
+    ndarray of shape (N, C)
+    """
+    n_states, n_actions, n_cells = table.shape
+    s = np.asarray(states).astype(np.intp)
+    a = np.asarray(actions).astype(np.intp)
+    if s.ndim != 2 or s.shape[1] != n_cells or a.shape != (s.shape[0],):
+        raise ValueError(f"need states (N, {n_cells}) and actions (N,), got {s.shape} and {a.shape}")
+    if s.size and (s.min() < 0 or s.max() >= n_states):
+        raise ValueError(f"states must lie in [0, {n_states}), got {s.min()}..{s.max()}")
+    if a.size and (a.min() < 0 or a.max() >= n_actions):
+        raise ValueError(f"actions must lie in [0, {n_actions}), got {a.min()}..{a.max()}")
+    s *= n_actions
+    s += a[:, None]
+    s *= n_cells
+    s += np.arange(n_cells)
+    return np.take(table.reshape(-1), s)

@@ -19,11 +19,11 @@ from sklearn.exceptions import NotFittedError as _SklearnNotFittedError
 from pasmap.actionlets import ActionletEncoder
 from pasmap.approach import APPROACH_FEATURE_SETS, APPROACH_FEATURES
 from pasmap.errors import PasmapError
-from pasmap.fusion import fuse_log_likelihood_ratio
+from pasmap.fusion import fuse_log_likelihood_ratio, look_up_posteriors, posterior_table
 from pasmap.lidar import CellState, InverseSensorModel
 from pasmap.logodds import log_odds_from_probability, probability_from_log_odds
 from pasmap.model_io import config_from_json, read_estimator, write_estimator
-from pasmap.packed import is_packed
+from pasmap.packed import count_true, is_packed
 from pasmap.sensor_models.empirical import EmpiricalCellModel
 from pasmap.sensor_models.gmm import GaussianActionletModel
 from pasmap.sensor_models.learned import MLPCellModel
@@ -399,6 +399,10 @@ class PeopleAsSensors:
         self, features: ArrayLike, states: NDArray[Any], model: InverseSensorModel, terms: Any = None
     ) -> NDArray[np.float64]:
         n = states.shape[0]
+        if isinstance(self.sensor_model_, EmpiricalCellModel):  # hard actionlets: k posteriors per cell and state
+            actions = self.actions(features) if terms is None else terms.actions(self, features)
+            table = self._posterior_table(self.sensor_model_, model)
+            return look_up_posteriors(table, states.reshape(n, -1), actions).reshape(n, *self.grid_shape_)
         if terms is None:
             llr = self.log_likelihood_ratio(features).reshape(n, *self.grid_shape_)
             prior = self.prior_log_odds(states, model)
@@ -409,6 +413,23 @@ class PeopleAsSensors:
             unknown = states == CellState.UNKNOWN if terms is None else terms.unknown
             return _fuse_hidden_cells(prior, llr, unknown, states, model)
         return probability_from_log_odds(fuse_log_likelihood_ratio(prior, llr))
+
+    def _posterior_table(self, sensor: EmpiricalCellModel, model: InverseSensorModel) -> NDArray[np.float64]:
+        """:func:`pasmap.fusion.posterior_table` of the sensor's evidence and this estimator's prior per
+        state code; kept per config and inverse sensor model (a :func:`with_prior_clamp` copy shares the
+        cache under its own key), made again when the sensor model or base rate is replaced."""
+        key, tables = (self.config, model.log_odds.tobytes()), self.__dict__.setdefault("_posterior_tables", {})
+        kept = tables.get(key)
+        if kept is None or kept[0] is not sensor or kept[1] is not self.hidden_rate_:
+            codes = np.arange(model.log_odds.shape[0])
+            standard = np.broadcast_to(model.log_odds[:, None, None], (codes.size, *self.grid_shape_))
+            unknown = np.broadcast_to((codes == CellState.UNKNOWN)[:, None, None], standard.shape)
+            prior = self._prior_from_standard(standard, unknown).reshape(codes.size, -1)
+            fused = codes == CellState.UNKNOWN if self.config.fuse_cells == "hidden" else np.ones(codes.size, bool)
+            llr = sensor.log_likelihood_ratio(np.arange(sensor.n_actions_))  # each action's, (k, cells)
+            evidence = np.where(fused[:, None, None], llr[None], 0.0)
+            kept = tables[key] = (sensor, self.hidden_rate_, posterior_table(prior, evidence))
+        return kept[2]
 
     def save(self, directory: str | Path, extra: dict[str, Any] | None = None) -> Path:
         """Write the fitted estimator to ``directory`` (npz + JSON, see :mod:`pasmap.model_io`).
@@ -438,14 +459,9 @@ def _fuse_hidden_cells(
     states: NDArray[Any],
     model: InverseSensorModel,
 ) -> NDArray[np.float64]:
-    """``probability_from_log_odds(fuse_log_likelihood_ratio(prior, where(unknown, llr, 0)))``,
-    the same floats, with the logistic taken at the unknown cells only.
-
-    A known cell gets no evidence, so its fused log-odds is its prior (``x + 0.0`` is ``x``), and
-    its prior is the standard grid's log-odds of its state: its probability is that state's,
-    looked up. The logistic is elementwise, so the unknown cells' values do not depend on which
-    other cells are computed with them.
-    """
+    """``probability_from_log_odds(fuse_log_likelihood_ratio(prior, where(unknown, llr, 0)))``, the
+    same floats, with the (elementwise) logistic taken at the unknown cells only: a known cell's fused
+    log-odds is its prior (``x + 0.0`` is ``x``), its state's log-odds, so its probability is looked up."""
     out = np.take(probability_from_log_odds(model.log_odds), states)
     cells = np.flatnonzero(unknown)  # integer indices: cheaper to gather and scatter than a mask
     np.put(out, cells, probability_from_log_odds(fuse_log_likelihood_ratio(np.take(prior, cells), np.take(llr, cells))))
@@ -469,8 +485,8 @@ def _hidden_counts(
         counted = np.ones(block.shape, dtype=bool) if valid is None else valid[rows].copy()
         if states is not None:
             counted &= states[rows] == CellState.UNKNOWN
-        n_counted += counted.sum(axis=0)
-        n_occupied += (block & counted).sum(axis=0)
+        n_counted += count_true(counted)
+        n_occupied += count_true(block & counted)
     return n_counted.reshape(-1), n_occupied.reshape(-1)
 
 

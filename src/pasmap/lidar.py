@@ -69,6 +69,16 @@ def _beam_angles(n_beams: int) -> NDArray[np.float64]:
 
 
 @lru_cache(maxsize=8)
+def _beam_directions(n_beams: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Cosine and sine of each :func:`_beam_angles` direction (read-only; looked up per scan)."""
+    angles = _beam_angles(n_beams)
+    cos, sin = np.cos(angles), np.sin(angles)
+    cos.flags.writeable = False
+    sin.flags.writeable = False
+    return cos, sin
+
+
+@lru_cache(maxsize=8)
 def _body_cell_centers(geometry: GridGeometry) -> NDArray[np.float64]:
     """``geometry.cell_centers_xy_m()``, computed once per grid (read-only)."""
     centers = geometry.cell_centers_xy_m()
@@ -198,8 +208,8 @@ def scan_cell_states(
     x0, x1, y0, y1 = geometry.extent_m
     corners = world_from_body_points(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), x_m, y_m, heading_rad)
     beams = _beam_window(origin, corners, lidar)
-    angles = _beam_angles(lidar.n_beams)[beams]
-    dx, dy = np.cos(angles), np.sin(angles)
+    cos, sin = _beam_directions(lidar.n_beams)
+    dx, dy = cos[beams], sin[beams]
     # cast_rays, with the directions kept for the end points below
     ranges = first_hit_distances(origin, dx, dy, segments_xy_m, discs_xyr_m)
     hit = ranges <= lidar.max_range_m
@@ -230,8 +240,11 @@ def scan_cell_states(
     return states
 
 
-#: Upper bound on beams x obstacles x scans held at once by :func:`scan_cell_states_batch`.
-_BATCH_ELEMENTS = 1_000_000
+#: Upper bound on beams x obstacles x scans held at once by :func:`scan_cell_states_batch`. The
+#: codes do not depend on it; the time does: each float temporary of a block is 8 bytes per
+#: element, and blocks of 3.2 MB (400,000) map trials 2.4 times faster than blocks of 8 MB
+#: (``benchmarks/bench_lidar_blocks.py``).
+_BATCH_ELEMENTS = 400_000
 
 
 def scan_cell_states_batch(
@@ -391,8 +404,8 @@ def _scan_block(
     offset = np.arange(width)
     in_window = offset[None, :] < count[:, None]
     beams = (first[:, None] + offset[None, :]) % lidar.n_beams
-    angles = _beam_angles(lidar.n_beams)[beams]
-    dx, dy = np.cos(angles), np.sin(angles)
+    cos, sin = _beam_directions(lidar.n_beams)
+    dx, dy = cos[beams], sin[beams]
     segments = _segments_in_reach(origins, segments, first, count, lidar)
     ranges = first_hit_distances_batch(origins, dx, dy, segments, discs)
     hit = (ranges <= lidar.max_range_m) & in_window

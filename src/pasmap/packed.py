@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from pasmap.row_file import RowFile, shares_by_reference
 
-__all__ = ["PackedCellStates", "PackedMasks", "concatenate", "is_packed"]
+__all__ = ["PackedCellStates", "PackedMasks", "concatenate", "count_true", "is_packed"]
 
 Rows = slice | NDArray[np.integer[Any]] | NDArray[np.bool_]
 
@@ -243,3 +243,22 @@ def concatenate(parts: Sequence[Any]) -> Any:
     if parts and all(is_packed(p) for p in parts):
         return type(parts[0]).concatenate(list(parts))
     return np.concatenate([np.asarray(p) for p in parts])
+
+
+#: Rows summed per 16-bit reduction in :func:`count_true` (each count fits in 16 bits).
+_COUNT_ROWS = 65535
+
+
+def count_true(maps: NDArray[np.bool_]) -> NDArray[np.int64]:
+    """Number of True values down the first axis of a boolean array, shape ``maps.shape[1:]``.
+
+    The same integers as ``maps.sum(axis=0)``, a few times faster: rows are added as bytes into
+    16-bit counts, up to 65,535 rows at a time (so no count can overflow), instead of each value
+    being widened to 64 bits first.
+    """
+    if maps.dtype != np.bool_:
+        raise ValueError(f"count_true needs a boolean array, got {maps.dtype}")
+    out = np.zeros(maps.shape[1:], dtype=np.int64)
+    for start in range(0, maps.shape[0], _COUNT_ROWS):
+        out += np.add.reduce(maps[start : start + _COUNT_ROWS].view(np.uint8), axis=0, dtype=np.uint16)
+    return out

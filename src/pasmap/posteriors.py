@@ -34,14 +34,18 @@ class MapTerms:
         self.unknown = codes == CellState.UNKNOWN
         self._actions: dict[tuple[int, str], tuple[ActionletEncoder, NDArray[np.int64]]] = {}
 
-    def log_likelihood_ratio(self, estimator: PeopleAsSensors, features: ArrayLike) -> NDArray[np.float64]:
-        encoder = getattr(estimator, "encoder_", None)
-        if encoder is None or not isinstance(estimator.sensor_model_, EmpiricalCellModel):
-            return estimator.log_likelihood_ratio(features)
+    def actions(self, estimator: PeopleAsSensors, features: ArrayLike) -> NDArray[np.int64]:
+        """``estimator.actions(features)``, computed once per k-means encoder and feature set."""
+        encoder = estimator.encoder_
         key = (id(encoder), estimator.config.feature_set)
         if key not in self._actions:  # the encoder is kept beside its labels, so its id stays its own
             self._actions[key] = (encoder, estimator.actions(features))
-        return estimator.sensor_model_.log_likelihood_ratio(self._actions[key][1])
+        return self._actions[key][1]
+
+    def log_likelihood_ratio(self, estimator: PeopleAsSensors, features: ArrayLike) -> NDArray[np.float64]:
+        if getattr(estimator, "encoder_", None) is None or not isinstance(estimator.sensor_model_, EmpiricalCellModel):
+            return estimator.log_likelihood_ratio(features)
+        return estimator.sensor_model_.log_likelihood_ratio(self.actions(estimator, features))
 
 
 def posteriors(

@@ -155,22 +155,24 @@ def first_hit_distances_batch(
     ox, oy = origins_xy_m[:, 0, None], origins_xy_m[:, 1, None]
     seg = segments_xy_m
     if seg.shape[1]:
-        # The arithmetic of first_hit_distances with a leading scan axis (NaN rows never hit).
-        qx = (seg[:, :, 0, 0] - ox)[:, None, :]
-        qy = (seg[:, :, 0, 1] - oy)[:, None, :]
-        sx = (seg[:, :, 1, 0] - seg[:, :, 0, 0])[:, None, :]
-        sy = (seg[:, :, 1, 1] - seg[:, :, 0, 1])[:, None, :]
-        dx_col, dy_col = dx[:, :, None], dy[:, :, None]
-        denom = dx_col * sy - dy_col * sx
+        # The arithmetic of first_hit_distances with a leading scan axis (NaN rows never hit),
+        # laid out (scan, segment, beam): the long beam axis innermost, a segment's values
+        # broadcast along it, and the minimum taken across rows.
+        qx = (seg[:, :, 0, 0] - ox)[:, :, None]
+        qy = (seg[:, :, 0, 1] - oy)[:, :, None]
+        sx = (seg[:, :, 1, 0] - seg[:, :, 0, 0])[:, :, None]
+        sy = (seg[:, :, 1, 1] - seg[:, :, 0, 1])[:, :, None]
+        dx_row, dy_row = dx[:, None, :], dy[:, None, :]
+        denom = dx_row * sy - dy_row * sx
         q_cross_s = qx * sy - qy * sx
-        q_cross_d = qx * dy_col - qy * dx_col
+        q_cross_d = qx * dy_row - qy * dx_row
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.divide(q_cross_s, denom)
             u = np.divide(q_cross_d, denom, out=q_cross_d)
         ok = t >= 0
         ok &= u >= 0
         ok &= u <= 1
-        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
+        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=1))
     discs = discs_xyr_m
     if discs.shape[1]:
         cx = (discs[:, :, 0] - ox)[:, None, :]

@@ -18,8 +18,10 @@ track stays with the episode for scoring.
 
 from __future__ import annotations
 
+import threading
 import zlib
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from filterpy.common import Q_discrete_white_noise
@@ -236,15 +238,98 @@ def _predict_update(kf: KalmanFilter, z: NDArray[np.float64]) -> None:
     order (so the same bits), without its bookkeeping (priors, posteriors, deep copies), which
     costs more than the products on a 6-state filter run once per step.
     """
-    f, h, r = kf.F, kf.H, kf.R
-    x = np.dot(f, kf.x)
-    p = np.dot(np.dot(f, kf.P), f.T) + kf.Q  # filterpy multiplies by alpha_sq = 1 first: exact
-    y = z - np.dot(h, x)
+    gain, kf.P = _covariance_step(kf.F, kf.P, kf.Q, kf.H, kf.R)
+    kf.x = _state_step(kf.F, kf.H, gain, kf.x, z)
+
+
+def _covariance_step(
+    f: NDArray[np.float64],
+    p: NDArray[np.float64],
+    q: NDArray[np.float64],
+    h: NDArray[np.float64],
+    r: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The gain and the updated covariance of one predict-update step (they do not read ``z``)."""
+    p = np.dot(np.dot(f, p), f.T) + q  # filterpy multiplies by alpha_sq = 1 first: exact
     pht = np.dot(p, h.T)
     gain = np.dot(pht, np.linalg.inv(np.dot(h, pht) + r))
-    kf.x = x + np.dot(gain, y)
     i_kh = _EYE6 - np.dot(gain, h)
-    kf.P = np.dot(np.dot(i_kh, p), i_kh.T) + np.dot(np.dot(gain, r), gain.T)
+    return gain, np.dot(np.dot(i_kh, p), i_kh.T) + np.dot(np.dot(gain, r), gain.T)
+
+
+def _state_step(
+    f: NDArray[np.float64],
+    h: NDArray[np.float64],
+    gain: NDArray[np.float64],
+    x: NDArray[np.float64],
+    z: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """The state after one predict-update step with the step's ``gain``."""
+    x = np.dot(f, x)
+    return x + np.dot(gain, z - np.dot(h, x))
+
+
+_H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0]])
+
+
+class _CovarianceChain:
+    """The motion, gain and covariance of each predict-update step of filters started alike.
+
+    A Kalman filter's covariance and gain do not read the measurements, only the steps' lengths:
+    tracks measured at the same times share them, so :func:`estimate_track` computes them once
+    (with :func:`_covariance_step`, the same products as the filter) and only the states per track.
+    The chain keeps the steps of the last track it was asked for; another track's steps are
+    computed from where the two first differ.
+    """
+
+    def __init__(self, config: TrackerConfig, dt_s: float) -> None:
+        sigma = config.measurement_sigma_m
+        block = initial_covariance(sigma, dt_s, config.initial_accel_sigma_mps2)
+        self.config = config
+        self.p0 = np.asarray(np.kron(np.eye(2), block), dtype=np.float64)
+        self._r = np.eye(2) * sigma**2
+        self._keys: list[float] = []
+        self._steps: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = []
+        self._motion: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+        self._lock = threading.Lock()  # a Dask worker runs tasks in threads
+
+    def steps(self, keys: list[float]) -> tuple[list[Any], list[Any], list[Any]]:
+        """(F, gain, posterior covariance) of the steps of lengths ``keys`` [s] (rounded as the filter does)."""
+        with self._lock:
+            same = 0
+            for kept, key in zip(self._keys, keys, strict=False):  # the common prefix
+                if kept != key:
+                    break
+                same += 1
+            del self._keys[same:], self._steps[same:]
+            p = self._steps[-1][2] if self._steps else self.p0
+            for key in keys[same:]:
+                if key not in self._motion:
+                    q = Q_discrete_white_noise(
+                        dim=3, dt=key, var=self.config.jerk_noise_mps3**2, block_size=2, order_by_dim=True
+                    )
+                    self._motion[key] = (_transition(key), q)
+                f, q = self._motion[key]
+                gain, p = _covariance_step(f, p, q, _H, self._r)
+                self._keys.append(key)
+                self._steps.append((f, gain, p))
+            kept_steps = self._steps[: len(keys)]
+        return [m[0] for m in kept_steps], [m[1] for m in kept_steps], [m[2] for m in kept_steps]
+
+
+_CHAINS: dict[tuple[TrackerConfig, float], _CovarianceChain] = {}
+_CHAINS_LOCK = threading.Lock()
+
+
+def _chain(config: TrackerConfig, dt_s: float) -> _CovarianceChain:
+    """The chain of filters started with a first step of ``dt_s`` (a few dozen kept per process)."""
+    with _CHAINS_LOCK:
+        chain = _CHAINS.get((config, dt_s))
+        if chain is None:
+            if len(_CHAINS) >= 32:
+                _CHAINS.clear()
+            chain = _CHAINS[(config, dt_s)] = _CovarianceChain(config, dt_s)
+        return chain
 
 
 def along_track(state: NDArray[np.float64]) -> tuple[float, float]:
@@ -289,11 +374,21 @@ def estimate_track(time_s: ArrayLike, measured_xy_m: ArrayLike, config: TrackerC
         raise ValueError("time_s and measured_xy_m must be finite")
     if np.any(np.diff(t) <= 0):
         raise ValueError("time_s must be strictly increasing")
-    tracker = ConstantAccelerationFilter(config)
+    # ConstantAccelerationFilter.update step by step, with the covariance chain looked up.
+    dt_s = float(t[1]) - float(t[0])
+    chain = _chain(config, dt_s)
+    motions, gains, covariances = chain.steps(
+        [round(float(b) - float(a), 9) for a, b in zip(t[1:-1], t[2:], strict=True)]
+    )
     states = np.empty((t.size, 6))
     sigma = np.empty(t.size)
-    for step in range(t.size):
-        states[step], sigma[step] = tracker.update(float(t[step]), z[step])
+    states[0], sigma[0] = np.array([z[0, 0], 0.0, 0.0, z[0, 1], 0.0, 0.0]), float("inf")
+    v0 = (z[1] - z[0]) / dt_s
+    x = np.array([z[1, 0], v0[0], 0.0, z[1, 1], v0[1], 0.0])
+    states[1], sigma[1] = x, float(np.sqrt(max(chain.p0[1, 1], chain.p0[4, 4])))
+    for step, f, gain, p in zip(range(2, t.size), motions, gains, covariances, strict=True):
+        x = _state_step(f, _H, gain, x, z[step])
+        states[step], sigma[step] = x, float(np.sqrt(max(p[1, 1], p[4, 4])))
     xy = states[:, [0, 3]]
     velocity = states[:, [1, 4]]
     # along_track of every state at once (the same arithmetic)

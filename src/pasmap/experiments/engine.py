@@ -39,6 +39,7 @@ import os
 import socket
 import sys
 import tempfile
+import threading
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, wait
@@ -88,12 +89,22 @@ def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any, threads:
 _WORKER_SHARED: dict[str, Any] = {"path": None, "shared": None, "allocator": False}
 
 
+def _progress_bars_lock_threads_only() -> None:
+    """Give tqdm a thread lock in a worker process: its default lock is a multiprocessing one, a
+    named semaphore that a worker terminated by Ctrl-C leaves for the resource tracker to report
+    (a worker's bars, all disabled, are drawn by no other process)."""
+    import tqdm
+
+    tqdm.tqdm.set_lock(threading.RLock())
+
+
 def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) -> R:
     func, task, threads, ref = call
     if not _WORKER_SHARED["allocator"]:
         # At the first task rather than as the pool's initializer: with an initializer, Ctrl-C
         # during the pool's work at times left a semaphore for the resource tracker to report.
         keep_freed_memory()
+        _progress_bars_lock_threads_only()
         _WORKER_SHARED["allocator"] = True
     if _WORKER_SHARED["path"] != ref.path:
         _WORKER_SHARED["shared"] = None  # let the previous call's object go first

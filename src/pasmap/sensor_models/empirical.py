@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from pasmap.packed import is_packed
+from pasmap.packed import count_true, is_packed
 
 __all__ = ["EmpiricalCellModel"]
 
@@ -192,7 +192,7 @@ def _mean_by_block(cells: Any) -> NDArray[np.float64]:
         return np.asarray(cells.mean(axis=0), dtype=float)
     total = np.zeros(cells.shape[1], dtype=np.int64)
     for start in range(0, cells.shape[0], _COUNT_BLOCK_ROWS):
-        total += cells[start : start + _COUNT_BLOCK_ROWS].sum(axis=0)
+        total += count_true(np.asarray(cells[start : start + _COUNT_BLOCK_ROWS], dtype=bool))
     return np.asarray(total / cells.shape[0], dtype=float)
 
 
