@@ -143,8 +143,13 @@ class ActionletEncoder:
         if x.ndim != 2 or x.shape[0] < self.n_actions:
             raise ValueError(f"need a 2-D feature array with at least n_actions rows, got {x.shape}")
         self.scaler_ = StandardScaler().fit(x)
-        z = self.scaler_.transform(x) * self._weights(x.shape[1])
-        self.kmeans_ = KMeans(n_clusters=self.n_actions, n_init=self.n_init, random_state=self.random_state)
+        z = self.scaler_.transform(x)
+        z *= self._weights(x.shape[1])
+        # copy_x=False: k-means centres z in place (z is this fit's own), one copy of the data fewer;
+        # the centres are the same floats, the data it works on being the same.
+        self.kmeans_ = KMeans(
+            n_clusters=self.n_actions, n_init=self.n_init, random_state=self.random_state, copy_x=False
+        )
         with one_openmp_thread():
             self.kmeans_.fit(z)
         del self.kmeans_.labels_  # one integer per training row, read by nothing here

@@ -85,18 +85,17 @@ class EmpiricalCellModel:
             raise ValueError(f"actions must have shape ({occ.shape[0]},), got {act.shape}")
         if act.size and (act.min() < 0 or act.max() >= n_actions):
             raise ValueError(f"actions must lie in [0, {n_actions}), got range [{act.min()}, {act.max()}]")
-        onehot = np.zeros((act.size, n_actions))
-        onehot[np.arange(act.size), act] = 1.0
+        act = act.astype(np.int64, copy=False)
         if valid is None:
-            occupied_counts = _count_by_action(occ, onehot)
-            free_counts = onehot.sum(axis=0)[None, :] - occupied_counts
+            occupied_counts = _count_by_action(occ, act, n_actions)
+            free_counts = np.bincount(act, minlength=n_actions).astype(float)[None, :] - occupied_counts
             self.occupancy_rate_ = _mean_by_block(occ) if occ.shape[0] else np.zeros(occ.shape[1])
         else:
             mask = np.asarray(valid)
             if mask.dtype != np.bool_ or mask.shape != occ.shape:
                 raise ValueError(f"valid must be a boolean array of shape {occ.shape}, got {mask.dtype} {mask.shape}")
-            occupied_counts = _count_by_action(occ, onehot, mask)
-            free_counts = _count_by_action(mask, onehot) - occupied_counts  # integers: exact
+            occupied_counts = _count_by_action(occ, act, n_actions, mask)
+            free_counts = _count_by_action(mask, act, n_actions) - occupied_counts  # integers: exact
             n_valid = mask.sum(axis=0)
             self.occupancy_rate_ = np.where(n_valid > 0, (occ & mask).sum(axis=0) / np.maximum(n_valid, 1), 0.0)
         self.counts_ = np.stack([free_counts, occupied_counts])
@@ -201,20 +200,23 @@ _COUNT_BLOCK_ROWS = 4096
 
 
 def _count_by_action(
-    cells: NDArray[np.bool_], onehot: NDArray[np.float64], mask: NDArray[np.bool_] | None = None
+    cells: NDArray[np.bool_], actions: NDArray[np.int64], n_actions: int, mask: NDArray[np.bool_] | None = None
 ) -> NDArray[np.float64]:
     """Counts of True (and, with ``mask``, counted) cells per action, shape (n_cells, n_actions).
 
     Summed block by block of maps: the counts are integers, so they are exact (and identical)
-    whatever the blocks, while the float copy of the maps never exceeds one block. A block's
-    counts are at most its row count (< 2**24), so single precision holds them exactly: the
-    products run in float32 (half the memory traffic) and are summed in float64.
+    whatever the blocks, while the float copies of the maps and of the one-hot actions never
+    exceed one block. A block's counts are at most its row count (< 2**24), so single precision
+    holds them exactly: the products run in float32 (half the memory traffic) and are summed in
+    float64.
     """
-    counts = np.zeros((cells.shape[1], onehot.shape[1]))
-    onehot32 = onehot.astype(np.float32)
+    counts = np.zeros((cells.shape[1], n_actions))
     for start in range(0, cells.shape[0], _COUNT_BLOCK_ROWS):
-        block = cells[start : start + _COUNT_BLOCK_ROWS]
+        rows = slice(start, start + _COUNT_BLOCK_ROWS)
+        block = cells[rows]
         if mask is not None:
-            block = block & mask[start : start + _COUNT_BLOCK_ROWS]
-        counts += block.T.astype(np.float32) @ onehot32[start : start + _COUNT_BLOCK_ROWS]
+            block = block & mask[rows]
+        onehot = np.zeros((block.shape[0], n_actions), dtype=np.float32)
+        onehot[np.arange(block.shape[0]), actions[rows]] = 1.0
+        counts += block.T.astype(np.float32) @ onehot
     return counts
