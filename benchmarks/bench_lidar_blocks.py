@@ -9,6 +9,8 @@ records the arguments of each :func:`pasmap.lidar.scan_cell_states_batch` call t
 :func:`pasmap.pipeline.map_episode` makes for them, then casts those calls again with
 ``_BATCH_ELEMENTS`` (the bound on scans x beams x obstacles per block) set to each size in turn.
 The first size is the baseline. Rounds are interleaved, so a busy machine slows every size alike.
+The C allocator keeps freed blocks for reuse first, as the ``pasmap`` command and its workers do
+(:func:`pasmap.allocator.keep_freed_memory`); ``--default-allocator`` leaves glibc's defaults.
 
 Printed: the median CPU seconds of each size, its ratio to the baseline, and whether the cell
 codes equal the baseline's (they must: the block size changes the time, never the codes).
@@ -25,6 +27,7 @@ import numpy as np
 
 import pasmap.lidar as lidar
 import pasmap.pipeline as pipeline
+from pasmap.allocator import keep_freed_memory
 from pasmap.experiments.fit_occupancy import study_config
 from pasmap.pipeline import MappingConfig, map_episode
 from pasmap.sim.simulate import simulate_trials
@@ -56,7 +59,10 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=30)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--sizes", type=int, nargs="+", default=[1_000_000, 400_000, 100_000])
+    parser.add_argument("--default-allocator", action="store_true", help="leave glibc's malloc defaults")
     args = parser.parse_args()
+    if not args.default_allocator:
+        keep_freed_memory()
     calls = _recorded_calls(args.trials)
     scans = sum(np.asarray(a[0]).reshape(-1, 2).shape[0] for a, _ in calls)
     print(f"{len(calls)} trials, {scans} scans; default block: {lidar._BATCH_ELEMENTS:,} elements")

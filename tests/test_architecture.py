@@ -12,7 +12,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "src" / "pasmap"
 
 LAYERS = [
-    {"errors", "logodds", "geometry", "threads", "row_file", "allocator"},
+    {"errors", "logodds", "geometry", "threads", "row_file", "allocator", "scratch"},
     {"packed", "grid", "raycast", "trajectory"},
     {"lidar", "raster", "actionlets", "approach", "sensor_models", "landmarks", "tracking"},
     {"fusion", "metrics", "evaluation", "pipeline", "model_io", "splits"},

@@ -123,7 +123,30 @@ def test_ctrl_c_while_the_training_maps_are_in_files_removes_them(tmp_path: Path
         time.sleep(0.05)
     code, stdout, stderr = _interrupt(process)
     assert (code, stderr, stdout) == (130, "pasmap: interrupted\n", ""), stderr[-3000:]
-    assert sorted(p.name for p in scratch.iterdir() if p.name.startswith("pasmap-rows-")) == []
+    assert sorted(p.name for p in scratch.iterdir() if p.name.startswith("pasmap-")) == []
+    assert not out.exists()
+
+
+def test_ctrl_c_while_test_trials_are_kept_in_files_removes_every_scratch_folder(tmp_path: Path) -> None:
+    """Later in the run, the test trials' records (``pasmap-trials-*``) and the object a pool's
+    tasks share (``pasmap-engine-*``) are in folders under ``TMPDIR`` too: none is left."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    out = tmp_path / "occupancy"
+    process = _start(
+        ["reproduce", "occupancy", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path, scratch
+    )
+    deadline = time.monotonic() + 240.0
+    while not any(scratch.glob("pasmap-trials-*/*")):
+        if process.poll() is not None or time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"no folder of trial records under TMPDIR: {process.communicate()[1][-2000:]}")
+        time.sleep(0.05)
+    held = sorted({p.name.split("-")[1] for p in scratch.iterdir() if p.name.startswith("pasmap-")})
+    code, stdout, stderr = _interrupt(process)
+    assert (code, stderr, stdout) == (130, "pasmap: interrupted\n", ""), stderr[-3000:]
+    assert "trials" in held, held
+    assert sorted(p.name for p in scratch.iterdir() if p.name.startswith("pasmap-")) == []
     assert not out.exists()
 
 

@@ -198,12 +198,12 @@ def test_shared_with_workers_maps_in_files_travel_as_paths(tmp_path):
 def test_remove_folders_removes_what_this_process_still_holds(tmp_path):
     """For an exit that runs no finalizer: every folder of rows still held goes, a writer's and a
     finished file's; a folder its owner already removed is no longer listed."""
-    from pasmap import row_file
+    from pasmap import row_file, scratch
 
     gone = RowFileWriter(3, directory=tmp_path)
     gone_folder = os.path.dirname(gone._path)
     del gone  # its finalizer removes the folder and the listing
-    assert not os.path.exists(gone_folder) and gone_folder not in row_file._FOLDERS
+    assert not os.path.exists(gone_folder) and gone_folder not in scratch.held()
     writing = RowFileWriter(3, directory=tmp_path)
     writing.append(np.ones((2, 3), dtype=np.uint8))
     finished = RowFileWriter(3, directory=tmp_path)
@@ -213,5 +213,5 @@ def test_remove_folders_removes_what_this_process_still_holds(tmp_path):
     assert all(os.path.isdir(f) for f in folders)
     row_file.remove_folders()
     assert not any(os.path.exists(f) for f in folders)
-    assert not set(folders) & row_file._FOLDERS
+    assert not set(folders) & set(scratch.held())
     assert list(tmp_path.iterdir()) == []

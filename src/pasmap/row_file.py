@@ -23,8 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
-import tempfile
 import threading
 import weakref
 from collections.abc import Iterator
@@ -34,6 +32,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pasmap import scratch
+
 __all__ = ["RowFile", "RowFileWriter", "by_reference", "remove_folders", "shares_by_reference"]
 
 #: Unwanted rows between two wanted ones that are read anyway (one call rather than two).
@@ -41,16 +41,14 @@ MAX_GAP_ROWS = 64
 
 _LOCAL = threading.local()
 
-#: Folders this process made for rows and has not removed yet (each goes with its owner).
-_FOLDERS: set[str] = set()
+#: Prefix of the folders of rows (:mod:`pasmap.scratch` lists them until their owner removes them).
+FOLDER_PREFIX = "pasmap-rows-"
 
 
 def remove_folders() -> None:
     """Remove every folder of rows this process made and still has: for an exit that runs no
     finalizer (an interrupted command ends with :func:`os._exit`), after which nothing reads them."""
-    for folder in list(_FOLDERS):
-        shutil.rmtree(folder, ignore_errors=True)
-        _FOLDERS.discard(folder)
+    scratch.remove_all(FOLDER_PREFIX)
 
 
 @contextlib.contextmanager
@@ -111,8 +109,7 @@ def _release(opened: dict[str, int], folder: str | None) -> None:
         with contextlib.suppress(OSError):
             os.close(opened.pop("fd"))
     if folder is not None:
-        shutil.rmtree(folder, ignore_errors=True)
-        _FOLDERS.discard(folder)
+        scratch.remove(folder)
 
 
 class RowFile:
@@ -203,8 +200,7 @@ class RowFileWriter:
         if row_bytes < 1:
             raise ValueError(f"row_bytes must be positive, got {row_bytes}")
         self.row_bytes = int(row_bytes)
-        self._folder = tempfile.mkdtemp(prefix="pasmap-rows-", dir=directory)
-        _FOLDERS.add(self._folder)
+        self._folder = scratch.make_folder(FOLDER_PREFIX, directory)
         self._path = os.path.join(self._folder, f"{name}.u8")
         self._file: Any = open(self._path, "wb")  # noqa: SIM115 - closed by finish() or the finalizer
         self._rows = 0
@@ -235,5 +231,4 @@ def _abandon(file: Any, folder: str) -> None:
     """A writer let go before it finished: its file and folder go."""
     with contextlib.suppress(OSError):
         file.close()
-    shutil.rmtree(folder, ignore_errors=True)
-    _FOLDERS.discard(folder)
+    scratch.remove(folder)

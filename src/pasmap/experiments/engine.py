@@ -38,13 +38,11 @@ import multiprocessing
 import os
 import socket
 import sys
-import tempfile
 import threading
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from pathlib import Path
 from typing import Any, TypeVar
 from urllib.parse import urlsplit
 
@@ -53,6 +51,7 @@ from tqdm import tqdm
 from pasmap.allocator import keep_freed_memory, release_freed_memory
 from pasmap.errors import PasmapError
 from pasmap.experiments.transport import SharedFile, load_shared, write_shared
+from pasmap.scratch import scratch_folder
 from pasmap.threads import thread_limits
 
 __all__ = [
@@ -164,8 +163,8 @@ def _local_tasks(
     heap's free memory is given back (:func:`pasmap.allocator.release_freed_memory`): the
     results arrive unpickled into blocks of many sizes that the caller frees again.
     """
-    with tempfile.TemporaryDirectory(prefix="pasmap-engine-") as directory:
-        ref = write_shared(shared, Path(directory))
+    with scratch_folder("pasmap-engine-") as directory:
+        ref = write_shared(shared, directory)
         pool = _local_pool(workers)
         pending: deque[Future[R]] = deque()
         try:

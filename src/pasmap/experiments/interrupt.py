@@ -15,7 +15,7 @@ acts on it:
   and their children) are terminated, ``cleanup`` removes what the run wrote, and the process
   exits at once with status 130 (the main thread may be deep in a computation or waiting on a
   worker that is gone; it is not unwound). That exit runs no finalizer, so the folders the run
-  keeps rows in under ``TMPDIR`` (:func:`pasmap.row_file.remove_folders`) are removed first.
+  keeps its work in under ``TMPDIR`` (:func:`pasmap.scratch.remove_all`) are removed first.
 
 Where SIGINT cannot be blocked (another platform, or not the main thread) the ``KeyboardInterrupt``
 unwinds the command and :func:`handle_keyboard_interrupt` does the same, except the exit.
@@ -168,16 +168,16 @@ def _finish(cleanup: Callable[[], None], *, silence: bool) -> None:
         _stop_resource_tracker()
     with contextlib.suppress(Exception):
         cleanup()
-    _remove_row_folders()
+    _remove_scratch_folders()
 
 
-def _remove_row_folders() -> None:
-    """The folders of rows the run keeps under ``TMPDIR``: an exit by :func:`os._exit` runs no
-    finalizer that would remove them."""
+def _remove_scratch_folders() -> None:
+    """The folders the run keeps its work in under ``TMPDIR`` (:mod:`pasmap.scratch`): an exit by
+    :func:`os._exit` runs no finalizer that would remove them."""
     with contextlib.suppress(Exception):
-        from pasmap.row_file import remove_folders
+        from pasmap import scratch
 
-        remove_folders()
+        scratch.remove_all()
 
 
 def _is_interrupt(info: object) -> bool:
@@ -197,7 +197,7 @@ def _watch(done: threading.Event, cleanup: Callable[[], None]) -> None:
             _finish(cleanup, silence=True)
             with contextlib.suppress(Exception):
                 cleanup()  # again: the main thread may have written one more file meanwhile
-            _remove_row_folders()
+            _remove_scratch_folders()
             os._exit(EXIT_INTERRUPTED)
 
 

@@ -17,7 +17,7 @@ returns of the compact ones).
 Driver-evidence records of their own (the out-of-fold records the warning thresholds are fixed
 on) go in the same way, under a part of their own (:meth:`TrialStore.add_evidence`).
 
-The folder is made with :mod:`tempfile` (``TMPDIR``, or ``directory``) and removed by
+The folder is made by :mod:`pasmap.scratch` (under ``TMPDIR``, or ``directory``) and removed by
 :meth:`TrialStore.close`, or once the store and every view of it are let go. Its files are
 private to the run: nothing a user loads. A full ``reproduce occupancy`` writes about 93 MB there
 (1,005 test trials).
@@ -26,7 +26,6 @@ private to the run: nothing a user loads. A full ``reproduce occupancy`` writes 
 from __future__ import annotations
 
 import os
-import tempfile
 import weakref
 from array import array
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -36,6 +35,7 @@ from typing import Any, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from pasmap import scratch
 from pasmap.evaluation.driver_evidence import LOGIT_BINS, TrialEvidence, dense_histogram
 from pasmap.experiments.scoring import TrialResult
 
@@ -170,8 +170,8 @@ class TrialStore(Sequence[TrialResult]):
     """
 
     def __init__(self, directory: str | Path | None = None) -> None:
-        self._folder = tempfile.TemporaryDirectory(prefix="pasmap-trials-", dir=directory)
-        self._root = Path(self._folder.name)
+        self._folder = scratch.make_folder("pasmap-trials-", directory)
+        self._root = Path(self._folder)
         self._columns: dict[str, _Column] = {}
         self._names: dict[tuple[str, ...], tuple[str, ...]] = {}  # one tuple of method names per distinct set
         self._labels: list[tuple[str, str, str]] = []  # episode id, group, behaviour
@@ -364,8 +364,8 @@ class TrialStore(Sequence[TrialResult]):
         return (list, (list(self),))  # pickled, a store is the list of its records (arrays included)
 
 
-def _close(columns: dict[str, _Column], folder: tempfile.TemporaryDirectory[str]) -> None:
+def _close(columns: dict[str, _Column], folder: str) -> None:
     for column in columns.values():
         os.close(column.fd)
     columns.clear()
-    folder.cleanup()
+    scratch.remove(folder)
