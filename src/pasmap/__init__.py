@@ -13,7 +13,7 @@ from importlib import import_module
 
 from pasmap.errors import DataFormatError, PasmapError
 
-__version__ = "0.10.1"
+__version__ = "0.10.2"
 
 #: Public name -> module that defines it (imported lazily).
 _LAZY = {

@@ -241,9 +241,10 @@ def scan_cell_states(
 
 
 #: Upper bound on beams x obstacles x scans held at once by :func:`scan_cell_states_batch`. The
-#: codes do not depend on it; the time does: each float temporary of a block is 8 bytes per
-#: element, and blocks of 3.2 MB (400,000) map trials 2.4 times faster than blocks of 8 MB
-#: (``benchmarks/bench_lidar_blocks.py``).
+#: codes do not depend on it. With freed blocks kept for reuse (:mod:`pasmap.allocator`, as the
+#: command runs) the time hardly does either; with glibc's defaults each float temporary of a
+#: block over its mapping threshold is mapped and faulted in anew, and 1,000,000 elements (8 MB
+#: a temporary) cast more than twice as slowly as 400,000 (``benchmarks/bench_lidar_blocks.py``).
 _BATCH_ELEMENTS = 400_000
 
 
