@@ -106,9 +106,10 @@ def test_ctrl_c_while_the_process_pool_maps(tmp_path: Path) -> None:
     assert not (tmp_path / "new").exists()
 
 
-def test_ctrl_c_while_the_training_maps_are_in_files_removes_them(tmp_path: Path) -> None:
-    """The run keeps its training maps in folders under ``TMPDIR`` (``pasmap.row_file``); an
-    interrupt, which ends the process without its finalizers, removes them too."""
+def _interrupt_once_under_tmpdir(tmp_path: Path, pattern: str) -> tuple[list[str], Path]:
+    """Run ``reproduce occupancy --quick`` with ``TMPDIR`` in a test folder, Ctrl-C it as soon as
+    ``pattern`` matches there; check exit 130, the one line and no output. Returns the kinds of
+    ``pasmap-*`` folders held at the interrupt and the ``TMPDIR`` folder."""
     scratch = tmp_path / "tmp"
     scratch.mkdir()
     out = tmp_path / "occupancy"
@@ -116,38 +117,35 @@ def test_ctrl_c_while_the_training_maps_are_in_files_removes_them(tmp_path: Path
         ["reproduce", "occupancy", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path, scratch
     )
     deadline = time.monotonic() + 240.0
-    while not any(scratch.glob("pasmap-rows-*/*.u8")):
+    while not any(scratch.glob(pattern)):
         if process.poll() is not None or time.monotonic() > deadline:
             process.kill()
-            pytest.fail(f"no folder of rows under TMPDIR while the run went on: {process.communicate()[1][-2000:]}")
-        time.sleep(0.05)
-    code, stdout, stderr = _interrupt(process)
-    assert (code, stderr, stdout) == (130, "pasmap: interrupted\n", ""), stderr[-3000:]
-    assert sorted(p.name for p in scratch.iterdir() if p.name.startswith("pasmap-")) == []
-    assert not out.exists()
-
-
-def test_ctrl_c_while_test_trials_are_kept_in_files_removes_every_scratch_folder(tmp_path: Path) -> None:
-    """Later in the run, the test trials' records (``pasmap-trials-*``) and the object a pool's
-    tasks share (``pasmap-engine-*``) are in folders under ``TMPDIR`` too: none is left."""
-    scratch = tmp_path / "tmp"
-    scratch.mkdir()
-    out = tmp_path / "occupancy"
-    process = _start(
-        ["reproduce", "occupancy", "--quick", "--workers", "2", "--no-progress", "--out", str(out)], tmp_path, scratch
-    )
-    deadline = time.monotonic() + 240.0
-    while not any(scratch.glob("pasmap-trials-*/*")):
-        if process.poll() is not None or time.monotonic() > deadline:
-            process.kill()
-            pytest.fail(f"no folder of trial records under TMPDIR: {process.communicate()[1][-2000:]}")
+            pytest.fail(
+                f"nothing matched {pattern} under TMPDIR while the run went on: {process.communicate()[1][-2000:]}"
+            )
         time.sleep(0.05)
     held = sorted({p.name.split("-")[1] for p in scratch.iterdir() if p.name.startswith("pasmap-")})
     code, stdout, stderr = _interrupt(process)
     assert (code, stderr, stdout) == (130, "pasmap: interrupted\n", ""), stderr[-3000:]
+    assert not out.exists()
+    return held, scratch
+
+
+def test_ctrl_c_while_the_training_maps_are_in_files_removes_them(tmp_path: Path) -> None:
+    """The run keeps its training maps in folders under ``TMPDIR`` (``pasmap.row_file``); an
+    interrupt, which ends the process without its finalizers, removes them too."""
+    held, scratch = _interrupt_once_under_tmpdir(tmp_path, "pasmap-rows-*/*.u8")
+    assert "rows" in held, held
+    assert sorted(p.name for p in scratch.iterdir() if p.name.startswith("pasmap-")) == []
+
+
+def test_ctrl_c_while_test_trials_are_kept_in_files_removes_every_scratch_folder(tmp_path: Path) -> None:
+    """Later in the run, the test trials' records (``pasmap-trials-*``) and the object a pool's
+    tasks share (``pasmap-engine-*``) are in folders under ``TMPDIR`` too (``pasmap.scratch``):
+    none is left."""
+    held, scratch = _interrupt_once_under_tmpdir(tmp_path, "pasmap-trials-*/*")
     assert "trials" in held, held
     assert sorted(p.name for p in scratch.iterdir() if p.name.startswith("pasmap-")) == []
-    assert not out.exists()
 
 
 def test_ctrl_c_while_dask_workers_run(tmp_path: Path) -> None:
