@@ -189,7 +189,7 @@ def test_a_worker_gives_back_its_kept_blocks_when_another_call_reaches_it(monkey
     releases: list[str | None] = []
     monkeypatch.setattr(engine, "release_freed_memory", lambda: releases.append(engine._WORKER_SHARED["path"]))
     monkeypatch.setattr(engine, "keep_freed_memory", lambda: True)
-    monkeypatch.setattr(engine, "_WORKER_SHARED", {"path": None, "shared": None, "allocator": False})
+    monkeypatch.setattr(engine, "_WORKER_SHARED", {"path": None, "shared": None, "set_up": False})
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
     first = transport.write_shared({"exponent": 2}, tmp_path / "a")

@@ -77,14 +77,15 @@ def look_up_posteriors(table: NDArray[np.float64], states: ArrayLike, actions: A
     ndarray of shape (N, C)
     """
     n_states, n_actions, n_cells = table.shape
-    s = np.asarray(states).astype(np.intp)
-    a = np.asarray(actions).astype(np.intp)
-    if s.ndim != 2 or s.shape[1] != n_cells or a.shape != (s.shape[0],):
-        raise ValueError(f"need states (N, {n_cells}) and actions (N,), got {s.shape} and {a.shape}")
-    if s.size and (s.min() < 0 or s.max() >= n_states):
-        raise ValueError(f"states must lie in [0, {n_states}), got {s.min()}..{s.max()}")
+    codes, a = np.asarray(states), np.asarray(actions).astype(np.intp)
+    if codes.ndim != 2 or codes.shape[1] != n_cells or a.shape != (codes.shape[0],):
+        raise ValueError(f"need states (N, {n_cells}) and actions (N,), got {codes.shape} and {a.shape}")
+    # Checked in the states' own (narrow) type, before they are widened to indices.
+    if codes.size and (codes.min() < 0 or codes.max() >= n_states):
+        raise ValueError(f"states must lie in [0, {n_states}), got {codes.min()}..{codes.max()}")
     if a.size and (a.min() < 0 or a.max() >= n_actions):
         raise ValueError(f"actions must lie in [0, {n_actions}), got {a.min()}..{a.max()}")
+    s = codes.astype(np.intp)
     s *= n_actions
     s += a[:, None]
     s *= n_cells

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from pasmap.geometry import world_from_body_points, wrap_angle
 from pasmap.grid import GridGeometry
 from pasmap.logodds import log_odds_from_probability
-from pasmap.raycast import first_hit_distances, first_hit_distances_batch
+from pasmap.raycast import beam_angles, beam_directions, first_hit_distances, first_hit_distances_batch
 
 __all__ = [
     "CellState",
@@ -57,25 +57,7 @@ class Lidar:
 
     def angles_rad(self) -> NDArray[np.float64]:
         """All beam directions, shape (n_beams,) [rad]."""
-        return _beam_angles(self.n_beams).copy()
-
-
-@lru_cache(maxsize=8)
-def _beam_angles(n_beams: int) -> NDArray[np.float64]:
-    """Beam directions of a lidar with ``n_beams`` beams (read-only; computed once, looked up on every scan)."""
-    angles = np.asarray(-np.pi + (2.0 * np.pi / n_beams) * np.arange(n_beams), dtype=np.float64)
-    angles.flags.writeable = False
-    return angles
-
-
-@lru_cache(maxsize=8)
-def _beam_directions(n_beams: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Cosine and sine of each :func:`_beam_angles` direction (read-only; looked up per scan)."""
-    angles = _beam_angles(n_beams)
-    cos, sin = np.cos(angles), np.sin(angles)
-    cos.flags.writeable = False
-    sin.flags.writeable = False
-    return cos, sin
+        return beam_angles(self.n_beams).copy()
 
 
 @lru_cache(maxsize=8)
@@ -208,7 +190,7 @@ def scan_cell_states(
     x0, x1, y0, y1 = geometry.extent_m
     corners = world_from_body_points(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]]), x_m, y_m, heading_rad)
     beams = _beam_window(origin, corners, lidar)
-    cos, sin = _beam_directions(lidar.n_beams)
+    cos, sin = beam_directions(lidar.n_beams)
     dx, dy = cos[beams], sin[beams]
     # cast_rays, with the directions kept for the end points below
     ranges = first_hit_distances(origin, dx, dy, segments_xy_m, discs_xyr_m)
@@ -405,7 +387,7 @@ def _scan_block(
     offset = np.arange(width)
     in_window = offset[None, :] < count[:, None]
     beams = (first[:, None] + offset[None, :]) % lidar.n_beams
-    cos, sin = _beam_directions(lidar.n_beams)
+    cos, sin = beam_directions(lidar.n_beams)
     dx, dy = cos[beams], sin[beams]
     segments = _segments_in_reach(origins, segments, first, count, lidar)
     ranges = first_hit_distances_batch(origins, dx, dy, segments, discs)

@@ -13,6 +13,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "beam_angles",
+    "beam_directions",
     "cast_rays",
     "first_hit_distances",
     "first_hit_distances_batch",
@@ -192,9 +194,22 @@ def first_hit_distances_batch(
 
 
 @lru_cache(maxsize=8)
-def _sweep_directions(n_beams: int) -> tuple[FloatArray, FloatArray]:
-    angles = -np.pi + (2.0 * np.pi / n_beams) * np.arange(n_beams)
-    return np.cos(angles), np.sin(angles)
+def beam_angles(n_beams: int) -> FloatArray:
+    """Directions of a lidar's ``n_beams`` beams, beam ``k`` at ``-pi + k 2 pi / n_beams`` [rad]
+    (read-only; computed once, looked up on every scan)."""
+    angles = np.asarray(-np.pi + (2.0 * np.pi / n_beams) * np.arange(n_beams), dtype=np.float64)
+    angles.flags.writeable = False
+    return angles
+
+
+@lru_cache(maxsize=8)
+def beam_directions(n_beams: int) -> tuple[FloatArray, FloatArray]:
+    """Cosine and sine of each :func:`beam_angles` direction (read-only)."""
+    angles = beam_angles(n_beams)
+    cos, sin = np.cos(angles), np.sin(angles)
+    cos.flags.writeable = False
+    sin.flags.writeable = False
+    return cos, sin
 
 
 def sweep_segment_distances(
@@ -258,7 +273,7 @@ def sweep_segment_distances(
     beam %= n_beams
     pair = np.repeat(par, counts, axis=1)
     qxi, qyi, sxi, syi, q_cross_s = pair[0], pair[1], pair[2], pair[3], pair[4]
-    cos_a, sin_a = _sweep_directions(n_beams)
+    cos_a, sin_a = beam_directions(n_beams)
     dx, dy = cos_a[beam], sin_a[beam]
     denom = dx * syi - dy * sxi
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -21,6 +21,7 @@ from __future__ import annotations
 import threading
 import zlib
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -164,7 +165,6 @@ class ConstantAccelerationFilter:
 
     def __init__(self, config: TrackerConfig) -> None:
         self.config = config
-        self._cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self.reset()
 
     def reset(self) -> None:
@@ -176,7 +176,6 @@ class ConstantAccelerationFilter:
     def copy(self) -> ConstantAccelerationFilter:
         """An independent copy (for updates that must be undone)."""
         other = ConstantAccelerationFilter(self.config)
-        other._cache = self._cache
         if self._first is not None:
             other._first = (self._first[0], self._first[1].copy())
         if self._kf is not None:
@@ -185,10 +184,9 @@ class ConstantAccelerationFilter:
         return other
 
     def _new_filter(self, x: NDArray[np.float64], p: NDArray[np.float64]) -> KalmanFilter:
-        sigma = self.config.measurement_sigma_m
         kf = KalmanFilter(dim_x=6, dim_z=2)
-        kf.H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0]])
-        kf.R = np.eye(2) * sigma**2
+        kf.H = _H.copy()
+        kf.R = _measurement_covariance(self.config)
         kf.x, kf.P = x, p
         return kf
 
@@ -214,23 +212,42 @@ class ConstantAccelerationFilter:
         if kf is None:
             z0 = self._first[1]
             v0 = (z - z0) / dt
-            block = initial_covariance(self.config.measurement_sigma_m, dt, self.config.initial_accel_sigma_mps2)
-            p0 = np.asarray(np.kron(np.eye(2), block), dtype=np.float64)
+            p0 = _start_covariance(self.config, dt)
             kf = self._kf = self._new_filter(np.array([z[0], v0[0], 0.0, z[1], v0[1], 0.0]), p0)
         else:
-            key = round(dt, 9)
-            if key not in self._cache:
-                q = Q_discrete_white_noise(
-                    dim=3, dt=key, var=self.config.jerk_noise_mps3**2, block_size=2, order_by_dim=True
-                )
-                self._cache[key] = (_transition(key), q)
-            kf.F, kf.Q = self._cache[key]
+            kf.F, kf.Q = _motion(self.config, round(dt, 9))
             _predict_update(kf, z)
         self._last_time_s = float(time_s)
-        return kf.x.copy(), float(np.sqrt(max(kf.P[1, 1], kf.P[4, 4])))
+        return kf.x.copy(), _speed_sigma(kf.P)
 
 
 _EYE6 = np.eye(6)
+_H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0]])
+
+
+def _start_covariance(config: TrackerConfig, dt_s: float) -> NDArray[np.float64]:
+    """The filter's covariance at its start, a first step of ``dt_s`` (:func:`initial_covariance` per axis)."""
+    block = initial_covariance(config.measurement_sigma_m, dt_s, config.initial_accel_sigma_mps2)
+    return np.asarray(np.kron(np.eye(2), block), dtype=np.float64)
+
+
+def _measurement_covariance(config: TrackerConfig) -> NDArray[np.float64]:
+    return np.eye(2) * config.measurement_sigma_m**2
+
+
+@lru_cache(maxsize=256)
+def _motion(config: TrackerConfig, dt_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Transition F and process noise Q of a step of ``dt_s`` (rounded to 1 ns by the callers), read-only."""
+    f = _transition(dt_s)
+    q = Q_discrete_white_noise(dim=3, dt=dt_s, var=config.jerk_noise_mps3**2, block_size=2, order_by_dim=True)
+    f.flags.writeable = False
+    q.flags.writeable = False
+    return f, q
+
+
+def _speed_sigma(p: NDArray[np.float64]) -> float:
+    """Speed standard deviation of a covariance: the larger of the two velocity axes' [m/s]."""
+    return float(np.sqrt(max(p[1, 1], p[4, 4])))
 
 
 def _predict_update(kf: KalmanFilter, z: NDArray[np.float64]) -> None:
@@ -269,9 +286,6 @@ def _state_step(
     return x + np.dot(gain, z - np.dot(h, x))
 
 
-_H = np.array([[1.0, 0, 0, 0, 0, 0], [0, 0, 0, 1.0, 0, 0]])
-
-
 class _CovarianceChain:
     """The motion, gain and covariance of each predict-update step of filters started alike.
 
@@ -283,14 +297,11 @@ class _CovarianceChain:
     """
 
     def __init__(self, config: TrackerConfig, dt_s: float) -> None:
-        sigma = config.measurement_sigma_m
-        block = initial_covariance(sigma, dt_s, config.initial_accel_sigma_mps2)
         self.config = config
-        self.p0 = np.asarray(np.kron(np.eye(2), block), dtype=np.float64)
-        self._r = np.eye(2) * sigma**2
+        self.p0 = _start_covariance(config, dt_s)
+        self._r = _measurement_covariance(config)
         self._keys: list[float] = []
         self._steps: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]] = []
-        self._motion: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._lock = threading.Lock()  # a Dask worker runs tasks in threads
 
     def steps(self, keys: list[float]) -> tuple[list[Any], list[Any], list[Any]]:
@@ -304,12 +315,7 @@ class _CovarianceChain:
             del self._keys[same:], self._steps[same:]
             p = self._steps[-1][2] if self._steps else self.p0
             for key in keys[same:]:
-                if key not in self._motion:
-                    q = Q_discrete_white_noise(
-                        dim=3, dt=key, var=self.config.jerk_noise_mps3**2, block_size=2, order_by_dim=True
-                    )
-                    self._motion[key] = (_transition(key), q)
-                f, q = self._motion[key]
+                f, q = _motion(self.config, key)
                 gain, p = _covariance_step(f, p, q, _H, self._r)
                 self._keys.append(key)
                 self._steps.append((f, gain, p))
@@ -385,10 +391,10 @@ def estimate_track(time_s: ArrayLike, measured_xy_m: ArrayLike, config: TrackerC
     states[0], sigma[0] = np.array([z[0, 0], 0.0, 0.0, z[0, 1], 0.0, 0.0]), float("inf")
     v0 = (z[1] - z[0]) / dt_s
     x = np.array([z[1, 0], v0[0], 0.0, z[1, 1], v0[1], 0.0])
-    states[1], sigma[1] = x, float(np.sqrt(max(chain.p0[1, 1], chain.p0[4, 4])))
+    states[1], sigma[1] = x, _speed_sigma(chain.p0)
     for step, f, gain, p in zip(range(2, t.size), motions, gains, covariances, strict=True):
         x = _state_step(f, _H, gain, x, z[step])
-        states[step], sigma[step] = x, float(np.sqrt(max(p[1, 1], p[4, 4])))
+        states[step], sigma[step] = x, _speed_sigma(p)
     xy = states[:, [0, 3]]
     velocity = states[:, [1, 4]]
     # along_track of every state at once (the same arithmetic)

@@ -85,7 +85,7 @@ def _single_threaded(func: Callable[[T, Any], R], task: T, shared: Any, threads:
 
 # The shared object a local worker last loaded, and the file it came from (module level:
 # workers import it). One engine call's tasks all name the same file, so a worker loads it once.
-_WORKER_SHARED: dict[str, Any] = {"path": None, "shared": None, "allocator": False}
+_WORKER_SHARED: dict[str, Any] = {"path": None, "shared": None, "set_up": False}
 
 
 def _progress_bars_lock_threads_only() -> None:
@@ -99,12 +99,12 @@ def _progress_bars_lock_threads_only() -> None:
 
 def _in_worker(call: tuple[Callable[[T, Any], R], T, int | None, SharedFile]) -> R:
     func, task, threads, ref = call
-    if not _WORKER_SHARED["allocator"]:
+    if not _WORKER_SHARED["set_up"]:
         # At the first task rather than as the pool's initializer: with an initializer, Ctrl-C
         # during the pool's work at times left a semaphore for the resource tracker to report.
         keep_freed_memory()
         _progress_bars_lock_threads_only()
-        _WORKER_SHARED["allocator"] = True
+        _WORKER_SHARED["set_up"] = True
     if _WORKER_SHARED["path"] != ref.path:
         _WORKER_SHARED["shared"] = None  # let the previous call's object go first
         # A new engine call: the blocks kept for the previous call's tasks, of sizes its tasks

@@ -96,8 +96,8 @@ class EmpiricalCellModel:
                 raise ValueError(f"valid must be a boolean array of shape {occ.shape}, got {mask.dtype} {mask.shape}")
             occupied_counts = _count_by_action(occ, act, n_actions, mask)
             free_counts = _count_by_action(mask, act, n_actions) - occupied_counts  # integers: exact
-            n_valid = mask.sum(axis=0)
-            self.occupancy_rate_ = np.where(n_valid > 0, (occ & mask).sum(axis=0) / np.maximum(n_valid, 1), 0.0)
+            n_valid = count_true(mask)
+            self.occupancy_rate_ = np.where(n_valid > 0, count_true(occ & mask) / np.maximum(n_valid, 1), 0.0)
         self.counts_ = np.stack([free_counts, occupied_counts])
         self.log_lik_ = self._log_likelihood_of(self.counts_)
         self.n_cells_ = int(occ.shape[1])
